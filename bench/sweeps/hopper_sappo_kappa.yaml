@@ -21,4 +21,4 @@ attacks:
     - mad
     - {name: rs, split: false, grid: {sarsa_eps: [0.02, 0.1, 0.3], reg: [0.1, 1.0]}}
   learned:
-    - {name: optimal, steps: 1000000, grid: {lr_scale: [1.0, 3.0]}}
+    - {name: optimal, steps: 1000000, grid: {lr_scale: [0.3, 1.0]}}  # x 10x the victim's rates: ~1e-3, 3e-3

@@ -32,7 +32,13 @@ import torch
 from .attacks import ATTACK_NAMES, LEARNED, Attack, default_eps
 from .attacks.critic import CriticAttack, CriticSettings
 from .attacks.mad import MADAttack, MADSettings
-from .attacks.optimal import AdversarySettings, OptimalAttack, adversary_grid, train_adversary
+from .attacks.optimal import (
+    AdversarySettings,
+    OptimalAttack,
+    adversary_grid,
+    adversary_lrs,
+    train_adversary,
+)
 from .attacks.paad import PAADAttack
 from .attacks.random_noise import RandomAttack
 from .attacks.robust_sarsa import (
@@ -324,8 +330,9 @@ def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
     from .policy import save_agent
 
     mode = "state" if name == "optimal" else "direction"
+    p_lr, v_lr = adversary_lrs(agent, s)
     log(f"{name}: training the {'adversary' if mode == 'state' else 'director'} for "
-        f"{s.steps} steps (lr x{s.lr_scale}, value lr x{s.value_lr_scale}, "
+        f"{s.steps} steps (policy lr {p_lr:.3g}, value lr {v_lr:.3g}, "
         f"entropy {s.entropy_coef}, clip {s.clip_eps}, anneal {s.anneal_lr})")
     last = {"t": time.perf_counter()}
 

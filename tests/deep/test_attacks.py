@@ -461,14 +461,19 @@ def test_mad_torch_path_reaches_closed_form_vertex(noise):
 
 
 def test_learned_attack_lrs_follow_the_paper_protocol():
-    """1x of the adversary lr grid: an ATLA agent's training-adversary rates, else the agent's."""
+    """1x of the adversary lr grid: an ATLA agent's training-adversary rates, else 10x the agent's
+    (the reference code's scan); the scales multiply it, explicit rates replace it."""
     from types import SimpleNamespace
 
-    from samdp.deep.attacks.optimal import victim_lrs
+    from samdp.deep.attacks.optimal import AdversarySettings, adversary_lrs, victim_lrs
 
     ppo = SimpleNamespace(meta={"config": {"policy_lr": 3e-4, "value_lr": 2.5e-4}})
     atla = SimpleNamespace(meta={"config": {"policy_lr": 1e-3, "value_lr": 3e-4,
                                             "adv_policy_lr": 3e-3, "adv_value_lr": 1e-2}})
-    assert victim_lrs(ppo) == (3e-4, 2.5e-4)
+    assert np.allclose(victim_lrs(ppo), (3e-3, 2.5e-3))
     assert victim_lrs(atla) == (3e-3, 1e-2)
-    assert victim_lrs(SimpleNamespace(meta={})) == (3e-4, 2.5e-4)
+    assert np.allclose(victim_lrs(SimpleNamespace(meta={})), (3e-3, 2.5e-3))
+    assert np.allclose(adversary_lrs(atla, AdversarySettings(lr_scale=0.3, value_lr_scale=3.0)),
+                       (9e-4, 3e-2))
+    assert np.allclose(adversary_lrs(ppo, AdversarySettings(policy_lr=1e-3, value_lr_scale=0.5)),
+                       (1e-3, 1.25e-3))

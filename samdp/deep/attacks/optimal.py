@@ -3,26 +3,29 @@
 Training: :func:`train_adversary` registers an :class:`~.adversary_env.AdversaryEnv` (observation =
 the victim's clean normalised state, action ``a`` with ``s_hat = s + eps * hardtanh(a)``, reward
 ``-r``) and runs :class:`samdp.deep.ppo.PPOTrainer` on it, with the network family of the victim
-(MLP victim -> MLP adversary, LSTM -> LSTM), initial std 1, and by default the victim's own PPO
-learning rates. The adversary is a :class:`samdp.deep.policy.Agent` (with its own observation
-normaliser, which PPO fits on the adversary's inputs).
+(MLP victim -> MLP adversary, LSTM -> LSTM), initial std 1, and by default the base learning
+rates of :func:`victim_lrs` (below). The adversary is a :class:`samdp.deep.policy.Agent` (with
+its own observation normaliser, which PPO fits on the adversary's inputs).
 
 Test time (:class:`OptimalAttack`): the adversary's MEAN action, ``s_hat = s + eps * hardtanh(mu)``.
 Difference from the reference (a flaw there): an LSTM adversary's hidden state is reset at every
 episode start (``reset``); the reference never reset it between test episodes.
 
 The paper's grid (appendix "Hyperparameter for the learning-based optimal attack"): policy and value
-learning rates from 0.3x to 3x the victim's, annealing on/off, entropy 0 or 0.003, PPO clip; the
+learning rates from 0.3x to 3x a base rate, annealing on/off, entropy 0 or 0.003, PPO clip; the
 reported attack is the strongest adversary. :func:`adversary_grid` lists those settings.
 
-Learning rate matters most. Measured on the shipped Hopper-v5 PPO agent (natural ~2700; 200k
-adversary steps, eps 0.075, best snapshot scored every 20 iterations on 8 held-out episodes):
-the victim's own rates (3e-4 / 2.5e-4) at 3x gave 1637 at best, with std 0.37 at the start
-(``init_log_std=-1``) 1768, while 10x (3e-3 / 2.5e-3, the top of the reference's own scan
-``configs/attack_ppo_hopper_scan.py``: policy and value lr in {3e-4, 1e-3, 3e-3}) drove the
-victim to ~45 (it falls within ~15 steps) from 80k steps on. The 1x default follows the paper's
-text; pass ``policy_lr``/``value_lr`` (or ``lr_scale``) for a strong attack, as
-``bench/attacks_hopper.py`` and ``bench/sweeps/hopper_ppo_vs_atla_2m.yaml`` do.
+The base rate ("1x", :func:`victim_lrs`). For an agent trained with an adversary (ATLA) it is that
+adversary's rates, as the paper says. For any other agent the paper's text says "the victim's own
+rates", but that adversary hardly learns, and the reference code's own scan
+(``configs/attack_ppo_hopper_scan.py``: policy and value lr in {3e-4, 1e-3, 3e-3} against a victim
+trained at 3e-4) reaches 10x. Our base is therefore :data:`PLAIN_VICTIM_LR_FACTOR` (10) times the
+victim's own rates, so that a default learned attack is a strong one (a weak attack over-states
+robustness). Measured on the shipped Hopper-v5 PPO agent (natural ~2700; 200k adversary steps,
+eps 0.075, best snapshot scored every 20 iterations on 8 held-out episodes): the victim's own
+rates (3e-4 / 2.5e-4) at 3x gave 1637 at best, with std 0.37 at the start (``init_log_std=-1``)
+1768, while 10x (3e-3 / 2.5e-3) drove the victim to ~45 (it falls within ~15 steps) from 80k
+steps on. Pass ``lr_scale=0.1`` (and ``value_lr_scale=0.1``) for the paper's literal 1x.
 """
 
 from __future__ import annotations
@@ -40,7 +43,11 @@ from .adversary_env import register_adversary_env
 from .base import BaseAttack
 
 __all__ = ["AdversarySettings", "AdversaryResult", "train_adversary", "adversary_grid",
-           "OptimalAttack", "victim_lrs"]
+           "OptimalAttack", "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR"]
+
+PLAIN_VICTIM_LR_FACTOR = 10.0
+"""Base adversary rates against an agent trained without an adversary, in multiples of its own
+rates (the top of the reference code's Hopper scan)."""
 
 
 @dataclass(frozen=True)
@@ -52,12 +59,11 @@ class AdversarySettings:
     steps : int
         Adversary environment steps to train for (paper: ~1M for Hopper/Walker2d/HalfCheetah).
     policy_lr, value_lr : float or None
-        Adam learning rates; None: from the victim's saved config (paper, appendix "Hyperparameter
-        for the learning-based optimal attack"): an agent trained with an adversary (ATLA: its
-        config has ``adv_policy_lr``/``adv_value_lr``) is attacked with its training adversary's
-        rates, any other agent with its own ``policy_lr``/``value_lr``; else 3e-4 / 2.5e-4.
+        Adam learning rates; None: :func:`victim_lrs` (an ATLA agent's training-adversary rates,
+        else :data:`PLAIN_VICTIM_LR_FACTOR` times the agent's own).
     lr_scale, value_lr_scale : float
-        Multipliers of those rates (the paper's grid uses 0.3x .. 3x).
+        Multipliers of those rates (the paper's grid uses 0.3x .. 3x); :func:`adversary_lrs`
+        gives the rates actually used.
     entropy_coef : float
         PPO entropy bonus (paper grid: 0 or 0.003).
     clip_eps : float
@@ -112,11 +118,23 @@ class AdversaryResult:
 
 def victim_lrs(victim: Any) -> tuple[float, float]:
     """Base (policy, value) learning rates of an adversary against ``victim`` (the 1x of the
-    paper's 0.3x-3x grid): its training adversary's for an ATLA agent, else its own."""
+    0.3x-3x grid): its training adversary's for an ATLA agent (its config has ``adv_policy_lr``
+    and ``adv_value_lr``), else :data:`PLAIN_VICTIM_LR_FACTOR` times its own ``policy_lr`` /
+    ``value_lr`` (3e-4 / 2.5e-4 where its config does not say)."""
     cfg = (getattr(victim, "meta", None) or {}).get("config") or {}
     if "adv_policy_lr" in cfg and "adv_value_lr" in cfg:
         return float(cfg["adv_policy_lr"]), float(cfg["adv_value_lr"])
-    return float(cfg.get("policy_lr", 3e-4)), float(cfg.get("value_lr", 2.5e-4))
+    return (PLAIN_VICTIM_LR_FACTOR * float(cfg.get("policy_lr", 3e-4)),
+            PLAIN_VICTIM_LR_FACTOR * float(cfg.get("value_lr", 2.5e-4)))
+
+
+def adversary_lrs(victim: Any, settings: AdversarySettings) -> tuple[float, float]:
+    """The (policy, value) Adam learning rates ``settings`` train an adversary with against
+    ``victim``: explicit rates or :func:`victim_lrs`, times the scales."""
+    p_lr, v_lr = victim_lrs(victim)
+    p_lr = settings.policy_lr if settings.policy_lr is not None else p_lr
+    v_lr = settings.value_lr if settings.value_lr is not None else v_lr
+    return p_lr * settings.lr_scale, v_lr * settings.value_lr_scale
 
 
 def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None = None,
@@ -145,9 +163,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     env_id = env_id or victim.meta.get("env_id")
     if not env_id:
         raise ValueError("the victim has no meta['env_id']; pass env_id")
-    p_lr, v_lr = victim_lrs(victim)
-    p_lr = (s.policy_lr if s.policy_lr is not None else p_lr) * s.lr_scale
-    v_lr = (s.value_lr if s.value_lr is not None else v_lr) * s.value_lr_scale
+    p_lr, v_lr = adversary_lrs(victim, s)
     adv_id = register_adversary_env(env_id, victim, eps, mode=mode,
                                     victim_deterministic=s.victim_deterministic,
                                     actor_steps=s.actor_steps, seed=seed)
@@ -195,7 +211,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     finally:
         trainer.close()
     adversary.meta.update(attack_mode=mode, eps=float(eps), victim_env_id=env_id,
-                          adversary_settings=asdict(s))
+                          adversary_settings=asdict(s), adversary_lrs=[p_lr, v_lr])
     return AdversaryResult(adversary, s, tuple(history), time.perf_counter() - t0)
 
 
@@ -250,5 +266,6 @@ class OptimalAttack(BaseAttack):
 
     def settings(self) -> dict[str, Any]:
         d = dict(self.adversary.meta.get("adversary_settings", {}))
-        d.update(eps=self.eps, seed=self.seed, adversary_steps=self.adversary.meta.get("steps"))
+        d.update(eps=self.eps, seed=self.seed, adversary_steps=self.adversary.meta.get("steps"),
+                 adversary_lrs=self.adversary.meta.get("adversary_lrs"))
         return d

@@ -147,5 +147,6 @@ class PAADAttack(BaseAttack):
     def settings(self) -> dict[str, Any]:
         d = dict(self.director.meta.get("adversary_settings", {}))
         d.update(eps=self.eps, seed=self.seed, actor_steps=self.actor_steps,
-                 director_steps=self.director.meta.get("steps"))
+                 director_steps=self.director.meta.get("steps"),
+                 adversary_lrs=self.director.meta.get("adversary_lrs"))
         return d
