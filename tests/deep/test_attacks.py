@@ -376,6 +376,27 @@ def test_train_adversary_with_project_ppo(agents):
     assert np.abs(att.perturb(s) - s).max() <= 0.075 + 1e-6
 
 
+def test_adversary_train_seed_replaces_the_attack_seed(agents):
+    """``train_seed`` alone decides the adversary: same train_seed, different call seeds ->
+    identical parameters; another train_seed -> different ones."""
+    pytest.importorskip("samdp.deep.ppo")
+    import torch
+
+    from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
+
+    victim = agents["mlp"]
+
+    def params(call_seed: int, train_seed: int | None) -> torch.Tensor:
+        s = AdversarySettings(steps=128, num_steps=64, train_seed=train_seed)
+        adv = train_adversary(victim, 0.075, s, seed=call_seed).adversary
+        return torch.cat([p.detach().flatten() for p in adv.policy_net.parameters()])
+
+    a, b, c = params(0, 7), params(5, 7), params(0, 8)
+    assert torch.equal(a, b)
+    assert not torch.equal(a, c)
+    assert torch.equal(params(7, None), a)
+
+
 # -- Robust Sarsa: true successors -------------------------------------------------------------
 
 

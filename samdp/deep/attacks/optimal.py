@@ -86,6 +86,10 @@ class AdversarySettings:
         ``select_seed + i``, kept apart from evaluation seeds) and return the strongest snapshot
         (selection over training time, a cheap stand-in for the paper's best-of-grid).
     select_episodes, select_seed : int
+    train_seed : int or None
+        Seed of the adversary's PPO (network init, exploration, environment resets); None: the
+        seed passed to :func:`train_adversary` (the attack's). Independent adversaries of one
+        setting differ only here, which is how a best-of-several protocol is run.
     """
 
     steps: int = 1_000_000
@@ -103,6 +107,7 @@ class AdversarySettings:
     select_every: int = 0
     select_episodes: int = 5
     select_seed: int = 20_000
+    train_seed: int | None = None
 
 
 @dataclass(frozen=True)
@@ -160,6 +165,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     from ..ppo import PPOTrainer
 
     s = settings or AdversarySettings()
+    seed = int(s.train_seed) if s.train_seed is not None else seed
     env_id = env_id or victim.meta.get("env_id")
     if not env_id:
         raise ValueError("the victim has no meta['env_id']; pass env_id")
