@@ -82,6 +82,10 @@ def main() -> int:
                    help="learned attacks' Adam learning rates (default: the top of the reference's "
                         "Hopper PPO scan, 10x the victim's; the victim's own rates learn far "
                         "slower)")
+    p.add_argument("--learned-seeds", type=int, nargs="+", default=None, metavar="SEED",
+                   help="learned attacks: train one independent adversary (and PA-AD director) "
+                        "per training seed and report the strongest of them, a small-scale "
+                        "version of the paper's best-of-grid (default: one, seeded by --seed)")
     p.add_argument("--out", default="runs/attacks_hopper/suite.json")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -105,10 +109,14 @@ def main() -> int:
           f"[{natural.steps_per_s:.0f} steps/s]", flush=True)
     learned = {"select_every": args.select_every, "select_episodes": args.select_episodes,
                "policy_lr": args.adv_lr[0], "value_lr": args.adv_lr[1]}
+    seeds = args.learned_seeds or []
+    if len(seeds) == 1:
+        learned["train_seed"] = seeds[0]
+    seed_grid = [{"train_seed": int(x)} for x in seeds] if len(seeds) > 1 else False
     budgets = {
-        "optimal": {"steps": args.optimal_steps, "overrides": {**learned}},
+        "optimal": {"steps": args.optimal_steps, "overrides": {**learned}, "grid": seed_grid},
         "paad": {"steps": args.paad_steps, "overrides": {"actor_steps": args.paad_actor_steps,
-                                                         **learned}},
+                                                         **learned}, "grid": seed_grid},
         "rs": {"overrides": {"iterations": args.rs_iterations},
                "grid": rs_subset(args.rs_grid)},
         "snooping": {"overrides": {"episodes": args.snoop_episodes}},
@@ -130,10 +138,11 @@ def main() -> int:
         if n in ("random", "mad"):
             extra = (f"  [eval {r.steps_per_s:.0f} steps/s = {r.steps_per_s / raw_now:.0%} of "
                      f"raw env {raw_now:.0f} steps/s measured just before]")
+        best_of = f", best of {len(r.grid)} training seeds" if r.grid else ""
         budget = {"optimal": f"{args.optimal_steps} adversary steps, "
-                             f"lr {args.adv_lr[0]:g}/{args.adv_lr[1]:g}",
+                             f"lr {args.adv_lr[0]:g}/{args.adv_lr[1]:g}{best_of}",
                   "paad": f"{args.paad_steps} director steps, actor {args.paad_actor_steps} "
-                          f"PGD steps, lr {args.adv_lr[0]:g}/{args.adv_lr[1]:g}",
+                          f"PGD steps, lr {args.adv_lr[0]:g}/{args.adv_lr[1]:g}{best_of}",
                   "rs": f"{args.rs_iterations}x2048 Sarsa steps, best of {len(r.grid) or 1} "
                         f"settings",
                   "snooping": f"imitator from {args.snoop_episodes} episodes"}.get(n, "")
@@ -155,8 +164,13 @@ def main() -> int:
         print(f"\noptimal / natural = {results['optimal'].mean / natural.mean:.1%} "
               f"(goal <= 25%; paper 636/3167 = 20%)")
     if "paad" in results and "optimal" in results:
+        k = max(len(seeds), 1)
         print(f"PA-AD {results['paad'].mean:.0f} vs optimal {results['optimal'].mean:.0f} "
-              f"({args.paad_steps} vs {args.optimal_steps} adversary steps)")
+              f"({args.paad_steps} vs {args.optimal_steps} adversary steps per run, "
+              f"{k} run(s) each)")
+        for n in ("optimal", "paad"):
+            for settings, mean in results[n].grid:
+                print(f"  {n} train_seed {settings.get('train_seed')}: {mean:.1f}")
     return 0
 
 
