@@ -46,12 +46,9 @@ def resolve_agent(spec: str) -> str:
 
 
 def rs_subset(n: int) -> list[dict] | bool:
-    """``n`` evenly spaced settings of the 30-setting RS scan (all 30 for n >= 30)."""
-    pts = S.grid_overrides("rs")
-    if n <= 1:
-        return False
-    idx = sorted({round(i * (len(pts) - 1) / (n - 1)) for i in range(min(n, len(pts)))})
-    return [pts[i] for i in idx]
+    """``n`` evenly spaced settings of the 30-setting RS scan (all 30 for n >= 30); False (RS's
+    default setting) for n <= 1."""
+    return S.rs_grid_subset(n) if n > 1 else False
 
 
 def main() -> int:

@@ -18,15 +18,9 @@ import torch
 
 from samdp.deep import attack_suite as S
 from samdp.deep.policy import load_agent
+from samdp.deep.sweep_spec import AgentScore, select_median
 
 CHEAP = ("random", "critic", "mad", "rs")
-
-
-def rs_settings(n: int) -> list[dict]:
-    """``n`` evenly spaced settings of the 30-setting RS scan."""
-    pts = S.grid_overrides("rs")
-    idx = sorted({round(i * (len(pts) - 1) / max(n - 1, 1)) for i in range(min(n, len(pts)))})
-    return [pts[i] for i in idx]
 
 
 def score(run_dir: str, episodes: int, seed: int, eps: float | None, rs_grid: int) -> dict:
@@ -34,7 +28,7 @@ def score(run_dir: str, episodes: int, seed: int, eps: float | None, rs_grid: in
     agent = load_agent(run_dir)
     out = {"natural": S.evaluate_attack(agent, None, episodes, seed).mean}
     for name in CHEAP:
-        grid = rs_settings(rs_grid) if name == "rs" and rs_grid > 1 else False
+        grid = S.rs_grid_subset(rs_grid) if name == "rs" and rs_grid > 1 else False
         out[name] = S.run_attack(name, agent, eps, episodes, seed, None, grid, None).mean
         print(f"{run_dir} {name}: {out[name]:.0f}", flush=True)
     out["worst"] = min(out[n] for n in CHEAP)
@@ -55,9 +49,11 @@ def main() -> int:
         scores[r] = score(r, args.episodes, args.seed, args.eps, args.rs_grid)
         if Path(r).is_dir():
             (Path(r) / "robust.json").write_text(json.dumps(scores[r], indent=1) + "\n")
-    ranked = sorted(scores, key=lambda r: scores[r]["worst"])
-    median = ranked[(len(ranked) - 1) // 2]
-    for r in ranked:
+    ranks = [AgentScore(agent=r, seed=i, robustness=s["worst"],
+                        worst_attack=min(CHEAP, key=s.__getitem__))
+             for i, (r, s) in enumerate(scores.items())]
+    median = select_median(ranks).agent
+    for r in sorted(scores, key=lambda r: scores[r]["worst"]):
         s = scores[r]
         tag = "  <- median" if r == median else ""
         print(f"{r}: natural {s['natural']:.0f}, worst {s['worst']:.0f}{tag}")

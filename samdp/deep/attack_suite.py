@@ -52,8 +52,8 @@ from .attacks.robust_sarsa import (
 from .attacks.snooping import SnoopingAttack, SnoopingSettings, fit_imitator, record_episodes
 
 __all__ = ["EpisodeBatch", "AttackResult", "SuiteResult", "run_episodes", "evaluate_attack",
-           "build_attack", "grid_overrides", "run_attack", "run_attack_suite", "format_markdown",
-           "format_latex", "raw_env_steps_per_s", "parse_attacks"]
+           "build_attack", "grid_overrides", "rs_grid_subset", "run_attack", "run_attack_suite",
+           "format_markdown", "format_latex", "raw_env_steps_per_s", "parse_attacks"]
 
 Log = Callable[[str], None]
 
@@ -362,6 +362,15 @@ def grid_overrides(name: str) -> list[dict]:
         keys = ("lr_scale", "value_lr_scale", "entropy_coef", "clip_eps", "anneal_lr")
         return [{k: getattr(g, k) for k in keys} for g in adversary_grid()]
     return [{}]
+
+
+def rs_grid_subset(n: int) -> list[dict]:
+    """``n`` evenly spaced settings of the 30-setting RS scan (first and last included; all 30 for
+    ``n >= 30``), a reduced scan for :func:`run_attack`'s ``grid``."""
+    pts = grid_overrides("rs")
+    n = min(n, len(pts))
+    idx = sorted({round(i * (len(pts) - 1) / max(n - 1, 1)) for i in range(n)})
+    return [pts[i] for i in idx]
 
 
 def evaluate_attack(agent: Any, attack: Attack | None, episodes: int = 50, seed: int = 0,

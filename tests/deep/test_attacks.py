@@ -498,3 +498,15 @@ def test_learned_attack_lrs_follow_the_paper_protocol():
                        (9e-4, 3e-2))
     assert np.allclose(adversary_lrs(ppo, AdversarySettings(policy_lr=1e-3, value_lr_scale=0.5)),
                        (1e-3, 1.25e-3))
+
+
+def test_rs_grid_subset_is_evenly_spaced_and_keeps_the_ends():
+    from samdp.deep.attack_suite import grid_overrides, rs_grid_subset
+
+    full = grid_overrides("rs")
+    assert rs_grid_subset(30) == full and rs_grid_subset(99) == full
+    for n in (2, 3, 6, 10):
+        sub = rs_grid_subset(n)
+        assert len(sub) == n and sub[0] == full[0] and sub[-1] == full[-1]
+        idx = [full.index(x) for x in sub]
+        assert idx == sorted(idx) and max(idx[1:] - np.asarray(idx[:-1])) <= -(-29 // (n - 1))
