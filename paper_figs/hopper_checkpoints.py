@@ -18,6 +18,7 @@ from pathlib import Path
 
 import matplotlib
 import torch
+from hopper_curves import NAMES, ROOT, run_dirs
 
 from samdp.deep.evaluate import run_episodes
 from samdp.deep.policy import load_agent
@@ -25,22 +26,12 @@ from samdp.deep.policy import load_agent
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-NAMES = {"hopper-ppo": "PPO (MLP)", "hopper-ppo-lstm": "PPO (LSTM)"}
 SEED = 20_000
 
 
-def run_dirs(runs: Path, name: str) -> list[tuple[int, Path]]:
-    """(seed, dir) of ``runs/<name>`` (seed from its config) and ``runs/<name>-s<k>``."""
-    out = []
-    for d in [runs / name, *sorted(runs.glob(f"{name}-s[0-9]*"))]:
-        if (d / "config.json").exists() and (d / "agent.pt").exists():
-            out.append((int(json.loads((d / "config.json").read_text())["seed"]), d))
-    return sorted(out)
-
-
 def checkpoints(d: Path) -> list[Path]:
-    """Checkpoint agents in iteration order, then the final agent."""
+    """Checkpoint agents in iteration order, then the final agent (skipped in :func:`main` when a
+    checkpoint was saved at its step count)."""
     cks = sorted((d / "checkpoints").glob("agent_iter*.pt"))
     return [*cks, d / "agent.pt"]
 
@@ -56,23 +47,23 @@ def main() -> None:
     cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
     fig, ax = plt.subplots(figsize=(7.0, 4.4))
     for (name, label), color in zip(NAMES.items(), ("C0", "C1"), strict=True):
-        for seed, d in run_dirs(Path(args.runs), name):
+        for seed, d in run_dirs(Path(args.runs), name, needs="agent.pt"):
             key = f"{name} seed {seed}"
-            rows = {r["file"]: r for r in cache.get(key, {}).get("rows", [])
+            rows = {r["steps"]: r for r in cache.get(key, {}).get("rows", [])
                     if r["episodes"] == args.episodes}
+            done = {r["file"] for r in rows.values()}
             for f in checkpoints(d):
-                if f.name in rows:
+                if f.name in done:
                     continue
                 agent = load_agent(f)
+                steps = int(agent.meta["steps"])
+                if steps in rows:  # the final agent is the last checkpoint
+                    continue
                 res = run_episodes(agent, agent.meta["env_id"], args.episodes, SEED)
-                rows[f.name] = {"file": f.name, "steps": int(agent.meta["steps"]),
-                                "mean": float(res.mean), "std": float(res.std),
-                                "episodes": args.episodes}
-                print(f"{key} {f.name}: {int(agent.meta['steps'])} steps, {res.mean:.0f}",
-                      flush=True)
-            ordered = sorted(rows.values(), key=lambda r: (r["steps"], r["file"] == "agent.pt"))
-            ordered = [r for i, r in enumerate(ordered)  # the final agent is the last checkpoint
-                       if i == 0 or r["steps"] != ordered[i - 1]["steps"]]
+                rows[steps] = {"file": f.name, "steps": steps, "mean": float(res.mean),
+                               "std": float(res.std), "episodes": args.episodes}
+                print(f"{key} {f.name}: {steps} steps, {res.mean:.0f}", flush=True)
+            ordered = [rows[k] for k in sorted(rows)]
             cache[key] = {"run": str(d), "config": json.loads((d / "config.json").read_text()),
                           "rows": ordered}
             cache_path.write_text(json.dumps(cache, indent=1) + "\n")

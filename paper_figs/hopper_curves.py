@@ -35,12 +35,13 @@ def read_log(path: Path) -> tuple[list[float], list[float]]:
     return steps, ret
 
 
-def run_dirs(runs: Path, name: str) -> list[tuple[int, Path]]:
+def run_dirs(runs: Path, name: str, needs: str = "log.csv") -> list[tuple[int, Path]]:
     """(seed, run dir) of the seeds present: ``runs/<name>`` is seed 0, ``runs/<name>-s<k>`` seed k
-    (the layout of the commands in ``bench/RESULTS.md``); the seed is read from config.json."""
+    (the layout of the commands in ``bench/RESULTS.md``); the seed is read from config.json. Only
+    directories holding ``config.json`` and the file ``needs`` count."""
     out = []
     for d in [runs / name, *sorted(runs.glob(f"{name}-s[0-9]*"))]:
-        if (d / "log.csv").exists() and (d / "config.json").exists():
+        if (d / needs).exists() and (d / "config.json").exists():
             out.append((int(json.loads((d / "config.json").read_text())["seed"]), d))
     return sorted(out)
 
