@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from samdp import AdversaryResult, SolverResult, policy_iteration
+from samdp import AdversaryResult, MDPSolveResult, policy_iteration
 from samdp.pomdp.fsc import FiniteStateController
 from samdp.pomdp.lemma2 import AgentPOMDP, agent_pomdp
 from samdp.pomdp.solvers import SolveResult, solve
@@ -43,7 +43,7 @@ class Figure1:
     Attributes
     ----------
     world : GridWorld
-    natural : SolverResult
+    natural : MDPSolveResult
         Policy iteration on the MDP.
     natural_rollout, attacked_rollout, fsc_rollout : Rollout
         ``HORIZON``-step trajectories from the start.
@@ -64,7 +64,7 @@ class Figure1:
     """
 
     world: GridWorld
-    natural: SolverResult
+    natural: MDPSolveResult
     natural_rollout: Rollout
     attack: AdversaryResult
     attacked_rollout: Rollout
@@ -124,7 +124,7 @@ def solve_fsc(
     ``target_gap`` is in units of the agent's value; the prestep POMDP's values are gamma x ours.
     """
     pre = agent.prestep_pomdp()
-    g = agent.pomdp.gamma
+    g = agent.standard_timing_pomdp.gamma
     res = solve(pre, method=method, time_limit=time_limit, target_gap=target_gap * g)
     # the prestep node is left by the first action; the first observation picks the next node
     return res, FiniteStateController.from_prestep(res.fsc())
@@ -162,7 +162,7 @@ def compute(layout: str = PAPER, time_limit: float = 5.0, method: str = "hsvi") 
     t0 = time.perf_counter()
     agent = agent_pomdp(world.samdp, attack.adversary, initial_belief=world.initial_belief)
     res, fsc = solve_fsc(agent, time_limit=time_limit, method=method)
-    fsc_value = fsc.value(agent.pomdp, agent.first_observation_matrix)
+    fsc_value = fsc.value(agent.standard_timing_pomdp, agent.first_observation_matrix)
     run = fsc_rollout(world, fsc, agent, attack.adversary)
     sec["pomdp_solve"] = time.perf_counter() - t0
 
@@ -322,7 +322,7 @@ def draw_fsc(fig1: Figure1, path: Path | None = None):
     import networkx as nx
 
     fsc, agent, w = fig1.fsc, fig1.agent, fig1.world
-    g = fsc.to_networkx(agent.pomdp)
+    g = fsc.to_networkx(agent.standard_timing_pomdp)
     run_nodes = [int(n) for n in fig1.fsc_rollout.nodes]
     used = set(zip(run_nodes[:-1], run_nodes[1:], strict=True))
     merged: dict[tuple[int, int], list[int]] = {}

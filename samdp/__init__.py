@@ -9,14 +9,14 @@ from .adversary import AdversaryResult, adversary_mdp, optimal_adversary
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
 from .samdp import SAMDP
-from .solve import SolverResult, evaluate_policy, policy_iteration, value_iteration
+from .dynamic_programming import MDPSolveResult, evaluate_policy, policy_iteration, value_iteration
 
 __version__ = "0.1.0"
 
 __all__ = [
     "TabularMDP",
     "SAMDP",
-    "SolverResult",
+    "MDPSolveResult",
     "AdversaryResult",
     "evaluate_policy",
     "value_iteration",

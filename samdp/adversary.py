@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
 from .samdp import SAMDP
-from .solve import SolverResult, policy_iteration, value_iteration
+from .dynamic_programming import MDPSolveResult, policy_iteration, value_iteration
 
 __all__ = ["AdversaryResult", "adversary_mdp", "optimal_adversary"]
 
@@ -38,14 +38,14 @@ class AdversaryResult:
         The adversary's optimal values in the Lemma-1 MDP.
     mdp : TabularMDP
         The Lemma-1 MDP (actions = states, masked outside B(s)).
-    solver : SolverResult
+    solver : MDPSolveResult
     """
 
     adversary: np.ndarray
     agent_values: np.ndarray
     adversary_values: np.ndarray
     mdp: TabularMDP
-    solver: SolverResult
+    solver: MDPSolveResult
 
 
 def adversary_mdp(samdp: SAMDP, policy: np.ndarray) -> TabularMDP:

@@ -59,7 +59,7 @@ from .policy import as_policy_matrix
 from .pomdp.fsc import FiniteStateController
 from .pomdp.model import TabularPOMDP
 from .samdp import SAMDP
-from .solve import SolverResult, policy_iteration
+from .dynamic_programming import MDPSolveResult, policy_iteration
 
 __all__ = [
     "FSCWorstCase",
@@ -184,7 +184,7 @@ class FSCWorstCase:
         The optimal shown state at (m, s) (row N: before the first step), always in B(s).
     mdp : TabularMDP
         The adversary's MDP: state ``m * S + s``, action = shown state (masked outside B(s)).
-    solver : SolverResult
+    solver : MDPSolveResult
         Policy iteration's result on ``mdp``.
     """
 
@@ -193,7 +193,7 @@ class FSCWorstCase:
     memory_values: np.ndarray
     adversary: np.ndarray
     mdp: TabularMDP
-    solver: SolverResult
+    solver: MDPSolveResult
 
 
 def _joint_adversary_mdp(samdp: SAMDP, psi: np.ndarray, eta: np.ndarray) -> TabularMDP:

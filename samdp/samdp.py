@@ -9,7 +9,7 @@ import numpy as np
 
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
-from .solve import evaluate_policy
+from .dynamic_programming import evaluate_policy
 
 if TYPE_CHECKING:
     from .adversary import AdversaryResult

@@ -170,7 +170,7 @@ def test_evaluate_fsc_agrees_with_lemma2_controller_value(seed):
     O = ag.n_observations
     fsc = FiniteStateController(rng.integers(0, 3, 3), rng.integers(0, 3, (3, O)), 0,
                                 rng.integers(0, 3, O))
-    ref = fsc.value(ag.pomdp, ag.first_observation_matrix)
+    ref = fsc.value(ag)
     assert evaluate_fsc(sm, fsc, nu, ag.observation_states) == pytest.approx(ref, abs=1e-9)
 
 

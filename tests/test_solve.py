@@ -112,7 +112,7 @@ def test_masked_rows_may_be_empty_in_sparse_form():
 @pytest.mark.parametrize("n_successors", [1, 3])
 def test_iterative_evaluation_matches_direct(monkeypatch, n_successors):
     # n_successors=1: a deterministic, slowly mixing chain (many iterations of the bounded method)
-    import samdp.solve as solve_mod
+    import samdp.dynamic_programming as solve_mod
 
     mdp = random_mdp(1500, 2, n_successors=n_successors, gamma=0.99, sparse=True, seed=4)
     pol = random_policy(1500, 2, deterministic=False, seed=5)

@@ -1,8 +1,10 @@
 """POMDPs as problems, with solvers kept apart from the problem.
 
 Problem side: :class:`TabularPOMDP` (model), :func:`read_pomdp` / :func:`write_pomdp` (Cassandra's
-``.pomdp`` format), :func:`agent_pomdp` (Lemma 2: the agent's POMDP for a fixed adversary).
-Solver side: :func:`solve` -> :class:`SolveResult`, :class:`FiniteStateController`.
+``.pomdp`` format), :func:`agent_pomdp` / :func:`mixture_agent_pomdp` (Lemma 2: the agent's
+POMDP for a fixed adversary or a mixture of them, an :class:`AgentPOMDP`).
+Solver side: :func:`solve` -> :class:`SolveResult` (a ``TabularPOMDP`` or an ``AgentPOMDP``; the
+registry :data:`SOLVERS`), :class:`FiniteStateController`.
 """
 
 from samdp.pomdp.bounds import (
@@ -22,12 +24,12 @@ from samdp.pomdp.fileformat import (
 )
 from samdp.pomdp.fsc import FiniteStateController, SimulationResult
 from samdp.pomdp.hsvi import HSVIOptions
-from samdp.pomdp.lemma2 import AgentPOMDP, agent_pomdp
+from samdp.pomdp.lemma2 import AgentPOMDP, agent_pomdp, mixture_agent_pomdp
 from samdp.pomdp.model import PomdpNames, TabularPOMDP
-from samdp.pomdp.solvers import METHODS, PlanGraph, SolveResult, solve
+from samdp.pomdp.solvers import SOLVERS, PlanGraph, SolveResult, solve
 
 __all__ = [
-    "METHODS",
+    "SOLVERS",
     "AgentPOMDP",
     "BoundVectors",
     "HSVIOptions",
@@ -44,6 +46,7 @@ __all__ = [
     "SolveResult",
     "TabularPOMDP",
     "agent_pomdp",
+    "mixture_agent_pomdp",
     "format_pomdp",
     "parse_pomdp",
     "read_pomdp",

@@ -26,6 +26,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from .bounds import _kernel
+from .lemma2 import AgentPOMDP
 
 __all__ = ["FiniteStateController", "SimulationResult"]
 
@@ -181,6 +182,8 @@ class FiniteStateController:
     def evaluate(self, pomdp) -> np.ndarray:
         """Exact values ``W[n, s]`` (N, S): expected discounted return from node n, state s.
 
+        Standard timing (about to act from node n); for an ``AgentPOMDP``, over its hidden states.
+
         One sparse linear solve of size N*S (LU when small, else a Krylov solve whose residual
         certifies a sup-norm error below 1e-10 relative, see ``_solve_system``); the matrix has at
         most ``N * nnz(T) * O`` entries (deterministic controllers), built without loops over
@@ -191,7 +194,7 @@ class FiniteStateController:
         ValueError
             For gamma = 1 (the system can be singular) or a controller/POMDP mismatch.
         """
-        k = _kernel(pomdp)
+        k = _kernel(_standard(pomdp))
         self._check(k)
         if not k.gamma < 1.0:
             raise ValueError("FSC evaluation needs gamma < 1 (infinite horizon)")
@@ -238,15 +241,34 @@ class FiniteStateController:
         ``first_observation_matrix`` (S, O) = P(first observation o | initial state s); when not
         given, ``F = Z(a)`` if the observation model does not depend on the action (as in Lemma 2's
         agent POMDP), else a ValueError.
+
+        Given an ``AgentPOMDP`` (``SAMDP.agent_pomdp(nu)``), the Lemma-2 value: ``F`` is its
+        ``first_observation_matrix`` and the controller needs ``start_from_observation``.
         """
+        pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
         k = _kernel(pomdp)
         W = self.evaluate(pomdp)
         return float(k.b0 @ self._state_values(k, W, first_observation_matrix))
 
     def state_values(self, pomdp, first_observation_matrix=None) -> np.ndarray:
         """Value per initial state (S,), under the controller's start rule (see :meth:`value`)."""
+        pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
         k = _kernel(pomdp)
         return self._state_values(k, self.evaluate(pomdp), first_observation_matrix)
+
+    def _lemma2_args(self, pomdp, F):
+        """``(standard-timing POMDP, first-observation matrix)`` for an ``AgentPOMDP``."""
+        if not isinstance(pomdp, AgentPOMDP):
+            return pomdp, F
+        if self.start_from_observation is None:
+            raise ValueError(
+                "an AgentPOMDP is played in Lemma-2 timing (observe, then act): the controller "
+                "needs start_from_observation (e.g. FiniteStateController.from_prestep, or the "
+                "controller of solve(agent_pomdp).fsc())"
+            )
+        if F is not None:
+            raise ValueError("first_observation_matrix is taken from the AgentPOMDP; do not pass it")
+        return pomdp.standard_timing_pomdp, pomdp.first_observation_matrix
 
     def _first_obs(self, k, F):
         if F is None:
@@ -294,6 +316,7 @@ class FiniteStateController:
         first_observation_matrix : ndarray (S, O), optional
             See :meth:`value`; only used with ``start_from_observation``.
         """
+        pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
         k = _kernel(pomdp)
         self._check(k)
         rng = _as_rng(rng)
@@ -370,7 +393,7 @@ class FiniteStateController:
         Names come from the POMDP when given."""
         import networkx as nx
 
-        an, on = _names(pomdp)
+        an, on = _names(_standard(pomdp))
         g = nx.MultiDiGraph()
         for n in range(self.n_nodes):
             if self.actions.ndim == 1:
@@ -391,7 +414,7 @@ class FiniteStateController:
 
     def to_dot(self, pomdp=None) -> str:
         """Graphviz DOT text; edges with the same endpoints are merged, labelled by observations."""
-        an, on = _names(pomdp)
+        an, on = _names(_standard(pomdp))
         lines = ["digraph fsc {", "  rankdir=LR;"]
         starts = (
             set(np.unique(self.start_from_observation).tolist())
@@ -542,6 +565,11 @@ def _sample_csr_rows(M: sp.csr_matrix, cum: np.ndarray, rows: np.ndarray, rng) -
     j = np.searchsorted(cum, u, side="right")
     j = np.clip(j, lo, hi - 1)
     return M.indices[j]
+
+
+def _standard(pomdp):
+    """The standard-timing POMDP of an ``AgentPOMDP``, else ``pomdp`` itself."""
+    return pomdp.standard_timing_pomdp if isinstance(pomdp, AgentPOMDP) else pomdp
 
 
 def _names(pomdp):

@@ -1,6 +1,12 @@
-"""One entry point for the POMDP solvers: ``solve(pomdp, method=...)`` -> :class:`SolveResult`.
+"""One entry point for the POMDP solvers: ``solve(problem, method=...)`` -> :class:`SolveResult`.
 
-Methods (all infinite-horizon ones need ``gamma < 1``):
+``problem`` is a :class:`~samdp.pomdp.model.TabularPOMDP` (standard timing: act, then observe) or
+an :class:`~samdp.pomdp.lemma2.AgentPOMDP` (Lemma 2 timing: observe the perturbed state, then
+act). For an ``AgentPOMDP`` the solver runs on its prestep POMDP and the result is given back in
+Lemma-2 units: bounds on the Lemma-2 value, ``res.fsc()`` a Lemma-2 controller whose
+``value(agent_pomdp)`` is that value (:mod:`samdp.pomdp.lemma2`).
+
+Methods, the registry :data:`SOLVERS` (all infinite-horizon ones need ``gamma < 1``):
 
 - ``"hsvi"``: heuristic search with lower alpha vectors and a sawtooth/FIB upper bound
   (:mod:`samdp.pomdp.hsvi`). The reported upper bound tightens over time.
@@ -22,6 +28,7 @@ bit-identical for the same arguments whatever the machine load; only a solve sto
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,11 +36,38 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bounds import _kernel, _require_discounted, fast_informed_bound
+from .lemma2 import AgentPOMDP
+from .model import TabularPOMDP
 from .pointbased import _Clock, _run_pointbased
 
-__all__ = ["SolveResult", "PlanGraph", "solve", "METHODS"]
+__all__ = ["SolveResult", "PlanGraph", "solve", "SOLVERS"]
 
-METHODS = ("hsvi", "pbvi", "perseus")
+
+def _hsvi(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
+    from .hsvi import HSVIOptions, _run_hsvi
+
+    opts = options if options is not None else HSVIOptions()
+    al, hist, converged, msg, B, _ = _run_hsvi(k, clock, target_gap, progress, max_iter, opts)
+    return al, hist, converged, msg, B
+
+
+def _point_based(method: str):
+    def run(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
+        fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
+        upper = float(fib.value(k.b0))
+        return _run_pointbased(
+            k, method, clock, target_gap, upper, progress, max_iter, n_beliefs, batch, seed
+        )
+
+    return run
+
+
+SOLVERS: dict[str, Callable] = {
+    "hsvi": _hsvi,
+    "pbvi": _point_based("pbvi"),
+    "perseus": _point_based("perseus"),
+}
+"""Registry of the infinite-horizon solvers: method name -> runner (internal signature)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,7 +91,7 @@ class PlanGraph:
     active: np.ndarray
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class SolveResult:
     """Outcome of :func:`solve`.
 
@@ -65,9 +99,11 @@ class SolveResult:
     ----------
     method : str
     lower_bound, upper_bound : float
-        Valid bounds on the optimal value at the initial belief (``lower <= V*(b0) <= upper``).
+        Valid bounds on the optimal value at the initial belief (``lower <= V*(b0) <= upper``);
+        for an ``AgentPOMDP`` on its Lemma-2 value (observe, then act).
     alpha_vectors : ndarray (K, S)
-        Lower-bound value function ``V(b) = max_k alpha_vectors[k] @ b``.
+        Lower-bound value function ``V(b) = max_k alpha_vectors[k] @ b`` (standard timing: about
+        to act; for an ``AgentPOMDP`` over its hidden states, see :meth:`value`).
     actions : ndarray (K,) int
         Action of each alpha vector.
     elapsed : float
@@ -89,6 +125,9 @@ class SolveResult:
         call (the solver schedules its steps by it; about
         ``samdp.pomdp.pointbased.WORK_PER_SECOND`` per CPU second). Machine-independent: equal
         for equal arguments unless the time limit stopped the solve. None for finite horizons.
+    timing : {"standard", "lemma2"}
+        "lemma2" when the problem was an ``AgentPOMDP``: bounds, :meth:`value` and :meth:`fsc`
+        are then in Lemma-2 timing. ``plans`` and ``beliefs`` stay those of its prestep POMDP.
     """
 
     method: str
@@ -105,17 +144,41 @@ class SolveResult:
     plans: PlanGraph | None = None
     horizon: int | None = None
     work: float | None = None
+    timing: str = "standard"
     _b0: np.ndarray = field(default=None, repr=False)
     _model: object = field(default=None, repr=False)
+    _prestep: SolveResult | None = field(default=None, repr=False)
+    _agent: AgentPOMDP | None = field(default=None, repr=False)
 
     @property
     def gap(self) -> float:
         """``upper_bound - lower_bound``."""
         return self.upper_bound - self.lower_bound
 
+    def __repr__(self) -> str:
+        state = "converged" if self.converged else "not converged"
+        size = f"{self.alpha_vectors.shape[0]} alpha vectors over {self.alpha_vectors.shape[1]} states"
+        what = "Lemma-2 value (observe, then act)" if self.timing == "lemma2" else "value"
+        hz = "" if self.horizon is None else f", horizon {self.horizon}"
+        return (
+            f"SolveResult({self.method}{hz}: {what} in [{self.lower_bound:.6g}, "
+            f"{self.upper_bound:.6g}], gap {self.gap:.3g}, {state}; {self.iterations} iterations, "
+            f"{size}, {self.elapsed:.3g} s; {self.message})"
+        )
+
     def value(self, belief: np.ndarray) -> np.ndarray:
-        """Lower-bound value at ``belief`` (S,) or (n, S)."""
-        return (np.asarray(belief) @ self.alpha_vectors.T).max(axis=-1)
+        """Lower-bound value at ``belief`` (S,) or (n, S).
+
+        For an ``AgentPOMDP`` (``timing == "lemma2"``), ``belief`` is over its hidden states
+        before the first observation, and the value is the Lemma-2 one:
+        ``sum_o max_k alpha_k @ (b * first_observation_matrix[:, o])``.
+        """
+        b = np.asarray(belief, dtype=np.float64)
+        if self.timing == "lemma2":
+            joint = b[..., :, None] * self._agent.first_observation_matrix  # (..., H, O)
+            scores = np.einsum("...ho,kh->...ok", joint, self.alpha_vectors)
+            return scores.max(axis=-1).sum(axis=-1)
+        return (b @ self.alpha_vectors.T).max(axis=-1)
 
     def fsc(self, kind: str = "auto", pomdp=None):
         """Extract a finite-state controller.
@@ -136,9 +199,14 @@ class SolveResult:
 
         Returns
         -------
-        FiniteStateController (unreachable nodes pruned).
+        FiniteStateController (unreachable nodes pruned); for an ``AgentPOMDP``, in Lemma-2
+        timing (its start node is chosen by the first observation), from the controller of the
+        prestep POMDP (:meth:`FiniteStateController.from_prestep`).
         """
         from .fsc import FiniteStateController
+
+        if self.timing == "lemma2":
+            return FiniteStateController.from_prestep(self._prestep.fsc(kind))
 
         if self.horizon is not None:
             raise ValueError(
@@ -165,7 +233,7 @@ class SolveResult:
 
 
 def solve(
-    pomdp,
+    problem: TabularPOMDP | AgentPOMDP,
     method: str = "hsvi",
     time_limit: float = 60.0,
     target_gap: float = 1e-3,
@@ -183,8 +251,12 @@ def solve(
 
     Parameters
     ----------
-    pomdp : TabularPOMDP
+    problem : TabularPOMDP or AgentPOMDP
+        A standard-timing POMDP, or Lemma 2's POMDP (``SAMDP.agent_pomdp(nu)``): then the
+        bounds, ``target_gap``, ``progress`` and the controller are in Lemma-2 timing
+        (module docstring); needs gamma > 0.
     method : {"hsvi", "pbvi", "perseus"}
+        A key of :data:`SOLVERS`.
     time_limit : float
         Wall-clock budget in seconds (by ``timer``); checked between iterations. The only
         decision that reads the clock: a solve it stops depends on machine load, one that stops
@@ -216,10 +288,62 @@ def solve(
     Raises
     ------
     ValueError
-        Unknown method, bad limits, or gamma = 1 without a horizon.
+        Unknown method, bad limits, gamma = 1 without a horizon, or gamma = 0 for an
+        ``AgentPOMDP``.
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method not in SOLVERS:
+        raise ValueError(f"method must be one of {tuple(SOLVERS)}, got {method!r}")
+    kw = dict(method=method, time_limit=time_limit, target_gap=target_gap, progress=progress,
+              horizon=horizon, max_iter=max_iter, n_beliefs=n_beliefs, batch=batch, seed=seed,
+              timer=timer, options=options)
+    if isinstance(problem, AgentPOMDP):
+        return _solve_lemma2(problem, **kw)
+    return _solve_standard(problem, **kw)
+
+
+def _solve_lemma2(agent: AgentPOMDP, *, target_gap, progress, horizon, **kw) -> SolveResult:
+    """Solve on the prestep POMDP (value gamma x Lemma-2 value) and convert the result."""
+    g = agent.gamma
+    if g == 0.0:
+        raise ValueError("solve(AgentPOMDP) needs gamma > 0 (it solves the prestep POMDP)")
+    if not target_gap >= 0:
+        raise ValueError(f"target_gap must be >= 0, got {target_gap}")
+
+    def scaled(row):
+        t, lo, up = row
+        progress((t, lo / g, up / g))
+
+    res = _solve_standard(
+        agent.prestep_pomdp(),
+        target_gap=target_gap * g,
+        progress=None if progress is None else scaled,
+        horizon=None if horizon is None else int(horizon) + 1,
+        **kw,
+    )
+    H = agent.n_hidden_states
+    hist = res.history.copy()
+    hist[:, 1:] /= g
+    B = res.beliefs[res.beliefs[:, H] == 0.0][:, :H] if res.beliefs.size else res.beliefs
+    return dataclasses.replace(
+        res,
+        lower_bound=res.lower_bound / g,
+        upper_bound=res.upper_bound / g,
+        alpha_vectors=res.alpha_vectors[:, :H].copy(),
+        history=hist,
+        beliefs=B,
+        horizon=None if horizon is None else int(horizon),
+        message=f"{res.message} (on the prestep POMDP: values x gamma)",
+        timing="lemma2",
+        _b0=agent.initial_belief.copy(),
+        _prestep=res,
+        _agent=agent,
+    )
+
+
+def _solve_standard(
+    pomdp, *, method, time_limit, target_gap, progress, horizon, max_iter, n_beliefs, batch, seed,
+    timer, options,
+) -> SolveResult:
     if not time_limit > 0:
         raise ValueError(f"time_limit must be > 0 seconds, got {time_limit}")
     if not target_gap >= 0:
@@ -250,17 +374,9 @@ def solve(
         )
     _require_discounted(k, f"solve(method={method!r})")
 
-    if method == "hsvi":
-        from .hsvi import HSVIOptions, _run_hsvi
-
-        opts = options if options is not None else HSVIOptions()
-        al, hist, converged, msg, B, _ = _run_hsvi(k, clock, target_gap, progress, max_iter, opts)
-    else:
-        fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
-        upper = float(fib.value(k.b0))
-        al, hist, converged, msg, B = _run_pointbased(
-            k, method, clock, target_gap, upper, progress, max_iter, n_beliefs, batch, seed
-        )
+    al, hist, converged, msg, B = SOLVERS[method](
+        k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options
+    )
     H = np.asarray(hist, dtype=float)
     vecs = al.matrix.copy()
     n = al.n

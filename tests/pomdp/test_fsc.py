@@ -9,7 +9,7 @@ import pytest
 from samdp import random_models
 from samdp.pomdp.fsc import FiniteStateController
 from samdp.pomdp.model import TabularPOMDP
-from samdp.pomdp.solvers import METHODS, solve
+from samdp.pomdp.solvers import SOLVERS, solve
 
 
 def random_pomdp(seed: int, S=4, A=3, O=3, gamma=0.9) -> TabularPOMDP:
@@ -153,7 +153,7 @@ def test_validation():
         fsc.evaluate(switch_pomdp(0.9))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", SOLVERS)
 @pytest.mark.parametrize("seed", range(3))
 def test_extracted_controller_reaches_lower_bound(method, seed):
     p = random_pomdp(seed, S=5, A=3, O=3, gamma=0.9)

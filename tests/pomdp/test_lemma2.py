@@ -22,7 +22,7 @@ def memoryless_values(agent: AgentPOMDP, pi_obs: np.ndarray) -> np.ndarray:
     ``W[s, o] = sum_a pi[o, a] (R[s, a] + gamma sum_{s', o'} T[s, a, s'] Z[s', a, o'] W[s', o'])``
     and ``V[s] = sum_o P(o_0 = o | s) W[s, o]``.
     """
-    P = agent.pomdp
+    P = agent.standard_timing_pomdp
     S, O = P.n_states, P.n_observations
     T = P.transitions_dense()
     Z = P.observations_dense()
@@ -68,7 +68,7 @@ def test_memoryless_policy_value_equals_samdp_evaluate(seed, det_pi, det_nu):
     np.testing.assert_allclose(V_direct, V_samdp, rtol=0, atol=1e-9 * scale)
     # through the SAMDP method, too
     agent2 = samdp.agent_pomdp(nu)
-    assert agent2.pomdp.allclose(agent.pomdp)
+    assert agent2.standard_timing_pomdp.allclose(agent.standard_timing_pomdp)
 
 
 def test_observations_are_union_of_supports_and_map_back():
@@ -82,16 +82,16 @@ def test_observations_are_union_of_supports_and_map_back():
     nu = np.array([3, 3, 2, 3, 4])  # states 0 and 1 are never shown
     agent = agent_pomdp(samdp, nu)
     np.testing.assert_array_equal(agent.observation_states, [2, 3, 4])
-    assert agent.pomdp.n_observations == 3
-    assert agent.pomdp.observation_names == ("x2", "x3", "x4")
+    assert agent.standard_timing_pomdp.n_observations == 3
+    assert agent.standard_timing_pomdp.observation_names == ("x2", "x3", "x4")
     np.testing.assert_array_equal(agent.observation_of_state(), [-1, -1, 0, 1, 2])
     # deterministic adversary: observation at s' is the one for nu[s'], for every action
     for a in range(2):
-        Z = agent.pomdp.Z(a)
+        Z = agent.standard_timing_pomdp.Z(a)
         for s in range(S):
             assert Z[s, agent.observation_of_state()[nu[s]]] == 1.0
-    np.testing.assert_allclose(agent.pomdp.initial_belief, np.full(S, 0.2))
-    np.testing.assert_array_equal(agent.pomdp.R, mdp.expected_rewards)
+    np.testing.assert_allclose(agent.standard_timing_pomdp.initial_belief, np.full(S, 0.2))
+    np.testing.assert_array_equal(agent.standard_timing_pomdp.R, mdp.expected_rewards)
     # stochastic adversary: only supports count
     nu2 = np.eye(S)
     nu2[0] = [0.5, 0, 0, 0.5, 0]
@@ -136,9 +136,10 @@ def test_prestep_pomdp_value_is_gamma_times_lemma2_value(seed):
     lemma2_value = b0 @ samdp.evaluate(pi, nu)
     # memoryless policy on the prestep POMDP, standard timing, start state known: the first
     # action at the start state is irrelevant (all actions equal there) -- use any node's action.
+    hidden = np.column_stack([np.zeros((S + 1, 2), dtype=np.int64), np.arange(S + 1)])
     sub = AgentPOMDP(pre, agent.observation_states,
                      np.vstack([agent.first_observation_matrix,
-                                np.eye(agent.n_observations)[:1]]))
+                                np.eye(agent.n_observations)[:1]]), hidden, S + 1)
     pi_m = pi[agent.observation_states]
     V = memoryless_values(sub, pi_m)
     np.testing.assert_allclose(V[S], pre.gamma * lemma2_value, rtol=0, atol=1e-9)
@@ -161,20 +162,20 @@ def test_memoryless_fsc_value_equals_samdp_evaluate(seed):
     nu = random_adversary(samdp, deterministic=bool(seed % 4), seed=rng)
     agent = agent_pomdp(samdp, nu)
     fsc = FiniteStateController.memoryless(pi[agent.observation_states])
-    V_fsc = fsc.state_values(agent.pomdp, agent.first_observation_matrix)
+    V_fsc = fsc.state_values(agent.standard_timing_pomdp, agent.first_observation_matrix)
     V = samdp.evaluate(pi, nu)
     np.testing.assert_allclose(V_fsc, V, rtol=0, atol=1e-9 * (1 + np.abs(V).max()))
-    W = fsc.evaluate(agent.pomdp)  # (N, S) standard-timing node values, node o = observation o
+    W = fsc.evaluate(agent.standard_timing_pomdp)  # (N, S) standard-timing node values, node o = observation o
     np.testing.assert_allclose(agent.values_from_start(W), V, rtol=0,
                                atol=1e-9 * (1 + np.abs(V).max()))
-    b0 = agent.pomdp.initial_belief
-    assert fsc.value(agent.pomdp, agent.first_observation_matrix) == pytest.approx(b0 @ V)
+    b0 = agent.standard_timing_pomdp.initial_belief
+    assert fsc.value(agent.standard_timing_pomdp, agent.first_observation_matrix) == pytest.approx(b0 @ V)
 
 
 def test_action_independent_observations_are_stored_once():
     samdp = random_samdp(6, 4, seed=3)
     agent = agent_pomdp(samdp, random_adversary(samdp, seed=4))
-    P = agent.pomdp
+    P = agent.standard_timing_pomdp
     assert P.Z(0) is P.Z(3)
     assert P.observations.shape == (6, 4, P.n_observations)
     np.testing.assert_array_equal(P.observations_dense()[:, 2, :], agent.first_observation_matrix)

@@ -15,7 +15,7 @@ from brute import pomdp_horizon_value, pomdp_value_interval
 
 from samdp import random_models
 from samdp.pomdp.model import TabularPOMDP
-from samdp.pomdp.solvers import METHODS, solve
+from samdp.pomdp.solvers import SOLVERS, solve
 
 # Tiger (Kaelbling, Littman, Cassandra 1998) at gamma 0.95: optimal value at the uniform belief is
 # 19.37 (checked by POMDPs.jl's NativeSARSOP test suite); SARSOP's converged bounds on this file,
@@ -43,7 +43,7 @@ def random_pomdp(seed: int, S=3, A=2, O=2, gamma=0.6, sparsity=0.3) -> TabularPO
                                       observation_power=3, seed=seed)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", SOLVERS)
 def test_tiger_brackets_known_optimum(method):
     res = solve(tiger(), method=method, time_limit=1.0, target_gap=1e-3)
     assert res.lower_bound <= TIGER_HI + 1e-9
@@ -65,7 +65,7 @@ def _case(seed: int):
     return pomdp, pomdp_value_interval(pomdp, H=7)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", SOLVERS)
 @pytest.mark.parametrize("seed", range(6))
 def test_bounds_contain_brute_force_optimum(method, seed):
     pomdp, (lo_star, hi_star) = _case(seed)
@@ -105,7 +105,7 @@ def test_finite_horizon_tiger_hand_value():
 
 
 def test_gamma_one_needs_a_horizon():
-    for m in METHODS:
+    for m in SOLVERS:
         with pytest.raises(ValueError, match="gamma"):
             solve(tiger(1.0), method=m)
     with pytest.raises(ValueError, match="horizon"):
@@ -121,7 +121,7 @@ def test_bad_arguments():
         solve(tiger(), horizon=0)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", SOLVERS)
 def test_result_is_frozen_and_history_monotone(method):
     res = solve(random_pomdp(3, S=4, A=3, O=3, gamma=0.9), method=method, time_limit=1.0)
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -17,7 +17,7 @@ from .mdp import TabularMDP
 from .policy import as_policy_matrix, is_deterministic
 
 __all__ = [
-    "SolverResult",
+    "MDPSolveResult",
     "evaluate_policy",
     "policy_matrix_and_reward",
     "value_iteration",
@@ -33,7 +33,7 @@ ITERATIVE_EVAL_RTOL = 1e-13
 
 
 @dataclass(frozen=True)
-class SolverResult:
+class MDPSolveResult:
     """Result of an MDP solver.
 
     Attributes
@@ -137,7 +137,7 @@ def value_iteration(
     tol: float = 1e-10,
     max_iter: int = 100_000,
     v0: np.ndarray | None = None,
-) -> SolverResult:
+) -> MDPSolveResult:
     """Value iteration with MacQueen's span bounds.
 
     After a backup ``V' = T V`` with ``d = V' - V``, the optimum lies in
@@ -182,14 +182,14 @@ def value_iteration(
         if converged
         else f"max_iter={max_iter} reached; guaranteed error {bound:.3g} > tol={tol:.3g}"
     )
-    return SolverResult(v, _greedy(q), q, it, converged, float(bound), time.perf_counter() - t0, msg)
+    return MDPSolveResult(v, _greedy(q), q, it, converged, float(bound), time.perf_counter() - t0, msg)
 
 
 def policy_iteration(
     mdp: TabularMDP,
     policy0: np.ndarray | None = None,
     max_iter: int = 10_000,
-) -> SolverResult:
+) -> MDPSolveResult:
     """Howard's policy iteration with exact evaluation.
 
     An action only replaces the current one when it improves Q by more than a relative 1e-12,
@@ -224,4 +224,4 @@ def policy_iteration(
         if converged
         else f"max_iter={max_iter} reached before the policy was stable"
     )
-    return SolverResult(v, pi, q, it, converged, residual, time.perf_counter() - t0, msg)
+    return MDPSolveResult(v, pi, q, it, converged, residual, time.perf_counter() - t0, msg)
