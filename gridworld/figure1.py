@@ -52,7 +52,7 @@ class Figure1:
     agent : AgentPOMDP
         Lemma 2's POMDP for that adversary (initial belief: the start cell).
     solve : SolveResult
-        The solver's run on ``agent.prestep_pomdp()`` (values there are gamma x ours).
+        The solver's run on ``agent`` (bounds on the Lemma-2 value).
     fsc : FiniteStateController
         Lemma 2 timing (start node chosen by the first observation), observations of ``agent``.
     fsc_value : float
@@ -103,8 +103,8 @@ class Figure1:
             "fsc_node_sequence": [int(n) for n in self.fsc_rollout.nodes],
             "solver": {
                 "method": self.solve.method,
-                "lower_bound": self.solve.lower_bound / w.gamma,
-                "upper_bound": self.solve.upper_bound / w.gamma,
+                "lower_bound": self.solve.lower_bound,
+                "upper_bound": self.solve.upper_bound,
                 "seconds": self.solve.elapsed,
                 "message": self.solve.message,
             },
@@ -118,16 +118,12 @@ class Figure1:
 def solve_fsc(
     agent: AgentPOMDP, time_limit: float = 5.0, target_gap: float = 1e-6, method: str = "hsvi"
 ) -> tuple[SolveResult, FiniteStateController]:
-    """Solve Lemma 2's POMDP (on its prestep form, so the first observation is seen before the
-    first action) and return the solver's result with a Lemma-2-timing controller.
+    """Solve Lemma 2's POMDP and return the solver's result with its Lemma-2-timing controller.
 
-    ``target_gap`` is in units of the agent's value; the prestep POMDP's values are gamma x ours.
+    ``target_gap`` is in units of the agent's value.
     """
-    pre = agent.prestep_pomdp()
-    g = agent.standard_timing_pomdp.gamma
-    res = solve(pre, method=method, time_limit=time_limit, target_gap=target_gap * g)
-    # the prestep node is left by the first action; the first observation picks the next node
-    return res, FiniteStateController.from_prestep(res.fsc())
+    res = solve(agent, method=method, time_limit=time_limit, target_gap=target_gap)
+    return res, res.fsc()
 
 
 def fsc_rollout(
@@ -162,7 +158,7 @@ def compute(layout: str = PAPER, time_limit: float = 5.0, method: str = "hsvi") 
     t0 = time.perf_counter()
     agent = agent_pomdp(world.samdp, attack.adversary, initial_belief=world.initial_belief)
     res, fsc = solve_fsc(agent, time_limit=time_limit, method=method)
-    fsc_value = fsc.value(agent.standard_timing_pomdp, agent.first_observation_matrix)
+    fsc_value = fsc.value(agent)
     run = fsc_rollout(world, fsc, agent, attack.adversary)
     sec["pomdp_solve"] = time.perf_counter() - t0
 

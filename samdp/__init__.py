@@ -6,10 +6,10 @@ The exact tabular theory lives here (numpy/scipy only); the deep MuJoCo half is 
 
 from . import pomdp, random_models, robust
 from .adversary import AdversaryResult, adversary_mdp, optimal_adversary
+from .dynamic_programming import MDPSolveResult, evaluate_policy, policy_iteration, value_iteration
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
 from .samdp import SAMDP
-from .dynamic_programming import MDPSolveResult, evaluate_policy, policy_iteration, value_iteration
 
 __version__ = "0.1.0"
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .dynamic_programming import MDPSolveResult, policy_iteration, value_iteration
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
 from .samdp import SAMDP
-from .dynamic_programming import MDPSolveResult, policy_iteration, value_iteration
 
 __all__ = ["AdversaryResult", "adversary_mdp", "optimal_adversary"]
 

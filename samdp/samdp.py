@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .dynamic_programming import evaluate_policy
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
-from .dynamic_programming import evaluate_policy
 
 if TYPE_CHECKING:
     from .adversary import AdversaryResult

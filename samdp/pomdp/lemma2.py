@@ -164,14 +164,15 @@ class AgentPOMDP:
                 f"({self.n_observations}, {self.n_hidden_states}); got {W.shape}"
             )
         return np.einsum("ho,oh->h", self.first_observation_matrix, W)
+
     def prestep_pomdp(self) -> TabularPOMDP:
         """A standard-timing POMDP whose value is exactly ``gamma`` x the Lemma-2 value.
 
         One state is added (index ``H``, named ``"prestep-start"`` -- with a numeric suffix if
         that name is taken -- when the states are named), which
         is the initial state with certainty; every action there gives reward 0 and moves to
-        ``h ~ b0``, emitting ``o ~ first_observation_matrix[h]`` as any other arrival does. Its observation row (never
-        used: the state is never reached) is observation 0 with certainty.
+        ``h ~ b0``, emitting ``o ~ first_observation_matrix[h]`` as any other arrival does. Its
+        observation row (never used: the state is never reached) is observation 0 with certainty.
 
         Raises
         ------
@@ -292,7 +293,8 @@ def _build(
         )
         keep = np.arange(n_full)
         if reachable_only:
-            graph = sp.vstack([_successor_graph(T, A), sp.csr_matrix((h0 > 0).astype(np.float64)[None])])
+            source = sp.csr_matrix((h0 > 0).astype(np.float64)[None])
+            graph = sp.vstack([_successor_graph(T, A), source])
             graph = sp.hstack([graph, sp.csr_matrix((n_full + 1, 1))], format="csr")
             order = breadth_first_order(graph, n_full, directed=True, return_predecessors=False)
             keep = np.sort(order[order < n_full])

@@ -165,7 +165,8 @@ def test_memoryless_fsc_value_equals_samdp_evaluate(seed):
     V_fsc = fsc.state_values(agent.standard_timing_pomdp, agent.first_observation_matrix)
     V = samdp.evaluate(pi, nu)
     np.testing.assert_allclose(V_fsc, V, rtol=0, atol=1e-9 * (1 + np.abs(V).max()))
-    W = fsc.evaluate(agent.standard_timing_pomdp)  # (N, S) standard-timing node values, node o = observation o
+    # (N, S) standard-timing node values, node o = observation o
+    W = fsc.evaluate(agent.standard_timing_pomdp)
     np.testing.assert_allclose(agent.values_from_start(W), V, rtol=0,
                                atol=1e-9 * (1 + np.abs(V).max()))
     b0 = agent.standard_timing_pomdp.initial_belief
