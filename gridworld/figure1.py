@@ -7,7 +7,9 @@
     HSVI solver, time-limited): it reaches the target again; no memoryless policy can.
 
 Writes ``figure1.png``, ``figure1.pdf``, ``figure1_fsc.png`` (the controller as a graph) and
-``figure1.json`` into DIR (default ``paper_figs/``), and prints the numbers as a table.
+``figure1.json`` into DIR (default ``paper_figs/``), and prints the numbers as a table. The files
+are the same bytes on every run (no timings in the JSON unless ``--timings``; fixed PDF and PNG
+metadata), so re-running leaves a clean git tree.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ from .memoryless import MemorylessResult, best_memoryless_policy
 __all__ = ["Figure1", "compute", "solve_fsc", "fsc_rollout", "draw", "draw_fsc", "main"]
 
 HORIZON = 100
+#: Metadata written into the figures: no creation date, so every run writes the same bytes.
+PDF_METADATA = {"CreationDate": None, "ModDate": None}
+PNG_METADATA = {"Software": None}
 
 
 @dataclass(frozen=True)
@@ -76,11 +81,11 @@ class Figure1:
     memoryless: MemorylessResult
     seconds: dict
 
-    def summary(self) -> dict:
-        """The numbers of ``figure1.json``."""
+    def summary(self, timings: bool = False) -> dict:
+        """The numbers of ``figure1.json``; wall times (seconds) only with ``timings``."""
         w = self.world
         cells = lambda states: [list(w.cells[int(s)]) for s in states]  # noqa: E731
-        return {
+        out = {
             "layout": w.layout,
             "gamma": w.gamma,
             "start": list(w.cells[w.start]),
@@ -105,14 +110,16 @@ class Figure1:
                 "method": self.solve.method,
                 "lower_bound": self.solve.lower_bound,
                 "upper_bound": self.solve.upper_bound,
-                "seconds": self.solve.elapsed,
                 "message": self.solve.message,
             },
             "best_memoryless_value": self.memoryless.value,
             "best_memoryless_policy_search_nodes": self.memoryless.nodes_searched,
             "horizon": HORIZON,
-            "seconds": self.seconds,
         }
+        if timings:
+            out["solver"]["seconds"] = self.solve.elapsed
+            out["seconds"] = dict(self.seconds)
+        return out
 
 
 def solve_fsc(
@@ -299,8 +306,8 @@ def draw(fig1: Figure1, path: Path | None = None):
              ha="center", va="center", fontsize=10.5)
     fig.subplots_adjust(left=0.01, right=0.99, top=0.88, bottom=0.09, wspace=0.05)
     if path is not None:
-        fig.savefig(path.with_suffix(".png"), dpi=110)
-        fig.savefig(path.with_suffix(".pdf"))
+        fig.savefig(path.with_suffix(".png"), dpi=110, metadata=PNG_METADATA)
+        fig.savefig(path.with_suffix(".pdf"), metadata=PDF_METADATA)
     return fig
 
 
@@ -375,7 +382,7 @@ def draw_fsc(fig1: Figure1, path: Path | None = None):
                  f"purple: the run under the optimal adversary ({seq})\n{how}", fontsize=9.5)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, metadata=PNG_METADATA)
     return fig
 
 
@@ -390,8 +397,7 @@ def _table(s: dict) -> str:
         ("fsc_value", s["fsc_value"]),
         ("fsc_return_100", s["fsc_return_100"]),
         ("best_memoryless_value", s["best_memoryless_value"]),
-        ("solver bounds", f"[{s['solver']['lower_bound']:.6f}, {s['solver']['upper_bound']:.6f}]"
-                          f" in {s['solver']['seconds']:.2f} s"),
+        ("solver bounds", f"[{s['solver']['lower_bound']:.6f}, {s['solver']['upper_bound']:.6f}]"),
     ]
     width = max(len(k) for k, _ in rows)
     out = []
@@ -419,18 +425,23 @@ def main(argv: list[str] | None = None) -> int:
                         help="output directory (default: paper_figs/)")
     parser.add_argument("--time-limit", type=float, default=5.0,
                         help="POMDP solver wall-clock limit in seconds (default 5)")
+    parser.add_argument("--timings", action="store_true",
+                        help="also write the wall time of each part into figure1.json (the file "
+                             "then differs from run to run)")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     fig1 = compute(PAPER, time_limit=args.time_limit)
     args.out.mkdir(parents=True, exist_ok=True)
     draw(fig1, args.out / "figure1.png")
     draw_fsc(fig1, args.out / "figure1_fsc.png")
-    summary = fig1.summary()
-    summary["seconds"]["total_with_drawing"] = time.perf_counter() - t0
+    summary = fig1.summary(timings=args.timings)
+    total = time.perf_counter() - t0
+    if args.timings:
+        summary["seconds"]["total_with_drawing"] = total
     (args.out / "figure1.json").write_text(_dumps(summary))
     print(_table(summary))
     print(f"wrote {args.out / 'figure1.png'}, figure1.pdf, figure1_fsc.png, figure1.json "
-          f"in {summary['seconds']['total_with_drawing']:.1f} s")
+          f"in {total:.1f} s")
     return 0
 
 

@@ -88,3 +88,17 @@ def test_cli_writes_all_outputs_quickly(tmp_path):
                 "best_memoryless_value", "layout"):
         assert key in data
     assert data["layout"] == GridWorld(PAPER).layout
+
+
+def test_default_outputs_are_the_same_bytes_every_run(tmp_path):
+    from gridworld.figure1 import main
+
+    names = ("figure1.png", "figure1.pdf", "figure1_fsc.png", "figure1.json")
+    main(["--out", str(tmp_path / "a")])
+    main(["--out", str(tmp_path / "b")])
+    for n in names:
+        assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes(), n
+    assert b"CreationDate" not in (tmp_path / "a" / "figure1.pdf").read_bytes()
+    assert "seconds" not in (tmp_path / "a" / "figure1.json").read_text()
+    main(["--out", str(tmp_path / "c"), "--timings"])
+    assert "total_with_drawing" in (tmp_path / "c" / "figure1.json").read_text()
