@@ -2,12 +2,20 @@
 
 All work on :class:`samdp.TabularMDP` in its CSR form ``(S*A, S)``; dense models are converted
 once and cached on the model.
+
+Error bounds that hold in floating point: both solvers report ``error_bound``, a bound on
+``max|values - V*|`` that is true for the float64 vector they return, rounding included
+(:func:`certified_error_bound`: the Bellman residual computed in extended precision, with a
+rigorous bound on its own rounding, over ``1 - gamma``). When ``tol`` is below what float64 can
+certify for the discount and reward scale (roughly ``eps * max|V| / (1 - gamma)``), the result
+says so (``status="precision_limit"``) and returns the bound it can certify.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,6 +26,7 @@ from .policy import as_policy_matrix, is_deterministic
 
 __all__ = [
     "MDPSolveResult",
+    "certified_error_bound",
     "evaluate_policy",
     "policy_matrix_and_reward",
     "value_iteration",
@@ -28,11 +37,17 @@ __all__ = [
 #: MacQueen's span bounds instead of sparse LU (random sparse transition graphs fill in badly
 #: under LU, and scipy's GMRES was 200x slower than the bounded iteration in our measurements).
 DIRECT_SOLVE_MAX_STATES = 5000
-#: Guaranteed sup-norm error of iterative policy evaluation, relative to max|r| / (1 - gamma).
+#: Target sup-norm error of iterative policy evaluation (in exact arithmetic), relative to
+#: max|r| / (1 - gamma); the solvers' reported bounds are certified separately.
 ITERATIVE_EVAL_RTOL = 1e-13
+#: Value iteration stops as precision-limited when its span bound has not reached a new minimum
+#: for this many backups (in exact arithmetic the bound never increases; a flat bound is rounding).
+STAGNATION_BACKUPS = 200
+
+Status = Literal["converged", "max_iter", "precision_limit"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class MDPSolveResult:
     """Result of an MDP solver.
 
@@ -46,11 +61,17 @@ class MDPSolveResult:
         ``R + gamma P V``; masked actions are ``-inf``.
     iterations : int
     converged : bool
+        VI: ``error_bound <= tol``; PI: the policy is stable.
     residual : float
-        VI: the guaranteed bound on ``max|V - V*|``; PI: the final Bellman residual.
+        The final Bellman residual ``max|T V - V|`` as computed in float64.
     elapsed : float
         Seconds of wall time.
     message : str
+    error_bound : float
+        Certified ``max|values - V*|`` (:func:`certified_error_bound`), rounding included.
+    status : {"converged", "max_iter", "precision_limit"}
+        "precision_limit": value iteration's ``tol`` is below what float64 can certify for this
+        gamma and reward scale; ``error_bound`` is what it can.
     """
 
     values: np.ndarray
@@ -61,6 +82,15 @@ class MDPSolveResult:
     residual: float
     elapsed: float
     message: str
+    error_bound: float
+    status: Status
+
+    def __repr__(self) -> str:
+        S, A = self.q_values.shape
+        return (
+            f"MDPSolveResult(S={S}, A={A}, {self.status}: max|V - V*| <= {self.error_bound:.3g}, "
+            f"{self.iterations} iterations, {self.elapsed:.3g} s; {self.message})"
+        )
 
 
 def policy_matrix_and_reward(mdp: TabularMDP, policy: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -132,25 +162,77 @@ def _greedy(q: np.ndarray) -> np.ndarray:
     return np.argmax(q, axis=1).astype(np.int64)
 
 
+def certified_error_bound(mdp: TabularMDP, values: np.ndarray) -> float:
+    """A bound on ``max|values - V*|`` that holds in floating point.
+
+    ``||v - V*|| <= ||T v - v|| / (1 - gamma * rho)`` for the Bellman optimality operator T, a
+    contraction of modulus ``gamma * rho`` (``rho`` = the largest row sum of the stored
+    transition probabilities). The residual is computed in extended precision
+    (``numpy.longdouble``, unit roundoff ``u``) and its rounding is bounded: each backup
+    ``R + gamma sum_j P_j v_j`` of a row with ``k`` entries is off by at most
+    ``(k + 3) u (max|R| + gamma rho max|v|)`` (any summation order), and so is each row sum.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    values : ndarray (S,)
+        Any vector of state values (float64).
+
+    Returns
+    -------
+    float
+        The bound (rounded up), ``inf`` if ``gamma * rho >= 1``.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != (mdp.n_states,):
+        raise ValueError(f"values must have shape ({mdp.n_states},); got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        return float("inf")
+    ld = np.longdouble
+    u = ld(np.finfo(ld).eps) / 2
+    P = mdp.transition_matrix
+    k = int(np.diff(P.indptr).max()) if P.nnz else 0
+    grow = ld(1.01) * (k + 3) * u  # relative rounding of one row's sum, with margin
+    Pl = P.astype(ld)
+    rho = ld(Pl @ np.ones(mdp.n_states, dtype=ld)).max() if P.nnz else ld(0.0)
+    rho = rho * (1 + grow)
+    g = ld(mdp.gamma)
+    denom = 1 - g * rho
+    if not denom > 0:
+        return float("inf")
+    vl = v.astype(ld)
+    R = np.where(mdp.action_mask, mdp.expected_rewards, 0.0).astype(ld)
+    q = R + g * (Pl @ vl).reshape(mdp.n_states, mdp.n_actions)
+    q = np.where(mdp.action_mask, q, ld(-np.inf))
+    residual = np.abs(q.max(axis=1) - vl).max()
+    rounding = grow * (np.abs(R).max() + g * rho * np.abs(vl).max()) + 2 * u * np.abs(vl).max()
+    bound = (residual * (1 + 2 * u) + rounding) / denom * (1 + 8 * u)
+    return float(np.nextafter(np.float64(bound), np.inf))
+
+
 def value_iteration(
     mdp: TabularMDP,
     tol: float = 1e-10,
     max_iter: int = 100_000,
     v0: np.ndarray | None = None,
 ) -> MDPSolveResult:
-    """Value iteration with MacQueen's span bounds.
+    """Value iteration with MacQueen's span bounds and a certified final error bound.
 
     After a backup ``V' = T V`` with ``d = V' - V``, the optimum lies in
-    ``[V' + c min d, V' + c max d]`` with ``c = gamma / (1 - gamma)`` (Puterman 1994, Thm 6.6.6).
-    We stop when half that interval is ``<= tol`` and return its midpoint, so
-    ``max|values - V*| <= tol`` is guaranteed (up to floating-point rounding).
+    ``[V' + c min d, V' + c max d]`` with ``c = gamma / (1 - gamma)`` (Puterman 1994, Thm 6.6.6,
+    exact arithmetic). We iterate until half that interval is ``<= tol`` and return its
+    midpoint; then :func:`certified_error_bound` bounds ``max|values - V*|`` for the returned
+    float64 vector, rounding included, and ``converged`` is ``error_bound <= tol``. When the
+    span bound stops shrinking (``STAGNATION_BACKUPS`` backups without a new minimum: rounding
+    noise) or ``error_bound > tol`` although the span bound is below ``tol``, ``tol`` is below
+    what float64 can certify: ``status = "precision_limit"`` and the message says so.
 
     Parameters
     ----------
     tol : float
-        Guaranteed sup-norm error of ``values``.
+        Wanted sup-norm error of ``values``.
     max_iter : int
-        At most this many backups; ``converged`` is False if reached.
+        At most this many backups (``status = "max_iter"`` if reached first).
     v0 : ndarray (S,), optional
         Starting values (default zeros).
     """
@@ -162,27 +244,45 @@ def value_iteration(
     v = np.zeros(mdp.n_states) if v0 is None else np.array(v0, dtype=np.float64)
     if v.shape != (mdp.n_states,):
         raise ValueError(f"v0 must have shape ({mdp.n_states},); got {v.shape}")
-    converged = False
-    bound = np.inf
+    status: Status = "max_iter"
+    best, since_best = np.inf, 0
     it = 0
     for it in range(1, max_iter + 1):
-        q = mdp.q_from_values(v)
-        nv = q.max(axis=1)
+        nv = mdp.q_from_values(v).max(axis=1)
         d = nv - v
         lo, hi = d.min(), d.max()
-        bound = 0.5 * c * (hi - lo)
+        span = 0.5 * c * (hi - lo)
         v = nv
-        if bound <= tol:
+        if span <= tol:
+            status = "converged"
+        elif span < best:
+            best, since_best = span, 0
+        else:
+            since_best += 1
+            if since_best >= STAGNATION_BACKUPS:
+                status = "precision_limit"
+        if status != "max_iter":
             v = nv + 0.5 * c * (hi + lo)
-            converged = True
             break
     q = mdp.q_from_values(v)
-    msg = (
-        f"converged: max|V - V*| <= {bound:.3g} after {it} backups"
-        if converged
-        else f"max_iter={max_iter} reached; guaranteed error {bound:.3g} > tol={tol:.3g}"
-    )
-    return MDPSolveResult(v, _greedy(q), q, it, converged, float(bound), time.perf_counter() - t0, msg)
+    bound = certified_error_bound(mdp, v)
+    residual = float(np.abs(q.max(axis=1) - v).max())
+    converged = bound <= tol
+    if status == "converged" and not converged:
+        status = "precision_limit"
+    if converged:
+        status = "converged"
+        msg = f"converged: max|V - V*| <= {bound:.3g} after {it} backups"
+    elif status == "precision_limit":
+        msg = (
+            f"tol={tol:.3g} is below what float64 can certify for gamma={gamma} and "
+            f"max|R|={float(np.abs(mdp.expected_rewards).max()):.3g}: certified "
+            f"max|V - V*| <= {bound:.3g} after {it} backups"
+        )
+    else:
+        msg = f"max_iter={max_iter} reached; certified max|V - V*| <= {bound:.3g} > tol={tol:.3g}"
+    return MDPSolveResult(v, _greedy(q), q, it, converged, residual, time.perf_counter() - t0, msg,
+                          bound, status)
 
 
 def policy_iteration(
@@ -193,7 +293,9 @@ def policy_iteration(
     """Howard's policy iteration with exact evaluation.
 
     An action only replaces the current one when it improves Q by more than a relative 1e-12,
-    which rules out cycling between tied actions. Terminates in finitely many iterations.
+    which rules out cycling between tied actions. Terminates in finitely many iterations. The
+    final values' distance to ``V*`` is certified by :func:`certified_error_bound`
+    (``error_bound``), which covers the linear solver's rounding too.
     """
     t0 = time.perf_counter()
     S = mdp.n_states
@@ -219,9 +321,11 @@ def policy_iteration(
         pi = np.where(improve, best, pi)
     q = mdp.q_from_values(v)
     residual = float(np.abs(q.max(axis=1) - v).max())
+    bound = certified_error_bound(mdp, v)
     msg = (
-        f"converged: policy stable after {it} improvements"
+        f"converged: policy stable after {it} improvements; max|V - V*| <= {bound:.3g}"
         if converged
         else f"max_iter={max_iter} reached before the policy was stable"
     )
-    return MDPSolveResult(v, pi, q, it, converged, residual, time.perf_counter() - t0, msg)
+    return MDPSolveResult(v, pi, q, it, converged, residual, time.perf_counter() - t0, msg, bound,
+                          "converged" if converged else "max_iter")

@@ -56,7 +56,7 @@ def test_vi_error_guarantee_is_honest():
             res = value_iteration(mdp, tol=tol)
             assert res.converged
             assert np.abs(res.values - v_star).max() <= tol * (1 + 1e-9)
-            assert res.residual <= tol
+            assert res.error_bound <= tol
 
 
 def test_vi_reports_nonconvergence():

@@ -91,8 +91,6 @@ def test_cli_writes_all_outputs_quickly(tmp_path):
 
 
 def test_default_outputs_are_the_same_bytes_every_run(tmp_path):
-    from gridworld.figure1 import main
-
     names = ("figure1.png", "figure1.pdf", "figure1_fsc.png", "figure1.json")
     main(["--out", str(tmp_path / "a")])
     main(["--out", str(tmp_path / "b")])
