@@ -24,7 +24,7 @@ from .samdp import SAMDP
 __all__ = ["AdversaryResult", "adversary_mdp", "optimal_adversary"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class AdversaryResult:
     """The optimal adversary for a fixed agent policy.
 
@@ -46,6 +46,15 @@ class AdversaryResult:
     adversary_values: np.ndarray
     mdp: TabularMDP
     solver: MDPSolveResult
+
+    def __repr__(self) -> str:
+        v = self.agent_values
+        moved = int(np.count_nonzero(self.adversary != np.arange(v.size)))
+        return (
+            f"AdversaryResult(S={v.size}, perturbs {moved} states, agent values in "
+            f"[{v.min():.6g}, {v.max():.6g}], {self.solver.status}, "
+            f"max|V - V*| <= {self.solver.error_bound:.3g}, {self.solver.elapsed:.3g} s)"
+        )
 
 
 def adversary_mdp(samdp: SAMDP, policy: np.ndarray) -> TabularMDP:

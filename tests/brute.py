@@ -91,3 +91,36 @@ def pomdp_value_interval(pomdp, H: int) -> tuple[float, float]:
     R = np.asarray(pomdp.R)
     tail = pomdp.gamma**H / (1 - pomdp.gamma)
     return vh + tail * R.min(), vh + tail * R.max()
+
+
+def lemma2_horizon_value(samdp, nu: np.ndarray, b0: np.ndarray, H: int) -> float:
+    """Optimal H-step value of the agent against a fixed adversary ``nu`` (S, S) in SA-MDP timing
+    (observe the shown state, then act), by enumerating the belief tree over true states straight
+    from the SA-MDP's P, R and nu (no POMDP, no solver code)."""
+    P, R = dense_model(samdp.mdp)
+    g = samdp.mdp.gamma
+    S, A = R.shape
+
+    def V(b, h):
+        if h == 0:
+            return 0.0
+        total = 0.0
+        for shown in range(S):
+            un = b * nu[:, shown]
+            p = un.sum()
+            if p <= 0:
+                continue
+            post = un / p
+            total += p * max(post @ R[:, a] + g * V(post @ P[:, a, :], h - 1) for a in range(A))
+        return total
+
+    return V(np.asarray(b0, float), H)
+
+
+def lemma2_value_interval(samdp, nu: np.ndarray, b0: np.ndarray, H: int) -> tuple[float, float]:
+    """An interval that contains the optimal Lemma-2 value: the H-step value plus the range of
+    the discounted tail ``gamma^H [Rmin, Rmax] / (1 - gamma)``."""
+    vh = lemma2_horizon_value(samdp, nu, b0, H)
+    _, R = dense_model(samdp.mdp)
+    tail = samdp.mdp.gamma**H / (1 - samdp.mdp.gamma)
+    return vh + tail * R.min(), vh + tail * R.max()

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 __all__ = ["FiniteStateAdversary", "evaluate_fsc"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class FiniteStateAdversary:
     """An adversary with memory: shows ``show[z, s]`` at memory z and true state s.
 
@@ -47,6 +47,13 @@ class FiniteStateAdversary:
     @property
     def n_memories(self) -> int:
         return int(self.show.shape[0])
+
+    def __repr__(self) -> str:
+        kind = "deterministic" if self.deterministic else "stochastic"
+        return (
+            f"FiniteStateAdversary(memories={self.n_memories}, states={self.show.shape[1]}, "
+            f"start={self.start}, {kind} memory updates)"
+        )
 
     @classmethod
     def from_states(cls, adversary: np.ndarray) -> FiniteStateAdversary:

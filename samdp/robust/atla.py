@@ -36,7 +36,7 @@ from .worst_case import fsc_worst_case
 __all__ = ["ATLARound", "ATLAResult", "alternating_training"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ATLARound:
     """One round of :func:`alternating_training`.
 
@@ -67,8 +67,14 @@ class ATLARound:
     adversary: FiniteStateAdversary
     solver_message: str
 
+    def __repr__(self) -> str:
+        return (
+            f"ATLARound({self.round}: worst case {self.worst_case_value:.6g}, training "
+            f"{self.training_value:.6g}, natural {self.natural_value:.6g}, {self.n_nodes} nodes)"
+        )
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class ATLAResult:
     """Result of :func:`alternating_training`.
 
@@ -93,6 +99,13 @@ class ATLAResult:
     @property
     def best_agent(self) -> FiniteStateController:
         return self.rounds[self.best_round].agent
+
+    def __repr__(self) -> str:
+        wc = ", ".join(f"{x:.4g}" for x in self.worst_case_values)
+        return (
+            f"ATLAResult({len(self.rounds)} rounds, worst-case values [{wc}], best round "
+            f"{self.best_round}, unattacked optimum {self.unattacked_optimal_value:.6g})"
+        )
 
 
 def alternating_training(

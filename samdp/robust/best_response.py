@@ -17,7 +17,7 @@ from .adversaries import FiniteStateAdversary
 __all__ = ["AgentSolution", "solve_against"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class AgentSolution:
     """The agent's controller against a fixed mixture of adversaries.
 
@@ -39,6 +39,12 @@ class AgentSolution:
     upper_bound: float
     elapsed: float
     message: str
+
+    def __repr__(self) -> str:
+        return (
+            f"AgentSolution(value={self.value:.6g} <= best <= {self.upper_bound:.6g}, "
+            f"{self.fsc.n_nodes} nodes, {self.elapsed:.3g} s)"
+        )
 
 
 def solve_against(

@@ -43,7 +43,7 @@ from .controllers import _controller_tables
 __all__ = ["FSCWorstCase", "fsc_worst_case"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class FSCWorstCase:
     """The exact worst case of a controller against the node-aware adversary (module doc).
 
@@ -69,6 +69,13 @@ class FSCWorstCase:
     adversary: np.ndarray
     mdp: TabularMDP
     solver: MDPSolveResult
+
+    def __repr__(self) -> str:
+        return (
+            f"FSCWorstCase(value={self.value:.6g}, nodes={self.memory_values.shape[0] - 1}, "
+            f"states={self.values.size}, adversary MDP with {self.mdp.n_states} states, "
+            f"max|V - V*| <= {self.solver.error_bound:.3g}, {self.solver.elapsed:.3g} s)"
+        )
 
 
 def _joint_adversary_mdp(samdp: SAMDP, psi: np.ndarray, eta: np.ndarray) -> TabularMDP:

@@ -7,12 +7,23 @@ observation of lemma2's convention -- independently of any FSC or solver code.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+from brute import dense_model, lemma2_horizon_value, lemma2_value_interval
 
 from samdp import SAMDP, TabularMDP
-from samdp.pomdp import AgentPOMDP, TabularPOMDP, agent_pomdp
+from samdp.pomdp import (
+    AgentPOMDP,
+    FiniteStateController,
+    TabularPOMDP,
+    agent_pomdp,
+    mixture_agent_pomdp,
+    solve,
+)
 from samdp.random_models import random_adversary, random_policy, random_samdp
+from samdp.robust import FiniteStateAdversary, evaluate_fsc, fsc_worst_case
 
 
 def memoryless_values(agent: AgentPOMDP, pi_obs: np.ndarray) -> np.ndarray:
@@ -194,3 +205,114 @@ def test_prestep_state_name_is_fresh_and_writable(tmp_path):
     assert pre.state_names == ("prestep-start", "b", "prestep-start-1")
     write_pomdp(pre, tmp_path / "pre.pomdp")
     assert read_pomdp(tmp_path / "pre.pomdp").allclose(pre, atol=0.0)
+
+
+# ------------------------------------------------------------------ solve(AgentPOMDP) in one call
+def _small_case(seed, gamma=0.4):
+    rng = np.random.default_rng(7000 + seed)
+    S, A = int(rng.integers(2, 4)), 2
+    sm = random_samdp(S, A, seed=rng, gamma=gamma, sparse=bool(seed % 2))
+    nu = random_adversary(sm, deterministic=bool(seed % 3), seed=rng)
+    b0 = rng.dirichlet(np.ones(S))
+    return sm, nu, b0
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_solve_agent_pomdp_brackets_the_belief_tree_value(seed):
+    sm, nu, b0 = _small_case(seed)
+    agent = agent_pomdp(sm, nu, initial_belief=b0)
+    res = solve(agent, target_gap=1e-7, time_limit=20)
+    assert res.timing == "lemma2" and res.lower_bound <= res.upper_bound + 1e-12
+    lo, hi = lemma2_value_interval(sm, sm._adversary_matrix(nu), b0, H=7)
+    assert res.lower_bound <= hi + 1e-9 and res.upper_bound >= lo - 1e-9
+    # the controller's exact Lemma-2 value lies within the bounds, by two evaluators
+    fsc = res.fsc()
+    v = fsc.value(agent)
+    assert res.lower_bound - 1e-9 <= v <= res.upper_bound + 1e-9
+    assert res.value(b0) >= v - 1e-9
+    if nu.ndim == 1:
+        ref = evaluate_fsc(sm, fsc, nu, agent.observation_states, b0)
+        assert ref == pytest.approx(v, abs=1e-9)
+    # no memoryless policy beats the upper bound (each is a Lemma-2 controller)
+    assert dense_model(sm.mdp)[1].shape == (sm.n_states, 2)
+    best = max(b0 @ sm.evaluate(np.array(pi), nu)
+               for pi in itertools.product(range(2), repeat=sm.n_states))
+    assert best <= res.upper_bound + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_solve_agent_pomdp_finite_horizon_is_the_belief_tree_value(seed):
+    sm, nu, b0 = _small_case(seed, gamma=0.9)
+    res = solve(agent_pomdp(sm, nu, initial_belief=b0), horizon=3)
+    ref = lemma2_horizon_value(sm, sm._adversary_matrix(nu), b0, 3)
+    assert res.lower_bound == pytest.approx(ref, abs=1e-9)
+    assert res.upper_bound == pytest.approx(ref, abs=1e-9)
+
+
+def test_solve_agent_pomdp_is_not_the_standard_timing_value():
+    m = random_samdp(5, 2, seed=0)
+    nu = np.array([np.flatnonzero(m.allowed[s])[-1] for s in range(5)])
+    agent = m.agent_pomdp(nu)
+    lemma2 = solve(agent, time_limit=10)
+    standard = solve(agent.standard_timing_pomdp, time_limit=10)
+    assert standard.timing == "standard" and lemma2.timing == "lemma2"
+    assert lemma2.lower_bound > standard.upper_bound  # seeing the first observation helps here
+    seen = []
+    res = solve(agent, time_limit=10, progress=seen.append)
+    np.testing.assert_allclose(seen[-1], res.history[-1])
+    for r in (lemma2, standard):
+        text = repr(r)
+        assert len(text) < 400
+        assert f"{r.lower_bound:.6g}" in text and "\n" not in text
+
+
+def test_fsc_value_on_agent_pomdp_needs_lemma2_timing():
+    sm, nu, b0 = _small_case(0)
+    agent = agent_pomdp(sm, nu, initial_belief=b0)
+    O = agent.n_observations
+    standard = FiniteStateController(np.zeros(1, dtype=int), np.zeros((1, O), dtype=int), 0)
+    with pytest.raises(ValueError, match="start_from_observation"):
+        standard.value(agent)
+    lem = FiniteStateController.memoryless(np.zeros(O, dtype=int))
+    with pytest.raises(ValueError, match="do not pass it"):
+        lem.value(agent, agent.first_observation_matrix)
+    pi = np.zeros(sm.n_states, dtype=int)
+    assert lem.value(agent) == pytest.approx(b0 @ sm.evaluate(pi, nu), abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_mixture_agent_pomdp_value_is_the_average_over_adversaries(seed):
+    rng = np.random.default_rng(8000 + seed)
+    S = 4
+    sm = random_samdp(S, 2, seed=rng, include_self=True)
+    advs = []
+    for _ in range(int(rng.integers(1, 4))):
+        N = int(rng.integers(1, 3))
+        ctrl = FiniteStateController(rng.integers(0, 2, N), rng.integers(0, N, (N, S)), 0,
+                                     rng.integers(0, N, S))
+        advs.append(FiniteStateAdversary.from_worst_case(sm, ctrl, fsc_worst_case(sm, ctrl)))
+    w = rng.dirichlet(np.ones(len(advs)))
+    b0 = rng.dirichlet(np.ones(S))
+    mix = mixture_agent_pomdp(sm, advs, b0, weights=w)
+    assert mix.n_observations == S and np.array_equal(mix.observation_states, np.arange(S))
+    for _ in range(3):
+        N = int(rng.integers(1, 4))
+        fsc = FiniteStateController(rng.integers(0, 2, N), rng.integers(0, N, (N, S)), 0,
+                                    rng.integers(0, N, S))
+        ref = sum(wk * evaluate_fsc(sm, fsc, adv, initial_belief=b0) for wk, adv in zip(w, advs, strict=True))
+        assert fsc.value(mix) == pytest.approx(ref, abs=1e-9)
+    res = solve(mix, target_gap=1e-6, time_limit=20)
+    v = res.fsc().value(mix)
+    assert res.lower_bound - 1e-9 <= v <= res.upper_bound + 1e-9
+
+
+def test_one_adversary_is_a_mixture_of_one():
+    sm, _, b0 = _small_case(1)
+    nu = np.array([sm.perturbation_set(s)[0] for s in range(sm.n_states)])
+    single = agent_pomdp(sm, nu, initial_belief=b0)
+    mix = mixture_agent_pomdp(sm, [FiniteStateAdversary.from_states(nu)], b0)
+    fsc = FiniteStateController.memoryless(np.arange(sm.n_states) % 2)
+    O = single.n_observations
+    lifted = FiniteStateController(fsc.actions[single.observation_states],
+                                   np.tile(np.arange(O), (O, 1)), 0, np.arange(O))
+    assert lifted.value(single) == pytest.approx(fsc.value(mix), abs=1e-9)
