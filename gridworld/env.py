@@ -8,7 +8,7 @@ Dynamics (deterministic, as in the paper):
 - Four actions, ``0 up, 1 down, 2 left, 3 right``. A move into a wall or off the grid keeps the
   agent where it is.
 - Entering the target pays ``+1`` and ends the episode: the target cell is an absorbing state with
-  zero reward (DESIGN.md: terminal states are absorbing with zero reward).
+  zero reward (a terminal state is absorbing with zero reward, as everywhere in the package).
 - Entering a trap pays ``-1`` each time; traps do not end the episode. "Entering" means moving into
   the trap from another cell: bumping into a wall while standing on a trap pays nothing.
 - ``gamma = 0.9`` for agent and adversary (the adversary's reward is minus the agent's, Lemma 1).

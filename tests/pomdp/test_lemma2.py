@@ -161,10 +161,8 @@ def test_prestep_pomdp_value_is_gamma_times_lemma2_value(seed):
 
 @pytest.mark.parametrize("seed", range(60))
 def test_memoryless_fsc_value_equals_samdp_evaluate(seed):
-    """The issue's acceptance check through the solver side's FiniteStateController: the
-    1-node-per-observation controller with the first-observation start equals SAMDP.evaluate."""
-    from samdp.pomdp import FiniteStateController
-
+    """Through the solver side's FiniteStateController: the 1-node-per-observation controller
+    with the first-observation start equals SAMDP.evaluate."""
     rng = np.random.default_rng(5000 + seed)
     S, A = int(rng.integers(1, 7)), int(rng.integers(1, 4))
     samdp = random_samdp(S, A, seed=rng, gamma=0.9, sparse=bool(seed % 2))
