@@ -6,7 +6,13 @@ The exact tabular theory lives here (numpy/scipy only); the deep MuJoCo half is 
 
 from . import pomdp, random_models, robust
 from .adversary import AdversaryResult, adversary_mdp, optimal_adversary
-from .dynamic_programming import MDPSolveResult, evaluate_policy, policy_iteration, value_iteration
+from .dynamic_programming import (
+    MDPSolveResult,
+    certified_error_bound,
+    evaluate_policy,
+    policy_iteration,
+    value_iteration,
+)
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
 from .samdp import SAMDP
@@ -19,6 +25,7 @@ __all__ = [
     "MDPSolveResult",
     "AdversaryResult",
     "evaluate_policy",
+    "certified_error_bound",
     "value_iteration",
     "policy_iteration",
     "adversary_mdp",

@@ -70,7 +70,7 @@ SOLVERS: dict[str, Callable] = {
 """Registry of the infinite-horizon solvers: method name -> runner (internal signature)."""
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class PlanGraph:
     """The conditional plans behind a solver's alpha vectors.
 
@@ -89,6 +89,10 @@ class PlanGraph:
     actions: np.ndarray
     successors: np.ndarray
     active: np.ndarray
+
+    def __repr__(self) -> str:
+        M, S = self.vectors.shape
+        return f"PlanGraph({M} plans over {S} states, {self.active.size} active)"
 
 
 @dataclass(frozen=True, eq=False, repr=False)
