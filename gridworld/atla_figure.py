@@ -19,6 +19,7 @@ from samdp.random_models import random_samdp
 from samdp.robust import ATLAResult, alternating_training
 
 from .env import GridWorld
+from .figure1 import PNG_METADATA
 from .layouts import PAPER
 
 __all__ = ["run", "main"]
@@ -72,7 +73,7 @@ def _plot(results: list[tuple[str, ATLAResult]], path: Path) -> None:
     fig.suptitle("Tabular ATLA: exact optimal adversary (node-aware MDP) vs FSC agent from our "
                  "POMDP solver against all past adversaries", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=PNG_METADATA)
 
 
 def main(argv: list[str] | None = None) -> int:

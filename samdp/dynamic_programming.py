@@ -197,7 +197,7 @@ def certified_error_bound(mdp: TabularMDP, values: np.ndarray) -> float:
     rho = ld(Pl @ np.ones(mdp.n_states, dtype=ld)).max() if P.nnz else ld(0.0)
     rho = rho * (1 + grow)
     g = ld(mdp.gamma)
-    denom = 1 - g * rho
+    denom = 1 - g * rho - 4 * u  # rounded down: g * rho and the subtraction err by <= 2u in all
     if not denom > 0:
         return float("inf")
     vl = v.astype(ld)

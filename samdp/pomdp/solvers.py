@@ -130,8 +130,9 @@ class SolveResult:
         ``samdp.pomdp.pointbased.WORK_PER_SECOND`` per CPU second). Machine-independent: equal
         for equal arguments unless the time limit stopped the solve. None for finite horizons.
     timing : {"standard", "lemma2"}
-        "lemma2" when the problem was an ``AgentPOMDP``: bounds, :meth:`value` and :meth:`fsc`
-        are then in Lemma-2 timing. ``plans`` and ``beliefs`` stay those of its prestep POMDP.
+        "lemma2" when the problem was an ``AgentPOMDP``: bounds, ``history``, :meth:`value` and
+        :meth:`fsc` are then in Lemma-2 timing; ``alpha_vectors`` and ``beliefs`` are over its
+        hidden states (the prestep state dropped), ``plans`` stay those of its prestep POMDP.
     """
 
     method: str
