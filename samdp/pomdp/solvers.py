@@ -337,7 +337,7 @@ def _solve_lemma2(agent: AgentPOMDP, *, target_gap, progress, horizon, **kw) -> 
         history=hist,
         beliefs=B,
         horizon=None if horizon is None else int(horizon),
-        message=f"{res.message} (on the prestep POMDP: values x gamma)",
+        message=f"{res.message} (in prestep units: gamma x the Lemma-2 values)",
         timing="lemma2",
         _b0=agent.initial_belief.copy(),
         _prestep=res,
