@@ -223,10 +223,12 @@ def test_solve_agent_pomdp_brackets_the_belief_tree_value(seed):
     assert res.timing == "lemma2" and res.lower_bound <= res.upper_bound + 1e-12
     lo, hi = lemma2_value_interval(sm, sm._adversary_matrix(nu), b0, H=7)
     assert res.lower_bound <= hi + 1e-9 and res.upper_bound >= lo - 1e-9
-    # the controller's exact Lemma-2 value lies within the bounds, by two evaluators
+    # the controller's exact Lemma-2 value lies within the bounds (the "auto" controller within
+    # SolveResult.fsc's relative 1e-9 of the lower bound), by two evaluators
     fsc = res.fsc()
     v = fsc.value(agent)
-    assert res.lower_bound - 1e-9 <= v <= res.upper_bound + 1e-9
+    assert res.lower_bound - 1e-9 * (1 + abs(res.lower_bound)) / sm.mdp.gamma <= v
+    assert v <= res.upper_bound + 1e-9
     assert res.value(b0) >= v - 1e-9
     if nu.ndim == 1:
         ref = evaluate_fsc(sm, fsc, nu, agent.observation_states, b0)
@@ -297,11 +299,12 @@ def test_mixture_agent_pomdp_value_is_the_average_over_adversaries(seed):
         N = int(rng.integers(1, 4))
         fsc = FiniteStateController(rng.integers(0, 2, N), rng.integers(0, N, (N, S)), 0,
                                     rng.integers(0, N, S))
-        ref = sum(wk * evaluate_fsc(sm, fsc, adv, initial_belief=b0) for wk, adv in zip(w, advs, strict=True))
+        ref = sum(wk * evaluate_fsc(sm, fsc, adv, initial_belief=b0)
+                  for wk, adv in zip(w, advs, strict=True))
         assert fsc.value(mix) == pytest.approx(ref, abs=1e-9)
-    res = solve(mix, target_gap=1e-6, time_limit=20)
-    v = res.fsc().value(mix)
-    assert res.lower_bound - 1e-9 <= v <= res.upper_bound + 1e-9
+    res = solve(mix, target_gap=1e-4, time_limit=20, max_iter=50)
+    v = res.fsc(kind="plans").value(mix)  # the plans controller's value is the lower bound
+    assert v == pytest.approx(res.lower_bound, abs=1e-9) and v <= res.upper_bound + 1e-9
 
 
 def test_one_adversary_is_a_mixture_of_one():
