@@ -19,12 +19,15 @@ import math
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
 
-from samdp.deep import attack_suite as S
-from samdp.deep.attacks import ATTACK_NAMES
+from samdp.deep.attack_run import AttackResult, evaluate_attack, run_attack
+from samdp.deep.attack_suite import SuiteResult, format_latex, format_markdown
+from samdp.deep.attacks import get_attack, parse_attacks
+from samdp.deep.episodes import EVAL_SEED, raw_env_steps_per_s
 from samdp.deep.policy import load_agent
 
 
@@ -48,7 +51,7 @@ def resolve_agent(spec: str) -> str:
 def rs_subset(n: int) -> list[dict] | bool:
     """``n`` evenly spaced settings of the 30-setting RS scan (all 30 for n >= 30); False (RS's
     default setting) for n <= 1."""
-    return S.rs_grid_subset(n) if n > 1 else False
+    return get_attack("rs").grid_subset(n) if n > 1 else False
 
 
 def main() -> int:
@@ -56,8 +59,8 @@ def main() -> int:
     p.add_argument("--agent", default="auto")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--eps", type=float, default=0.075)
-    p.add_argument("--seed", type=int, default=10_000,
-                   help="episode i resets with seed+i (evaluate.py's default)")
+    p.add_argument("--seed", type=int, default=EVAL_SEED,
+                   help="episode i resets with seed+i (the package's default)")
     p.add_argument("--attacks", default="all")
     p.add_argument("--optimal-steps", type=int, default=1_000_000,
                    help="adversary training steps of the learned 'optimal' attack")
@@ -92,7 +95,7 @@ def main() -> int:
     agent_path = resolve_agent(args.agent)
     agent = load_agent(agent_path, seed=args.seed)
     env_id = agent.meta.get("env_id")
-    names = S.parse_attacks(args.attacks)
+    names = parse_attacks(args.attacks)
     out_dir = Path(args.out).parent
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -101,9 +104,9 @@ def main() -> int:
 
     print(f"agent {agent_path} ({agent!r}), {env_id}, eps {args.eps}, {args.episodes} episodes, "
           f"seed {args.seed}, {os.cpu_count()} CPUs, torch threads 1")
-    raw = S.raw_env_steps_per_s(env_id, 20_000, args.seed)
+    raw = raw_env_steps_per_s(env_id, 20_000, args.seed)
     print(f"raw env {env_id}: {raw:.0f} steps/s (random actions, resets included)")
-    natural = S.evaluate_attack(agent, None, args.episodes, args.seed)
+    natural = evaluate_attack(agent, None, args.episodes, args.seed)
     print(f"natural: {natural.mean:.0f} +- {natural.std:.0f}  "
           f"[{natural.steps_per_s:.0f} steps/s]", flush=True)
     learned = {"select_every": args.select_every, "select_episodes": args.select_episodes,
@@ -121,17 +124,18 @@ def main() -> int:
                "grid": rs_subset(args.rs_grid)},
         "snooping": {"overrides": {"episodes": args.snoop_episodes}},
     }
-    results: dict[str, S.AttackResult] = {}
+    results: dict[str, AttackResult] = {}
     seconds: dict[str, float] = {}
     for n in names:
         b = budgets.get(n, {})
         raw_now = raw
         if n in ("random", "mad"):  # the box is shared: measure the raw env right beside it
-            raw_now = S.raw_env_steps_per_s(env_id, 20_000, args.seed)
+            raw_now = raw_env_steps_per_s(env_id, 20_000, args.seed)
         t0 = time.perf_counter()
-        r = S.run_attack(n, agent, args.eps, args.episodes, args.seed, b.get("steps"),
-                         b.get("grid", False), b.get("overrides"), out_dir=out_dir / n,
-                         natural_mean=natural.mean, log=log)
+        r = run_attack(agent, n, eps=args.eps, episodes=args.episodes, seed=args.seed,
+                       steps=b.get("steps"), grid=b.get("grid", False),
+                       overrides=b.get("overrides"), natural=False, out_dir=out_dir / n, log=log)
+        r = replace(r, natural_mean=natural.mean)
         seconds[n] = time.perf_counter() - t0
         results[n] = r
         extra = ""
@@ -149,18 +153,18 @@ def main() -> int:
                   "snooping": f"imitator from {args.snoop_episodes} episodes"}.get(n, "")
         print(f"{n:9s}: {r.mean:.0f} +- {r.std:.0f} (min {r.min:.0f}){extra}"
               f"{'  (' + budget + ')' if budget else ''}  [{seconds[n]:.0f} s]", flush=True)
-        suite = S.SuiteResult(natural, dict(results), min(results, key=lambda k:
-                                                        results[k].mean))
+        suite = SuiteResult(natural, dict(results), min(results, key=lambda k:
+                                                      results[k].mean))
         d = suite.to_json()
         d.update(agent=agent_path, raw_env_steps_per_s=raw, seconds=seconds,
                  budgets=budgets)
         Path(args.out).write_text(json.dumps(d, indent=1))
-    suite = S.SuiteResult(natural, results, min(results, key=lambda k: results[k].mean))
+    suite = SuiteResult(natural, results, min(results, key=lambda k: results[k].mean))
     label = "PPO"
     print()
-    print(S.format_markdown(suite, label))
+    print(format_markdown(suite, label))
     print()
-    print(S.format_latex(suite, label))
+    print(format_latex(suite, label))
     if "optimal" in results and not math.isnan(natural.mean):
         print(f"\noptimal / natural = {results['optimal'].mean / natural.mean:.1%} "
               f"(goal <= 25%; paper 636/3167 = 20%)")
@@ -176,5 +180,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    assert set(ATTACK_NAMES) >= {"random", "mad"}
     raise SystemExit(main())

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import torch
 
-from samdp.deep import attack_suite as S
+from samdp.deep.attack_run import evaluate_attack, run_attack
+from samdp.deep.attacks import get_attack
 from samdp.deep.policy import load_agent
 from samdp.deep.sweep_spec import AgentScore, select_median
 
@@ -26,10 +27,11 @@ CHEAP = ("random", "critic", "mad", "rs")
 def score(run_dir: str, episodes: int, seed: int, eps: float | None, rs_grid: int) -> dict:
     """Natural and attacked mean returns of one agent, and their minimum over the attacks."""
     agent = load_agent(run_dir)
-    out = {"natural": S.evaluate_attack(agent, None, episodes, seed).mean}
+    out = {"natural": evaluate_attack(agent, None, episodes, seed).mean}
     for name in CHEAP:
-        grid = S.rs_grid_subset(rs_grid) if name == "rs" and rs_grid > 1 else False
-        out[name] = S.run_attack(name, agent, eps, episodes, seed, None, grid, None).mean
+        grid = get_attack("rs").grid_subset(rs_grid) if name == "rs" and rs_grid > 1 else False
+        out[name] = run_attack(agent, name, eps=eps, episodes=episodes, seed=seed, grid=grid,
+                               natural=False).mean
         print(f"{run_dir} {name}: {out[name]:.0f}", flush=True)
     out["worst"] = min(out[n] for n in CHEAP)
     return out

@@ -26,12 +26,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from samdp.deep.attacks import REGISTRY, attack_names
+from samdp.deep.table import Table, to_latex, to_markdown
+from samdp.deep.table import cell as _cell
+
 __all__ = ["Table", "load_setups", "table1", "table2", "to_markdown", "to_latex", "main",
-           "METHOD_NAMES", "ATTACK_ORDER"]
+           "METHOD_NAMES", "attack_columns", "attack_label"]
 
 #: Row labels of the paper's tables (unknown methods are shown by their registry name).
 METHOD_NAMES = {
@@ -40,25 +43,18 @@ METHOD_NAMES = {
     "atla-ppo": "ATLA-PPO (MLP)", "ppo-lstm": "PPO (LSTM)", "atla-ppo-lstm": "ATLA-PPO (LSTM)",
     "atla-ppo-lstm-sa": "ATLA-PPO (LSTM) +SA Reg",
 }
-#: Column order of Table 1 (the paper's, plus PA-AD).
-ATTACK_ORDER = ["critic", "random", "mad", "snooping", "rs", "optimal", "paad"]
-ATTACK_NAMES = {"critic": "Critic", "random": "Random", "mad": "MAD", "snooping": "Snooping",
-                "rs": "RS", "optimal": "\u201cOptimal\u201d", "paad": "PA-AD"}
 _METHOD_RANK = {m: i for i, m in enumerate(METHOD_NAMES)}
 
 
-@dataclass(frozen=True)
-class Table:
-    """A table: ``header``, ``rows`` of cell dicts ``{"text", "bold"}``, ``caption``, ``notes``.
+def attack_columns(present: set[str]) -> list[str]:
+    """The attacks of ``present`` in the registry's column order; unregistered names last."""
+    order = attack_names()
+    return [a for a in order if a in present] + sorted(present - set(order))
 
-    Numbers are kept as ``(mean, std)`` in ``"value"`` so both renderers format them alike.
-    """
 
-    header: tuple[str, ...]
-    rows: tuple[tuple[dict[str, Any], ...], ...]
-    caption: str
-    notes: tuple[str, ...] = field(default=())
-    label: str = ""
+def attack_label(name: str) -> str:
+    """An attack's column label from the registry (its name if it is not registered)."""
+    return REGISTRY[name].label if name in REGISTRY else name
 
 
 def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]]:
@@ -87,11 +83,6 @@ def method_label(s: dict[str, Any]) -> str:
     name = METHOD_NAMES.get(s["method"], s["method"])
     g = s.get("grid_point") or {}
     return name + (" [" + ", ".join(f"{k}={g[k]}" for k in sorted(g)) + "]" if g else "")
-
-
-def _cell(text: str = "", value: tuple[float, float] | None = None, bold: bool = False
-          ) -> dict[str, Any]:
-    return {"text": text, "value": value, "bold": bold}
 
 
 def _ms(d: dict[str, Any] | None) -> tuple[float, float] | None:
@@ -137,8 +128,8 @@ def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
     """Natural return and every attack's return per setup; lowest attack per row in bold."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
     present = {a for s in rows_in for a in s.get("attacks", {})}
-    cols = [a for a in ATTACK_ORDER if a in present] + sorted(present - set(ATTACK_ORDER))
-    header = ("Env.", "eps", "Method", "Natural", *[ATTACK_NAMES.get(a, a) for a in cols])
+    cols = attack_columns(present)
+    header = ("Env.", "eps", "Method", "Natural", *[attack_label(a) for a in cols])
     rows = []
     for s in rows_in:
         att = s.get("attacks", {})
@@ -174,7 +165,7 @@ def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
     for s in rows_in:
         b = s.get("best_attack")
         bold = b is not None and b["mean"] == best_by_env.get(s["env"])
-        att = "n/a" if b is None else ATTACK_NAMES.get(b["attack"], b["attack"])
+        att = "n/a" if b is None else attack_label(b["attack"])
         rows.append((_cell(s["env"]), _cell(str(s.get("obs_dim") or "n/a")),
                      _cell("n/a" if s.get("eps") is None else f"{s['eps']:g}"),
                      _cell(method_label(s), bold=bold), _cell("n/a", _ms(s.get("natural"))),
@@ -186,55 +177,6 @@ def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
                f"(highest best-attack return) is bold. {_agents_caption(rows_in)}. "
                f"{_versions_caption(rows_in)}")
     return Table(header, tuple(rows), caption, tuple(_missing_notes(rows_in)), "tab:rob_model_res")
-
-
-def _num(v: tuple[float, float], pm: str) -> str:
-    return f"{v[0]:.0f}{pm}{v[1]:.0f}"
-
-
-def to_markdown(t: Table) -> str:
-    """GitHub markdown: bold as ``**...**``, caption above, notes below."""
-
-    def fmt(c: dict[str, Any]) -> str:
-        s = c["text"] if c["value"] is None else _num(c["value"], " ± ")
-        return f"**{s}**" if c["bold"] and s != "n/a" else s
-
-    lines = [t.caption, "", "| " + " | ".join(t.header) + " |",
-             "|" + "|".join("---" for _ in t.header) + "|"]
-    lines += ["| " + " | ".join(fmt(c) for c in r) + " |" for r in t.rows]
-    if not t.rows:
-        lines.append("| " + " | ".join(["(no data)", *[""] * (len(t.header) - 1)]) + " |")
-    if t.notes:
-        lines += ["", "Missing data:", *[f"- {n}" for n in t.notes]]
-    return "\n".join(lines) + "\n"
-
-
-def _tex_escape(s: str) -> str:
-    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"),
-                 ("#", r"\#"), ("\u201c", "``"), ("\u201d", "''"), ("+-", r"$\pm$")):
-        s = s.replace(a, b)
-    return s
-
-
-def to_latex(t: Table) -> str:
-    """A ``table*`` like the paper's: ``\\textbf`` for bold, ``$\\pm$`` between mean and std."""
-
-    def fmt(c: dict[str, Any]) -> str:
-        s = _tex_escape(c["text"]) if c["value"] is None else _num(c["value"], r"$\pm$")
-        return rf"\textbf{{{s}}}" if c["bold"] and s != "n/a" else s
-
-    cols = "l|" + "|".join("c" for _ in t.header[1:])
-    body = [r"\begin{table*}[tb]\centering",
-            rf"\caption{{{_tex_escape(t.caption)}}}",
-            rf"\begin{{tabular}}{{{cols}}}", r"\hline",
-            " & ".join(_tex_escape(h) for h in t.header) + r" \\ \hline"]
-    body += [" & ".join(fmt(c) for c in r) + r" \\" for r in t.rows]
-    if not t.rows:
-        body.append(r"\multicolumn{" + str(len(t.header)) + r"}{c}{no data} \\")
-    body += [r"\hline", r"\end{tabular}", rf"\label{{{t.label}}}", r"\end{table*}"]
-    if t.notes:
-        body += ["% Missing data:", *[f"% - {n}" for n in t.notes]]
-    return "\n".join(body) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

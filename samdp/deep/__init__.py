@@ -3,7 +3,10 @@
 Needs the ``[deep]`` extra (torch, gymnasium[mujoco]). Submodules are imported when first used, so
 ``import samdp.deep`` is cheap; ``samdp.deep.load_agent`` imports torch.
 
-Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``.
+Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``,
+``python -m samdp.deep.attack``. Library calls: ``from samdp.deep import load_agent, run_episodes,
+run_attack, run_attack_suite``; the attacks are listed in ``samdp.deep.attacks.REGISTRY``
+(``from samdp.deep import REGISTRY, register_attack, AttackEntry`` to add one).
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ import importlib
 from typing import Any
 
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
-           "run_episodes", "make_vec_env", "register_method", "MethodSpec"]
+           "run_episodes", "make_vec_env", "register_method", "MethodSpec", "run_attack",
+           "run_attack_suite", "AttackResult", "REGISTRY", "AttackEntry", "register_attack",
+           "attack_names"]
 
 _LAZY = {
     "load_agent": "samdp.deep.policy",
@@ -21,7 +26,14 @@ _LAZY = {
     "Policy": "samdp.deep.policy",
     "PPOConfig": "samdp.deep.config",
     "PPOTrainer": "samdp.deep.ppo",
-    "run_episodes": "samdp.deep.evaluate",
+    "run_episodes": "samdp.deep.episodes",
+    "run_attack": "samdp.deep.attack_run",
+    "AttackResult": "samdp.deep.attack_run",
+    "run_attack_suite": "samdp.deep.attack_suite",
+    "REGISTRY": "samdp.deep.attacks",
+    "AttackEntry": "samdp.deep.attacks",
+    "register_attack": "samdp.deep.attacks",
+    "attack_names": "samdp.deep.attacks",
     "make_vec_env": "samdp.deep.envs",
     "register_method": "samdp.deep.methods",
     "MethodSpec": "samdp.deep.methods",

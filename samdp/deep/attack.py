@@ -1,10 +1,12 @@
 """Attack one agent: ``python -m samdp.deep.attack --agent DIR_OR_PRETRAINED --attack NAME --out DIR``.
 
-Trains what the attack needs (Robust Sarsa's Q function, the Snooping imitator, the learned
-adversary or PA-AD director) and saves it in ``DIR``, evaluates ``--episodes`` deterministic
-episodes (and as many natural ones, for ``natural_mean``), writes ``DIR/attack.json`` =
-``{"attack", "eps", "episodes": [returns], "mean", "std", "min", "max", "natural_mean",
-"settings", ...}`` and prints a one-line summary.
+A thin layer over :func:`samdp.deep.attack_run.run_attack` (``from samdp.deep import
+run_attack``): checks the attack name and settings, runs ``--episodes`` natural episodes (for
+``natural_mean``), trains what the attack needs (Robust Sarsa's Q function, the Snooping imitator,
+the learned adversary or PA-AD director; saved in ``DIR``), evaluates ``--episodes``
+deterministic episodes under the attack, writes ``DIR/attack.json`` = ``{"attack", "eps",
+"episodes": [returns], "mean", "std", "min", "max", "natural_mean", "settings", "agent", ...}``
+and prints a one-line summary. The attacks are those of :data:`samdp.deep.attacks.REGISTRY`.
 
 Examples::
 
@@ -46,14 +48,14 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .attacks import ATTACK_NAMES
+    from .attacks import attack_names
 
     p = argparse.ArgumentParser(prog="python -m samdp.deep.attack",
                                 description="Attack one agent's observations and evaluate it "
                                             "(ATLA paper protocol).")
     p.add_argument("--agent", required=True,
                    help="run directory, path to agent.pt, or pretrained:NAME")
-    p.add_argument("--attack", required=True, choices=ATTACK_NAMES)
+    p.add_argument("--attack", required=True, choices=attack_names())
     p.add_argument("--eps", type=float, default=None,
                    help="l_inf radius in normalised units (default: the env's, e.g. Hopper 0.075)")
     p.add_argument("--steps", type=int, default=None,
@@ -75,55 +77,39 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the natural episodes (natural_mean is then null)")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar while a learned attack (optimal, paad) trains")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    import math
-
     import torch
 
-    from .attack_suite import evaluate_attack, grid_overrides, run_attack
-    from .attacks import default_eps
-    from .policy import load_agent
+    from .attack_run import check_attack, run_attack
+    from .attacks import get_attack
 
     torch.set_num_threads(max(1, args.threads))
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
     try:
-        overrides = parse_overrides(args.set)
-        agent = load_agent(args.agent, seed=args.seed)
-        env_id = agent.meta.get("env_id", "")
-        eps = default_eps(env_id) if args.eps is None else args.eps
         if args.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        overrides = parse_overrides(args.set)
+        grid = get_attack(args.attack).grid_points(args.grid_limit) if args.grid else False
+        check_attack(args.attack, overrides, args.steps, grid)
+        res = run_attack(args.agent, args.attack, eps=args.eps, episodes=args.episodes,
+                         seed=args.seed, steps=args.steps, grid=grid, overrides=overrides,
+                         natural=not args.no_natural, out_dir=Path(args.out), batch=args.batch,
+                         log=log, progress=not args.no_progress)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-
-    def log(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    natural_mean = math.nan
-    if not args.no_natural:
-        nat = evaluate_attack(agent, None, args.episodes, args.seed, batch=args.batch)
-        natural_mean = nat.mean
-        log(nat.summary())
-    grid: bool | list = False
-    if args.grid:
-        pts = grid_overrides(args.attack)
-        grid = pts[:args.grid_limit] if args.grid_limit else True
-    try:
-        res = run_attack(args.attack, agent, eps, args.episodes, args.seed, args.steps, grid,
-                         overrides, out_dir=out, natural_mean=natural_mean, batch=args.batch,
-                         log=log)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    d = res.to_json()
-    d["agent"] = str(args.agent)
-    (out / "attack.json").write_text(json.dumps(d, indent=2))
+    (out / "attack.json").write_text(json.dumps(res.to_json(), indent=2))
     print(res.summary())
     return 0
 

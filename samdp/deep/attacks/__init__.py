@@ -1,40 +1,52 @@
-"""Attacks on state observations: one module per attack, one :class:`Attack` protocol.
+"""Attacks on state observations: one module per attack, one :class:`Attack` protocol, one registry.
 
 Every attack perturbs the agent's NORMALISED observation inside the l_inf ball of radius ``eps``
 (normalised units; per-environment defaults :data:`DEFAULT_EPS`) through the one projection
-:func:`project_linf`. Names (``--attack NAME``):
+:func:`project_linf`. Each attack module registers itself in :data:`REGISTRY`
+(:mod:`.registry`); ``attack_names()`` lists them, and each entry says how the attack is built,
+trained, budgeted, scanned and labelled in tables. Importing this package registers the shipped
+attacks: ``random`` (:mod:`.random_noise`), ``critic``, ``mad``, ``rs`` (:mod:`.robust_sarsa`),
+``snooping``, ``optimal`` and ``paad``.
 
-``random``   uniform noise (:mod:`.random_noise`)
-``critic``   PGD down the agent's value function (:mod:`.critic`)
-``mad``      maximal action difference, SGLD-style signed steps (:mod:`.mad`)
-``rs``       Robust Sarsa: learned robust Q of the agent, then PGD (:mod:`.robust_sarsa`)
-``snooping`` MAD on an imitator, transferred (:mod:`.snooping`)
-``optimal``  the paper's learned adversary, PPO on the adversary MDP (:mod:`.optimal`)
-``paad``     PA-AD: RL director in action space + gradient actor (:mod:`.paad`)
-
-Building, training and evaluating attacks by name lives in :mod:`samdp.deep.attack_suite`.
+Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.attack_run`);
+every attack on one agent: :mod:`samdp.deep.attack_suite`.
 """
 
-from .adversary_env import AdversaryEnv, register_adversary_env
+from .adversary_env import AdversaryEnv, adversary_env_fn, register_adversary_env
 from .base import DEFAULT_EPS, Attack, BaseAttack, default_eps
 from .critic import CriticAttack, CriticSettings
 from .mad import MADAttack, MADSettings
-from .optimal import AdversarySettings, OptimalAttack, adversary_grid, train_adversary
+from .optimal import (
+    AdversarySettings,
+    AdversaryTrainingResult,
+    OptimalAttack,
+    adversary_grid,
+    train_adversary,
+)
 from .paad import PAADAttack, paad_actor
 from .projection import project_linf
 from .random_noise import RandomAttack
+from .registry import (
+    REGISTRY,
+    TRAINING,
+    AttackEntry,
+    BuildContext,
+    attack_names,
+    get_attack,
+    parse_attacks,
+    register_attack,
+)
 from .robust_sarsa import RS_GRID, RSAttack, RSSettings, collect_sarsa_data, train_robust_sarsa
 from .snooping import SnoopingAttack, SnoopingSettings, fit_imitator, record_episodes
 
-ATTACK_NAMES = ("random", "critic", "mad", "rs", "snooping", "optimal", "paad")
-#: attacks that train something first (a Q function, an imitator, an RL adversary)
-LEARNED = ("rs", "snooping", "optimal", "paad")
-
 __all__ = [
-    "ATTACK_NAMES", "LEARNED", "Attack", "BaseAttack", "DEFAULT_EPS", "default_eps",
+    "REGISTRY", "TRAINING", "AttackEntry", "BuildContext", "attack_names", "get_attack",
+    "parse_attacks", "register_attack",
+    "Attack", "BaseAttack", "DEFAULT_EPS", "default_eps",
     "project_linf", "RandomAttack", "CriticAttack", "CriticSettings", "MADAttack", "MADSettings",
     "RSAttack", "RSSettings", "RS_GRID", "collect_sarsa_data", "train_robust_sarsa",
     "SnoopingAttack", "SnoopingSettings", "record_episodes", "fit_imitator",
-    "OptimalAttack", "AdversarySettings", "train_adversary", "adversary_grid",
-    "PAADAttack", "paad_actor", "AdversaryEnv", "register_adversary_env",
+    "OptimalAttack", "AdversarySettings", "AdversaryTrainingResult", "train_adversary",
+    "adversary_grid", "PAADAttack", "paad_actor", "AdversaryEnv", "adversary_env_fn",
+    "register_adversary_env",
 ]

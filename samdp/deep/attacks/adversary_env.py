@@ -21,29 +21,33 @@ Two perturbers:
 
 Episodes end when the underlying environment's do (termination and the time limit, as
 ``terminated``/``truncated``). The recurrent state of an LSTM victim is reset at every episode
-start. Train the adversary with the project's PPO (:func:`samdp.deep.attacks.optimal.train_adversary`
-registers this env under a fresh Gymnasium id so that :class:`samdp.deep.ppo.PPOTrainer` can make
-it by name).
+start. Train the adversary with the project's PPO: :func:`adversary_env_fn` gives the factory that
+:class:`samdp.deep.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
+copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
+
+The victim's policy runs as a numpy copy (:func:`samdp.deep.networks.mlp_snapshot` /
+:func:`~samdp.deep.networks.lstm_snapshot`) and the PA-AD actor's gradients through
+:class:`~samdp.deep.attacks.base.NumpyMLP` / :class:`~samdp.deep.attacks.base.NumpyLSTMStep`;
+every network :func:`samdp.deep.networks.make_networks` builds has these copies, and a victim
+without them is refused.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from ..networks import lstm_snapshot, mlp_snapshot
 from .projection import project_linf
 
-__all__ = ["AdversaryEnv", "register_adversary_env", "MODES"]
+__all__ = ["AdversaryEnv", "adversary_env_fn", "register_adversary_env", "MODES"]
 
 MODES = ("state", "direction")
 
-# Victims shared by key, so that gym.make (which deep-copies its kwargs) never copies an agent.
-_VICTIMS: dict[str, Any] = {}
 _COUNTER = itertools.count()
 
 
@@ -54,8 +58,8 @@ class AdversaryEnv(gym.Env):
     ----------
     env_id : str
         The victim's Gymnasium environment (e.g. "Hopper-v5").
-    victim : samdp.deep.policy.Agent or str
-        The attacked agent, or the key of one registered by :func:`register_adversary_env`.
+    victim : samdp.deep.policy.Agent
+        The attacked agent (kept by reference).
     eps : float
         l_inf radius, normalised units.
     mode : {"state", "direction"}
@@ -82,7 +86,7 @@ class AdversaryEnv(gym.Env):
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not np.isfinite(eps) or eps < 0:
             raise ValueError(f"eps must be a finite non-negative radius, got {eps}")
-        self.victim = _VICTIMS[victim] if isinstance(victim, str) else victim
+        self.victim = victim
         self.env = gym.make(env_id)
         self.env_id = env_id
         self.eps = float(eps)
@@ -98,12 +102,10 @@ class AdversaryEnv(gym.Env):
         k = D if mode == "state" else A
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
         self._rng = np.random.default_rng(seed)
-        self._gen = torch.Generator().manual_seed(int(seed))
         self._s: np.ndarray | None = None
         self._h: list[np.ndarray] | None = None
-        self._vstate = None
-        self._snap = None
-        self._np_mean = None
+        self._snap: Any = None
+        self._np_mean: Any = None
         self.set_victim(self.victim)
 
     # -- the victim ---------------------------------------------------------------------------
@@ -118,34 +120,30 @@ class AdversaryEnv(gym.Env):
             raise ValueError("the new victim has other observation/action dimensions")
         from .base import NumpyLSTMStep, NumpyMLP
 
-        self.victim = victim
         net = victim.policy_net
-        # numpy copies of the frozen victim for the PA-AD actor's gradients (same function, tested)
-        self._np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
-        self._snap = None
-        if self.mode == "state" or not victim.recurrent or self._np_mean is not None:
-            # fast numpy forward of the frozen victim (same function, tested); else torch, whose
-            # recurrent state the torch actor then reads
-            self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
+        # numpy copies of the frozen victim: its forward pass, and the PA-AD actor's gradients
+        # (the same functions as the torch networks, tested)
+        np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
+        if np_mean is None:
+            raise ValueError(f"the victim's policy network ({type(net).__name__}) has no numpy "
+                             f"copy; build it with samdp.deep.networks.make_networks")
+        self.victim = victim
+        self._np_mean = np_mean
+        self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
 
     def _victim_reset(self) -> None:
         if self.victim.recurrent:
             H = self.victim.policy_net.hidden_size
             self._h = [np.zeros((1, H), np.float32), np.zeros((1, H), np.float32)]
-            self._vstate = self.victim.initial_state(1)
 
     def _victim_act(self, s_hat: np.ndarray) -> np.ndarray:
         v = self.victim
-        if self._snap is not None and not v.recurrent:
-            mean = self._snap(s_hat[None])[0]
-        elif self._snap is not None:
+        if v.recurrent:
             mean, h, c = self._snap(s_hat[None], self._h[0], self._h[1])
             self._h = [h, c]
             mean = mean[0]
         else:
-            with torch.no_grad():
-                m, self._vstate = v.policy_mean(torch.from_numpy(s_hat[None]), self._vstate)
-            mean = m[0].numpy()
+            mean = self._snap(s_hat[None])[0]
         if not self.victim_deterministic:
             std = v.policy_std().detach().numpy()
             mean = mean + std * self._rng.standard_normal(mean.shape).astype(np.float32)
@@ -156,23 +154,13 @@ class AdversaryEnv(gym.Env):
         a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0)  # hardtanh
         if self.mode == "state":
             x = s + self.eps * a
-        elif self._np_mean is not None:
+        else:
             from .paad import paad_actor_np
 
             if self.victim.recurrent:
                 self._np_mean.bind(self._h[0], self._h[1])  # the state before this step
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
                               self._rng, self.actor_objective)[0]
-        else:
-            from .paad import paad_actor
-
-            st = self._vstate
-
-            def mean_fn(x: torch.Tensor) -> torch.Tensor:
-                return self.victim.policy_mean(x, st)[0]
-
-            x = paad_actor(mean_fn, s[None], a[None], self.eps, self.actor_steps,
-                           self._gen, self.actor_objective)[0]
         return project_linf(np.asarray(x, np.float32), s, self.eps)
 
     # -- gym API ------------------------------------------------------------------------------
@@ -180,7 +168,6 @@ class AdversaryEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-            self._gen = torch.Generator().manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed)
         self._victim_reset()
         self._s = self.victim.normalize(obs)
@@ -203,17 +190,22 @@ class AdversaryEnv(gym.Env):
         self.env.close()
 
 
+def adversary_env_fn(env_id: str, victim: Any, eps: float, mode: str = "state",
+                     **kwargs: Any) -> Callable[[], AdversaryEnv]:
+    """``() -> AdversaryEnv(env_id, victim, eps, mode, **kwargs)``, the ``env_fn`` of
+    :class:`samdp.deep.ppo.PPOTrainer`; the closure holds the victim by reference."""
+
+    def make() -> AdversaryEnv:
+        return AdversaryEnv(env_id, victim, eps, mode=mode, **kwargs)
+
+    return make
+
+
 def register_adversary_env(env_id: str, victim: Any, eps: float, mode: str = "state",
                            **kwargs: Any) -> str:
-    """Register an :class:`AdversaryEnv` under a fresh Gymnasium id and return the id.
-
-    The victim is kept by reference in this process (never copied by ``gym.make``). Use the id as
-    ``PPOConfig.env_id`` to train the adversary with :class:`samdp.deep.ppo.PPOTrainer`.
-    """
-    n = next(_COUNTER)
-    key = f"victim{n}"
-    _VICTIMS[key] = victim
-    new_id = f"SamdpAdversary{n}-v0"
-    gym.register(id=new_id, entry_point=AdversaryEnv,
-                 kwargs=dict(env_id=env_id, victim=key, eps=float(eps), mode=mode, **kwargs))
+    """Register :func:`adversary_env_fn` under a fresh Gymnasium id and return the id, for code
+    that makes environments by name (``gym.make``); prefer passing :func:`adversary_env_fn` as
+    ``env_fn``. The registration holds the victim until the process ends."""
+    new_id = f"SamdpAdversary{next(_COUNTER)}-v0"
+    gym.register(id=new_id, entry_point=adversary_env_fn(env_id, victim, eps, mode, **kwargs))
     return new_id

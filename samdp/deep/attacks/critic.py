@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, uniform
+from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["CriticSettings", "CriticAttack"]
 
@@ -65,3 +66,11 @@ class CriticAttack(IterativeAttack):
 
     def _settings(self) -> CriticSettings:
         return self.cfg
+
+
+def _build(ctx: BuildContext) -> CriticAttack:
+    return CriticAttack(ctx.agent, ctx.eps, ctx.settings, ctx.seed)
+
+
+register_attack(AttackEntry(name="critic", label="Critic", build=_build, settings=CriticSettings,
+                            column=10))

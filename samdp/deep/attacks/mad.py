@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
+from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["MADSettings", "MADAttack", "mad_objective"]
 
@@ -102,3 +103,11 @@ class MADAttack(IterativeAttack):
 
     def _settings(self) -> MADSettings:
         return self.cfg
+
+
+def _build(ctx: BuildContext) -> MADAttack:
+    return MADAttack(ctx.agent, ctx.eps, ctx.settings, ctx.seed)
+
+
+register_attack(AttackEntry(name="mad", label="MAD", build=_build, settings=MADSettings,
+                            column=30))

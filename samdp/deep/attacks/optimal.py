@@ -1,6 +1,6 @@
 """``optimal``: the paper's learned adversary (ATLA paper, Algorithm 1), trained with our PPO.
 
-Training: :func:`train_adversary` registers an :class:`~.adversary_env.AdversaryEnv` (observation =
+Training: :func:`train_adversary` builds an :class:`~.adversary_env.AdversaryEnv` (observation =
 the victim's clean normalised state, action ``a`` with ``s_hat = s + eps * hardtanh(a)``, reward
 ``-r``) and runs :class:`samdp.deep.ppo.PPOTrainer` on it, with the network family of the victim
 (MLP victim -> MLP adversary, LSTM -> LSTM), initial std 1, and by default the base learning
@@ -31,19 +31,23 @@ steps on. Pass ``lr_scale=0.1`` (and ``value_lr_scale=0.1``) for the paper's lit
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .adversary_env import register_adversary_env
+from .adversary_env import adversary_env_fn
 from .base import BaseAttack
+from .registry import AttackEntry, BuildContext, register_attack
 
-__all__ = ["AdversarySettings", "AdversaryResult", "train_adversary", "adversary_grid",
-           "OptimalAttack", "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR"]
+__all__ = ["AdversarySettings", "AdversaryTrainingResult", "train_adversary", "adversary_grid",
+           "OptimalAttack", "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR",
+           "build_learned_attack", "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID"]
 
 PLAIN_VICTIM_LR_FACTOR = 10.0
 """Base adversary rates against an agent trained without an adversary, in multiples of its own
@@ -124,7 +128,7 @@ class AdversarySettings:
 
 
 @dataclass(frozen=True)
-class AdversaryResult:
+class AdversaryTrainingResult:
     """A trained adversary: ``adversary`` (an Agent), ``settings``, ``history`` (per-iteration
     dicts: steps, victim's mean episode return during training), ``seconds``."""
 
@@ -157,7 +161,7 @@ def adversary_lrs(victim: Any, settings: AdversarySettings) -> tuple[float, floa
 
 def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None = None,
                     mode: str = "state", env_id: str | None = None, seed: int = 0,
-                    callback: Callable[[dict], None] | None = None) -> AdversaryResult:
+                    callback: Callable[[dict], None] | None = None) -> AdversaryTrainingResult:
     """Train a learned adversary against the frozen ``victim`` with :class:`PPOTrainer`.
 
     Parameters
@@ -183,13 +187,13 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     if not env_id:
         raise ValueError("the victim has no meta['env_id']; pass env_id")
     p_lr, v_lr = adversary_lrs(victim, s)
-    adv_id = register_adversary_env(env_id, victim, eps, mode=mode,
-                                    victim_deterministic=s.victim_deterministic,
-                                    actor_steps=s.actor_steps, seed=seed,
-                                    actor_objective=s.actor_objective)
+    env_fn = adversary_env_fn(env_id, victim, eps, mode=mode,
+                              victim_deterministic=s.victim_deterministic,
+                              actor_steps=s.actor_steps, seed=seed,
+                              actor_objective=s.actor_objective)
     arch = victim.arch
     hidden = arch["hidden"] if isinstance(arch["hidden"], list | tuple) else [arch["hidden"]]
-    cfg = PPOConfig(env_id=adv_id, method="ppo-lstm" if victim.recurrent else "ppo",
+    cfg = PPOConfig(env_id=env_id, method="ppo-lstm" if victim.recurrent else "ppo",
                     network="lstm" if victim.recurrent else "mlp", total_steps=int(s.steps),
                     seed=seed, num_steps=s.num_steps,
                     num_minibatches=(s.num_minibatches if s.num_minibatches is not None
@@ -199,19 +203,18 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
                     init_log_std=s.init_log_std, hidden=tuple(int(h) for h in hidden),
                     checkpoint_every=0, tensorboard=False)
     t0 = time.perf_counter()
-    trainer = PPOTrainer(cfg)
+    trainer = PPOTrainer(cfg, env_fn=env_fn)
     history = []
     best, best_mean = None, math.inf
 
     def select() -> tuple[Any, float]:
-        from ..attack_suite import run_episodes
+        from ..episodes import run_episodes
 
         cand = trainer.agent()
         att = (OptimalAttack(victim, cand, eps) if mode == "state" else
                _paad(victim, cand, eps, s.actor_steps, s.actor_objective))
-        m = float(run_episodes(victim, att, s.select_episodes, s.select_seed,
-                               env_id=env_id).returns.mean())
-        return cand, m
+        return cand, run_episodes(victim, att, s.select_episodes, s.select_seed,
+                                  env_id=env_id).mean
 
     try:
         while not trainer.done:
@@ -233,26 +236,28 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
         trainer.close()
     adversary.meta.update(attack_mode=mode, eps=float(eps), victim_env_id=env_id,
                           adversary_settings=asdict(s), adversary_lrs=[p_lr, v_lr])
-    return AdversaryResult(adversary, s, tuple(history), time.perf_counter() - t0)
+    return AdversaryTrainingResult(adversary, s, tuple(history), time.perf_counter() - t0)
 
 
 def _paad(victim: Any, director: Any, eps: float, actor_steps: int,
-          actor_objective: str) -> BaseAttack:
+          actor_objective: str, seed: int = 0) -> BaseAttack:
     from .paad import PAADAttack
 
-    return PAADAttack(victim, director, eps, actor_steps, actor_objective=actor_objective)
+    return PAADAttack(victim, director, eps, actor_steps, seed, actor_objective=actor_objective)
+
+
+#: The settings fields the paper's adversary grid varies.
+ADVERSARY_GRID_KEYS = ("lr_scale", "value_lr_scale", "entropy_coef", "clip_eps", "anneal_lr")
+#: The paper's 72-point adversary grid as settings overrides (shared by optimal and paad): lr and
+#: value lr in {0.3, 1, 3}x, entropy in {0, 0.003}, clip in {0.2, 0.4}, annealing on/off.
+ADVERSARY_GRID = tuple(dict(zip(ADVERSARY_GRID_KEYS, v, strict=True)) for v in itertools.product(
+    (0.3, 1.0, 3.0), (0.3, 1.0, 3.0), (0.0, 0.003), (0.2, 0.4), (True, False)))
 
 
 def adversary_grid(base: AdversarySettings | None = None) -> list[AdversarySettings]:
-    """The paper's adversary grid: lr and value lr in {0.3, 1, 3}x, entropy in {0, 0.003},
-    clip in {0.2, 0.4}, annealing on/off (72 settings)."""
+    """:data:`ADVERSARY_GRID` applied to ``base`` (default settings when None): 72 settings."""
     b = base or AdversarySettings()
-    out = []
-    for lr, vlr, ent, clip, ann in itertools.product((0.3, 1.0, 3.0), (0.3, 1.0, 3.0),
-                                                     (0.0, 0.003), (0.2, 0.4), (True, False)):
-        out.append(replace(b, lr_scale=lr, value_lr_scale=vlr, entropy_coef=ent, clip_eps=clip,
-                           anneal_lr=ann))
-    return out
+    return [replace(b, **p) for p in ADVERSARY_GRID]
 
 
 class OptimalAttack(BaseAttack):
@@ -291,3 +296,76 @@ class OptimalAttack(BaseAttack):
         d.update(eps=self.eps, seed=self.seed, adversary_steps=self.adversary.meta.get("steps"),
                  adversary_lrs=self.adversary.meta.get("adversary_lrs"))
         return d
+
+
+def write_training_history(res: AdversaryTrainingResult, path: str | Path) -> None:
+    """Save a learned adversary's training curve as JSON: ``{"seconds", "selected_at_steps",
+    "history": [{"steps", "victim_return", "selection_return"?}, ...]}`` (one entry per PPO
+    iteration; ``victim_return`` is the victim's mean training-episode return, null before an
+    episode ended; ``selection_return`` the held-out score where a snapshot was scored)."""
+    def clean(v: Any) -> Any:
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    doc = {"seconds": float(res.seconds),
+           "selected_at_steps": res.adversary.meta.get("selected_at_steps"),
+           "history": [{k: clean(v) for k, v in rec.items()} for rec in res.history]}
+    Path(path).write_text(json.dumps(doc, allow_nan=False))
+
+
+def _progress_callback(ctx: BuildContext, name: str, total: int
+                       ) -> tuple[Callable[[dict], None], Callable[[], None]]:
+    """(callback, close) showing training: a tqdm bar with the victim's return under the
+    adversary when ``ctx.progress``, else a log line every 30 s."""
+    if ctx.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="step", dynamic_ncols=True, desc=f"{name} adversary")
+
+        def on_bar(st: dict) -> None:
+            bar.update(int(st["steps"]) - bar.n)
+            if not math.isnan(st["victim_return"]):
+                bar.set_postfix(victim_return=f"{st['victim_return']:.0f}", refresh=False)
+
+        return on_bar, bar.close
+    last = {"t": time.perf_counter()}
+
+    def on_log(st: dict) -> None:
+        if time.perf_counter() - last["t"] > 30:
+            last["t"] = time.perf_counter()
+            ctx.log(f"  {name}: {st['steps']:.0f} steps, victim return during training "
+                    f"{st['victim_return']:.0f}, {st['fps']:.0f} steps/s")
+
+    return on_log, lambda: None
+
+
+def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
+    """Train an adversary (``mode="state"``, the optimal attack) or a PA-AD director
+    (``"direction"``) against ``ctx.agent`` and wrap it as an attack; with ``ctx.out_dir`` the
+    adversary and its training curve are saved (``adversary.pt`` / ``director.pt`` and
+    ``*_history.json``)."""
+    from ..policy import save_agent
+
+    s = ctx.settings
+    p_lr, v_lr = adversary_lrs(ctx.agent, s)
+    ctx.log(f"{name}: training the {'adversary' if mode == 'state' else 'director'} for "
+            f"{s.steps} steps (policy lr {p_lr:.3g}, value lr {v_lr:.3g}, "
+            f"entropy {s.entropy_coef}, clip {s.clip_eps}, anneal {s.anneal_lr})")
+    callback, close = _progress_callback(ctx, name, int(s.steps))
+    try:
+        res = train_adversary(ctx.agent, ctx.eps, s, mode=mode, env_id=ctx.env_id,
+                              seed=ctx.seed, callback=callback)
+    finally:
+        close()
+    if ctx.out_dir is not None:
+        stem = "adversary" if mode == "state" else "director"
+        save_agent(res.adversary, ctx.out_dir / f"{stem}.pt")
+        write_training_history(res, ctx.out_dir / f"{stem}_history.json")
+    if mode == "state":
+        return OptimalAttack(ctx.agent, res.adversary, ctx.eps, ctx.seed)
+    return _paad(ctx.agent, res.adversary, ctx.eps, s.actor_steps, s.actor_objective, ctx.seed)
+
+
+register_attack(AttackEntry(
+    name="optimal", label="\u201cOptimal\u201d", settings=AdversarySettings, training="rl",
+    build=lambda ctx: build_learned_attack(ctx, "optimal", "state"), budget_field="steps",
+    grid=ADVERSARY_GRID, column=60))

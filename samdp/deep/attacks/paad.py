@@ -51,6 +51,7 @@ import numpy as np
 import torch
 
 from .base import AgentTarget, BaseAttack, NumpyLSTMStep, NumpyMLP, pgd_linf, pgd_linf_np, uniform
+from .registry import AttackEntry, register_attack
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",
            "ACTOR_OBJECTIVES", "check_actor_objective"]
@@ -214,3 +215,15 @@ class PAADAttack(BaseAttack):
                  director_steps=self.director.meta.get("steps"),
                  adversary_lrs=self.director.meta.get("adversary_lrs"))
         return d
+
+
+def _register() -> None:
+    from .optimal import ADVERSARY_GRID, AdversarySettings, build_learned_attack
+
+    register_attack(AttackEntry(
+        name="paad", label="PA-AD", settings=AdversarySettings, training="rl",
+        build=lambda ctx: build_learned_attack(ctx, "paad", "direction"), budget_field="steps",
+        grid=ADVERSARY_GRID, column=70))
+
+
+_register()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import BaseAttack
+from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["RandomAttack"]
 
@@ -26,3 +27,10 @@ class RandomAttack(BaseAttack):
 
     def _perturb(self, x: np.ndarray) -> np.ndarray:
         return x + self.rng.uniform(-self.eps, self.eps, size=x.shape).astype(np.float32)
+
+
+def _build(ctx: BuildContext) -> RandomAttack:
+    return RandomAttack(ctx.eps, ctx.seed, obs_dim=ctx.agent.obs_dim)
+
+
+register_attack(AttackEntry(name="random", label="Random", build=_build, column=20))

@@ -27,7 +27,7 @@ discounted return, as the reference's reward filter does.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -38,6 +38,7 @@ from ..bounds import compute_bounds
 from ..networks import MLPValueNet
 from ..normalize import RewardScaler
 from .base import AgentTarget, BaseAttack, NumpyMLP, pgd_linf, pgd_linf_np, step_size, uniform
+from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["SarsaData", "RSSettings", "RS_GRID", "collect_sarsa_data", "td_targets",
            "minibatch_indices", "train_robust_sarsa", "RSAttack"]
@@ -274,3 +275,27 @@ class RSAttack(BaseAttack):
         d.update(eps=self.eps, seed=self.seed, attack_steps=self.steps)
         return d
 
+
+def _build(ctx: BuildContext) -> RSAttack:
+    """Collect the agent's transitions (once per ``ctx.cache``: a whole scan shares them), fit
+    the robust Q function (saved as ``rs_q_eps*_reg*.pt``), attack with it."""
+    s = ctx.settings
+    need = s.iterations * s.steps_per_iteration
+    data: SarsaData | None = ctx.cache.get("rs_data")
+    if data is None or len(data) < need:
+        ctx.log(f"rs: collecting {need} transitions of the agent")
+        data = collect_sarsa_data(ctx.agent, need, ctx.env_id, seed=ctx.seed + 7, gamma=s.gamma)
+        ctx.cache["rs_data"] = data
+    ctx.log(f"rs: training Q (sarsa_eps={s.sarsa_eps}, reg={s.reg}, {s.iterations} iterations)")
+    q_net, hist = train_robust_sarsa(data, s, seed=ctx.seed)
+    meta = {**asdict(s), "final_td_loss": hist[-1]["td_loss"]}
+    if ctx.out_dir is not None:
+        torch.save({"state_dict": q_net.state_dict(), "settings": asdict(s)},
+                   ctx.out_dir / f"rs_q_eps{s.sarsa_eps:g}_reg{s.reg:g}.pt")
+    return RSAttack(ctx.agent, q_net, ctx.eps, steps=s.attack_steps, seed=ctx.seed, meta=meta)
+
+
+register_attack(AttackEntry(
+    name="rs", label="RS", build=_build, settings=RSSettings, training="fitted",
+    budget_field="iterations", budget_unit=RSSettings().steps_per_iteration,
+    grid=tuple({"sarsa_eps": e, "reg": r} for e, r in RS_GRID), column=50))

@@ -11,7 +11,7 @@ The imitator's log-std is not fitted (it stays 0), so MAD weighs all action dime
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -21,6 +21,7 @@ import torch
 from ..networks import LSTMPolicyNet, MLPPolicyNet
 from .base import StatefulTarget
 from .mad import MADAttack, MADSettings
+from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["SnoopingSettings", "record_episodes", "fit_imitator", "SnoopingAttack"]
 
@@ -127,8 +128,22 @@ class SnoopingAttack(MADAttack):
         super().__init__(None, eps, self.snoop.mad, seed, target=StatefulTarget(imitator))
 
     def settings(self) -> dict[str, Any]:
-        from dataclasses import asdict
-
         d = asdict(self.snoop)
         d.update(eps=self.eps, seed=self.seed)
         return d
+
+
+def _build(ctx: BuildContext) -> SnoopingAttack:
+    """Record the victim's episodes, fit the imitator (saved as ``imitator.pt``), attack."""
+    s = ctx.settings
+    ctx.log(f"snooping: recording {s.episodes} victim episodes, fitting the imitator")
+    recorded = record_episodes(ctx.agent, s.episodes, ctx.env_id, seed=ctx.seed + 100_000)
+    imit = fit_imitator(ctx.agent, recorded, s, seed=ctx.seed)
+    if ctx.out_dir is not None:
+        torch.save({"state_dict": imit.state_dict(), "settings": asdict(s)},
+                   ctx.out_dir / "imitator.pt")
+    return SnoopingAttack(imit, ctx.eps, s, ctx.seed)
+
+
+register_attack(AttackEntry(name="snooping", label="Snooping", build=_build,
+                            settings=SnoopingSettings, training="fitted", column=40))

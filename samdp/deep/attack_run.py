@@ -1,0 +1,239 @@
+"""One attack on one agent, by name: build (train) it, run the protocol, summarise.
+
+``run_attack(agent, "mad")`` returns the :class:`AttackResult` that ``python -m samdp.deep.attack``
+writes as ``attack.json``. The attack comes from the registry
+(:data:`samdp.deep.attacks.REGISTRY`); its episodes from :func:`samdp.deep.episodes.run_episodes`
+(episode ``k`` starts from ``reset(seed=seed + k)`` for every attack and for the natural run). For
+parameterised attacks (``rs``, ``optimal``, ``paad``) ``grid=True`` trains every setting of the
+attack's scan and keeps the strongest (lowest mean).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .attacks import Attack, BuildContext, default_eps, get_attack
+from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
+
+__all__ = ["AttackResult", "check_attack", "build_attack", "evaluate_attack", "run_attack",
+           "grid_points"]
+
+Log = Callable[[str], None]
+
+
+def _quiet(msg: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class AttackResult:
+    """One (agent, attack) evaluation; :meth:`to_json` gives the ``attack.json`` fields.
+
+    Attributes: ``attack`` name ("natural" for none); ``eps``; ``episodes`` returns; ``mean``,
+    ``std`` (population), ``min``, ``max``; ``natural_mean`` (NaN if not run); ``settings`` of the
+    attack (of the strongest grid point under a grid); ``env_id``; ``lengths``; ``steps_per_s``
+    (evaluation speed); ``grid`` ((settings, mean) of every grid point, empty without a grid);
+    ``agent`` (where the agent was loaded from, when known).
+    """
+
+    attack: str
+    eps: float
+    episodes: tuple[float, ...]
+    mean: float
+    std: float
+    min: float
+    max: float
+    natural_mean: float
+    settings: dict
+    env_id: str = ""
+    lengths: tuple[int, ...] = ()
+    steps_per_s: float = math.nan
+    grid: tuple = field(default=())
+    agent: str = ""
+
+    @classmethod
+    def from_batch(cls, attack: str, eps: float, b: EpisodeBatch, settings: dict,
+                   natural_mean: float = math.nan, env_id: str = "") -> AttackResult:
+        return cls(attack, float(eps), b.returns, b.mean, b.std, b.min, b.max,
+                   float(natural_mean), dict(settings), env_id or b.env_id, b.lengths,
+                   b.steps_per_s)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["episodes"] = list(self.episodes)
+        d["lengths"] = list(self.lengths)
+        d["grid"] = [{"settings": s, "mean": m} for s, m in self.grid]
+        return _jsonable(d)
+
+    def summary(self) -> str:
+        nat = "" if math.isnan(self.natural_mean) else f" (natural {self.natural_mean:.0f})"
+        return (f"{self.attack} eps={self.eps:g} on {self.env_id}: {self.mean:.1f} +- "
+                f"{self.std:.1f} over {len(self.episodes)} episodes [min {self.min:.0f}, "
+                f"max {self.max:.0f}]{nat}")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def grid_points(name: str, grid: bool | Sequence[dict] = False) -> list[dict]:
+    """The override dicts of one run: ``[{}]`` without a grid, the attack's whole scan for
+    ``grid=True``, or the given list (a reduced scan)."""
+    if grid is True:
+        return get_attack(name).grid_points()
+    return [dict(p) for p in grid] if grid else [{}]
+
+
+def check_attack(name: str, overrides: dict | None = None, steps: int | None = None,
+                 grid: bool | Sequence[dict] = False) -> list[Any]:
+    """Validate an attack request before any work: the name, and the settings of every grid
+    point (``overrides`` merged over each). Returns the settings objects; ``ValueError`` (with
+    the closest names) on an unknown attack or settings key."""
+    entry = get_attack(name)
+    return [entry.make_settings({**(overrides or {}), **p}, steps) for p in grid_points(name, grid)]
+
+
+def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
+                 steps: int | None = None, overrides: dict | None = None,
+                 out_dir: str | Path | None = None, cache: dict | None = None,
+                 log: Log = _quiet, progress: bool = False) -> Attack:
+    """Construct attack ``name`` against ``agent``, training what it needs first.
+
+    Parameters
+    ----------
+    name : str
+        A registered attack (:func:`samdp.deep.attacks.attack_names`).
+    agent : samdp.deep.policy.Agent
+    eps : float
+        l_inf radius, normalised units.
+    seed : int
+    steps : int, optional
+        Training budget in environment steps (sets the entry's ``budget_field``: adversary steps
+        for optimal/paad, Robust Sarsa iterations of 2048 transitions).
+    overrides : dict, optional
+        Fields of the attack's settings dataclass (win over ``steps``).
+    out_dir : path, optional
+        Where trained pieces are saved (``rs_q*.pt``, ``imitator.pt``, ``adversary.pt``,
+        ``director.pt``).
+    cache : dict, optional
+        Shared between calls (Robust Sarsa's data are collected once for a whole scan).
+    log : callable
+        Progress messages.
+    progress : bool
+        A progress bar while an RL-trained attack trains.
+    """
+    entry = get_attack(name)
+    settings = entry.make_settings(overrides, steps)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    ctx = BuildContext(agent, float(eps), settings, int(seed), out,
+                       cache if cache is not None else {}, log, progress)
+    return entry.build(ctx)
+
+
+def evaluate_attack(agent: Any, attack: Attack | None, episodes: int = 50, seed: int = EVAL_SEED,
+                    natural_mean: float = math.nan, batch: int | None = None,
+                    name: str | None = None) -> AttackResult:
+    """Run the protocol for one attack (None: natural) and summarise it."""
+    b = run_episodes(agent, attack, episodes, seed, batch=batch)
+    nm = name or (attack.name if attack is not None else "natural")
+    st = attack.settings() if attack is not None else {}
+    return AttackResult.from_batch(nm, getattr(attack, "eps", 0.0), b, st, natural_mean,
+                                   agent.meta.get("env_id", ""))
+
+
+def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int = 50,
+               seed: int = EVAL_SEED, steps: int | None = None,
+               grid: bool | Sequence[dict] = False, overrides: dict | None = None,
+               natural: bool = True, out_dir: str | Path | None = None,
+               batch: int | None = None, cache: dict | None = None, log: Log = _quiet,
+               progress: bool = False) -> AttackResult:
+    """Attack ``agent`` with attack ``name`` under the evaluation protocol.
+
+    The request (name, settings of every grid point) is validated first; then the natural
+    episodes run (unless ``natural=False``), then the attack is built (trained) and evaluated on
+    the same initial states.
+
+    Parameters
+    ----------
+    agent : samdp.deep.policy.Agent, or str / path
+        The agent, or where to load it from (a run dir, an ``agent.pt``, ``"pretrained:NAME"``;
+        recorded as ``AttackResult.agent``).
+    name : str
+        A registered attack.
+    eps : float, optional
+        l_inf radius in normalised units (default: the environment's,
+        :data:`samdp.deep.attacks.DEFAULT_EPS`).
+    episodes, seed : int
+        Episode ``k`` starts from ``reset(seed=seed + k)``.
+    steps : int, optional
+        Training budget in environment steps (see :func:`build_attack`).
+    grid : bool or list of dict
+        True: the attack's whole scan; a list: those override dicts; the strongest point is kept.
+    overrides : dict, optional
+        Settings applied to every grid point.
+    natural : bool
+        Also run the natural episodes (``natural_mean``; NaN when False).
+    out_dir : path, optional
+        Trained pieces go here (``gridNNN/`` per point under a grid).
+    batch : int, optional
+        Lockstep episodes under the attack (natural episodes always run one at a time).
+    cache : dict, optional
+        Shared between the grid points (and between calls, if given).
+    log : callable
+        Progress messages.
+    progress : bool
+        A progress bar while an RL-trained attack trains.
+
+    Returns
+    -------
+    AttackResult
+        ``to_json()`` is the ``attack.json`` of the attack CLI.
+    """
+    points = grid_points(name, grid)
+    check_attack(name, overrides, steps, points)
+    label = ""
+    if isinstance(agent, str | Path):
+        from .policy import load_agent
+
+        label = str(agent)
+        agent = load_agent(agent, seed=seed)
+    eps = default_eps(agent.meta.get("env_id", "")) if eps is None else float(eps)
+    natural_mean = math.nan
+    if natural:
+        nat = evaluate_attack(agent, None, episodes, seed)
+        natural_mean = nat.mean
+        log(nat.summary())
+    cache = {} if cache is None else cache
+    best: AttackResult | None = None
+    scanned = []
+    for i, ov in enumerate(points):
+        sub = None
+        if out_dir is not None:
+            sub = Path(out_dir) / (f"grid{i:03d}" if len(points) > 1 else "")
+        att = build_attack(name, agent, eps, seed=seed, steps=steps,
+                           overrides={**(overrides or {}), **ov}, out_dir=sub, cache=cache,
+                           log=log, progress=progress)
+        r = evaluate_attack(agent, att, episodes, seed, natural_mean, batch, name)
+        scanned.append((r.settings, r.mean))
+        if len(points) > 1:
+            log(f"  {name} grid {i + 1}/{len(points)} {ov}: {r.mean:.1f}")
+        if best is None or r.mean < best.mean:
+            best = r
+    assert best is not None
+    return replace(best, grid=tuple(scanned) if len(points) > 1 else (), agent=label)
