@@ -20,7 +20,7 @@ import matplotlib
 import torch
 from hopper_curves import NAMES, ROOT, run_dirs
 
-from samdp.deep.evaluate import run_episodes
+from samdp.deep.episodes import run_episodes
 from samdp.deep.policy import load_agent
 
 matplotlib.use("Agg")
@@ -59,7 +59,7 @@ def main() -> None:
                 steps = int(agent.meta["steps"])
                 if steps in rows:  # the final agent is the last checkpoint
                     continue
-                res = run_episodes(agent, agent.meta["env_id"], args.episodes, SEED)
+                res = run_episodes(agent, None, args.episodes, SEED)
                 rows[steps] = {"file": f.name, "steps": steps, "mean": float(res.mean),
                                "std": float(res.std), "episodes": args.episodes}
                 print(f"{key} {f.name}: {steps} steps, {res.mean:.0f}", flush=True)

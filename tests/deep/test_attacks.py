@@ -644,12 +644,13 @@ def test_learned_attack_lrs_follow_the_paper_protocol():
 
 
 def test_rs_grid_subset_is_evenly_spaced_and_keeps_the_ends():
-    from samdp.deep.attack_suite import grid_overrides, rs_grid_subset
+    from samdp.deep.attacks import get_attack
 
-    full = grid_overrides("rs")
-    assert rs_grid_subset(30) == full and rs_grid_subset(99) == full
+    rs = get_attack("rs")
+    full = rs.grid_points()
+    assert len(full) == 30 and rs.grid_subset(30) == full and rs.grid_subset(99) == full
     for n in (2, 3, 6, 10):
-        sub = rs_grid_subset(n)
+        sub = rs.grid_subset(n)
         assert len(sub) == n and sub[0] == full[0] and sub[-1] == full[-1]
         idx = [full.index(x) for x in sub]
         assert idx == sorted(idx) and max(idx[1:] - np.asarray(idx[:-1])) <= -(-29 // (n - 1))

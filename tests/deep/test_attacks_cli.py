@@ -15,7 +15,8 @@ from test_attacks import tiny_agent  # noqa: E402  (pytest puts tests/deep on sy
 from samdp.deep import attack_suite as S  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
 from samdp.deep.attack import parse_overrides  # noqa: E402
-from samdp.deep.attacks import RandomAttack  # noqa: E402
+from samdp.deep.attacks import RandomAttack, attack_names, parse_attacks  # noqa: E402
+from samdp.deep.episodes import run_episodes  # noqa: E402
 from samdp.deep.policy import load_agent, save_agent  # noqa: E402
 
 KEYS = {"attack", "eps", "episodes", "mean", "std", "min", "max", "natural_mean", "settings"}
@@ -74,20 +75,23 @@ def test_suite_json_and_tables(agent_dir):
     w = suite.attacks[suite.worst]
     assert f"**{w.mean:.0f} ± {w.std:.0f}**" in md
     assert md.count("**") == 2
-    assert rf"\bf {w.mean:.0f}$\pm${w.std:.0f}" in tex
-    assert tex.count(r"\bf") == 1
-    with pytest.raises(ValueError, match="unknown attack"):
-        S.parse_attacks("mad,foo")
-    assert S.parse_attacks("all") == list(S.ATTACK_NAMES)
+    assert rf"\textbf{{{w.mean:.0f}$\pm${w.std:.0f}}}" in tex
+    assert tex.count(r"\textbf") == 1
+    assert md.index("Critic") < md.index("Random") < md.index("MAD")  # the paper's column order
+    with pytest.raises(ValueError, match="unknown attack 'foo'"):
+        parse_attacks("mad,foo")
+    with pytest.raises(ValueError, match="did you mean mad"):
+        parse_attacks("mda")
+    assert parse_attacks("all") == list(attack_names())
 
 
 def test_runner_pairs_seeds_and_guards_the_ball(agent_dir):
     agent = load_agent(agent_dir)
-    a = S.run_episodes(agent, None, episodes=3, seed=5, batch=2)
-    b = S.run_episodes(agent, None, episodes=3, seed=5, batch=3)
+    a = run_episodes(agent, None, episodes=3, seed=5, batch=2)
+    b = run_episodes(agent, None, episodes=3, seed=5, batch=3)
     # lockstep batching changes nothing beyond float rounding (batch-size dependent BLAS kernels)
     np.testing.assert_allclose(a.returns, b.returns, rtol=1e-6)
-    zero = S.run_episodes(agent, RandomAttack(0.0, obs_dim=agent.obs_dim), episodes=3, seed=5)
+    zero = run_episodes(agent, RandomAttack(0.0, obs_dim=agent.obs_dim), episodes=3, seed=5)
     np.testing.assert_allclose(zero.returns, b.returns, rtol=1e-6)  # eps = 0: the natural run
 
     class Cheat(RandomAttack):
@@ -95,7 +99,7 @@ def test_runner_pairs_seeds_and_guards_the_ball(agent_dir):
             return obs + 1.0  # leaves the ball, bypassing the projection
 
     with pytest.raises(RuntimeError, match="left the ball"):
-        S.run_episodes(agent, Cheat(0.1, obs_dim=agent.obs_dim), episodes=1, seed=0)
+        run_episodes(agent, Cheat(0.1, obs_dim=agent.obs_dim), episodes=1, seed=0)
 
 
 def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path):

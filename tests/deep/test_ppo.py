@@ -197,21 +197,27 @@ def test_save_load_identical_actions(tmp_path, network):
 
 
 def test_agent_normaliser_is_frozen_during_evaluation():
-    from samdp.deep.evaluate import run_episodes
+    from samdp.deep.attacks import BaseAttack
+    from samdp.deep.episodes import run_episodes
 
     tr = PPOTrainer(tiny_config())
     tr.iterate()
     agent = tr.agent()
     before = agent.normalizer.state_dict()
-    res = run_episodes(agent, "Pendulum-v1", episodes=2, seed=0, max_steps=20)
+    res = run_episodes(agent, None, episodes=2, seed=0, env_id="Pendulum-v1", max_steps=20)
     assert res.lengths == (20, 20)
     after = agent.normalizer.state_dict()
     assert after["rms"]["count"] == before["rms"]["count"]
     np.testing.assert_array_equal(after["rms"]["mean"], before["rms"]["mean"])
     # the hook sees normalised observations and its output is what the agent acts on
     seen = []
-    run_episodes(agent, "Pendulum-v1", episodes=1, seed=0, max_steps=5,
-                 perturb=lambda o: seen.append(o.copy()) or o)
+
+    class Spy(BaseAttack):
+        def _perturb(self, x):
+            seen.append(x.copy())
+            return x
+
+    run_episodes(agent, Spy(0.0), episodes=1, seed=0, env_id="Pendulum-v1", max_steps=5)
     assert len(seen) == 5 and seen[0].dtype == np.float32
     tr.close()
 

@@ -23,7 +23,7 @@ def test_pretrained_loads_and_acts(name):
     assert ev["episodes"] == 50 and ev["agent_steps"] == agent.meta["steps"]
     a, state = agent.act(np.zeros(11), None, deterministic=True)
     assert a.shape == (3,) and np.all(np.abs(a) <= 1.0)
-    from samdp.deep.evaluate import run_episodes
+    from samdp.deep.episodes import run_episodes
 
-    res = run_episodes(agent, "Hopper-v5", episodes=1, seed=0, max_steps=50)
+    res = run_episodes(agent, None, episodes=1, seed=0, max_steps=50)
     assert np.isfinite(res.mean)
