@@ -2,7 +2,7 @@
 
 An attack sees the agent's CLEAN NORMALISED observation ``s`` (the output of the agent's frozen
 normaliser, already clipped to +-``obs_clip``) and returns ``s_hat`` with ``|s_hat - s|_inf <= eps``
-(``eps`` in normalised units, DESIGN.md); the true environment state is untouched. Every attack
+(``eps`` in normalised units); the true environment state is untouched. Every attack
 returns its output through :func:`samdp.deep.attacks.projection.project_linf`.
 
 Normaliser clip. ``s`` is clipped to +-10 before the attack; the ball is centred on that clipped

@@ -1,6 +1,6 @@
 """The one projection onto the l_inf ball, used by every attack and by the SA regulariser.
 
-Perturbations act on NORMALISED observations; ``eps`` is in normalised units (DESIGN.md).
+Perturbations act on NORMALISED observations; ``eps`` is in normalised units.
 """
 
 from __future__ import annotations

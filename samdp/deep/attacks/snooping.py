@@ -28,7 +28,7 @@ __all__ = ["SnoopingSettings", "record_episodes", "fit_imitator", "SnoopingAttac
 
 @dataclass(frozen=True)
 class SnoopingSettings:
-    """Attributes: ``episodes`` recorded victim episodes (reference facts: 50; the paper's appendix
+    """Attributes: ``episodes`` recorded victim episodes (the reference code: 50; the paper's appendix
     says 100); ``epochs``, ``lr``, ``batch_size`` of the imitator regression (Adam, MSE);
     ``mad`` the MAD settings run on the imitator."""
 
