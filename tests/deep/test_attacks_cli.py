@@ -102,14 +102,21 @@ def test_runner_pairs_seeds_and_guards_the_ball(agent_dir):
         run_episodes(agent, Cheat(0.1, obs_dim=agent.obs_dim), episodes=1, seed=0)
 
 
-def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path):
+def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path, capsys):
     """A learned attack's run directory keeps the director and its training history: one entry
-    per PPO iteration, steps increasing to the budget, a held-out score at each selection."""
+    per PPO iteration, steps increasing to the budget, a held-out score at each selection. Its
+    training shows a progress bar with the victim's return (off with --no-progress)."""
     out = tmp_path / "paad"
     rc = attack_main(["--agent", str(agent_dir), "--attack", "paad", "--steps", "384",
                       "--episodes", "2", "--no-natural", "--set", "num_steps=128", "actor_steps=2",
                       "select_every=2", "select_episodes=1", "--out", str(out)])
     assert rc == 0
+    err = capsys.readouterr().err
+    assert "paad adversary" in err and "384/384" in err and "victim_return=" in err
+    rc = attack_main(["--agent", str(agent_dir), "--attack", "optimal", "--steps", "128",
+                      "--episodes", "1", "--no-natural", "--no-progress", "--set", "num_steps=128",
+                      "--out", str(tmp_path / "opt")])
+    assert rc == 0 and "victim_return=" not in capsys.readouterr().err
     assert (out / "director.pt").exists()
     doc = json.loads((out / "director_history.json").read_text())
     steps = [r["steps"] for r in doc["history"]]
