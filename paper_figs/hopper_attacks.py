@@ -21,12 +21,14 @@ from pathlib import Path
 
 import matplotlib
 
+from samdp.deep.attacks import REGISTRY, attack_names
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-LABELS = {"critic": "Critic", "random": "Random", "mad": "MAD", "snooping": "Snooping",
-          "rs": "RS", "optimal": '"Optimal"', "paad": "PA-AD"}
+#: Bar labels, in the registry's column order.
+LABELS = {n: REGISTRY[n].label for n in attack_names()}
 COLORS = {"optimal": "C3", "paad": "C0"}
 
 
