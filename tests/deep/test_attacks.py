@@ -442,6 +442,21 @@ def test_train_adversary_with_project_ppo(agents):
     assert np.abs(att.perturb(s) - s).max() <= 0.075 + 1e-6
 
 
+def test_adversary_env_needs_a_victim_with_numpy_copies_and_training_registers_nothing(agents):
+    """The victim reaches the adversary's env through ``env_fn`` (no Gymnasium id is registered
+    while an adversary trains); a policy network without numpy copies is refused, not run by a
+    slower second code path."""
+    from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
+
+    victim = tiny_agent("mlp", seed=9)
+    victim.policy_net.mean_net.append(torch.nn.ReLU())  # not the Linear/Tanh family
+    with pytest.raises(ValueError, match="no numpy copy"):
+        AdversaryEnv("Hopper-v5", victim, eps=0.075)
+    ids = set(gym.registry)
+    train_adversary(agents["mlp"], 0.075, AdversarySettings(steps=64, num_steps=64))
+    assert set(gym.registry) == ids
+
+
 @pytest.mark.parametrize("kind,setting,expect", [("lstm", None, 1), ("mlp", None, 32),
                                                   ("lstm", 4, 4)])
 def test_adversary_minibatches_default_by_family_and_can_be_set(agents, kind, setting, expect):
