@@ -7,7 +7,7 @@
 # policy and value lr in {3e-4, 1e-3, 3e-3}; attack_atla_lstm_sappo_hopper_scan.py: {1e-3, 3e-3, 1e-2}),
 # the three policy rates covering both; the victim's own 3e-4 learns far slower on Hopper.
 # Agents trained beforehand by `python -m samdp.deep.train` with the same settings can be adopted:
-#   python -m samdp.deep.sweep_adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \
+#   python -m samdp.deep.sweep.adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \
 #       --run ppo:0=runs/hopper-ppo --run atla-ppo-lstm-sa:0=runs/hopper-atla-lstm-sa
 #   nohup python -m samdp.deep.sweep bench/sweeps/hopper_ppo_vs_atla_2m.yaml --workers 2 &
 # Trial ids do not depend on the spec's name or on its other setups, so a copy of this spec with

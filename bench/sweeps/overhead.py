@@ -1,6 +1,6 @@
 """Sweep infrastructure overhead and backend agreement: the same spec on every backend.
 
-    python bench/sweeps/overhead.py                 # toy.yaml (384 toy trials): per-trial overhead
+    python bench/sweeps/overhead.py                 # tests/deep/specs/toy.yaml (384 toy trials)
     python bench/sweeps/overhead.py --spec bench/sweeps/tiny.yaml   # 4 real trials
 
 Runs the spec inline (``--workers 0``), on the local process pool and on a local Ray (if
@@ -16,11 +16,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from samdp.deep.sweep import run_sweep
-from samdp.deep.sweep_backends import make_backend
-from samdp.deep.sweep_spec import load_spec
+from samdp.deep.sweep.backends import make_backend
+from samdp.deep.sweep.kinds import register_kind
+from samdp.deep.sweep.runner import run_sweep
+from samdp.deep.sweep.spec import load_spec
 
-HERE = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parents[2]
+TESTS = REPO / "tests" / "deep"
+register_kind("toy", TESTS / "sweep_toy.py")  # the toy kind of the test suite
 
 
 def results(out: Path) -> list:
@@ -30,7 +33,7 @@ def results(out: Path) -> list:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--spec", default=str(HERE / "toy.yaml"))
+    p.add_argument("--spec", default=str(TESTS / "specs" / "toy.yaml"))
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
     spec = load_spec(args.spec)

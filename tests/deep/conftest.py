@@ -21,3 +21,16 @@ def tiny_config(**kw):
                 epochs=2, tensorboard=False, checkpoint_every=0)
     base.update(kw)
     return PPOConfig(**base)
+
+
+def _register_toy_kind():
+    """``kind: toy`` sweep specs run tests/deep/sweep_toy.py (a file path: spawned and Ray workers
+    import it from there)."""
+    from pathlib import Path
+
+    from samdp.deep.sweep.kinds import register_kind
+
+    register_kind("toy", Path(__file__).resolve().parent / "sweep_toy.py")
+
+
+_register_toy_kind()

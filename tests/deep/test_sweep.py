@@ -12,11 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
+import sweep_toy
 import yaml
 
-from samdp.deep.sweep import main, run_sweep
-from samdp.deep.sweep_backends import InlineBackend, LocalBackend, make_backend
-from samdp.deep.sweep_spec import (
+from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
+from samdp.deep.sweep.runner import main, run_sweep
+from samdp.deep.sweep.spec import (
     AgentScore,
     SpecError,
     Trial,
@@ -26,7 +27,7 @@ from samdp.deep.sweep_spec import (
     select_median,
     train_trials,
 )
-from samdp.deep.sweep_trials import attempts
+from samdp.deep.sweep.trials import attempts
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -122,7 +123,7 @@ def test_killed_sweep_resumes_each_trial_exactly_once(tmp_path):
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text(yaml.safe_dump(d))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "samdp.deep.sweep", str(spec_file), "--out", str(out),
+    cmd = [sys.executable, "-c", sweep_toy.CLI, str(spec_file), "--out", str(out),
            "--workers", "1", "--no-progress"]
     p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
@@ -294,7 +295,8 @@ def test_example_specs_parse():
     from samdp.deep.methods import method_names
 
     parsed = 0
-    for p in sorted((REPO / "bench" / "sweeps").glob("*.yaml")):
+    for p in sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
+                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")]):
         methods = yaml.safe_load(p.read_text())["train"]["methods"]
         if yaml.safe_load(p.read_text()).get("kind") == "deep" and \
                 not set(methods) <= set(method_names()):

@@ -1,15 +1,15 @@
-"""Adopting a finished `samdp.deep.train` run as a sweep's training trial (samdp.deep.sweep_adopt)."""
+"""Adopting a finished `samdp.deep.train` run as a sweep's training trial (samdp.deep.sweep.adopt)."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from samdp.deep.sweep import run_sweep
-from samdp.deep.sweep_adopt import adopt_run, main
-from samdp.deep.sweep_backends import InlineBackend
-from samdp.deep.sweep_spec import SpecError, load_spec, train_trials
-from samdp.deep.sweep_trials import execute_trial, read_done
+from samdp.deep.sweep.adopt import adopt_run, main
+from samdp.deep.sweep.backends import InlineBackend
+from samdp.deep.sweep.runner import run_sweep
+from samdp.deep.sweep.spec import SpecError, load_spec, train_trials
+from samdp.deep.sweep.trials import execute_trial, read_done
 from samdp.deep.train import main as train_main
 
 REPO = Path(__file__).resolve().parents[2]

@@ -10,14 +10,15 @@ import sys
 from pathlib import Path
 
 import pytest
+import sweep_toy
 import yaml
 
 ray = pytest.importorskip("ray")
 
-from samdp.deep.sweep import run_sweep  # noqa: E402
-from samdp.deep.sweep_backends import LocalBackend, RayBackend  # noqa: E402
-from samdp.deep.sweep_spec import load_spec, parse_spec  # noqa: E402
-from samdp.deep.sweep_trials import attempts  # noqa: E402
+from samdp.deep.sweep.backends import LocalBackend, RayBackend  # noqa: E402
+from samdp.deep.sweep.runner import run_sweep  # noqa: E402
+from samdp.deep.sweep.spec import load_spec, parse_spec  # noqa: E402
+from samdp.deep.sweep.trials import attempts  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -75,7 +76,7 @@ def test_cli_connects_to_a_running_cluster_by_address(ray_cluster, tmp_path):
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(spec))
     address = ray.get_runtime_context().gcs_address
-    cmd = [sys.executable, "-m", "samdp.deep.sweep", str(f), "--backend", "ray", "--address",
+    cmd = [sys.executable, "-c", sweep_toy.CLI, str(f), "--backend", "ray", "--address",
            address, "--out", str(tmp_path / "ray"), "--no-progress"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from samdp.deep.sweep import run_sweep
-from samdp.deep.sweep_backends import InlineBackend
-from samdp.deep.sweep_spec import load_spec
+from samdp.deep.sweep.backends import InlineBackend
+from samdp.deep.sweep.runner import run_sweep
+from samdp.deep.sweep.spec import load_spec
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "paper_figs"))
@@ -78,7 +78,7 @@ def test_table2_bolds_the_most_robust_method_per_env(hand_made):
 
 def test_tables_from_a_toy_sweep(tmp_path, capsys):
     out = tmp_path / "sweep"
-    res = run_sweep(load_spec(REPO / "bench" / "sweeps" / "toy.yaml"), out, InlineBackend(),
+    res = run_sweep(load_spec(REPO / "tests" / "deep" / "specs" / "toy.yaml"), out, InlineBackend(),
                     progress=False)
     assert res.complete
     assert tables.main([str(out), "--out-dir", str(tmp_path / "t")]) == 0
@@ -107,7 +107,7 @@ def test_tables_say_when_there_is_no_data(tmp_path, capsys):
 
 
 def test_kappa_figure_from_a_toy_sweep(tmp_path, capsys):
-    spec = load_spec(REPO / "bench" / "sweeps" / "toy_kappa.yaml")
+    spec = load_spec(REPO / "tests" / "deep" / "specs" / "toy_kappa.yaml")
     out = tmp_path / "k"
     assert run_sweep(spec, out, InlineBackend(), progress=False).complete
     pts, env = kappa_sweep.kappa_points(tables.load_setups([out])[0], None, "sa-ppo")

@@ -1,6 +1,6 @@
 """Where trials run: in-process, a local process pool, or Ray.
 
-Every backend runs the same pure function, :func:`samdp.deep.sweep_trials.execute_trial`, on the
+Every backend runs the same pure function, :func:`samdp.deep.sweep.trials.execute_trial`, on the
 same payloads, with one torch/BLAS thread per worker, so results do not depend on the backend
 (tested: a local and a Ray sweep of the same spec give bit-identical results).
 
@@ -22,7 +22,7 @@ from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
-from .sweep_trials import THREAD_ENV, execute_trial, limit_threads
+from .trials import THREAD_ENV, execute_trial, limit_threads
 
 __all__ = ["Backend", "InlineBackend", "LocalBackend", "RayBackend", "make_backend", "BACKENDS"]
 

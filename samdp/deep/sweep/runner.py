@@ -3,31 +3,31 @@
 ``python -m samdp.deep.sweep SPEC.yaml [--out DIR] [--backend local|ray] [--address ADDR]
 [--resume] [--workers N] [--dry-run]``
 
-The spec format is documented in :mod:`samdp.deep.sweep_spec`; examples are in ``bench/sweeps/``.
+The spec format is documented in :mod:`samdp.deep.sweep.spec`; examples are in ``bench/sweeps/``.
 A sweep runs in four stages, each waiting for the one before:
 
 1. ``train``: one trial per (env, method, training-grid point, seed);
 2. ``attack``: the attack suite (every attack, every grid point) on every trained agent;
 3. selection: per setup (env, method, grid point), rank the agents by their worst mean return
    under the selection attacks (paper: random, critic, MAD, RS; each at its strongest grid point)
-   and take the median (:func:`samdp.deep.sweep_spec.select_median`), as in the paper's
+   and take the median (:func:`samdp.deep.sweep.spec.select_median`), as in the paper's
    protocol (21 agents per setup);
 4. ``learned``: the learned attacks (``optimal``, ``paad``) on the selected agents.
 
 Outputs in DIR: ``trials/<id>/`` (one self-contained directory per trial, see
-:mod:`samdp.deep.sweep_trials`), ``sweep.json`` (the resolved spec), ``selection.json``,
+:mod:`samdp.deep.sweep.trials`), ``sweep.json`` (the resolved spec), ``selection.json``,
 ``results.jsonl`` (one line per finished trial; appended as trials finish, rewritten in a fixed
 order at the end) and ``summary.json`` (per setup: every agent's natural return and attack
 results, the selected agent, its strongest attack). ``paper_figs/tables.py`` reads the summary.
 
-Resuming: trials are content-addressed (:func:`samdp.deep.sweep_spec.trial_id`) and a trial is
+Resuming: trials are content-addressed (:func:`samdp.deep.sweep.spec.trial_id`) and a trial is
 finished exactly when its ``done.json`` exists, so re-running the same command (or with
 ``--resume``) skips finished trials and reruns the others from scratch; a failed trial (its
 traceback in ``trials/<id>/error.json``) is retried on the next run. Exit status: 0 when every
 trial finished, 1 otherwise. Each ``done.json`` records a digest of the library's code; the
 summary lists them and warns when trials were run by different code versions.
 
-Backends (:mod:`samdp.deep.sweep_backends`): ``local`` (a spawned process pool, ``--workers``
+Backends (:mod:`samdp.deep.sweep.backends`): ``local`` (a spawned process pool, ``--workers``
 processes, default the CPU count; ``--workers 0`` runs in this process) and ``ray`` (Ray core
 tasks, one CPU each; the ``[ray]`` extra). With ``--address`` the sweep joins an existing Ray
 cluster: every node needs the same ``samdp`` installed, and DIR must be on a file system all
@@ -51,8 +51,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .sweep_backends import BACKENDS, Backend, make_backend
-from .sweep_spec import (
+from .backends import BACKENDS, Backend, make_backend
+from .kinds import KIND_MODULES
+from .spec import (
     SWEEP_FORMAT,
     SpecError,
     SweepSpec,
@@ -64,7 +65,7 @@ from .sweep_spec import (
     setup_key,
     train_trials,
 )
-from .sweep_trials import read_done, write_json_atomic
+from .trials import read_done, write_json_atomic
 
 __all__ = ["SweepResult", "run_sweep", "summarize", "main", "build_parser", "default_out"]
 
@@ -154,7 +155,8 @@ def _alive(pid: int) -> bool:
 
 def _payload(out: Path, t: Trial) -> dict[str, Any]:
     return {"id": t.id, "dir": str((out / "trials" / t.id).resolve()), "params": t.params,
-            "deps": {dep: str((out / "trials" / dep).resolve()) for dep in t.deps}}
+            "deps": {dep: str((out / "trials" / dep).resolve()) for dep in t.deps},
+            "kind_module": KIND_MODULES.get(t.params["kind"])}
 
 
 def _prepare(out: Path, t: Trial) -> None:
@@ -281,11 +283,11 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
     Parameters
     ----------
     spec : SweepSpec
-        From :func:`samdp.deep.sweep_spec.load_spec`.
+        From :func:`samdp.deep.sweep.spec.load_spec`.
     out : path
         Output directory (created).
     backend : Backend
-        From :func:`samdp.deep.sweep_backends.make_backend`; not closed here.
+        From :func:`samdp.deep.sweep.backends.make_backend`; not closed here.
     progress : bool
         tqdm bars on stderr.
     log : file, optional

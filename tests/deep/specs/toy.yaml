@@ -1,6 +1,5 @@
-# Infrastructure check without MuJoCo or torch: deterministic stand-in trials (kind: toy).
-#   python -m samdp.deep.sweep bench/sweeps/toy.yaml --workers 2
-#   python paper_figs/tables.py runs/sweeps/toy
+# Infrastructure check without MuJoCo or torch: deterministic stand-in trials (kind: toy, the test
+# kind of tests/deep/sweep_toy.py; run by tests/deep/test_tables.py and bench/sweeps/overhead.py).
 name: toy
 kind: toy
 train:

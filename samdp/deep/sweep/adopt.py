@@ -1,6 +1,6 @@
 """Adopt finished training runs into a sweep as its training trials.
 
-``python -m samdp.deep.sweep_adopt SPEC.yaml --run METHOD:SEED=RUN_DIR [--run ...] [--out DIR]
+``python -m samdp.deep.sweep.adopt SPEC.yaml --run METHOD:SEED=RUN_DIR [--run ...] [--out DIR]
 [--env ENV_ID]``
 
 A training run made by ``python -m samdp.deep.train`` with the same environment, method, seed,
@@ -9,7 +9,7 @@ budget and overrides as a sweep's training trial computes the same agent as that
 stages (attack suite, median selection, learned attacks) run on agents trained beforehand,
 without training them again:
 
-    python -m samdp.deep.sweep_adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \\
+    python -m samdp.deep.sweep.adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \\
         --run ppo:0=runs/hopper-ppo --run atla-ppo-lstm-sa:0=runs/hopper-atla-lstm-sa
     python -m samdp.deep.sweep bench/sweeps/hopper_ppo_vs_atla_2m.yaml
 
@@ -34,8 +34,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .sweep_spec import SpecError, SweepSpec, Trial, load_spec, train_trials
-from .sweep_trials import code_digest, read_done, train_argv, train_result, write_json_atomic
+from .spec import SpecError, SweepSpec, Trial, load_spec, train_trials
+from .deep_trials import train_argv, train_result
+from .trials import code_digest, read_done, write_json_atomic
 
 __all__ = ["adopt_run", "expected_config", "LOGGING_FIELDS", "RUN_FILES", "main"]
 
@@ -61,7 +62,7 @@ def _find_trial(spec: SweepSpec, env: str | None, method: str, seed: int) -> Tri
 def expected_config(trial: Trial) -> tuple[dict[str, Any], dict[str, Any]]:
     """The fully resolved training config of ``trial``, as ``samdp.deep.train`` would write it,
     and the config class's defaults."""
-    from .train import build_parser, resolve_config
+    from ..train import build_parser, resolve_config
 
     with tempfile.TemporaryDirectory() as tmp:
         argv = train_argv(trial.params, Path(tmp), Path(tmp) / "overrides.json")
@@ -96,8 +97,8 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     """
     import torch
 
-    from .policy import load_agent
-    from .sweep import _prepare
+    from ..policy import load_agent
+    from .runner import _prepare
 
     trial = _find_trial(spec, env, method, seed)
     tdir = out / "trials" / trial.id
@@ -144,9 +145,9 @@ def _parse_run(s: str) -> tuple[str, int, Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .sweep import default_out
+    from .runner import default_out
 
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep_adopt", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.adopt", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="sweep spec (YAML)")
     p.add_argument("--run", action="append", type=_parse_run, required=True,

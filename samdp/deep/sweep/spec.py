@@ -2,15 +2,14 @@
 
 A sweep is ``envs x methods x (training grid) x seeds`` agents, each then attacked by a suite of
 attacks (each attack possibly over a grid of its hyperparameters); the paper's protocol then picks,
-per setup, the agent of median robustness and attacks it with the learned attacks
-(``reference-code-facts.md``, "Evaluation protocol"). This module is plain Python: it imports
-torch only to check a ``kind: deep`` spec's config overrides against the trainers' config classes
-(a ``kind: toy`` spec needs neither torch nor MuJoCo).
+per setup, the agent of median robustness (21 agents per setup in the paper) and attacks it with
+the learned attacks. This module is plain Python: a ``kind: deep`` spec's checks import torch only
+to compare its config overrides with the trainers' config classes (:mod:`samdp.deep.sweep.kinds`).
 
 Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
 
     name: tiny                    # used for the default output dir runs/sweeps/<name>
-    kind: deep                    # "deep" (samdp.deep.train / attacks) or "toy" (built-in, tests)
+    kind: deep                    # "deep" (the library's training and attacks) or a registered kind
     train:
       envs: [Pendulum-v1]
       methods: [ppo, ppo-lstm]
@@ -53,6 +52,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .kinds import KIND_MODULES, load_kind
+
 __all__ = [
     "SpecError",
     "SweepSpec",
@@ -83,7 +84,6 @@ KNOWN_ATTACKS = ("random", "critic", "mad", "rs", "snooping", "optimal", "paad")
 GRID_KEY = "grid_in_trial"
 #: Attacks that train an adversary (run on the selected agents only, by default).
 LEARNED_ATTACKS = ("optimal", "paad")
-KINDS = ("deep", "toy")
 
 
 class SpecError(ValueError):
@@ -197,7 +197,8 @@ class SweepSpec:
     name : str
         Sweep name; the default output directory is ``runs/sweeps/<name>``.
     kind : str
-        ``"deep"`` (real training and attacks) or ``"toy"`` (deterministic stand-ins for tests).
+        ``"deep"`` (real training and attacks) or a kind registered with
+        :func:`samdp.deep.sweep.kinds.register_kind`.
     train : TrainSpec
     suite : tuple of AttackSpec
         Attacks run on every trained agent.
@@ -374,51 +375,6 @@ def _attack(entry: Any, where: str, known: tuple[str, ...], default_episodes: in
                       learned=learned, split=split)
 
 
-def _known_methods(kind: str) -> list[str] | None:
-    if kind == "toy":
-        return None
-    from .methods import method_names
-
-    return method_names()
-
-
-def _known_attacks(kind: str) -> tuple[str, ...]:
-    if kind == "toy":
-        return KNOWN_ATTACKS
-    try:
-        from . import attack_suite  # type: ignore[attr-defined]
-
-        names = getattr(attack_suite, "ATTACK_NAMES", None)
-        if names:
-            return tuple(dict.fromkeys([*names, *LEARNED_ATTACKS]))
-    except ImportError:
-        pass
-    return KNOWN_ATTACKS
-
-
-def _check_overrides(kind: str, methods: tuple[str, ...], d: dict, where: str) -> None:
-    """Unknown config fields fail here, at the door, not hours later in a worker."""
-    if kind == "toy" or not d:
-        return
-    import dataclasses
-
-    from .methods import get_method
-
-    for m in methods:
-        try:
-            cfg_cls = get_method(m).load_trainer().config_cls
-        except ImportError as e:
-            raise SpecError(f"{where}: the trainer of method {m!r} cannot be imported ({e}); "
-                            f"cannot check its config fields") from None
-        fields = [f.name for f in dataclasses.fields(cfg_cls)]
-        for k in d:
-            if k not in fields:
-                close = difflib.get_close_matches(k, fields, n=2)
-                hint = f"; did you mean {' or '.join(close)}?" if close else ""
-                raise SpecError(f"{where}: {k!r} is not a training config field of method "
-                                f"{m!r}{hint}")
-
-
 def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     """Validate a spec mapping (as loaded from YAML) into a :class:`SweepSpec`.
 
@@ -434,8 +390,10 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
                         f"got {type(d).__name__}")
     _check_keys(d, ["name", "kind", "out", "train", "attacks", "selection"], w)
     kind = d.get("kind", "deep")
-    if kind not in KINDS:
-        raise SpecError(f"{w}: kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind not in KIND_MODULES:
+        raise SpecError(f"{w}: kind must be one of {', '.join(sorted(KIND_MODULES))}, "
+                        f"got {kind!r}")
+    kind_mod = load_kind(kind)
     name = d.get("name", Path(source).stem if source != "<spec>" else "sweep")
     if not isinstance(name, str) or not name or "/" in name:
         raise SpecError(f"{w}: name must be a non-empty string without '/', got {name!r}")
@@ -450,15 +408,8 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
             raise SpecError(f"{w}: train.{req} is required")
     envs = _str_list(t["envs"], f"{w}: train.envs")
     methods = _str_list(t["methods"], f"{w}: train.methods")
-    if kind == "deep":
-        from .envs import check_env_id
-
-        for e in envs:
-            try:
-                check_env_id(e)
-            except ValueError as err:
-                raise SpecError(f"{w}: train.envs: {err}") from None
-    known_m = _known_methods(kind)
+    kind_mod.check_envs(envs, f"{w}: train.envs")
+    known_m = kind_mod.known_methods()
     if known_m is not None:
         for m in methods:
             if m not in known_m:
@@ -471,17 +422,17 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     for k, v in per_method.items():
         if k not in methods:
             raise SpecError(f"{w}: train.per_method.{k}: not one of train.methods {list(methods)}")
-        _check_overrides(kind, (k,), _mapping(v, f"{w}: train.per_method.{k}"),
+        kind_mod.check_overrides((k,), _mapping(v, f"{w}: train.per_method.{k}"),
                          f"{w}: train.per_method.{k}")
     for k, v in per_env.items():
         if k not in envs:
             raise SpecError(f"{w}: train.per_env.{k}: not one of train.envs {list(envs)}")
-        _check_overrides(kind, methods, _mapping(v, f"{w}: train.per_env.{k}"),
+        kind_mod.check_overrides(methods, _mapping(v, f"{w}: train.per_env.{k}"),
                          f"{w}: train.per_env.{k}")
     overrides = _mapping(t.get("overrides"), f"{w}: train.overrides")
     grid = _grid(t.get("grid"), f"{w}: train.grid")
-    _check_overrides(kind, methods, overrides, f"{w}: train.overrides")
-    _check_overrides(kind, methods, dict.fromkeys(grid), f"{w}: train.grid")
+    kind_mod.check_overrides(methods, overrides, f"{w}: train.overrides")
+    kind_mod.check_overrides(methods, dict.fromkeys(grid), f"{w}: train.grid")
     for k in ("env_id", "method", "seed", "total_steps"):
         if k in overrides or k in grid:
             raise SpecError(f"{w}: train: set {k!r} through train.envs/methods/seeds/steps, "
@@ -497,7 +448,7 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     a = _mapping(d.get("attacks"), f"{w}: attacks")
     _check_keys(a, ["episodes", "eps", "seed", "suite", "learned"], f"{w}: attacks")
     episodes = _pos_int(a.get("episodes", 10), f"{w}: attacks.episodes")
-    known_a = _known_attacks(kind)
+    known_a = kind_mod.known_attacks()
     suite_raw, learned_raw = a.get("suite") or [], a.get("learned") or []
     for key, raw in (("suite", suite_raw), ("learned", learned_raw)):
         if not isinstance(raw, list):
@@ -543,18 +494,11 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
 
 
 def _paper_eps(kind: str, env_id: str, where: str) -> float:
-    """The paper's radius for ``env_id`` (from the attack library) when the spec gives none."""
-    if kind == "deep":
-        try:
-            from .attacks.base import default_eps
-        except ImportError:
-            default_eps = None
-        if default_eps is not None:
-            try:
-                return float(default_eps(env_id))
-            except ValueError as err:
-                raise SpecError(f"{where}: attacks.eps: {err}") from None
-    raise SpecError(f"{where}: attacks.eps has no radius for {env_id} (add it or 'default')")
+    """The kind's default radius for ``env_id`` when the spec gives none."""
+    fn = getattr(load_kind(kind), "paper_eps", None)
+    if fn is None:
+        raise SpecError(f"{where}: attacks.eps has no radius for {env_id} (add it or 'default')")
+    return fn(env_id, where)
 
 
 def _eps(v: Any, where: str) -> float:

@@ -1,0 +1,210 @@
+"""The ``deep`` trial kind: training and attack trials run by the library.
+
+A training trial calls :func:`samdp.deep.train_agent` on the config that
+:func:`samdp.deep.resolve_config` builds from the trial's parameters (the sweep's defaults
+:data:`SWEEP_TRAIN_DEFAULTS`, then the spec's overrides), then evaluates the agent without attack;
+an attack trial runs :func:`samdp.deep.attack_suite.run_attack` on a trained agent.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import GRID_KEY, KNOWN_ATTACKS, LEARNED_ATTACKS, SpecError
+from .trials import episode_stats
+
+__all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "check_overrides",
+           "paper_eps", "SWEEP_TRAIN_DEFAULTS", "agent_digest", "evaluate_natural",
+           "train_result"]
+
+
+#: Sweep defaults for training (a spec's overrides win): no TensorBoard, checkpoint only at the end.
+SWEEP_TRAIN_DEFAULTS = {"tensorboard": False, "checkpoint_every": 0, "threads": 1}
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("samdp", "torch", "gymnasium", "mujoco"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "absent"
+    return out
+
+
+def agent_digest(agent: Any) -> str:
+    """SHA-256 (16 hex) of an agent's parameters and normaliser statistics, in a fixed order."""
+    h = hashlib.sha256()
+    for net in (agent.policy_net, agent.value_net):
+        for k, v in sorted(net.state_dict().items()):
+            h.update(k.encode())
+            h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    for k, v in sorted(agent.normalizer.rms.state_dict().items()):
+        h.update(k.encode())
+        h.update(np.asarray(v, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[str, Any]:
+    """Deterministic (mean-action) episodes without attack, by the attack suite's episode runner.
+
+    Episode ``k`` starts from ``reset(seed=seed + k)``, as every attack's episode ``k``
+    (:func:`samdp.deep.attack_suite.run_episodes`), so natural and attacked returns of an agent
+    are measured from the same initial states.
+    """
+    from ..attack_suite import run_episodes
+
+    return episode_stats(run_episodes(agent, None, episodes, seed, env_id=env_id).returns)
+
+
+def train_argv(params: dict[str, Any], run_dir: Path, overrides_file: Path) -> list[str]:
+    """``samdp.deep.train`` arguments of a training trial; writes its overrides (the sweep's
+    defaults, then the trial's) to ``overrides_file``."""
+    overrides = {**SWEEP_TRAIN_DEFAULTS, **params["overrides"]}
+    overrides_file.write_text(json.dumps(overrides, indent=1, sort_keys=True) + "\n")
+    return ["--env", params["env"], "--method", params["method"], "--steps", str(params["steps"]),
+            "--seed", str(params["seed"]), "--out", str(run_dir), "--config",
+            str(overrides_file), "--no-progress"]
+
+
+def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """A training trial's result: the natural evaluation of ``agent`` and its identity."""
+    natural = evaluate_natural(agent, params["env"], params["eval_episodes"],
+                               params["eval_seed"])
+    return {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
+            "agent_digest": agent_digest(agent), "agent": "run/agent.pt",
+            "steps_trained": int(agent.meta.get("steps", 0)), "versions": _versions()}
+
+
+def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
+    import torch
+
+    from ..policy import load_agent
+    from ..train import main as train_main
+
+    torch.set_num_threads(1)
+    run_dir = d / "run"
+    argv = train_argv(params, run_dir, d / "overrides.json")
+    try:
+        rc = train_main(argv)
+    except SystemExit as e:  # argparse's parser.exit on a bad config
+        raise RuntimeError(f"samdp.deep.train rejected {argv}: exit {e.code} (see log.txt)") \
+            from None
+    if rc != 0:
+        raise RuntimeError(f"samdp.deep.train exited with {rc} (see log.txt)")
+    return train_result(load_agent(run_dir), params)
+
+
+def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
+    """One attack (one setting, or a whole grid in one trial) on one agent, by
+    :func:`samdp.deep.attack_suite.run_attack`; trained pieces are saved in ``attack/``."""
+    import torch
+
+    from ..attack_suite import run_attack
+    from ..policy import load_agent
+
+    torch.set_num_threads(1)
+    agent = load_agent(Path(deps[params["agent"]]) / "run" / "agent.pt")
+    overrides = dict(params["params"])
+    grid = overrides.pop(GRID_KEY, False)
+    res = run_attack(params["attack"], agent, params["eps"], episodes=params["episodes"],
+                     seed=params["seed"], steps=params["steps"], grid=grid, overrides=overrides,
+                     out_dir=d / "attack", log=print)
+    out: dict[str, Any] = {"attack": episode_stats(list(res.episodes)),
+                           "settings": _plain(res.settings)}
+    if res.grid:
+        out["grid"] = [{"settings": _plain(st), "mean": float(m)} for st, m in res.grid]
+    return out
+
+
+def _plain(x: Any) -> Any:
+    """JSON-able copy: tuples to lists, numpy scalars to numbers, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, str | bytes):
+        x = x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if x is None or isinstance(x, bool | int | float | str):
+        return x
+    return str(x)
+
+
+
+
+# ---------------------------------------------------------------------------------------------
+# spec checks of the deep kind
+
+
+def known_methods() -> list[str]:
+    """The registered training methods (:func:`samdp.deep.methods.method_names`)."""
+    from ..methods import method_names
+
+    return method_names()
+
+
+def known_attacks() -> tuple[str, ...]:
+    """The attack names a deep spec may use."""
+    try:
+        from .. import attack_suite  # type: ignore[attr-defined]
+
+        names = getattr(attack_suite, "ATTACK_NAMES", None)
+        if names:
+            return tuple(dict.fromkeys([*names, *LEARNED_ATTACKS]))
+    except ImportError:
+        pass
+    return KNOWN_ATTACKS
+
+
+def check_envs(envs: tuple[str, ...], where: str) -> None:
+    """``SpecError`` for an environment id the library does not know."""
+    from ..envs import check_env_id
+
+    for e in envs:
+        try:
+            check_env_id(e)
+        except ValueError as err:
+            raise SpecError(f"{where}: {err}") from None
+
+
+def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
+    """Unknown config fields fail here, at the door, not hours later in a worker."""
+    if not d:
+        return
+    import dataclasses
+
+    from ..methods import get_method
+
+    for m in methods:
+        try:
+            cfg_cls = get_method(m).load_trainer().config_cls
+        except ImportError as e:
+            raise SpecError(f"{where}: the trainer of method {m!r} cannot be imported ({e}); "
+                            f"cannot check its config fields") from None
+        fields = [f.name for f in dataclasses.fields(cfg_cls)]
+        for k in d:
+            if k not in fields:
+                close = difflib.get_close_matches(k, fields, n=2)
+                hint = f"; did you mean {' or '.join(close)}?" if close else ""
+                raise SpecError(f"{where}: {k!r} is not a training config field of method "
+                                f"{m!r}{hint}")
+
+
+def paper_eps(env_id: str, where: str) -> float:
+    """The paper's radius for ``env_id`` (from the attack library) when the spec gives none."""
+    from ..attacks.base import default_eps
+
+    try:
+        return float(default_eps(env_id))
+    except ValueError as err:
+        raise SpecError(f"{where}: attacks.eps: {err}") from None
