@@ -18,7 +18,7 @@ import torch
 
 from samdp.deep import attack_suite as S
 from samdp.deep.policy import load_agent
-from samdp.deep.sweep.spec import AgentScore, select_median
+from samdp.deep.sweep.selection import AgentScore, select_median
 
 CHEAP = ("random", "critic", "mad", "rs")
 

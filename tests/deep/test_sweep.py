@@ -16,17 +16,10 @@ import sweep_toy
 import yaml
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
+from samdp.deep.sweep.plan import Trial, train_trials
 from samdp.deep.sweep.runner import main, run_sweep
-from samdp.deep.sweep.spec import (
-    AgentScore,
-    SpecError,
-    Trial,
-    load_spec,
-    parse_spec,
-    score_agents,
-    select_median,
-    train_trials,
-)
+from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
+from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
 from samdp.deep.sweep.trials import attempts
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,6 +1,7 @@
 """Sweeps: train environments x methods x seeds, attack every agent, pick median agents.
 
-Modules: :mod:`~samdp.deep.sweep.spec` (the YAML spec and the trials it names),
+Modules: :mod:`~samdp.deep.sweep.spec` (the YAML spec), :mod:`~samdp.deep.sweep.plan` (its trials),
+:mod:`~samdp.deep.sweep.selection` (the median agent),
 :mod:`~samdp.deep.sweep.trials` (running one trial), :mod:`~samdp.deep.sweep.kinds` and
 :mod:`~samdp.deep.sweep.deep_trials` (what a trial computes), :mod:`~samdp.deep.sweep.backends`
 (where trials run), :mod:`~samdp.deep.sweep.runner` (the driver) and

@@ -34,8 +34,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .spec import SpecError, SweepSpec, Trial, load_spec, train_trials
 from .deep_trials import train_argv, train_result
+from .plan import Trial, train_trials
+from .spec import SpecError, SweepSpec, load_spec
 from .trials import code_digest, read_done, write_json_atomic
 
 __all__ = ["adopt_run", "expected_config", "LOGGING_FIELDS", "RUN_FILES", "main"]

@@ -10,7 +10,7 @@ A sweep runs in four stages, each waiting for the one before:
 2. ``attack``: the attack suite (every attack, every grid point) on every trained agent;
 3. selection: per setup (env, method, grid point), rank the agents by their worst mean return
    under the selection attacks (paper: random, critic, MAD, RS; each at its strongest grid point)
-   and take the median (:func:`samdp.deep.sweep.spec.select_median`), as in the paper's
+   and take the median (:func:`samdp.deep.sweep.selection.select_median`), as in the paper's
    protocol (21 agents per setup);
 4. ``learned``: the learned attacks (``optimal``, ``paad``) on the selected agents.
 
@@ -20,7 +20,7 @@ Outputs in DIR: ``trials/<id>/`` (one self-contained directory per trial, see
 order at the end) and ``summary.json`` (per setup: every agent's natural return and attack
 results, the selected agent, its strongest attack). ``paper_figs/tables.py`` reads the summary.
 
-Resuming: trials are content-addressed (:func:`samdp.deep.sweep.spec.trial_id`) and a trial is
+Resuming: trials are content-addressed (:func:`samdp.deep.sweep.plan.trial_id`) and a trial is
 finished exactly when its ``done.json`` exists, so re-running the same command (or with
 ``--resume``) skips finished trials and reruns the others from scratch; a failed trial (its
 traceback in ``trials/<id>/error.json``) is retried on the next run. Exit status: 0 when every
@@ -53,18 +53,9 @@ from typing import Any
 
 from .backends import BACKENDS, Backend, make_backend
 from .kinds import KIND_MODULES
-from .spec import (
-    SWEEP_FORMAT,
-    SpecError,
-    SweepSpec,
-    Trial,
-    attack_trials,
-    load_spec,
-    score_agents,
-    select_median,
-    setup_key,
-    train_trials,
-)
+from .plan import SWEEP_FORMAT, Trial, attack_trials, setup_key, train_trials
+from .selection import score_agents, select_median
+from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
 __all__ = ["SweepResult", "run_sweep", "summarize", "main", "build_parser", "default_out"]

@@ -35,17 +35,13 @@ Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
       by: [random, critic, mad, rs]   # worst mean over these ranks the agents
       learned_on: median              # or "all"
 
-Trial ids are the first 16 hex digits of the SHA-256 of the canonical JSON of the trial's resolved
-parameters (:func:`trial_id`): the same spec always names the same trials, so re-running a sweep
-finds the finished ones, and adding seeds or attacks to a spec reuses everything already run.
+The trials a spec names are expanded by :mod:`samdp.deep.sweep.plan`.
 """
 
 from __future__ import annotations
 
 import difflib
-import hashlib
 import itertools
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -59,24 +55,11 @@ __all__ = [
     "SweepSpec",
     "TrainSpec",
     "AttackSpec",
-    "Trial",
-    "AgentScore",
     "KNOWN_ATTACKS",
     "LEARNED_ATTACKS",
-    "SWEEP_FORMAT",
     "load_spec",
     "parse_spec",
-    "trial_id",
-    "canonical_json",
-    "train_trials",
-    "attack_trials",
-    "setup_key",
-    "score_agents",
-    "select_median",
 ]
-
-#: Version of the trial parameter layout; part of every trial id (bump on a layout change).
-SWEEP_FORMAT = "samdp-sweep-1"
 
 #: Attack names a spec may use when the attack library does not publish its own registry.
 KNOWN_ATTACKS = ("random", "critic", "mad", "rs", "snooping", "optimal", "paad")
@@ -88,20 +71,6 @@ LEARNED_ATTACKS = ("optimal", "paad")
 
 class SpecError(ValueError):
     """A sweep spec that cannot be run; the message names the file and the key."""
-
-
-# ---------------------------------------------------------------------------------------------
-# ids
-
-
-def canonical_json(obj: Any) -> str:
-    """JSON with sorted keys and no whitespace: the text that trial ids hash."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def trial_id(params: dict[str, Any]) -> str:
-    """Deterministic id of a trial: 16 hex digits of SHA-256 of its canonical parameters."""
-    return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,7 +111,7 @@ class AttackSpec:
 
     def points(self) -> list[dict[str, Any]]:
         """The grid's points, each merged over ``params`` (sorted keys, deterministic order)."""
-        return [{**self.params, **p} for p in _product(self.grid)]
+        return [{**self.params, **p} for p in product(self.grid)]
 
 
 @dataclass(frozen=True)
@@ -250,7 +219,7 @@ class SweepSpec:
 # parsing
 
 
-def _product(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
+def product(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
     keys = sorted(grid)
     return [dict(zip(keys, vals, strict=True))
             for vals in itertools.product(*(grid[k] for k in keys))]
@@ -519,135 +488,3 @@ def load_spec(path: str | Path) -> SweepSpec:
     except yaml.YAMLError as e:
         raise SpecError(f"{p}: not valid YAML: {e}") from None
     return parse_spec(d, source=str(p))
-
-
-# ---------------------------------------------------------------------------------------------
-# trials
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One unit of work.
-
-    Attributes
-    ----------
-    id : str
-        :func:`trial_id` of ``params``.
-    stage : str
-        ``"train"``, ``"attack"`` (suite on every agent) or ``"learned"`` (selected agents).
-    params : dict
-        The resolved, JSON-able parameters; the trial's output is a pure function of them (and of
-        its dependency's outputs).
-    deps : tuple of str
-        Ids of trials whose outputs this one reads (an attack reads its agent's trial).
-    """
-
-    id: str
-    stage: str
-    params: dict[str, Any]
-    deps: tuple[str, ...] = ()
-
-
-def setup_key(params: dict[str, Any]) -> str:
-    """``"env/method"`` plus ``[k=v,...]`` for a training grid point: one row of the tables."""
-    g = params.get("grid_point") or {}
-    tail = "[" + ",".join(f"{k}={g[k]}" for k in sorted(g)) + "]" if g else ""
-    return f"{params['env']}/{params['method']}{tail}"
-
-
-def train_trials(spec: SweepSpec) -> list[Trial]:
-    """Every training trial of ``spec``, in a deterministic order (env, method, grid, seed)."""
-    t = spec.train
-    out = []
-    for env in t.envs:
-        for method in t.methods:
-            for point in _product(t.grid):
-                ovr = {**t.overrides, **t.per_env.get(env, {}), **t.per_method.get(method, {}),
-                       **point}
-                for seed in t.seeds:
-                    params = {"format": SWEEP_FORMAT, "type": "train", "kind": spec.kind,
-                              "env": env, "method": method, "seed": seed,
-                              "steps": t.steps_for(method),
-                              "overrides": ovr, "grid_point": point,
-                              "eval_episodes": t.eval_episodes, "eval_seed": t.eval_seed}
-                    params["setup"] = setup_key(params)
-                    out.append(Trial(trial_id(params), "train", params))
-    return out
-
-
-def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],
-                  stage: str) -> list[Trial]:
-    """The trials of ``attacks`` on the trained ``agent`` (one per grid point)."""
-    env = agent.params["env"]
-    out = []
-    for a in attacks:
-        points = a.points() if a.split or not a.grid else [
-            {**a.params, GRID_KEY: _product(a.grid)}]
-        for point in points:
-            params = {"format": SWEEP_FORMAT, "type": "attack", "kind": spec.kind,
-                      "agent": agent.id, "setup": agent.params["setup"], "env": env,
-                      "attack": a.name,
-                      "eps": spec.eps_for(env), "params": point, "episodes": a.episodes,
-                      "steps": a.steps, "seed": spec.attack_seed}
-            out.append(Trial(trial_id(params), stage, params, deps=(agent.id,)))
-    return out
-
-
-# ---------------------------------------------------------------------------------------------
-# median-robustness selection
-
-
-@dataclass(frozen=True)
-class AgentScore:
-    """An agent's robustness for selection.
-
-    Attributes
-    ----------
-    agent : str
-        Training trial id.
-    seed : int
-    robustness : float
-        Worst (lowest) mean return over the selection attacks, each at its strongest setting.
-    worst_attack : str
-        The attack that achieved ``robustness``.
-    """
-
-    agent: str
-    seed: int
-    robustness: float
-    worst_attack: str
-
-
-def score_agents(agents: list[Trial], attack_results: dict[str, list[tuple[Trial, float]]],
-                 by: tuple[str, ...]) -> list[AgentScore]:
-    """Robustness of each agent that has at least one result among the attacks ``by``.
-
-    Parameters
-    ----------
-    agents : list of Trial
-        Training trials of one setup.
-    attack_results : dict agent id -> list of (attack trial, mean return)
-    by : tuple of str
-        Selection attacks (paper: random, critic, MAD, RS).
-    """
-    scores = []
-    for ag in agents:
-        best = [(mean, tr.params["attack"]) for tr, mean in attack_results.get(ag.id, [])
-                if tr.params["attack"] in by]
-        if best:
-            mean, name = min(best)
-            scores.append(AgentScore(ag.id, int(ag.params["seed"]), float(mean), name))
-    return scores
-
-
-def select_median(scores: list[AgentScore]) -> AgentScore:
-    """The agent of median robustness (paper: 21 agents per setup, report the median one).
-
-    Agents are sorted by (robustness, seed, id) and the one at index ``(n - 1) // 2`` is returned:
-    the exact median for odd ``n``, the lower of the two middle agents for even ``n`` (ties broken
-    by seed, so the choice never depends on completion order).
-    """
-    if not scores:
-        raise ValueError("no agents to select from (no finished selection attacks)")
-    ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
-    return ranked[(len(ranked) - 1) // 2]

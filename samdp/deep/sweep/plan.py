@@ -1,0 +1,100 @@
+"""The trials of a sweep spec: their parameters, ids and dependencies.
+
+Trial ids are the first 16 hex digits of the SHA-256 of the canonical JSON of the trial's resolved
+parameters (:func:`trial_id`): the same spec always names the same trials, so re-running a sweep
+finds the finished ones, and adding seeds or attacks to a spec reuses everything already run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from .spec import GRID_KEY, AttackSpec, SweepSpec, product
+
+__all__ = ["SWEEP_FORMAT", "Trial", "canonical_json", "trial_id", "setup_key", "train_trials",
+           "attack_trials"]
+
+#: Version of the trial parameter layout; part of every trial id (bump on a layout change).
+SWEEP_FORMAT = "samdp-sweep-1"
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys and no whitespace: the text that trial ids hash."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def trial_id(params: dict[str, Any]) -> str:
+    """Deterministic id of a trial: 16 hex digits of SHA-256 of its canonical parameters."""
+    return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
+
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One unit of work.
+
+    Attributes
+    ----------
+    id : str
+        :func:`trial_id` of ``params``.
+    stage : str
+        ``"train"``, ``"attack"`` (suite on every agent) or ``"learned"`` (selected agents).
+    params : dict
+        The resolved, JSON-able parameters; the trial's output is a pure function of them (and of
+        its dependency's outputs).
+    deps : tuple of str
+        Ids of trials whose outputs this one reads (an attack reads its agent's trial).
+    """
+
+    id: str
+    stage: str
+    params: dict[str, Any]
+    deps: tuple[str, ...] = ()
+
+
+def setup_key(params: dict[str, Any]) -> str:
+    """``"env/method"`` plus ``[k=v,...]`` for a training grid point: one row of the tables."""
+    g = params.get("grid_point") or {}
+    tail = "[" + ",".join(f"{k}={g[k]}" for k in sorted(g)) + "]" if g else ""
+    return f"{params['env']}/{params['method']}{tail}"
+
+
+def train_trials(spec: SweepSpec) -> list[Trial]:
+    """Every training trial of ``spec``, in a deterministic order (env, method, grid, seed)."""
+    t = spec.train
+    out = []
+    for env in t.envs:
+        for method in t.methods:
+            for point in product(t.grid):
+                ovr = {**t.overrides, **t.per_env.get(env, {}), **t.per_method.get(method, {}),
+                       **point}
+                for seed in t.seeds:
+                    params = {"format": SWEEP_FORMAT, "type": "train", "kind": spec.kind,
+                              "env": env, "method": method, "seed": seed,
+                              "steps": t.steps_for(method),
+                              "overrides": ovr, "grid_point": point,
+                              "eval_episodes": t.eval_episodes, "eval_seed": t.eval_seed}
+                    params["setup"] = setup_key(params)
+                    out.append(Trial(trial_id(params), "train", params))
+    return out
+
+
+def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],
+                  stage: str) -> list[Trial]:
+    """The trials of ``attacks`` on the trained ``agent`` (one per grid point)."""
+    env = agent.params["env"]
+    out = []
+    for a in attacks:
+        points = a.points() if a.split or not a.grid else [
+            {**a.params, GRID_KEY: product(a.grid)}]
+        for point in points:
+            params = {"format": SWEEP_FORMAT, "type": "attack", "kind": spec.kind,
+                      "agent": agent.id, "setup": agent.params["setup"], "env": env,
+                      "attack": a.name,
+                      "eps": spec.eps_for(env), "params": point, "episodes": a.episodes,
+                      "steps": a.steps, "seed": spec.attack_seed}
+            out.append(Trial(trial_id(params), stage, params, deps=(agent.id,)))
+    return out
