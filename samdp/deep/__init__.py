@@ -3,7 +3,10 @@
 Needs the ``[deep]`` extra (torch, gymnasium[mujoco]). Submodules are imported when first used, so
 ``import samdp.deep`` is cheap; ``samdp.deep.load_agent`` imports torch.
 
-Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``.
+Library calls: ``from samdp.deep import resolve_config, train_agent, load_agent`` (training and
+loading agents), ``run_episodes``, ``make_vec_env``, ``register_method``. Commands (thin layers over
+them): ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``,
+``python -m samdp.deep.attack``, ``python -m samdp.deep.sweep``.
 """
 
 from __future__ import annotations
@@ -12,7 +15,8 @@ import importlib
 from typing import Any
 
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
-           "run_episodes", "make_vec_env", "register_method", "MethodSpec"]
+           "run_episodes", "make_vec_env", "register_method", "MethodSpec", "resolve_config",
+           "train_agent"]
 
 _LAZY = {
     "load_agent": "samdp.deep.policy",
@@ -25,6 +29,8 @@ _LAZY = {
     "make_vec_env": "samdp.deep.envs",
     "register_method": "samdp.deep.methods",
     "MethodSpec": "samdp.deep.methods",
+    "resolve_config": "samdp.deep.training",
+    "train_agent": "samdp.deep.training",
 }
 
 

@@ -8,12 +8,14 @@ table) < ``--config FILE`` < explicit CLI flags (``--env``, ``--steps``, ``--see
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from .cli_args import coerce_fields, load_yaml, split_assignments
 
 __all__ = ["PPOConfig", "preset_path", "load_config_file", "parse_set", "config_from_dict"]
 
@@ -165,24 +167,11 @@ class PPOConfig:
         return d
 
 
-def _field_names(cls: type) -> list[str]:
-    return [f.name for f in fields(cls)]
-
-
-def _check_keys(cls: type, d: dict, where: str) -> None:
-    names = _field_names(cls)
-    for k in d:
-        if k not in names:
-            close = difflib.get_close_matches(k, names, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise ValueError(f"unknown config key {k!r} in {where}{hint} "
-                             f"(known keys: {', '.join(names)})")
-
-
-def config_from_dict(cls: type, d: dict, where: str = "config") -> Any:
-    """Build a config dataclass from a dict; unknown keys raise ``ValueError``."""
-    _check_keys(cls, d, where)
-    return cls(**d)
+def config_from_dict(cls: type, d: Mapping[str, Any], where: str = "config") -> Any:
+    """Build a config dataclass from a mapping, every value checked and converted by
+    :func:`samdp.deep.cli_args.coerce_fields` (unknown keys and wrong types raise ``ValueError``),
+    then range-checked by the class."""
+    return cls(**coerce_fields(cls, d, where, what="config key"))
 
 
 def preset_path(env_id: str, method: str) -> Path:
@@ -192,53 +181,22 @@ def preset_path(env_id: str, method: str) -> Path:
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a JSON (or YAML, if pyyaml is installed) config file into a dict."""
+    """Read a JSON or YAML config file into a dict (values unchecked: see
+    :func:`config_from_dict`); YAML numbers like ``1e-4`` are read as numbers."""
     p = Path(path)
     if not p.exists():
         raise ValueError(f"config file {p} does not exist")
     text = p.read_text()
-    if p.suffix in (".yaml", ".yml"):
-        import yaml
-
-        d = yaml.safe_load(text)
-    else:
-        d = json.loads(text)
+    try:
+        d = load_yaml(text) if p.suffix in (".yaml", ".yml") else json.loads(text)
+    except ValueError as e:  # json.JSONDecodeError and yaml.YAMLError
+        raise ValueError(f"config file {p} cannot be read: {e}") from None
     if not isinstance(d, dict):
         raise ValueError(f"config file {p} must hold a mapping of key: value")
     d.pop("_comment", None)
     return d
 
 
-def _parse_value(raw: str, default: Any, key: str) -> Any:
-    try:
-        if isinstance(default, bool):
-            low = raw.lower()
-            if low in ("1", "true", "yes", "on"):
-                return True
-            if low in ("0", "false", "no", "off"):
-                return False
-            raise ValueError
-        if isinstance(default, int):
-            return int(float(raw)) if float(raw).is_integer() else int(raw)
-        if isinstance(default, float):
-            return float(raw)
-        if isinstance(default, tuple):
-            return tuple(int(x) for x in raw.strip("()[] ").split(",") if x.strip())
-    except ValueError:
-        raise ValueError(f"--set {key}={raw}: expected a value of type "
-                         f"{type(default).__name__}") from None
-    return raw
-
-
 def parse_set(cls: type, items: list[str]) -> dict[str, Any]:
-    """Parse ``["key=value", ...]`` against the fields of ``cls`` (types from their defaults)."""
-    defaults = {f.name: getattr(cls(), f.name) for f in fields(cls)}
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        k = k.strip()
-        _check_keys(cls, {k: None}, "--set")
-        out[k] = _parse_value(v.strip(), defaults[k], k)
-    return out
+    """Parse ``["key=value", ...]`` against the fields of ``cls`` (converted to their types)."""
+    return coerce_fields(cls, split_assignments(items), "--set", what="config key")

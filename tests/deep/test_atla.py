@@ -290,17 +290,13 @@ def test_cli_saves_adversary_and_resume_restores_both(tmp_path):
 
 
 def test_registry_and_presets():
-    from argparse import Namespace
-
-    from samdp.deep.train import resolve_config
+    from samdp.deep import resolve_config
 
     for name in ("atla-ppo", "atla-ppo-lstm", "atla-ppo-lstm-sa"):
         assert get_method(name).load_trainer() is ATLATrainer
 
     def resolve(method, env="Hopper-v5"):
-        ns = Namespace(method=method, env=env, config=None, steps=None, seed=None, threads=None,
-                       set=[])
-        return resolve_config(ns)[1]
+        return resolve_config(env, method)
 
     c = resolve("atla-ppo-lstm-sa")
     assert (c.network, c.kappa, c.sa_method, c.sa_sgld_steps) == ("lstm", 0.3, "sgld", 2)

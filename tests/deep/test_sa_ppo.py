@@ -112,18 +112,13 @@ def test_lstm_regulariser_on_chunks():
 
 
 def test_registry_presets_and_validation():
-    from argparse import Namespace
-
-    from samdp.deep.train import resolve_config
+    from samdp.deep import resolve_config
 
     assert get_method("sa-ppo").load_trainer() is SAPPOTrainer
-    ns = Namespace(method="sa-ppo", env="Hopper-v5", config=None, steps=None, seed=None,
-                   threads=None, set=[])
-    c = resolve_config(ns)[1]
+    c = resolve_config("Hopper-v5", "sa-ppo")
     assert (c.kappa, c.sa_method, c.attack_eps, c.reg_eps, c.sa_ramp_fraction) == (
         0.1, "convex", 0.075, 0.075, 0.75)
-    ns.env = "Ant-v5"
-    assert resolve_config(ns)[1].kappa == 0.003
+    assert resolve_config("Ant-v5", "sa-ppo").kappa == 0.003
     with pytest.raises(ValueError, match="MLP"):
         SAPPOConfig(env_id="Hopper-v5", network="lstm")
     with pytest.raises(ValueError, match="kappa"):

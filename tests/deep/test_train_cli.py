@@ -39,24 +39,22 @@ def test_unknown_set_key(tmp_path, capsys):
 
 
 def test_bad_set_value_and_method(tmp_path, capsys):
-    _fails(["--set", "epochs=lots", "--out", str(tmp_path / "r")], capsys, "expected a value")
+    _fails(["--set", "epochs=lots", "--out", str(tmp_path / "r")], capsys,
+           "--set: epochs='lots' is not an integer")
     _fails(["--method", "dqn", "--out", str(tmp_path / "r")], capsys, "unknown method 'dqn'")
     _fails([], capsys, "--out DIR is required")
     _fails(["--resume", str(tmp_path / "nothing")], capsys, "no checkpoint.pt")
 
 
 def test_preset_applies_and_set_overrides(tmp_path):
-    import argparse
+    from samdp.deep import resolve_config
 
-    args = argparse.Namespace(env="Hopper-v5", method="ppo-lstm", steps=None, seed=None,
-                              config=None, threads=None, set=["value_lr=1e-4"])
-    spec, cfg = train.resolve_config(args)
+    cfg = resolve_config("Hopper-v5", "ppo-lstm", overrides={"value_lr": "1e-4"})
     assert cfg.network == "lstm" and cfg.policy_lr == 1e-3  # paper table, Hopper PPO (LSTM)
     assert cfg.value_lr == 1e-4 and cfg.num_minibatches == 1
     cfg_file = tmp_path / "c.json"
     cfg_file.write_text(json.dumps({"gamma": 0.98}))
-    args.config, args.set = str(cfg_file), []
-    assert train.resolve_config(args)[1].gamma == 0.98
+    assert resolve_config("Hopper-v5", "ppo-lstm", config=cfg_file).gamma == 0.98
 
 
 def test_tiny_run_resume_and_evaluate(tmp_path, capsys):

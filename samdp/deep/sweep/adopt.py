@@ -29,12 +29,11 @@ import argparse
 import json
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-from .deep_trials import train_argv, train_result
+from .deep_trials import train_result, trial_config
 from .plan import Trial, train_trials
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import code_digest, read_done, write_json_atomic
@@ -63,11 +62,7 @@ def _find_trial(spec: SweepSpec, env: str | None, method: str, seed: int) -> Tri
 def expected_config(trial: Trial) -> tuple[dict[str, Any], dict[str, Any]]:
     """The fully resolved training config of ``trial``, as ``samdp.deep.train`` would write it,
     and the config class's defaults."""
-    from ..train import build_parser, resolve_config
-
-    with tempfile.TemporaryDirectory() as tmp:
-        argv = train_argv(trial.params, Path(tmp), Path(tmp) / "overrides.json")
-        _, cfg = resolve_config(build_parser().parse_args(argv))
+    cfg = trial_config(trial.params)
     return (json.loads(json.dumps(cfg.to_dict())),
             json.loads(json.dumps(type(cfg)().to_dict())))
 

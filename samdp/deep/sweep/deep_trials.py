@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import difflib
 import hashlib
-import json
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +20,7 @@ from .trials import episode_stats
 
 __all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "check_overrides",
            "paper_eps", "SWEEP_TRAIN_DEFAULTS", "agent_digest", "evaluate_natural",
-           "train_result"]
+           "train_result", "trial_config"]
 
 
 #: Sweep defaults for training (a spec's overrides win): no TensorBoard, checkpoint only at the end.
@@ -65,14 +64,15 @@ def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[
     return episode_stats(run_episodes(agent, None, episodes, seed, env_id=env_id).returns)
 
 
-def train_argv(params: dict[str, Any], run_dir: Path, overrides_file: Path) -> list[str]:
-    """``samdp.deep.train`` arguments of a training trial; writes its overrides (the sweep's
-    defaults, then the trial's) to ``overrides_file``."""
-    overrides = {**SWEEP_TRAIN_DEFAULTS, **params["overrides"]}
-    overrides_file.write_text(json.dumps(overrides, indent=1, sort_keys=True) + "\n")
-    return ["--env", params["env"], "--method", params["method"], "--steps", str(params["steps"]),
-            "--seed", str(params["seed"]), "--out", str(run_dir), "--config",
-            str(overrides_file), "--no-progress"]
+def trial_config(params: dict[str, Any]) -> Any:
+    """The resolved training config of a training trial: :func:`samdp.deep.resolve_config` with
+    the sweep's defaults, then the trial's overrides."""
+    from ..training import resolve_config
+
+    return resolve_config(params["env"], params["method"], steps=params["steps"],
+                          seed=params["seed"],
+                          overrides={**SWEEP_TRAIN_DEFAULTS, **params["overrides"]},
+                          where="the trial's overrides")
 
 
 def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
@@ -85,22 +85,14 @@ def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
 
 
 def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
+    """A training trial: train into ``d/run`` and evaluate the agent without attack."""
     import torch
 
-    from ..policy import load_agent
-    from ..train import main as train_main
+    from ..training import train_agent
 
     torch.set_num_threads(1)
-    run_dir = d / "run"
-    argv = train_argv(params, run_dir, d / "overrides.json")
-    try:
-        rc = train_main(argv)
-    except SystemExit as e:  # argparse's parser.exit on a bad config
-        raise RuntimeError(f"samdp.deep.train rejected {argv}: exit {e.code} (see log.txt)") \
-            from None
-    if rc != 0:
-        raise RuntimeError(f"samdp.deep.train exited with {rc} (see log.txt)")
-    return train_result(load_agent(run_dir), params)
+    agent = train_agent(trial_config(params), d / "run")
+    return train_result(agent, params)
 
 
 def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
