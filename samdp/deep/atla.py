@@ -51,6 +51,7 @@ Choices where the reference differs or is silent:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -63,10 +64,10 @@ import torch
 
 from .attacks.adversary_env import AdversaryEnv, register_adversary_env
 from .attacks.projection import project_linf
-from .config import PPOConfig
+from .config import PPOConfig, ppo_part
 from .networks import lstm_snapshot, mlp_snapshot
 from .policy import Agent, save_agent
-from .ppo import PPOTrainer
+from .ppo import ObsRole, PPOTrainer
 from .sa_ppo import RobustPPOConfig, SARegularizerMixin
 
 __all__ = ["ATLAConfig", "ATLATrainer", "PerturbedRolloutsMixin", "AGENT", "ADVERSARY"]
@@ -138,50 +139,20 @@ class ATLAConfig(RobustPPOConfig):
         return self.num_rounds * self.atla_n_nu
 
 
-class _DoneRecorder:
-    """Thin proxy of a vector env that remembers which sub-envs ended at the last ``step``.
-
-    PPO perturbs each ended episode's final observation (batch 1) right after the step; the queue
-    ``pending`` tells :class:`PerturbedRolloutsMixin` which environment such a call belongs to.
-    """
-
-    def __init__(self, env: Any) -> None:
-        self._env = env
-        self.pending: list[int] = []
-
-    def step(self, action: np.ndarray):
-        out = self._env.step(action)
-        self.pending = [int(n) for n in np.flatnonzero(np.asarray(out[2]) | np.asarray(out[3]))]
-        return out
-
-    def reset(self, **kwargs: Any):
-        self.pending = []
-        return self._env.reset(**kwargs)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._env, name)
-
-
 class PerturbedRolloutsMixin:
-    """Routes :meth:`PPOTrainer.perturb_obs` calls of a rollout to ``_perturb_act`` (the
-    observation the agent acts on, one per step) or ``_perturb_aux`` (a successor observation used
-    only to bootstrap a value), and records the clean observations of acting steps.
+    """Routes :meth:`PPOTrainer.perturb_obs` calls of a rollout by their :class:`ObsRole`: acting
+    observations (one per step) to ``_perturb_act``, successor observations that only bootstrap a
+    value (``FINAL``, ``NEXT``) to ``_perturb_aux``; records the clean acting observations.
 
-    An acting call is recognised by the normaliser having been updated since the previous call
-    (PPO updates it exactly once per step, on the clean observation, right before perturbing).
     After :meth:`collect`, ``last_clean_obs`` ``(T, N, D)`` holds the clean normalised
     observations of the rollout (``buf.obs`` holds what the agent saw).
     """
 
     config: PPOConfig
-    obs_norm: Any
-    env: Any
     obs_dim: int
     _ep_len: np.ndarray
 
     def _perturb_setup(self) -> None:
-        self.env = _DoneRecorder(self.env)
-        self._norm_count_seen = -1
         self._t = 0
         self.last_clean_obs: np.ndarray | None = None
 
@@ -202,22 +173,12 @@ class PerturbedRolloutsMixin:
         self._collect_begin()
         return super().collect()  # type: ignore[misc]
 
-    def perturb_obs(self, obs_norm: np.ndarray) -> np.ndarray:
-        count = self.obs_norm.rms.count
-        if count != self._norm_count_seen:  # acting step: the normaliser just saw obs_norm
-            self._norm_count_seen = count
+    def perturb_obs(self, obs_norm: np.ndarray, role: ObsRole, envs: np.ndarray) -> np.ndarray:
+        if role is ObsRole.ACT:
             if self.last_clean_obs is not None and self._t < len(self.last_clean_obs):
-                self.last_clean_obs[self._t] = obs_norm
+                self.last_clean_obs[self._t, envs] = obs_norm
             self._t += 1
-            return self._perturb_act(obs_norm, self._ep_len == 0)
-        N = self.config.num_envs
-        pending = getattr(self.env, "pending", [])
-        if obs_norm.shape[0] == 1 and pending:  # final observation of an ended episode
-            envs = np.array([pending.pop(0)])
-        elif obs_norm.shape[0] == N:  # successor of the rollout's last step
-            envs = np.arange(N)
-        else:
-            envs = np.zeros(obs_norm.shape[0], dtype=np.int64)
+            return self._perturb_act(obs_norm, self._ep_len[envs] == 0)
         return self._perturb_aux(obs_norm, envs)
 
 
@@ -277,21 +238,14 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self.adv_rng = np.random.default_rng([int(cfg.seed), 7_919])
         adv_id = register_adversary_env(cfg.env_id, self.agent(), self.eps, mode="state",
                                         victim_deterministic=False, seed=int(cfg.seed) + 104_729)
-        adv_cfg = PPOConfig(
-            env_id=adv_id, method="ppo-lstm" if self.recurrent else "ppo", network=cfg.network,
+        # the agent's PPO settings, with the adversary's own budget, seed, rates, entropy, clip
+        adv_cfg = dataclasses.replace(
+            ppo_part(cfg), env_id=adv_id, method="ppo-lstm" if self.recurrent else "ppo",
             total_steps=cfg.adv_num_iterations * cfg.batch_size, seed=int(cfg.seed) + 1,
-            num_envs=cfg.num_envs, num_steps=cfg.num_steps, num_minibatches=cfg.num_minibatches,
-            epochs=cfg.epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
-            clip_eps=cfg.adv_clip_eps, clip_value=cfg.clip_value,
-            value_clip_eps=cfg.value_clip_eps, policy_lr=cfg.adv_policy_lr,
-            value_lr=cfg.adv_value_lr, anneal_lr=cfg.adv_anneal_lr, adam_eps=cfg.adam_eps,
-            entropy_coef=cfg.adv_entropy_coef, max_grad_norm=cfg.max_grad_norm,
-            init_log_std=cfg.adv_init_log_std, hidden=cfg.hidden, bptt_len=cfg.bptt_len,
-            obs_clip=cfg.obs_clip, reward_clip=cfg.reward_clip,
-            normalize_advantages=cfg.normalize_advantages, threads=cfg.threads,
-            checkpoint_every=0, tensorboard=False,
-            vectorization="sync",  # the victim is refreshed in-process (_set_victim)
-            max_episode_steps=cfg.max_episode_steps)
+            clip_eps=cfg.adv_clip_eps, policy_lr=cfg.adv_policy_lr, value_lr=cfg.adv_value_lr,
+            anneal_lr=cfg.adv_anneal_lr, entropy_coef=cfg.adv_entropy_coef,
+            init_log_std=cfg.adv_init_log_std, checkpoint_every=0, tensorboard=False,
+            vectorization="sync")  # the victim is refreshed in-process (_set_victim)
         self.adv = PPOTrainer(adv_cfg)
         # the adversary sees the agent's normalised state itself: identity normaliser (count 0
         # gives mean 0, std 1), never updated
@@ -444,7 +398,6 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self.adv_rng.bit_generator.state = a["adv_rng"]
         self.schedule = list(a["schedule"])
         self._log_rows = []
-        self._norm_count_seen = -1
 
     def close(self) -> None:
         super().close()

@@ -22,27 +22,38 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "parse_overrides"]
+from .cli_args import add_set_argument, coerce_fields, split_assignments
+
+__all__ = ["main", "parse_overrides", "check_overrides"]
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """``["key=value", ...]`` -> dict; values parsed as JSON (numbers, true/false, null), else
-    kept as strings."""
+    """``["key=value", ...]`` -> dict (every item kept); values parsed as JSON (numbers,
+    true/false, null), else kept as strings. :func:`check_overrides` then checks them."""
     out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        v = v.strip()
+    for k, v in split_assignments(items).items():
         low = v.lower()
         if low in ("true", "false"):
-            out[k.strip()] = low == "true"
+            out[k] = low == "true"
             continue
         try:
-            out[k.strip()] = json.loads(v)
+            out[k] = json.loads(v)
         except json.JSONDecodeError:
-            out[k.strip()] = v
+            out[k] = v
     return out
+
+
+def check_overrides(attack: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` checked against the settings of ``attack`` (names and types, by
+    :func:`samdp.deep.cli_args.coerce_fields`): ``ValueError`` before any work starts."""
+    from .attack_suite import _settings_cls
+
+    cls = _settings_cls(attack)
+    if cls is None:
+        if overrides:
+            raise ValueError(f"--set: attack {attack!r} takes no settings, got {sorted(overrides)}")
+        return {}
+    return coerce_fields(cls, overrides, "--set")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,8 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episode i resets with seed+i (default 10000, as samdp.deep.evaluate)")
     p.add_argument("--batch", type=int, default=None,
                    help="episodes run in lockstep (default min(episodes, 50))")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="attack settings (fields of the attack's settings dataclass)")
+    add_set_argument(p, "attack settings (fields of the attack's settings dataclass)")
     p.add_argument("--no-natural", action="store_true",
                    help="skip the natural episodes (natural_mean is then null)")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
@@ -90,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     try:
-        overrides = parse_overrides(args.set)
+        overrides = check_overrides(args.attack, parse_overrides(args.set))
         agent = load_agent(args.agent, seed=args.seed)
         env_id = agent.meta.get("env_id", "")
         eps = default_eps(env_id) if args.eps is None else args.eps

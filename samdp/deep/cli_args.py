@@ -78,8 +78,12 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+_EXPECTED = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+             type(None): "none"}
+
+
 def _name(tp: Any) -> str:
-    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+    return _EXPECTED.get(tp) or getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
 def coerce_value(tp: Any, value: Any, key: str, where: str) -> Any:
@@ -93,13 +97,12 @@ def coerce_value(tp: Any, value: Any, key: str, where: str) -> Any:
         if type(None) in args and (value is None or (isinstance(value, str)
                                                       and value.lower() in ("none", "null"))):
             return None
-        rest = [a for a in args if a is not type(None)]
-        errors = []
-        for a in rest:
-            try:
-                return coerce_value(a, value, key, where)
-            except ValueError as e:
-                errors.append(str(e))
+        for a in args:
+            if a is not type(None):
+                try:
+                    return coerce_value(a, value, key, where)
+                except ValueError:
+                    pass
         raise bad(" or ".join(_name(a) for a in args))
     if tp is bool:
         if isinstance(value, bool):

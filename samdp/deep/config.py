@@ -17,7 +17,8 @@ from typing import Any
 
 from .cli_args import coerce_fields, load_yaml, split_assignments
 
-__all__ = ["PPOConfig", "preset_path", "load_config_file", "parse_set", "config_from_dict"]
+__all__ = ["PPOConfig", "preset_path", "load_config_file", "parse_set", "config_from_dict",
+           "ppo_part"]
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
@@ -165,6 +166,12 @@ class PPOConfig:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         return d
+
+
+def ppo_part(config: PPOConfig) -> PPOConfig:
+    """The :class:`PPOConfig` fields of ``config`` (an instance of a subclass) as a plain
+    :class:`PPOConfig`, e.g. the base of a learned adversary's config (``dataclasses.replace``)."""
+    return PPOConfig(**{f.name: getattr(config, f.name) for f in dataclasses.fields(PPOConfig)})
 
 
 def config_from_dict(cls: type, d: Mapping[str, Any], where: str = "config") -> Any:

@@ -107,4 +107,3 @@ class PattanaikTrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self._sa_load(d)
         if "attack_rng" in d:
             self.attack_rng.bit_generator.state = d["attack_rng"]
-        self._norm_count_seen = -1

@@ -28,6 +28,7 @@ update.
 from __future__ import annotations
 
 import copy
+import enum
 import math
 import time
 from collections import deque
@@ -51,7 +52,23 @@ from .normalize import ObsNormalizer, RewardScaler
 from .policy import Agent, library_version
 from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
-__all__ = ["PPOTrainer"]
+__all__ = ["PPOTrainer", "ObsRole"]
+
+
+class ObsRole(enum.Enum):
+    """The role of an observation :meth:`PPOTrainer.perturb_obs` is asked to perturb.
+
+    - ``ACT``: the observation the agent acts on at this step; it is stored in the rollout
+      buffer, and the normaliser has just been updated on its clean version (once per step);
+    - ``FINAL``: the true final observation of an episode that ended at this step (it bootstraps
+      a truncated episode's value; nobody acts on it; normaliser not updated);
+    - ``NEXT``: the successor of the rollout's last step (it bootstraps the last value; the agent
+      acts on it at the next rollout's first step, with a fresh ``ACT`` call).
+    """
+
+    ACT = "act"
+    FINAL = "final"
+    NEXT = "next"
 
 
 class PPOTrainer:
@@ -68,8 +85,9 @@ class PPOTrainer:
 
     Notes
     -----
-    Subclasses (ATLA, SA-PPO) hook in through :meth:`perturb_obs` (the observation the agent sees,
-    from the clean normalised one) and :meth:`extra_policy_loss` (a regulariser on a minibatch).
+    Subclasses (ATLA, the Pattanaik baseline, SA-PPO) hook in through :meth:`perturb_obs` (the
+    observation the agent sees, from the clean normalised one, told its :class:`ObsRole` and
+    environments) and :meth:`extra_policy_loss` (a regulariser on a minibatch).
     """
 
     config_cls = PPOConfig
@@ -117,11 +135,19 @@ class PPOTrainer:
         # numpy LSTM states (policy, value), each (N, H)
         self._h = [np.zeros((N, H), np.float32) for _ in range(4)]
 
-    def perturb_obs(self, obs_norm: np.ndarray) -> np.ndarray:
-        """Observation the agent sees, from the clean normalised ``obs_norm`` ``(N, D)``.
+    def perturb_obs(self, obs_norm: np.ndarray, role: ObsRole, envs: np.ndarray) -> np.ndarray:
+        """Observation the agent sees, from the clean normalised ``obs_norm`` ``(len(envs), D)``.
 
-        Identity for PPO; ATLA overrides it with its adversary. The normaliser has already been
-        updated on the clean observation.
+        Parameters
+        ----------
+        obs_norm : ndarray, shape (M, D)
+            Clean normalised observations, one row per environment of ``envs``.
+        role : ObsRole
+            Which observation of the rollout this is (see :class:`ObsRole`).
+        envs : ndarray of int, shape (M,)
+            The environments (indices in ``0 .. num_envs - 1``) of the rows.
+
+        Identity for PPO; ATLA and the Pattanaik baseline override it with their attacker.
         """
         return obs_norm
 
@@ -159,8 +185,9 @@ class PPOTrainer:
         final_obs: dict[tuple[int, int], np.ndarray] = {}
         finished_ret, finished_len = [], []
         obs = self._obs
+        all_envs = np.arange(N)
         for t in range(T):
-            o = self.perturb_obs(self.obs_norm(obs, update=True))
+            o = self.perturb_obs(self.obs_norm(obs, update=True), ObsRole.ACT, all_envs)
             if self.recurrent:
                 mean, hp, cp = pol_step(o, hp, cp)
                 _, hv, cv = val_step(o, hv, cv)
@@ -180,7 +207,8 @@ class PPOTrainer:
             if done.any():
                 for n in np.flatnonzero(done):  # normalised with the statistics of step t
                     final_obs[(t, int(n))] = self.perturb_obs(
-                        self.obs_norm(info["final_obs"][n][None], update=False))[0]
+                        self.obs_norm(info["final_obs"][n][None], update=False), ObsRole.FINAL,
+                        np.array([n]))[0]
                     finished_ret.append(float(self._ep_ret[n]))
                     finished_len.append(int(self._ep_len[n]))
                 self._ep_ret[done] = 0.0
@@ -194,7 +222,8 @@ class PPOTrainer:
             self._h = [hp, cp, hv, cv]
         # successors: the next observation the agent saw, or the true final obs at an episode end
         buf.next_obs[:-1] = buf.obs[1:]
-        buf.next_obs[-1] = self.perturb_obs(self.obs_norm(obs, update=False))
+        buf.next_obs[-1] = self.perturb_obs(self.obs_norm(obs, update=False), ObsRole.NEXT,
+                                            all_envs)
         for (t, n), fo in final_obs.items():
             buf.next_obs[t, n] = fo
         self.steps += T * N

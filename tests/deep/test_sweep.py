@@ -238,7 +238,7 @@ def test_grid_inside_one_trial_keeps_the_strongest_point(tmp_path):
     (lambda d: d.update(kind="gpu"), r"kind must be one of"),
     (lambda d: d.update(selection={"by": ["snooping"]}), r"none of selection.by"),
     (lambda d: d["train"].update(overrides={"policy_lr": "3e-4"}),
-     r"train.overrides.policy_lr: '3e-4' is read as a string by YAML; write it with a dot"),
+     r"train.overrides.policy_lr: '3e-4' is a string; write the number without quotes"),
 ])
 def test_spec_errors_name_the_key(mutate, match):
     d = toy_spec()
@@ -254,7 +254,7 @@ def test_unknown_override_field_is_caught_at_the_door():
     d = toy_spec()
     d.update(kind="deep")
     d["train"].update(envs=["Pendulum-v1"], methods=["ppo"], overrides={"polcy_lr": 1e-3})
-    with pytest.raises(SpecError, match=r"'polcy_lr' is not a training config field.*policy_lr"):
+    with pytest.raises(SpecError, match=r"unknown training config field 'polcy_lr'.*policy_lr"):
         parse_spec(d)
 
 

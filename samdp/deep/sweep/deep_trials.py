@@ -8,7 +8,6 @@ an attack trial runs :func:`samdp.deep.attack_suite.run_attack` on a trained age
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 from pathlib import Path
 from typing import Any
@@ -170,11 +169,11 @@ def check_envs(envs: tuple[str, ...], where: str) -> None:
 
 
 def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
-    """Unknown config fields fail here, at the door, not hours later in a worker."""
+    """Unknown config fields and wrong values fail here, at the door, not hours later in a
+    worker: checked by :func:`samdp.deep.cli_args.coerce_fields`, as ``--set`` is."""
     if not d:
         return
-    import dataclasses
-
+    from ..cli_args import coerce_fields
     from ..methods import get_method
 
     for m in methods:
@@ -183,13 +182,11 @@ def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
         except ImportError as e:
             raise SpecError(f"{where}: the trainer of method {m!r} cannot be imported ({e}); "
                             f"cannot check its config fields") from None
-        fields = [f.name for f in dataclasses.fields(cfg_cls)]
-        for k in d:
-            if k not in fields:
-                close = difflib.get_close_matches(k, fields, n=2)
-                hint = f"; did you mean {' or '.join(close)}?" if close else ""
-                raise SpecError(f"{where}: {k!r} is not a training config field of method "
-                                f"{m!r}{hint}")
+        try:
+            coerce_fields(cfg_cls, d, f"{where} (method {m!r})",
+                          what="training config field")
+        except ValueError as e:
+            raise SpecError(str(e)) from None
 
 
 def paper_eps(env_id: str, where: str) -> float:

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..cli_args import load_yaml
 from .kinds import KIND_MODULES, load_kind
 
 __all__ = [
@@ -237,10 +238,10 @@ _FLOAT_LIKE = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
 
 def _no_float_strings(v: Any, where: str) -> None:
-    """PyYAML (YAML 1.1) reads ``1e-4`` as the STRING "1e-4"; catch it before a worker does."""
+    """A number in quotes (``"1e-4"``) is a string, which an attack's setting would refuse only in
+    a worker: catch it here. (Unquoted, :func:`load_spec` reads ``1e-4`` as a number.)"""
     if isinstance(v, str) and _FLOAT_LIKE.match(v):
-        raise SpecError(f"{where}: {v!r} is read as a string by YAML; write it with a dot "
-                        f"(e.g. {v.lower().replace('e', '.0e', 1) if '.' not in v else v})")
+        raise SpecError(f"{where}: {v!r} is a string; write the number without quotes")
     if isinstance(v, dict):
         for k, x in v.items():
             _no_float_strings(x, f"{where}.{k}")
@@ -401,7 +402,9 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     overrides = _mapping(t.get("overrides"), f"{w}: train.overrides")
     grid = _grid(t.get("grid"), f"{w}: train.grid")
     kind_mod.check_overrides(methods, overrides, f"{w}: train.overrides")
-    kind_mod.check_overrides(methods, dict.fromkeys(grid), f"{w}: train.grid")
+    for k, values in grid.items():
+        for v in values:
+            kind_mod.check_overrides(methods, {k: v}, f"{w}: train.grid.{k}")
     for k in ("env_id", "method", "seed", "total_steps"):
         if k in overrides or k in grid:
             raise SpecError(f"{w}: train: set {k!r} through train.envs/methods/seeds/steps, "
@@ -477,14 +480,15 @@ def _eps(v: Any, where: str) -> float:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a YAML (or JSON) sweep spec; :class:`SpecError` on any problem."""
+    """Read and validate a YAML (or JSON) sweep spec; :class:`SpecError` on any problem.
+
+    Numbers like ``1e-4`` are read as numbers (:func:`samdp.deep.cli_args.load_yaml`).
+    """
     p = Path(path)
     if not p.exists():
         raise SpecError(f"sweep spec {p} does not exist")
-    import yaml
-
     try:
-        d = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise SpecError(f"{p}: not valid YAML: {e}") from None
+        d = load_yaml(p.read_text())
+    except ValueError as e:
+        raise SpecError(f"{p}: {e}") from None
     return parse_spec(d, source=str(p))
