@@ -1,6 +1,6 @@
-# Issue 7 benchmark: Hopper-v5, PPO vs ATLA-PPO (LSTM) vs ATLA-PPO (LSTM) + SA Reg, 3 seeds each,
-# under the full attack suite; median agent of each method attacked by the learned attacks.
-# Paper budgets (reference-code-facts.md): PPO 2M steps, ATLA 5M agent steps (2441 iterations).
+# Hopper-v5, PPO vs ATLA-PPO (LSTM) vs ATLA-PPO (LSTM) + SA Reg, 3 seeds each, under the full
+# attack suite; median agent of each method attacked by the learned attacks.
+# The paper's budgets: PPO 2M steps, ATLA 5M agent steps (2441 iterations).
 # Attack grids are reduced from the paper's (RS 30 settings, optimal ~200) to fit a 2-core box:
 # RS 6 settings sharing one data collection (split: false), optimal/PA-AD 6 and 2 settings.
 #   python -m samdp.deep.sweep bench/sweeps/hopper_ppo_vs_atla.yaml --dry-run

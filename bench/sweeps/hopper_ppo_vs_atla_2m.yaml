@@ -1,10 +1,10 @@
-# Issue 7 benchmark at the budget a 2-core box allows in one session: Hopper-v5, PPO vs
+# The Hopper benchmark at the budget a 2-core box allows in a day: Hopper-v5, PPO vs
 # ATLA-PPO (LSTM) + SA Reg, 3 seeds each, 2M agent steps each (the paper trains ATLA for 5M:
 # bench/sweeps/hopper_ppo_vs_atla.yaml), under random/critic/MAD/Snooping/RS (6 RS settings
 # sharing one data collection), then the median agent of each method under the learned attacks
 # (best adversary snapshot, scored every 10 PPO iterations on 5 held-out episodes). Adversary
-# learning rates: absolute values from the reference's attack scans (configs/attack_ppo_hopper_scan.py:
-# policy and value lr in {3e-4, 1e-3, 3e-3}; attack_atla_lstm_sappo_hopper_scan.py: {1e-3, 3e-3, 1e-2}),
+# learning rates: absolute values from the attack scans of the paper's reference code (policy and
+# value lr in {3e-4, 1e-3, 3e-3} against PPO, {1e-3, 3e-3, 1e-2} against ATLA-PPO (LSTM) + SA Reg),
 # the three policy rates covering both; the victim's own 3e-4 learns far slower on Hopper.
 # Agents trained beforehand by `python -m samdp.deep.train` with the same settings can be adopted:
 #   python -m samdp.deep.sweep.adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \

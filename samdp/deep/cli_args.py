@@ -34,10 +34,24 @@ from collections.abc import Mapping
 from typing import Any
 
 __all__ = ["add_set_argument", "split_assignments", "check_keys", "coerce_fields",
-           "coerce_value", "load_yaml"]
+           "coerce_value", "load_yaml", "plain_text"]
 
 _TRUE = ("true", "yes", "on", "1")
 _FALSE = ("false", "no", "off", "0")
+
+
+_ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|obj|exc):`(~?)([^`]+)`")
+
+
+def plain_text(doc: str | None) -> str:
+    """A docstring as ``--help`` text: reST roles and double backticks removed, ``::`` -> ``:``.
+
+    ``:func:`samdp.deep.train_agent``` becomes ``samdp.deep.train_agent`` (with ``~``, its last
+    part); ````code```` becomes ``code``.
+    """
+    text = doc or ""
+    text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
+    return text.replace("``", "").replace("::\n", ":\n")
 
 
 def add_set_argument(parser: argparse.ArgumentParser | Any, help: str) -> None:

@@ -155,7 +155,9 @@ def format_table(rows: list[tuple[str, EvalResult]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.evaluate", description=__doc__,
+    from .cli_args import plain_text
+
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.evaluate", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agent", required=True,
                    help="run dir, path to agent.pt, or pretrained:NAME")

@@ -52,7 +52,7 @@ BUILTIN: dict[str, MethodSpec] = {
                       "PPO, 64-64 tanh MLP policy and value"),
     "ppo-lstm": MethodSpec("ppo-lstm", "samdp.deep.ppo:PPOTrainer", {"network": "lstm"},
                            "PPO, LSTM policy and value (truncated BPTT)"),
-    # robust training (issue 7; samdp/deep/atla.py, sa_ppo.py, pattanaik.py)
+    # robust training (samdp/deep/atla.py, sa_ppo.py, pattanaik.py)
     "atla-ppo": MethodSpec("atla-ppo", "samdp.deep.atla:ATLATrainer",
                            {"network": "mlp", "kappa": 0.0},
                            "ATLA: PPO agent alternating with a learned PPO adversary (MLP)"),

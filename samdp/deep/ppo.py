@@ -16,7 +16,7 @@ Deliberate differences from the reference (each a bug fix or a speed-up with the
   observations and actions, so the first minibatch's ratio is exactly 1 (``ratio_dev0`` in the
   stats; tested).
 
-LSTM (STYLE.md item 8; CleanRL ``ppo_atari_lstm.py``): the policy and value states at the start of
+LSTM (as CleanRL's ``ppo_atari_lstm.py``): the policy and value states at the start of
 each rollout are kept; the rollout is cut into episode segments (a segment that continues an
 episode from the previous rollout starts from the kept state, the others from zeros), padded, and
 cut into ``bptt_len``-step chunks. Each epoch recomputes the (detached) state entering every chunk
@@ -161,8 +161,8 @@ class PPOTrainer:
 
         ``x (M, C, D)`` chunks, ``state`` the (detached) policy state entering each chunk,
         ``mean (M, C, A)`` with its graph, ``mask (M, C)`` the real steps. Default: the per-step
-        hook on the real steps. (Hook added by the ATLA helper, see notes/requests-atla.md: a
-        recurrent SA regulariser must perturb whole chunks.)
+        hook on the real steps. (A recurrent SA regulariser overrides it: it must perturb whole
+        chunks.)
         """
         return self.extra_policy_loss(x[mask], mean[mask])
 

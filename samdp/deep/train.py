@@ -24,7 +24,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .cli_args import add_set_argument, split_assignments
+from .cli_args import add_set_argument, plain_text, split_assignments
 from .methods import method_names
 from .training import resolve_config, resume_config, train_agent
 
@@ -32,7 +32,7 @@ __all__ = ["main", "build_parser", "config_from_args"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.train", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.train", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", help="Gymnasium id, e.g. Hopper-v5 (default Hopper-v5)")
     p.add_argument("--method", help=f"one of: {', '.join(method_names())} (default ppo)")

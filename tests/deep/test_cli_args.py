@@ -151,3 +151,25 @@ def test_library_equals_the_command_bit_for_bit(tmp_path):
     # the library raises (never exits) on a directory that already holds a run
     with pytest.raises(ValueError, match="already holds a run"):
         train_agent(cfg, tmp_path / "lib")
+
+
+@pytest.mark.parametrize("module", ["samdp.deep.train", "samdp.deep.sweep.runner",
+                                    "samdp.deep.sweep.adopt", "samdp.deep.evaluate"])
+def test_help_texts_show_no_rest_markup(module, capsys):
+    import importlib
+    import re
+
+    mod = importlib.import_module(module)
+    with pytest.raises(SystemExit):
+        mod.main(["--help"])
+    text = capsys.readouterr().out
+    assert "usage:" in text and "``" not in text
+    assert not re.search(r":(mod|func|class|meth|data|attr):`", text), text
+
+
+def test_plain_text():
+    from samdp.deep.cli_args import plain_text
+
+    assert plain_text("see :func:`samdp.deep.train_agent`, :class:`~samdp.deep.ppo.PPOTrainer` "
+                      "and ``--set``::\n") == \
+        "see samdp.deep.train_agent, PPOTrainer and --set:\n"

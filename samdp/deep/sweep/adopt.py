@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..cli_args import plain_text
 from .deep_trials import train_result, trial_config
 from .plan import Trial, train_trials
 from .spec import SpecError, SweepSpec, load_spec
@@ -143,7 +144,7 @@ def _parse_run(s: str) -> tuple[str, int, Path]:
 def main(argv: list[str] | None = None) -> int:
     from .runner import default_out
 
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.adopt", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.adopt", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="sweep spec (YAML)")
     p.add_argument("--run", action="append", type=_parse_run, required=True,

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..cli_args import plain_text
 from .backends import BACKENDS, Backend, make_backend
 from .kinds import KIND_MODULES
 from .plan import SWEEP_FORMAT, Trial, attack_trials, setup_key, train_trials
@@ -458,7 +459,7 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="sweep spec (YAML), see bench/sweeps/")
     p.add_argument("--out", help="output directory (default: the spec's out, else "
