@@ -23,6 +23,18 @@ def tiny_config(**kw):
     return PPOConfig(**base)
 
 
+def train_fails(argv, capsys, match):
+    """``python -m samdp.deep.train ARGV`` exits with status 2 and ``match`` in its stderr."""
+    from samdp.deep import train
+
+    with pytest.raises(SystemExit) as e:
+        train.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert match in err, err
+    return err
+
+
 def _register_toy_kind():
     """``kind: toy`` sweep specs run tests/deep/sweep_toy.py (a file path: spawned and Ray workers
     import it from there)."""

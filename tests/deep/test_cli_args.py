@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from sweep_toy import PATH as TOY_KIND  # noqa: F401  (the toy kind is registered by conftest)
+from conftest import train_fails
 
 from samdp.deep import resolve_config, train_agent
 from samdp.deep.cli_args import coerce_fields, load_yaml
@@ -11,17 +11,6 @@ from samdp.deep.config import PPOConfig, load_config_file
 
 TINY = ["--env", "Pendulum-v1", "--steps", "128", "--seed", "1", "--set", "num_steps=64",
         "num_minibatches=2", "--set", "epochs=1", "tensorboard=false", "--no-progress"]
-
-
-def _train_fails(argv, capsys, match):
-    from samdp.deep import train
-
-    with pytest.raises(SystemExit) as e:
-        train.main(argv)
-    assert e.value.code == 2
-    err = capsys.readouterr().err
-    assert match in err, err
-    return err
 
 
 @pytest.mark.parametrize("module", ["train", "attack"])
@@ -45,7 +34,7 @@ def test_train_multi_valued_set_applies_every_value(tmp_path):
 
 def test_misspelt_key_in_a_later_set_is_refused_with_a_suggestion(tmp_path, capsys):
     out = tmp_path / "r"
-    err = _train_fails(TINY + ["--set", "gamma=0.9", "polcy_lr=1e-3", "--out", str(out)], capsys,
+    err = train_fails(TINY + ["--set", "gamma=0.9", "polcy_lr=1e-3", "--out", str(out)], capsys,
                        "unknown config key 'polcy_lr'")
     assert "did you mean policy_lr" in err
     assert not out.exists()
@@ -88,7 +77,7 @@ def test_config_file_is_checked_before_anything_is_written(tmp_path, capsys, tex
     f = tmp_path / "c.yaml"
     f.write_text(text)
     out = tmp_path / "r"
-    err = _train_fails(TINY + ["--config", str(f), "--out", str(out)], capsys, match)
+    err = train_fails(TINY + ["--config", str(f), "--out", str(out)], capsys, match)
     if "must be" not in match:  # a type error names the file; a range error, the field
         assert str(f) in err
     assert not out.exists()

@@ -332,3 +332,14 @@ def test_mixed_code_versions_are_flagged(tmp_path):
     with pytest.warns(UserWarning, match="2 different versions of the samdp code"):
         again = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
     assert again.executed == 0 and "000000000000" in again.summary["code_versions"]
+
+
+def test_trial_kinds_are_looked_up_by_name_or_file(tmp_path):
+    from samdp.deep.sweep import deep_trials
+    from samdp.deep.sweep.kinds import KIND_MODULES, load_kind
+
+    assert load_kind("deep") is deep_trials
+    assert load_kind("toy").train.__module__ == load_kind("toy", str(sweep_toy.PATH)).__name__
+    assert KIND_MODULES["toy"] == str(sweep_toy.PATH)
+    with pytest.raises(ValueError, match="unknown sweep kind 'gpu'; known: deep, toy"):
+        load_kind("gpu")

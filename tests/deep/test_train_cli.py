@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from conftest import train_fails
 
 from samdp.deep import evaluate, train
 
@@ -11,13 +12,7 @@ TINY_TB = ["--env", "Pendulum-v1", "--set", "num_steps=64", "--set", "num_miniba
 TINY = TINY_TB + ["--set", "tensorboard=false"]
 
 
-def _fails(argv, capsys, match):
-    with pytest.raises(SystemExit) as e:
-        train.main(argv)
-    assert e.value.code == 2
-    err = capsys.readouterr().err
-    assert match in err, err
-    return err
+_fails = train_fails
 
 
 def test_unknown_env(tmp_path, capsys):
