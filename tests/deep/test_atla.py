@@ -314,3 +314,27 @@ def test_config_validation():
     with pytest.raises(ValueError, match="eps"):
         ATLAConfig(env_id="Pendulum-v1")  # no default radius for Pendulum
     assert ATLAConfig(env_id="Walker2d-v5").attack_eps == 0.05
+
+
+def test_adversary_config_is_the_agents_with_its_own_settings():
+    import dataclasses
+
+    from samdp.deep.config import PPOConfig
+
+    cfg = atla_config(network="lstm", gamma=0.95, clip_value=True, adv_policy_lr=1e-2,
+                      adv_value_lr=2e-2, adv_clip_eps=0.3, adv_entropy_coef=0.01,
+                      adv_anneal_lr=False, adv_init_log_std=0.5, checkpoint_every=3,
+                      tensorboard=True)
+    tr = ATLATrainer(cfg)
+    adv = tr.adv.config
+    assert type(adv) is PPOConfig
+    own = {"env_id": adv.env_id, "method": "ppo-lstm",
+           "total_steps": cfg.adv_num_iterations * cfg.batch_size, "seed": cfg.seed + 1,
+           "clip_eps": 0.3, "policy_lr": 1e-2, "value_lr": 2e-2, "anneal_lr": False,
+           "entropy_coef": 0.01, "init_log_std": 0.5, "checkpoint_every": 0,
+           "tensorboard": False, "vectorization": "sync"}
+    for f in dataclasses.fields(PPOConfig):
+        want = own.get(f.name, getattr(cfg, f.name))
+        assert getattr(adv, f.name) == want, f.name
+    assert adv.env_id != cfg.env_id and adv.gamma == 0.95 and adv.clip_value
+    tr.close()
