@@ -343,3 +343,15 @@ def test_trial_kinds_are_looked_up_by_name_or_file(tmp_path):
     assert KIND_MODULES["toy"] == str(sweep_toy.PATH)
     with pytest.raises(ValueError, match="unknown sweep kind 'gpu'; known: deep, toy"):
         load_kind("gpu")
+
+
+def test_package_entry_points_run(tmp_path):
+    """``python -m samdp.deep.sweep SPEC`` and ``python -m samdp.deep.sweep.adopt``."""
+    outs = []
+    for cmd in (["samdp.deep.sweep", str(REPO / "bench" / "sweeps" / "tiny.yaml"), "--dry-run",
+                 "--out", str(tmp_path / "o")], ["samdp.deep.sweep.adopt", "--help"]):
+        p = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True,
+                           timeout=120)
+        assert p.returncode == 0, p.stderr[-2000:]
+        outs.append(p.stdout)
+    assert "train: 2 trials" in outs[0] and "--run METHOD:SEED=RUN_DIR" in outs[1]
