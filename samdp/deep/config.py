@@ -1,8 +1,9 @@
-"""PPO configuration: one frozen dataclass, presets, and ``key=value`` overrides.
+"""PPO configuration: one frozen dataclass, its presets and config files.
 
-Resolution order (later wins): dataclass defaults < method defaults (the registry, e.g. ppo-lstm
-sets ``network="lstm"``) < preset ``configs/<env>_<method>.json`` (from the paper's hyperparameter
-table) < ``--config FILE`` < explicit CLI flags (``--env``, ``--steps``, ``--seed``) < ``--set``.
+The layers of a run's config (defaults < method < preset ``configs/<env>_<method>.json``, from the
+paper's hyperparameter table < config file < explicit steps/seed < overrides) are merged by
+:func:`samdp.deep.resolve_config`; every value is checked by
+:func:`samdp.deep.cli_args.coerce_fields`.
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .cli_args import coerce_fields, load_yaml, split_assignments
+from .cli_args import coerce_fields, load_yaml
 
-__all__ = ["PPOConfig", "preset_path", "load_config_file", "parse_set", "config_from_dict",
-           "ppo_part"]
+__all__ = ["PPOConfig", "preset_path", "load_config_file", "config_from_dict", "ppo_part"]
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
@@ -202,8 +202,3 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"config file {p} must hold a mapping of key: value")
     d.pop("_comment", None)
     return d
-
-
-def parse_set(cls: type, items: list[str]) -> dict[str, Any]:
-    """Parse ``["key=value", ...]`` against the fields of ``cls`` (converted to their types)."""
-    return coerce_fields(cls, split_assignments(items), "--set", what="config key")
