@@ -19,7 +19,7 @@ import torch
 from samdp.deep.attack_run import evaluate_attack, run_attack
 from samdp.deep.attacks import get_attack
 from samdp.deep.policy import load_agent
-from samdp.deep.sweep_spec import AgentScore, select_median
+from samdp.deep.sweep.selection import AgentScore, select_median
 
 CHEAP = ("random", "critic", "mad", "rs")
 

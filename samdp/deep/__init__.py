@@ -3,10 +3,12 @@
 Needs the ``[deep]`` extra (torch, gymnasium[mujoco]). Submodules are imported when first used, so
 ``import samdp.deep`` is cheap; ``samdp.deep.load_agent`` imports torch.
 
-Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``,
-``python -m samdp.deep.attack``. Library calls: ``from samdp.deep import load_agent, run_episodes,
-run_attack, run_attack_suite``; the attacks are listed in ``samdp.deep.attacks.REGISTRY``
-(``from samdp.deep import REGISTRY, register_attack, AttackEntry`` to add one).
+Library calls: ``from samdp.deep import resolve_config, train_agent, load_agent`` (training and
+loading agents), ``run_episodes``, ``run_attack``, ``run_attack_suite``, ``make_vec_env``,
+``register_method``; the attacks are listed in ``samdp.deep.attacks.REGISTRY`` (``from samdp.deep
+import REGISTRY, register_attack, AttackEntry`` to add one). Commands (thin layers over them):
+``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``, ``python -m samdp.deep.attack``,
+``python -m samdp.deep.sweep``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from typing import Any
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
            "run_episodes", "make_vec_env", "register_method", "MethodSpec", "run_attack",
            "run_attack_suite", "AttackResult", "REGISTRY", "AttackEntry", "register_attack",
-           "attack_names"]
+           "attack_names", "resolve_config", "train_agent"]
 
 _LAZY = {
     "load_agent": "samdp.deep.policy",
@@ -37,6 +39,8 @@ _LAZY = {
     "make_vec_env": "samdp.deep.envs",
     "register_method": "samdp.deep.methods",
     "MethodSpec": "samdp.deep.methods",
+    "resolve_config": "samdp.deep.training",
+    "train_agent": "samdp.deep.training",
 }
 
 

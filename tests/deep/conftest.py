@@ -21,3 +21,28 @@ def tiny_config(**kw):
                 epochs=2, tensorboard=False, checkpoint_every=0)
     base.update(kw)
     return PPOConfig(**base)
+
+
+def train_fails(argv, capsys, match):
+    """``python -m samdp.deep.train ARGV`` exits with status 2 and ``match`` in its stderr."""
+    from samdp.deep import train
+
+    with pytest.raises(SystemExit) as e:
+        train.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert match in err, err
+    return err
+
+
+def _register_toy_kind():
+    """``kind: toy`` sweep specs run tests/deep/sweep_toy.py (a file path: spawned and Ray workers
+    import it from there)."""
+    from pathlib import Path
+
+    from samdp.deep.sweep.kinds import register_kind
+
+    register_kind("toy", Path(__file__).resolve().parent / "sweep_toy.py")
+
+
+_register_toy_kind()

@@ -12,21 +12,15 @@ import time
 from pathlib import Path
 
 import pytest
+import sweep_toy
 import yaml
 
-from samdp.deep.sweep import main, run_sweep
-from samdp.deep.sweep_backends import InlineBackend, LocalBackend, make_backend
-from samdp.deep.sweep_spec import (
-    AgentScore,
-    SpecError,
-    Trial,
-    load_spec,
-    parse_spec,
-    score_agents,
-    select_median,
-    train_trials,
-)
-from samdp.deep.sweep_trials import attempts
+from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
+from samdp.deep.sweep.plan import Trial, train_trials
+from samdp.deep.sweep.runner import main, run_sweep
+from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
+from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
+from samdp.deep.sweep.trials import attempts
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -122,7 +116,7 @@ def test_killed_sweep_resumes_each_trial_exactly_once(tmp_path):
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text(yaml.safe_dump(d))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "samdp.deep.sweep", str(spec_file), "--out", str(out),
+    cmd = [sys.executable, "-c", sweep_toy.CLI, str(spec_file), "--out", str(out),
            "--workers", "1", "--no-progress"]
     p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
@@ -244,7 +238,7 @@ def test_grid_inside_one_trial_keeps_the_strongest_point(tmp_path):
     (lambda d: d.update(kind="gpu"), r"kind must be one of"),
     (lambda d: d.update(selection={"by": ["snooping"]}), r"none of selection.by"),
     (lambda d: d["train"].update(overrides={"policy_lr": "3e-4"}),
-     r"train.overrides.policy_lr: '3e-4' is read as a string by YAML; write it with a dot"),
+     r"train.overrides.policy_lr: '3e-4' is a string; write the number without quotes"),
 ])
 def test_spec_errors_name_the_key(mutate, match):
     d = toy_spec()
@@ -260,7 +254,7 @@ def test_unknown_override_field_is_caught_at_the_door():
     d = toy_spec()
     d.update(kind="deep")
     d["train"].update(envs=["Pendulum-v1"], methods=["ppo"], overrides={"polcy_lr": 1e-3})
-    with pytest.raises(SpecError, match=r"'polcy_lr' is not a training config field.*policy_lr"):
+    with pytest.raises(SpecError, match=r"unknown training config field 'polcy_lr'.*policy_lr"):
         parse_spec(d)
 
 
@@ -294,7 +288,8 @@ def test_example_specs_parse():
     from samdp.deep.methods import method_names
 
     parsed = 0
-    for p in sorted((REPO / "bench" / "sweeps").glob("*.yaml")):
+    for p in sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
+                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")]):
         methods = yaml.safe_load(p.read_text())["train"]["methods"]
         if yaml.safe_load(p.read_text()).get("kind") == "deep" and \
                 not set(methods) <= set(method_names()):
@@ -337,3 +332,26 @@ def test_mixed_code_versions_are_flagged(tmp_path):
     with pytest.warns(UserWarning, match="2 different versions of the samdp code"):
         again = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
     assert again.executed == 0 and "000000000000" in again.summary["code_versions"]
+
+
+def test_trial_kinds_are_looked_up_by_name_or_file(tmp_path):
+    from samdp.deep.sweep import deep_trials
+    from samdp.deep.sweep.kinds import KIND_MODULES, load_kind
+
+    assert load_kind("deep") is deep_trials
+    assert load_kind("toy").train.__module__ == load_kind("toy", str(sweep_toy.PATH)).__name__
+    assert KIND_MODULES["toy"] == str(sweep_toy.PATH)
+    with pytest.raises(ValueError, match="unknown sweep kind 'gpu'; known: deep, toy"):
+        load_kind("gpu")
+
+
+def test_package_entry_points_run(tmp_path):
+    """``python -m samdp.deep.sweep SPEC`` and ``python -m samdp.deep.sweep.adopt``."""
+    outs = []
+    for cmd in (["samdp.deep.sweep", str(REPO / "bench" / "sweeps" / "tiny.yaml"), "--dry-run",
+                 "--out", str(tmp_path / "o")], ["samdp.deep.sweep.adopt", "--help"]):
+        p = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True,
+                           timeout=120)
+        assert p.returncode == 0, p.stderr[-2000:]
+        outs.append(p.stdout)
+    assert "train: 2 trials" in outs[0] and "--run METHOD:SEED=RUN_DIR" in outs[1]

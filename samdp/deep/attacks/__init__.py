@@ -12,7 +12,7 @@ Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.de
 every attack on one agent: :mod:`samdp.deep.attack_suite`.
 """
 
-from .adversary_env import AdversaryEnv, adversary_env_fn, register_adversary_env
+from .adversary_env import AdversaryEnv, adversary_env_fn
 from .base import DEFAULT_EPS, Attack, BaseAttack, default_eps
 from .critic import CriticAttack, CriticSettings
 from .mad import MADAttack, MADSettings
@@ -48,5 +48,4 @@ __all__ = [
     "SnoopingAttack", "SnoopingSettings", "record_episodes", "fit_imitator",
     "OptimalAttack", "AdversarySettings", "AdversaryTrainingResult", "train_adversary",
     "adversary_grid", "PAADAttack", "paad_actor", "AdversaryEnv", "adversary_env_fn",
-    "register_adversary_env",
 ]

@@ -34,7 +34,6 @@ without them is refused.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable
 from typing import Any
 
@@ -44,11 +43,10 @@ import numpy as np
 from ..networks import lstm_snapshot, mlp_snapshot
 from .projection import project_linf
 
-__all__ = ["AdversaryEnv", "adversary_env_fn", "register_adversary_env", "MODES"]
+__all__ = ["AdversaryEnv", "adversary_env_fn", "MODES"]
 
 MODES = ("state", "direction")
 
-_COUNTER = itertools.count()
 
 
 class AdversaryEnv(gym.Env):
@@ -199,13 +197,3 @@ def adversary_env_fn(env_id: str, victim: Any, eps: float, mode: str = "state",
         return AdversaryEnv(env_id, victim, eps, mode=mode, **kwargs)
 
     return make
-
-
-def register_adversary_env(env_id: str, victim: Any, eps: float, mode: str = "state",
-                           **kwargs: Any) -> str:
-    """Register :func:`adversary_env_fn` under a fresh Gymnasium id and return the id, for code
-    that makes environments by name (``gym.make``); prefer passing :func:`adversary_env_fn` as
-    ``env_fn``. The registration holds the victim until the process ends."""
-    new_id = f"SamdpAdversary{next(_COUNTER)}-v0"
-    gym.register(id=new_id, entry_point=adversary_env_fn(env_id, victim, eps, mode, **kwargs))
-    return new_id

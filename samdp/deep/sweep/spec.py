@@ -2,15 +2,14 @@
 
 A sweep is ``envs x methods x (training grid) x seeds`` agents, each then attacked by a suite of
 attacks (each attack possibly over a grid of its hyperparameters); the paper's protocol then picks,
-per setup, the agent of median robustness and attacks it with the learned attacks
-(``reference-code-facts.md``, "Evaluation protocol"). This module is plain Python: it imports
-torch only to check a ``kind: deep`` spec's config overrides against the trainers' config classes
-(a ``kind: toy`` spec needs neither torch nor MuJoCo).
+per setup, the agent of median robustness (21 agents per setup in the paper) and attacks it with
+the learned attacks. This module is plain Python: a ``kind: deep`` spec's checks import torch only
+to compare its config overrides with the trainers' config classes (:mod:`samdp.deep.sweep.kinds`).
 
 Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
 
     name: tiny                    # used for the default output dir runs/sweeps/<name>
-    kind: deep                    # "deep" (samdp.deep.train / attacks) or "toy" (built-in, tests)
+    kind: deep                    # "deep" (the library's training and attacks) or a registered kind
     train:
       envs: [Pendulum-v1]
       methods: [ppo, ppo-lstm]
@@ -36,72 +35,37 @@ Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
       by: [random, critic, mad, rs]   # worst mean over these ranks the agents
       learned_on: median              # or "all"
 
-Trial ids are the first 16 hex digits of the SHA-256 of the canonical JSON of the trial's resolved
-parameters (:func:`trial_id`): the same spec always names the same trials, so re-running a sweep
-finds the finished ones, and adding seeds or attacks to a spec reuses everything already run.
+The trials a spec names are expanded by :mod:`samdp.deep.sweep.plan`.
 """
 
 from __future__ import annotations
 
 import difflib
-import hashlib
 import itertools
-import json
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..cli_args import load_yaml
+from .kinds import KIND_MODULES, load_kind
+
 __all__ = [
     "SpecError",
     "SweepSpec",
     "TrainSpec",
     "AttackSpec",
-    "Trial",
-    "AgentScore",
-    "KNOWN_ATTACKS",
-    "LEARNED_ATTACKS",
-    "SWEEP_FORMAT",
     "load_spec",
     "parse_spec",
-    "trial_id",
-    "canonical_json",
-    "train_trials",
-    "attack_trials",
-    "setup_key",
-    "score_agents",
-    "select_median",
 ]
 
-#: Version of the trial parameter layout; part of every trial id (bump on a layout change).
-SWEEP_FORMAT = "samdp-sweep-1"
-
-#: Attack names a spec may use when the attack library does not publish its own registry.
-KNOWN_ATTACKS = ("random", "critic", "mad", "rs", "snooping", "optimal", "paad")
 #: Key of an attack's params that carries a whole grid into one trial (``split: false``).
 GRID_KEY = "grid_in_trial"
-#: Attacks that train an adversary (run on the selected agents only, by default).
-LEARNED_ATTACKS = ("optimal", "paad")
-KINDS = ("deep", "toy")
 
 
 class SpecError(ValueError):
     """A sweep spec that cannot be run; the message names the file and the key."""
-
-
-# ---------------------------------------------------------------------------------------------
-# ids
-
-
-def canonical_json(obj: Any) -> str:
-    """JSON with sorted keys and no whitespace: the text that trial ids hash."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def trial_id(params: dict[str, Any]) -> str:
-    """Deterministic id of a trial: 16 hex digits of SHA-256 of its canonical parameters."""
-    return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,7 +106,7 @@ class AttackSpec:
 
     def points(self) -> list[dict[str, Any]]:
         """The grid's points, each merged over ``params`` (sorted keys, deterministic order)."""
-        return [{**self.params, **p} for p in _product(self.grid)]
+        return [{**self.params, **p} for p in product(self.grid)]
 
 
 @dataclass(frozen=True)
@@ -197,7 +161,8 @@ class SweepSpec:
     name : str
         Sweep name; the default output directory is ``runs/sweeps/<name>``.
     kind : str
-        ``"deep"`` (real training and attacks) or ``"toy"`` (deterministic stand-ins for tests).
+        ``"deep"`` (real training and attacks) or a kind registered with
+        :func:`samdp.deep.sweep.kinds.register_kind`.
     train : TrainSpec
     suite : tuple of AttackSpec
         Attacks run on every trained agent.
@@ -249,7 +214,7 @@ class SweepSpec:
 # parsing
 
 
-def _product(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
+def product(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
     keys = sorted(grid)
     return [dict(zip(keys, vals, strict=True))
             for vals in itertools.product(*(grid[k] for k in keys))]
@@ -267,10 +232,10 @@ _FLOAT_LIKE = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
 
 def _no_float_strings(v: Any, where: str) -> None:
-    """PyYAML (YAML 1.1) reads ``1e-4`` as the STRING "1e-4"; catch it before a worker does."""
+    """A number in quotes (``"1e-4"``) is a string, which an attack's setting would refuse only in
+    a worker: catch it here. (Unquoted, :func:`load_spec` reads ``1e-4`` as a number.)"""
     if isinstance(v, str) and _FLOAT_LIKE.match(v):
-        raise SpecError(f"{where}: {v!r} is read as a string by YAML; write it with a dot "
-                        f"(e.g. {v.lower().replace('e', '.0e', 1) if '.' not in v else v})")
+        raise SpecError(f"{where}: {v!r} is a string; write the number without quotes")
     if isinstance(v, dict):
         for k, x in v.items():
             _no_float_strings(x, f"{where}.{k}")
@@ -374,51 +339,6 @@ def _attack(entry: Any, where: str, known: tuple[str, ...], default_episodes: in
                       learned=learned, split=split)
 
 
-def _known_methods(kind: str) -> list[str] | None:
-    if kind == "toy":
-        return None
-    from .methods import method_names
-
-    return method_names()
-
-
-def _known_attacks(kind: str) -> tuple[str, ...]:
-    if kind == "toy":
-        return KNOWN_ATTACKS
-    try:
-        from . import attack_suite  # type: ignore[attr-defined]
-
-        names = getattr(attack_suite, "ATTACK_NAMES", None)
-        if names:
-            return tuple(dict.fromkeys([*names, *LEARNED_ATTACKS]))
-    except ImportError:
-        pass
-    return KNOWN_ATTACKS
-
-
-def _check_overrides(kind: str, methods: tuple[str, ...], d: dict, where: str) -> None:
-    """Unknown config fields fail here, at the door, not hours later in a worker."""
-    if kind == "toy" or not d:
-        return
-    import dataclasses
-
-    from .methods import get_method
-
-    for m in methods:
-        try:
-            cfg_cls = get_method(m).load_trainer().config_cls
-        except ImportError as e:
-            raise SpecError(f"{where}: the trainer of method {m!r} cannot be imported ({e}); "
-                            f"cannot check its config fields") from None
-        fields = [f.name for f in dataclasses.fields(cfg_cls)]
-        for k in d:
-            if k not in fields:
-                close = difflib.get_close_matches(k, fields, n=2)
-                hint = f"; did you mean {' or '.join(close)}?" if close else ""
-                raise SpecError(f"{where}: {k!r} is not a training config field of method "
-                                f"{m!r}{hint}")
-
-
 def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     """Validate a spec mapping (as loaded from YAML) into a :class:`SweepSpec`.
 
@@ -434,8 +354,10 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
                         f"got {type(d).__name__}")
     _check_keys(d, ["name", "kind", "out", "train", "attacks", "selection"], w)
     kind = d.get("kind", "deep")
-    if kind not in KINDS:
-        raise SpecError(f"{w}: kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind not in KIND_MODULES:
+        raise SpecError(f"{w}: kind must be one of {', '.join(sorted(KIND_MODULES))}, "
+                        f"got {kind!r}")
+    kind_mod = load_kind(kind)
     name = d.get("name", Path(source).stem if source != "<spec>" else "sweep")
     if not isinstance(name, str) or not name or "/" in name:
         raise SpecError(f"{w}: name must be a non-empty string without '/', got {name!r}")
@@ -450,15 +372,8 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
             raise SpecError(f"{w}: train.{req} is required")
     envs = _str_list(t["envs"], f"{w}: train.envs")
     methods = _str_list(t["methods"], f"{w}: train.methods")
-    if kind == "deep":
-        from .envs import check_env_id
-
-        for e in envs:
-            try:
-                check_env_id(e)
-            except ValueError as err:
-                raise SpecError(f"{w}: train.envs: {err}") from None
-    known_m = _known_methods(kind)
+    kind_mod.check_envs(envs, f"{w}: train.envs")
+    known_m = kind_mod.known_methods()
     if known_m is not None:
         for m in methods:
             if m not in known_m:
@@ -471,17 +386,19 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     for k, v in per_method.items():
         if k not in methods:
             raise SpecError(f"{w}: train.per_method.{k}: not one of train.methods {list(methods)}")
-        _check_overrides(kind, (k,), _mapping(v, f"{w}: train.per_method.{k}"),
+        kind_mod.check_overrides((k,), _mapping(v, f"{w}: train.per_method.{k}"),
                          f"{w}: train.per_method.{k}")
     for k, v in per_env.items():
         if k not in envs:
             raise SpecError(f"{w}: train.per_env.{k}: not one of train.envs {list(envs)}")
-        _check_overrides(kind, methods, _mapping(v, f"{w}: train.per_env.{k}"),
+        kind_mod.check_overrides(methods, _mapping(v, f"{w}: train.per_env.{k}"),
                          f"{w}: train.per_env.{k}")
     overrides = _mapping(t.get("overrides"), f"{w}: train.overrides")
     grid = _grid(t.get("grid"), f"{w}: train.grid")
-    _check_overrides(kind, methods, overrides, f"{w}: train.overrides")
-    _check_overrides(kind, methods, dict.fromkeys(grid), f"{w}: train.grid")
+    kind_mod.check_overrides(methods, overrides, f"{w}: train.overrides")
+    for k, values in grid.items():
+        for v in values:
+            kind_mod.check_overrides(methods, {k: v}, f"{w}: train.grid.{k}")
     for k in ("env_id", "method", "seed", "total_steps"):
         if k in overrides or k in grid:
             raise SpecError(f"{w}: train: set {k!r} through train.envs/methods/seeds/steps, "
@@ -497,7 +414,7 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     a = _mapping(d.get("attacks"), f"{w}: attacks")
     _check_keys(a, ["episodes", "eps", "seed", "suite", "learned"], f"{w}: attacks")
     episodes = _pos_int(a.get("episodes", 10), f"{w}: attacks.episodes")
-    known_a = _known_attacks(kind)
+    known_a = kind_mod.known_attacks()
     suite_raw, learned_raw = a.get("suite") or [], a.get("learned") or []
     for key, raw in (("suite", suite_raw), ("learned", learned_raw)):
         if not isinstance(raw, list):
@@ -543,18 +460,11 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
 
 
 def _paper_eps(kind: str, env_id: str, where: str) -> float:
-    """The paper's radius for ``env_id`` (from the attack library) when the spec gives none."""
-    if kind == "deep":
-        try:
-            from .attacks.base import default_eps
-        except ImportError:
-            default_eps = None
-        if default_eps is not None:
-            try:
-                return float(default_eps(env_id))
-            except ValueError as err:
-                raise SpecError(f"{where}: attacks.eps: {err}") from None
-    raise SpecError(f"{where}: attacks.eps has no radius for {env_id} (add it or 'default')")
+    """The kind's default radius for ``env_id`` when the spec gives none."""
+    fn = getattr(load_kind(kind), "paper_eps", None)
+    if fn is None:
+        raise SpecError(f"{where}: attacks.eps has no radius for {env_id} (add it or 'default')")
+    return fn(env_id, where)
 
 
 def _eps(v: Any, where: str) -> float:
@@ -564,146 +474,15 @@ def _eps(v: Any, where: str) -> float:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a YAML (or JSON) sweep spec; :class:`SpecError` on any problem."""
+    """Read and validate a YAML (or JSON) sweep spec; :class:`SpecError` on any problem.
+
+    Numbers like ``1e-4`` are read as numbers (:func:`samdp.deep.cli_args.load_yaml`).
+    """
     p = Path(path)
     if not p.exists():
         raise SpecError(f"sweep spec {p} does not exist")
-    import yaml
-
     try:
-        d = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise SpecError(f"{p}: not valid YAML: {e}") from None
+        d = load_yaml(p.read_text())
+    except ValueError as e:
+        raise SpecError(f"{p}: {e}") from None
     return parse_spec(d, source=str(p))
-
-
-# ---------------------------------------------------------------------------------------------
-# trials
-
-
-@dataclass(frozen=True)
-class Trial:
-    """One unit of work.
-
-    Attributes
-    ----------
-    id : str
-        :func:`trial_id` of ``params``.
-    stage : str
-        ``"train"``, ``"attack"`` (suite on every agent) or ``"learned"`` (selected agents).
-    params : dict
-        The resolved, JSON-able parameters; the trial's output is a pure function of them (and of
-        its dependency's outputs).
-    deps : tuple of str
-        Ids of trials whose outputs this one reads (an attack reads its agent's trial).
-    """
-
-    id: str
-    stage: str
-    params: dict[str, Any]
-    deps: tuple[str, ...] = ()
-
-
-def setup_key(params: dict[str, Any]) -> str:
-    """``"env/method"`` plus ``[k=v,...]`` for a training grid point: one row of the tables."""
-    g = params.get("grid_point") or {}
-    tail = "[" + ",".join(f"{k}={g[k]}" for k in sorted(g)) + "]" if g else ""
-    return f"{params['env']}/{params['method']}{tail}"
-
-
-def train_trials(spec: SweepSpec) -> list[Trial]:
-    """Every training trial of ``spec``, in a deterministic order (env, method, grid, seed)."""
-    t = spec.train
-    out = []
-    for env in t.envs:
-        for method in t.methods:
-            for point in _product(t.grid):
-                ovr = {**t.overrides, **t.per_env.get(env, {}), **t.per_method.get(method, {}),
-                       **point}
-                for seed in t.seeds:
-                    params = {"format": SWEEP_FORMAT, "type": "train", "kind": spec.kind,
-                              "env": env, "method": method, "seed": seed,
-                              "steps": t.steps_for(method),
-                              "overrides": ovr, "grid_point": point,
-                              "eval_episodes": t.eval_episodes, "eval_seed": t.eval_seed}
-                    params["setup"] = setup_key(params)
-                    out.append(Trial(trial_id(params), "train", params))
-    return out
-
-
-def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],
-                  stage: str) -> list[Trial]:
-    """The trials of ``attacks`` on the trained ``agent`` (one per grid point)."""
-    env = agent.params["env"]
-    out = []
-    for a in attacks:
-        points = a.points() if a.split or not a.grid else [
-            {**a.params, GRID_KEY: _product(a.grid)}]
-        for point in points:
-            params = {"format": SWEEP_FORMAT, "type": "attack", "kind": spec.kind,
-                      "agent": agent.id, "setup": agent.params["setup"], "env": env,
-                      "attack": a.name,
-                      "eps": spec.eps_for(env), "params": point, "episodes": a.episodes,
-                      "steps": a.steps, "seed": spec.attack_seed}
-            out.append(Trial(trial_id(params), stage, params, deps=(agent.id,)))
-    return out
-
-
-# ---------------------------------------------------------------------------------------------
-# median-robustness selection
-
-
-@dataclass(frozen=True)
-class AgentScore:
-    """An agent's robustness for selection.
-
-    Attributes
-    ----------
-    agent : str
-        Training trial id.
-    seed : int
-    robustness : float
-        Worst (lowest) mean return over the selection attacks, each at its strongest setting.
-    worst_attack : str
-        The attack that achieved ``robustness``.
-    """
-
-    agent: str
-    seed: int
-    robustness: float
-    worst_attack: str
-
-
-def score_agents(agents: list[Trial], attack_results: dict[str, list[tuple[Trial, float]]],
-                 by: tuple[str, ...]) -> list[AgentScore]:
-    """Robustness of each agent that has at least one result among the attacks ``by``.
-
-    Parameters
-    ----------
-    agents : list of Trial
-        Training trials of one setup.
-    attack_results : dict agent id -> list of (attack trial, mean return)
-    by : tuple of str
-        Selection attacks (paper: random, critic, MAD, RS).
-    """
-    scores = []
-    for ag in agents:
-        best = [(mean, tr.params["attack"]) for tr, mean in attack_results.get(ag.id, [])
-                if tr.params["attack"] in by]
-        if best:
-            mean, name = min(best)
-            scores.append(AgentScore(ag.id, int(ag.params["seed"]), float(mean), name))
-    return scores
-
-
-def select_median(scores: list[AgentScore]) -> AgentScore:
-    """The agent of median robustness (paper: 21 agents per setup, report the median one).
-
-    Agents are sorted by (robustness, seed, id) and the one at index ``(n - 1) // 2`` is returned:
-    the exact median for odd ``n``, the lower of the two middle agents for even ``n`` (ties broken
-    by seed, so the choice never depends on completion order).
-    """
-    if not scores:
-        raise ValueError("no agents to select from (no finished selection attacks)")
-    ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
-    return ranked[(len(ranked) - 1) // 2]
