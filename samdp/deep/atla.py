@@ -237,6 +237,7 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self._log_rows: list[dict[str, float]] = []  # written to atla_log.csv at each save
         self.adv_rng = np.random.default_rng([int(cfg.seed), 7_919])
         adv_env_fn = adversary_env_fn(cfg.env_id, self.agent(), self.eps, mode="state",
+                                      max_episode_steps=cfg.max_episode_steps,
                                       victim_deterministic=False, seed=int(cfg.seed) + 104_729)
         # the agent's PPO settings, with the adversary's own budget, seed, rates, entropy, clip
         adv_cfg = dataclasses.replace(

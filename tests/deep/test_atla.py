@@ -325,10 +325,15 @@ def test_adversary_config_is_the_agents_with_its_own_settings():
                       adv_value_lr=2e-2, adv_clip_eps=0.3, adv_entropy_coef=0.01,
                       adv_anneal_lr=False, adv_init_log_std=0.5, checkpoint_every=3,
                       tensorboard=True)
+    import gymnasium as gym
+
+    n_registered = len(gym.registry)
     tr = ATLATrainer(cfg)
     adv = tr.adv.config
     assert type(adv) is PPOConfig
-    own = {"env_id": adv.env_id, "method": "ppo-lstm",
+    # the adversary's environment comes from env_fn (its victim's env id), never a registration
+    assert len(gym.registry) == n_registered
+    own = {"env_id": cfg.env_id, "method": "ppo-lstm",
            "total_steps": cfg.adv_num_iterations * cfg.batch_size, "seed": cfg.seed + 1,
            "clip_eps": 0.3, "policy_lr": 1e-2, "value_lr": 2e-2, "anneal_lr": False,
            "entropy_coef": 0.01, "init_log_std": 0.5, "checkpoint_every": 0,
@@ -336,5 +341,5 @@ def test_adversary_config_is_the_agents_with_its_own_settings():
     for f in dataclasses.fields(PPOConfig):
         want = own.get(f.name, getattr(cfg, f.name))
         assert getattr(adv, f.name) == want, f.name
-    assert adv.env_id != cfg.env_id and adv.gamma == 0.95 and adv.clip_value
+    assert adv.gamma == 0.95 and adv.clip_value
     tr.close()

@@ -189,11 +189,15 @@ class AdversaryEnv(gym.Env):
 
 
 def adversary_env_fn(env_id: str, victim: Any, eps: float, mode: str = "state",
-                     **kwargs: Any) -> Callable[[], AdversaryEnv]:
+                     max_episode_steps: int | None = None,
+                     **kwargs: Any) -> Callable[[], gym.Env]:
     """``() -> AdversaryEnv(env_id, victim, eps, mode, **kwargs)``, the ``env_fn`` of
-    :class:`samdp.deep.ppo.PPOTrainer`; the closure holds the victim by reference."""
+    :class:`samdp.deep.ppo.PPOTrainer`; the closure holds the victim by reference.
+    ``max_episode_steps`` (steps; None or 0: none beyond the environment's own) adds a
+    ``TimeLimit`` around it, as ``gym.make`` would."""
 
-    def make() -> AdversaryEnv:
-        return AdversaryEnv(env_id, victim, eps, mode=mode, **kwargs)
+    def make() -> gym.Env:
+        env = AdversaryEnv(env_id, victim, eps, mode=mode, **kwargs)
+        return gym.wrappers.TimeLimit(env, int(max_episode_steps)) if max_episode_steps else env
 
     return make
