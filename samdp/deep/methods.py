@@ -69,6 +69,8 @@ BUILTIN: dict[str, MethodSpec] = {
     "pattanaik": MethodSpec("pattanaik", "samdp.deep.pattanaik:PattanaikTrainer",
                             {"network": "mlp"},
                             "adversarial training on critic-attack observations (Pattanaik+18)"),
+    "wocar-ppo": MethodSpec("wocar-ppo", "samdp.deep.wocar:WocaRTrainer", {"network": "mlp"},
+                            "WocaR-PPO: PPO + worst-attack critic in the advantage + SA regulariser"),
 }
 
 _REGISTRY: dict[str, MethodSpec] = dict(BUILTIN)
