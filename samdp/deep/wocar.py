@@ -214,6 +214,8 @@ def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50) -> Tensor
     centre, radius = box.center.detach(), (0.5 * box.width).detach()
     a = pgd_linf(lambda act: q_fn(obs, act), centre, radius, steps, 2.0 * radius / steps,
                  centre, ascent=False)
+    lo, hi = box.lower.detach(), box.upper.detach()
+    a = torch.minimum(torch.maximum(a, lo), hi)  # centre +- radius may round outside the box
     with torch.no_grad():
         better = q_fn(obs, a) <= q_fn(obs, centre)
     return torch.where(better[:, None], a, centre)
