@@ -1,9 +1,8 @@
 """WocaR-PPO (Liang et al., NeurIPS 2022, "Efficient adversarial training without attacking:
 worst-case-aware robust reinforcement learning").
 
-Efficient adversarial training without attacking: instead of training against a learned attacker,
-the agent learns a worst-attack critic and prefers actions whose value under the worst attack is
-high. Three parts, on top of PPO (MLP policies only):
+Instead of training against a learned attacker, the agent learns a worst-attack critic and
+prefers actions whose value under the worst attack is high. Three parts, on top of PPO (MLP policies only):
 
 1. A worst-attack critic ``Q_w(s, a)`` (:class:`WorstCaseQNet`), trained by TD on each batch
    (MSE, ``wocar_q_epochs`` epochs, its own Adam) toward
@@ -17,8 +16,8 @@ high. Three parts, on top of PPO (MLP policies only):
    signed-gradient PGD inside the box (:func:`worst_action`). ``Q_w_target`` is a Polyak copy
    (``tau`` per gradient step). Time-limit truncations bootstrap from the true final observation
    (the rollout's ``next_obs``); only termination stops the bootstrap, as in the PPO core.
-2. The policy's advantage is mixed with the worst-attack value: ``A~ = std(A_GAE) + w_t *
-   std(Q_w_target(s, a))`` (:func:`mix_advantages`, ``std`` = standardised over the batch), with
+2. The policy's advantage is mixed with the worst-attack value: ``A~ = z(A_GAE) + w_t *
+   z(Q_w_target(s, a))`` (:func:`mix_advantages`, ``z`` standardises over the batch), with
    ``w_t`` ramped linearly from 0 (:meth:`WocaRTrainer.wocar_weight`).
 3. The SA state-smoothness regulariser of SA-PPO (:class:`samdp.deep.sa_ppo.SARegularizerMixin`,
    SGLD by default, as the released code).
@@ -32,7 +31,7 @@ Implementation choices (not stated by the paper; the released code's are in the 
   and the advantage mix uses the updated ``Q_w_target``.
 * ``a~'`` is recomputed once per ``Q_w`` epoch for the whole batch with the online ``Q_w`` at the
   start of the epoch (not per minibatch): the same maths up to the within-epoch drift of ``Q_w``,
-  with a tenth of the PGD passes at ten times the batch size.
+  with ``1 / num_minibatches`` of the PGD passes, each on the whole batch.
 * PGD starts at the box centre and returns whichever of its last iterate and the centre has the
   lower ``Q_w``, so ``Q_w(s', a~') <= Q_w(s', centre)`` always.
 * With ``normalize_advantages`` PPO re-standardises ``A~`` per minibatch (a positive rescaling and
@@ -259,7 +258,22 @@ def _standardise(x: Tensor) -> Tensor:
 
 
 def mix_advantages(adv: Tensor, q_worst: Tensor, weight: float) -> Tensor:
-    """``standardise(adv) + weight * standardise(q_worst)`` over the batch, shape (B,)."""
+    """The advantage of WocaR-PPO's policy loss: ``z(adv) + weight * z(q_worst)``.
+
+    Parameters
+    ----------
+    adv : Tensor, shape (B,)
+        GAE advantages of the batch.
+    q_worst : Tensor, shape (B,)
+        Worst-attack values ``Q_w_target(s, a)`` of the same steps.
+    weight : float
+        Weight ``w_t`` of the worst-attack value (>= 0).
+
+    Returns
+    -------
+    Tensor, shape (B,)
+        ``z`` standardises over the batch (mean 0, std 1; a single element only centres).
+    """
     if adv.shape != q_worst.shape:
         raise ValueError(f"adv {tuple(adv.shape)} and q_worst {tuple(q_worst.shape)} differ")
     return _standardise(adv) + float(weight) * _standardise(q_worst)
@@ -314,7 +328,19 @@ class WocaRTrainer(SARegularizerMixin, PPOTrainer):
         return linear_ramp(i, cfg.num_iterations, cfg.wocar_weight, cfg.wocar_ramp_fraction)
 
     def train_worst_q(self, buf: RolloutBuffer) -> dict[str, float]:
-        """TD epochs of ``Q_w`` on one batch (module docstring, part 1); returns its stats."""
+        """TD epochs of ``Q_w`` on one batch (module docstring, part 1).
+
+        Parameters
+        ----------
+        buf : RolloutBuffer
+            The iteration's rollout (scaled rewards, normalised observations, successors).
+
+        Returns
+        -------
+        dict
+            ``q_loss`` (mean TD loss of the last epoch, squared scaled-reward units) and
+            ``box_width`` (mean width of the successors' action boxes, action units).
+        """
         cfg = self.config
         T, N = buf.r_t.shape
         obs = torch.from_numpy(buf.obs.reshape(T * N, -1))
