@@ -12,7 +12,7 @@ prefers actions whose value under the worst attack is high. Three parts, on top 
 
    where ``A_eps(s')`` is the box of policy means the agent can output when its observation moves
    in the l_inf ball of radius ``eps`` around ``s'`` (sound bounds of the policy network by
-   :func:`samdp.deep.bounds.compute_bounds`, IBP by default), and the argmin is approximated by
+   :func:`samdp.deep.bounds.compute_bounds`, CROWN by default), and the argmin is approximated by
    signed-gradient PGD inside the box (:func:`worst_action`). ``Q_w_target`` is a Polyak copy
    (``tau`` per gradient step). Time-limit truncations bootstrap from the true final observation
    (the rollout's ``next_obs``); only termination stops the bootstrap, as in the PPO core.
@@ -72,8 +72,9 @@ class WocaRConfig(RobustPPOConfig):
     """:class:`samdp.deep.sa_ppo.RobustPPOConfig` plus the worst-attack critic and its mix.
 
     Defaults follow the released Hopper configuration (SGLD SA regulariser with ``kappa = 0.1``
-    and 10 steps; critic learning rate 4e-4, 10 epochs, ``tau`` 0.001; 50 PGD steps; IBP bounds;
-    weight ramped to 0.8), except the bound radius (see ``wocar_eps``).
+    and 10 steps; critic learning rate 4e-4, 10 epochs, ``tau`` 0.001; 50 PGD steps; weight ramped
+    to 0.8), except the box: the paper's radius (``wocar_eps``) and CROWN bounds
+    (``wocar_bound``).
 
     Attributes
     ----------
@@ -82,7 +83,9 @@ class WocaRConfig(RobustPPOConfig):
         normalised-observation units. Negative: :attr:`attack_eps` (the paper's definition; the
         released code hard-codes 0.01).
     wocar_bound : str
-        Bound algorithm of the box: "ibp" (released code), "crown-ibp" or "crown".
+        Bound algorithm of the box: "crown" (default: nearly tight), "crown-ibp" or "ibp" (the
+        released code; about 10x wider than the policy's sampled output range on Hopper
+        policies, ``bench/wocar_boxes.py``).
     wocar_weight : float
         Final weight ``w`` of the standardised worst-attack value in the advantage (>= 0).
     wocar_ramp_fraction : float
@@ -101,7 +104,7 @@ class WocaRConfig(RobustPPOConfig):
     sa_method: str = "sgld"
     sa_sgld_steps: int = 10
     wocar_eps: float = -1.0
-    wocar_bound: str = "ibp"
+    wocar_bound: str = "crown"
     wocar_weight: float = 0.8
     wocar_ramp_fraction: float = 1.0
     wocar_q_lr: float = 4e-4
@@ -159,7 +162,7 @@ class WorstCaseQNet(nn.Module):
 
 
 def action_box(policy_net: nn.Module, obs: Tensor, eps: float,
-               method: Method = "ibp") -> Bounds:
+               method: Method = "crown") -> Bounds:
     """Box of policy means over the l_inf ball of radius ``eps`` around each row of ``obs``.
 
     Parameters

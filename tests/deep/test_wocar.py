@@ -222,7 +222,7 @@ def test_registry_presets_and_validation():
         assert (c.attack_eps, c.box_eps, c.kappa, c.wocar_weight, c.total_steps) == (
             eps, eps, kappa, w, steps)
         assert (c.sa_method, c.sa_sgld_steps, c.wocar_bound, c.wocar_pgd_steps) == (
-            "sgld", 10, "ibp", 50)
+            "sgld", 10, "crown", 50)
     with pytest.raises(ValueError, match="MLP"):
         WocaRConfig(env_id="Hopper-v5", network="lstm")
     with pytest.raises(ValueError, match="wocar_bound"):
