@@ -3,7 +3,9 @@
 Needs the ``[deep]`` extra (torch, gymnasium[mujoco]). Submodules are imported when first used, so
 ``import samdp.deep`` is cheap; ``samdp.deep.load_agent`` imports torch.
 
-Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``.
+Entry points: ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``. Outside policies
+(Stable-Baselines3, torch modules, callables): ``samdp.deep.evaluate_robustness``,
+``samdp.deep.ObservationAttack``, ``samdp.deep.as_victim``.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import importlib
 from typing import Any
 
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
-           "run_episodes", "make_vec_env", "register_method", "MethodSpec"]
+           "run_episodes", "make_vec_env", "register_method", "MethodSpec", "ObservationAttack",
+           "evaluate_robustness", "as_victim"]
 
 _LAZY = {
     "load_agent": "samdp.deep.policy",
@@ -25,6 +28,9 @@ _LAZY = {
     "make_vec_env": "samdp.deep.envs",
     "register_method": "samdp.deep.methods",
     "MethodSpec": "samdp.deep.methods",
+    "ObservationAttack": "samdp.deep.wrappers",
+    "evaluate_robustness": "samdp.deep.robustness",
+    "as_victim": "samdp.deep.agents",
 }
 
 

@@ -158,7 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m samdp.deep.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agent", required=True,
-                   help="run dir, path to agent.pt, or pretrained:NAME")
+                   help="run dir, path to agent.pt, pretrained:NAME, or an outside policy with "
+                        "--env: sb3:MODEL.zip[,VECNORMALIZE.pkl] (Stable-Baselines3 PPO/A2C/SAC/"
+                        "TD3, with its observation statistics) or module:PATH.pt (a torch module "
+                        "saved whole)")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=10_000,
                    help="episode i uses seed+i (default 10000, away from training seeds)")
@@ -180,9 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-        from .policy import load_agent
+        from .agents import load_victim
 
-        agent = load_agent(args.agent)
+        agent = load_victim(args.agent, args.env)
         env_id = args.env or agent.meta.get("env_id")
         if not env_id:
             raise ValueError("the agent file names no environment; pass --env")
@@ -207,27 +210,30 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _attack_main(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    """``--attacks``: natural run plus each attack, via ``attack_suite.run_attack_suite``."""
+    """``--attacks``: natural run plus each attack, via :func:`samdp.deep.robustness.run_robustness`
+    (``attack_suite.run_attack_suite`` on the agent or outside policy)."""
     import torch
 
     torch.set_num_threads(args.threads)
     try:
-        from .attack_suite import format_latex, format_markdown, run_attack_suite
-        from .policy import load_agent
+        from .agents import load_victim
+        from .attack_suite import format_latex, format_markdown
+        from .robustness import run_robustness
 
-        agent = load_agent(args.agent)
+        agent = load_victim(args.agent, args.env, log=lambda m: print(m, file=sys.stderr))
         out_dir = Path(args.out).with_suffix("") if args.out else None
-        suite = run_attack_suite(agent, args.attacks, episodes=args.episodes, eps=args.eps,
-                                 seed=args.seed, steps=args.steps, grid=args.grid,
-                                 out_dir=out_dir,
-                                 log=lambda m: print(m, file=sys.stderr) if args.progress
-                                 else None)
+        suite, extra = run_robustness(agent, args.attacks, episodes=args.episodes, eps=args.eps,
+                                      seed=args.seed, steps=args.steps, grid=args.grid,
+                                      out_dir=out_dir,
+                                      log=lambda m: print(m, file=sys.stderr) if args.progress
+                                      else None)
     except (ValueError, FileNotFoundError) as e:
         p.exit(2, f"{p.prog}: error: {e}\n")
     print(format_markdown(suite, label=str(args.agent)))
     print(format_latex(suite, label=str(args.agent)))
     if args.out:
-        Path(args.out).write_text(json.dumps(suite.to_json(), indent=2) + "\n")
+        doc = {**suite.to_json(), **extra}
+        Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
         print(f"wrote {args.out}", file=sys.stderr)
     return 0
 

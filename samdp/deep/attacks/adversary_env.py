@@ -123,7 +123,8 @@ class AdversaryEnv(gym.Env):
         # numpy copies of the frozen victim for the PA-AD actor's gradients (same function, tested)
         self._np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
         self._snap = None
-        if self.mode == "state" or not victim.recurrent or self._np_mean is not None:
+        if net is not None and (self.mode == "state" or not victim.recurrent
+                                or self._np_mean is not None):
             # fast numpy forward of the frozen victim (same function, tested); else torch, whose
             # recurrent state the torch actor then reads
             self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)

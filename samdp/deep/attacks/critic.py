@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, uniform
 
 __all__ = ["CriticSettings", "CriticAttack"]
@@ -44,6 +45,7 @@ class CriticAttack(IterativeAttack):
 
     def __init__(self, agent, eps: float, settings: CriticSettings | None = None,
                  seed: int = 0) -> None:
+        require(agent, "critic")
         super().__init__(settings or CriticSettings(), eps, seed, AgentTarget(agent))
 
     def _perturb(self, x: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
 
 __all__ = ["MADSettings", "MADAttack", "mad_objective"]
@@ -67,6 +68,8 @@ class MADAttack(IterativeAttack):
 
     def __init__(self, agent, eps: float, settings: MADSettings | None = None, seed: int = 0,
                  target=None) -> None:
+        if target is None:
+            require(agent, "mad")
         super().__init__(settings or MADSettings(), eps, seed,
                          target if target is not None else AgentTarget(agent))
 

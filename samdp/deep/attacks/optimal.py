@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..agents import require
 from .adversary_env import register_adversary_env
 from .base import BaseAttack
 
@@ -177,6 +178,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     from ..config import PPOConfig
     from ..ppo import PPOTrainer
 
+    require(victim, "optimal" if mode == "state" else "paad")
     s = settings or AdversarySettings()
     seed = int(s.train_seed) if s.train_seed is not None else seed
     env_id = env_id or victim.meta.get("env_id")

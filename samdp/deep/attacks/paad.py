@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, BaseAttack, NumpyLSTMStep, NumpyMLP, pgd_linf, pgd_linf_np, uniform
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",
@@ -174,6 +175,7 @@ class PAADAttack(BaseAttack):
 
     def __init__(self, victim: Any, director: Any, eps: float, actor_steps: int | None = None,
                  seed: int = 0, actor_objective: str | None = None) -> None:
+        require(victim, "paad")
         if director.act_dim != victim.act_dim:
             raise ValueError(f"the director outputs {director.act_dim} values but the victim has "
                              f"{victim.act_dim} action dimensions")

@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from ..agents import require
 from ..bounds import compute_bounds
 from ..networks import MLPValueNet
 from ..normalize import RewardScaler
@@ -74,6 +75,7 @@ class SarsaData:
 def collect_sarsa_data(agent: Any, steps: int, env_id: str | None = None, seed: int = 0,
                        gamma: float = 0.99) -> SarsaData:
     """Run the agent's stochastic policy for ``steps`` steps (one env, episodes back to back)."""
+    require(agent, "rs")
     env_id = env_id or agent.meta.get("env_id")
     env = gym.make(env_id)
     rng = np.random.default_rng(seed)
@@ -235,6 +237,7 @@ class RSAttack(BaseAttack):
 
     def __init__(self, agent: Any, q_net: torch.nn.Module, eps: float, steps: int = 10,
                  seed: int = 0, meta: dict | None = None, step_eps: float | None = None) -> None:
+        require(agent, "rs")
         self.q_net = q_net.eval()
         for p in self.q_net.parameters():
             p.requires_grad_(False)

@@ -1,0 +1,150 @@
+"""One call for a worst-case number of any policy: :func:`evaluate_robustness`.
+
+The paper's protocol (:mod:`samdp.deep.attack_suite`): natural episodes, then every attack (the
+learned ones train their adversary, imitator or Q function against this very victim), the same
+initial states for every column, and the worst (lowest-mean) attack. The policy may be anything
+:func:`samdp.deep.agents.as_victim` accepts: a Stable-Baselines3 model, a torch module, a plain
+callable (black-box attacks only), or our own agent.
+
+All calls into the attack suite go through :func:`_suite` and :func:`build_named_attack` below.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .agents import as_victim, eps_sentence, require, supported_attacks, victim_record
+
+__all__ = ["evaluate_robustness", "run_robustness", "plan_attacks", "resolve_eps",
+           "build_named_attack"]
+
+Log = Callable[[str], None]
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def resolve_eps(victim: Any, eps: float | None) -> float:
+    """``eps`` as given, else the environment's default (normalised units, ATLA paper Table 1).
+
+    A victim without observation normalisation has ``eps`` in raw units, where those defaults mean
+    nothing: ``ValueError`` asking for an explicit ``eps``.
+    """
+    from .attacks import default_eps
+
+    if eps is not None:
+        return float(eps)
+    if getattr(victim, "eps_units", "normalised") == "raw":
+        raise ValueError("this victim has no observation normalisation, so eps is in raw "
+                         "observation units and the per-environment defaults (normalised units) "
+                         "do not apply: pass eps explicitly (or give the policy's normalisation "
+                         "statistics, e.g. its VecNormalize file)")
+    return default_eps(victim.meta.get("env_id", ""))
+
+
+def _suite(victim: Any, names: list[str], episodes: int, eps: float, seed: int,
+           steps: int | None, grid: bool, out_dir: str | Path | None, log: Log) -> Any:
+    """The one call into the suite: natural run plus ``names`` on ``victim`` (a SuiteResult)."""
+    from .attack_suite import run_attack_suite
+
+    return run_attack_suite(victim, names, episodes=episodes, eps=eps, seed=seed, steps=steps,
+                            grid=grid, out_dir=out_dir, log=log)
+
+
+def build_named_attack(name: str, victim: Any, eps: float, seed: int = 0,
+                       steps: int | None = None, log: Log | None = None) -> Any:
+    """Attack ``name`` against ``victim`` (learned ones trained first, ``steps`` their budget)."""
+    from .attack_suite import build_attack
+
+    require(victim, name)
+    return build_attack(name, victim, eps, seed=seed, steps=steps,
+                        log=log or (lambda m: None))
+
+
+def plan_attacks(victim: Any, attacks: str | Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """The attacks to run on ``victim`` and those skipped, ``{name: reason}``.
+
+    ``"all"`` keeps the attacks the victim supports and skips the others; an explicit name the
+    victim cannot support raises :class:`~samdp.deep.agents.MissingCapability`.
+    """
+    from .attack_suite import parse_attacks
+
+    names = parse_attacks(attacks)
+    skipped: dict[str, str] = {}
+    if isinstance(attacks, str) and attacks.strip() == "all":
+        ok = supported_attacks(victim)
+        for n in names:
+            if n not in ok:
+                try:
+                    require(victim, n)
+                except ValueError as e:
+                    skipped[n] = str(e)
+        names = [n for n in names if n in ok]
+    for n in names:
+        require(victim, n)
+    return names, skipped
+
+
+def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: int = 50,
+                   eps: float | None = None, *, env_id: str | None = None,
+                   vecnormalize: Any = None, seed: int = 10_000, steps: int | None = None,
+                   grid: bool = False, out_dir: str | Path | None = None,
+                   log: Log | None = _stderr) -> tuple[Any, dict]:
+    """:func:`evaluate_robustness` as ``(SuiteResult, extra)``; ``extra`` holds ``victim`` and
+    ``skipped`` (the shared core of the function and of ``python -m samdp.deep.evaluate``)."""
+    victim = as_victim(policy, env_id, vecnormalize=vecnormalize)
+    log = log or (lambda m: None)
+    names, skipped = plan_attacks(victim, attacks)
+    e = resolve_eps(victim, eps)
+    log(f"{eps_sentence(victim)}: eps = {e:g}")
+    for n, why in skipped.items():
+        log(f"skipping {n}: {why}")
+    suite = _suite(victim, names, episodes, e, seed, steps, grid, out_dir, log)
+    return suite, {**victim_record(victim), "skipped": skipped}
+
+
+def evaluate_robustness(policy: Any, env_id: str | None = None,
+                        attacks: str | Sequence[str] = "all", episodes: int = 50,
+                        eps: float | None = None, *, vecnormalize: Any = None,
+                        seed: int = 10_000, steps: int | None = None, grid: bool = False,
+                        out_dir: str | Path | None = None, log: Log | None = _stderr) -> dict:
+    """Natural and attacked returns of ``policy`` on ``env_id``, and the worst attack.
+
+    Parameters
+    ----------
+    policy : Agent, SB3 model, torch.nn.Module, callable, victim or spec string
+        See :func:`samdp.deep.agents.as_victim`.
+    env_id : str, optional
+        Gymnasium id (required for outside policies; default: our agent's).
+    attacks : "all" or names
+        ``"all"``: every attack the victim supports (the others are listed under ``"skipped"``
+        with the reason); an explicit name the victim cannot support raises ``ValueError``.
+    episodes : int
+        Deterministic episodes per column (paper: 50); episode ``k`` resets with ``seed + k``.
+    eps : float, optional
+        l_inf radius in the units the victim's attacks perturb (``result["victim"]["eps_units"]``):
+        normalised when it standardises observations, else raw (then ``eps`` is required).
+        Default: the environment's (e.g. Hopper 0.075).
+    vecnormalize : VecNormalize or path, optional
+        An SB3 model's observation statistics.
+    seed, steps, grid, out_dir
+        As :func:`samdp.deep.attack_suite.run_attack_suite` (``steps``: training budget of the
+        learned attacks; default 1M adversary steps).
+    log : callable or None
+        Progress lines (default: standard error); the ``eps`` units line is its first.
+
+    Returns
+    -------
+    dict
+        The JSON of ``python -m samdp.deep.evaluate --attacks ... --out``: ``natural``,
+        ``attacks`` (name -> result with ``mean``, ``std``, ``min``, ``max``, ``episodes``, ...),
+        ``worst``; plus ``victim`` (source, ``eps_units``, capabilities) and ``skipped``.
+    """
+    suite, extra = run_robustness(policy, attacks, episodes, eps, env_id=env_id,
+                                  vecnormalize=vecnormalize, seed=seed, steps=steps, grid=grid,
+                                  out_dir=out_dir, log=log)
+    return {**suite.to_json(), **extra}
