@@ -1,0 +1,261 @@
+"""Outside policies as victims (samdp.deep.agents, ObservationAttack, evaluate_robustness): an SB3
+PPO model trained for a few hundred steps on Pendulum-v1, a torch module, a black-box callable,
+and our own agent through the adapter (bit-identical to the native path). Tiny budgets."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+gym = pytest.importorskip("gymnasium")
+
+from test_attacks import all_attacks, tiny_agent  # noqa: E402  (tests/deep is on sys.path)
+
+from samdp.deep import attack_suite as S  # noqa: E402
+from samdp.deep.agents import (  # noqa: E402
+    REQUIREMENTS,
+    AgentVictim,
+    MissingCapability,
+    ObsNormalization,
+    as_victim,
+    from_callable,
+    from_module,
+    from_sb3,
+    require,
+    supported_attacks,
+)
+from samdp.deep.attacks import ATTACK_NAMES, CriticAttack, MADAttack, PAADAttack, RandomAttack  # noqa: E402
+from samdp.deep.robustness import evaluate_robustness, plan_attacks  # noqa: E402
+from samdp.deep.wrappers import ObservationAttack  # noqa: E402
+
+ENV = "Pendulum-v1"
+EPS = 0.1
+
+
+@pytest.fixture(scope="module")
+def sb3_files(tmp_path_factory):
+    """(model.zip, vecnormalize.pkl) of an SB3 PPO trained 256 steps on Pendulum-v1."""
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    d = tmp_path_factory.mktemp("sb3")
+    venv = VecNormalize(make_vec_env(ENV, n_envs=1, seed=0))
+    model = sb3.PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=2, seed=0,
+                    device="cpu", policy_kwargs={"net_arch": [16, 16]})
+    model.learn(256)
+    model.save(d / "ppo.zip")
+    venv.save(str(d / "vecnormalize.pkl"))
+    return d / "ppo.zip", d / "vecnormalize.pkl"
+
+
+def test_sb3_adapter_is_the_models_own_policy(sb3_files):
+    from stable_baselines3 import PPO
+
+    zip_path, vn_path = sb3_files
+    model = PPO.load(zip_path, device="cpu")
+    with open(vn_path, "rb") as f:
+        vn = pickle.load(f)
+    v = from_sb3(zip_path, ENV, vn_path)
+    obs = np.random.default_rng(0).normal(size=(7, 3)) * 3
+    np.testing.assert_array_equal(v.normalize(obs), vn.normalize_obs(obs))
+    a, _ = v.act(obs)
+    np.testing.assert_array_equal(a, model.predict(vn.normalize_obs(obs), deterministic=True)[0])
+    x = torch.from_numpy(v.normalize(obs))
+    with torch.no_grad():
+        np.testing.assert_array_equal(v.value(x)[0].numpy(), model.policy.predict_values(x)[:, 0])
+    np.testing.assert_array_equal(v.policy_std().numpy(), torch.exp(model.policy.log_std).detach())
+    assert v.capabilities.action_gradients and v.capabilities.value_function
+    assert v.capabilities.stochastic and not v.capabilities.recurrent
+    assert v.eps_units == "normalised" and supported_attacks(v) == list(ATTACK_NAMES)
+    # denormalize inverts normalize up to float rounding (inside the clip)
+    s = v.normalize(obs)
+    np.testing.assert_allclose(v.normalize(v.denormalize(s)), s, atol=1e-5)
+    raw = from_sb3(zip_path, ENV)  # without statistics: raw units, the policy on raw obs
+    assert raw.eps_units == "raw"
+    np.testing.assert_array_equal(raw.act(obs)[0], model.predict(obs, deterministic=True)[0])
+    with pytest.raises(ValueError, match="eps explicitly"):
+        evaluate_robustness(raw, ENV, attacks="random", episodes=1)
+
+
+def test_every_attack_and_evaluate_robustness_on_sb3(sb3_files, tmp_path):
+    zip_path, vn_path = sb3_files
+    r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, attacks="all", episodes=2, eps=EPS,
+                            steps=64, out_dir=tmp_path, log=None)
+    assert set(r["attacks"]) == set(ATTACK_NAMES) and r["skipped"] == {}
+    means = {k: v["mean"] for k, v in r["attacks"].items()}
+    assert r["worst"] == min(means, key=means.get)
+    for v in r["attacks"].values():
+        assert v["eps"] == EPS and len(v["episodes"]) == 2 and v["env_id"] == ENV
+        assert v["natural_mean"] == pytest.approx(r["natural"]["mean"])
+    assert r["victim"]["eps_units"] == "normalised"
+    assert "VecNormalize" in r["victim"]["normalization"]
+    assert (tmp_path / "optimal" / "adversary.pt").exists()
+    assert (tmp_path / "paad" / "director.pt").exists()
+    json.dumps(r)  # the same JSON-able structure as evaluate --out
+
+
+def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
+    from samdp.deep import evaluate
+
+    zip_path, vn_path = sb3_files
+    out = tmp_path / "sb3.json"
+    rc = evaluate.main(["--agent", f"sb3:{zip_path},{vn_path}", "--env", ENV, "--attacks",
+                        "random,mad", "--episodes", "2", "--eps", str(EPS), "--out", str(out)])
+    assert rc == 0
+    d = json.loads(out.read_text())
+    assert set(d["attacks"]) == {"random", "mad"} and d["victim"]["eps_units"] == "normalised"
+    assert "normalised observation units" in capsys.readouterr().err
+    # the same numbers as the library call
+    r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, "random,mad", 2, EPS, log=None)
+    assert r["attacks"]["mad"]["episodes"] == d["attacks"]["mad"]["episodes"]
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(3, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
+    torch.save(net, tmp_path / "pi.pt")
+    out = tmp_path / "module.json"
+    rc = evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--env", ENV, "--attacks",
+                        "all", "--episodes", "1", "--eps", str(EPS), "--steps", "64",
+                        "--out", str(out)])
+    assert rc == 0
+    d = json.loads(out.read_text())
+    assert set(d["attacks"]) == {"random", "mad", "snooping", "optimal", "paad"}
+    assert set(d["skipped"]) == {"critic", "rs"} and "value function" in d["skipped"]["critic"]
+    assert d["victim"]["eps_units"] == "raw"
+    assert "RAW observation units" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # an outside policy needs --env
+        evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--attacks", "random"])
+
+
+def test_wrapper_observations_stay_in_the_ball(sb3_files):
+    from stable_baselines3 import PPO
+
+    zip_path, vn_path = sb3_files
+    model = PPO.load(zip_path, device="cpu")
+    with open(vn_path, "rb") as f:
+        vn = pickle.load(f)
+    victim = from_sb3(model, ENV, vn)
+    env = ObservationAttack(gym.make(ENV), "mad", victim, eps=EPS, seed=3)
+    obs, _ = env.reset(seed=0)
+    devs = []
+    for _ in range(50):
+        a, _ = model.predict(vn.normalize_obs(obs), deterministic=True)  # the user's own loop
+        obs, _, term, trunc, info = env.step(a)
+        clean = info["clean_obs"]
+        devs.append(np.abs(vn.normalize_obs(obs) - vn.normalize_obs(clean)).max())
+        if term or trunc:
+            break
+    assert max(devs) <= EPS + 1e-5  # in the normalised units the policy sees
+    assert max(devs) > 0.5 * EPS  # and the attack does move the observation
+
+
+def test_wrapper_runs_the_suites_episodes(sb3_files):
+    """A raw-units victim under the wrapper in a plain loop gives exactly the suite's returns."""
+    from stable_baselines3 import PPO
+
+    zip_path, _ = sb3_files
+    model = PPO.load(zip_path, device="cpu")
+    victim = from_sb3(model, ENV)
+    suite = S.run_episodes(victim, RandomAttack(EPS, seed=0, obs_dim=3), episodes=2, seed=10,
+                           batch=1)
+    env = ObservationAttack(gym.make(ENV), RandomAttack(EPS, seed=0, obs_dim=3), victim)
+    returns = []
+    for k in range(2):
+        obs, _ = env.reset(seed=10 + k)
+        ret, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(model.predict(obs, deterministic=True)[0])
+            assert np.abs(obs - info["clean_obs"]).max() <= EPS + 1e-6
+            ret += r
+            done = term or trunc
+        returns.append(ret)
+    np.testing.assert_array_equal(returns, suite.returns)
+
+
+def test_black_box_callable_refused_by_gradient_attacks(sb3_files):
+    from stable_baselines3 import PPO
+
+    model = PPO.load(sb3_files[0], device="cpu")
+    cb = from_callable(lambda o: model.predict(o, deterministic=True)[0], ENV)
+    assert supported_attacks(cb) == ["random", "snooping", "optimal"]
+    with pytest.raises(MissingCapability, match="'mad' needs gradients of the action"):
+        MADAttack(cb, EPS)
+    with pytest.raises(ValueError, match="'paad' needs gradients.*callable"):
+        PAADAttack(cb, tiny_agent("mlp", obs_dim=3, act_dim=1), EPS)
+    with pytest.raises(ValueError, match="'critic' needs a differentiable value function"):
+        CriticAttack(cb, EPS)
+    with pytest.raises(ValueError, match="'rs' needs gradients"):
+        require(cb, "rs")
+    with pytest.raises(ValueError, match="'mad' needs"):  # before anything runs
+        evaluate_robustness(cb, ENV, attacks="random,mad", episodes=1, eps=EPS, log=None)
+    names, skipped = plan_attacks(cb, "all")
+    assert names == ["random", "snooping", "optimal"] and set(skipped) == {"critic", "mad", "rs",
+                                                                          "paad"}
+    net = torch.nn.Linear(3, 1)  # a module: gradients, but no value function and no std
+    mod = as_victim(net, ENV)
+    with pytest.raises(ValueError, match="'critic' needs a differentiable value function"):
+        CriticAttack(mod, EPS)
+    with pytest.raises(ValueError, match="'rs' needs a stochastic Gaussian"):
+        require(mod, "rs")
+    MADAttack(mod, EPS)  # fine
+    assert set(REQUIREMENTS) == set(ATTACK_NAMES)
+    # the black-box attacks do run on it (their adversary trains against the callable)
+    r = evaluate_robustness(cb, ENV, "all", episodes=1, eps=EPS, steps=64, log=None)
+    assert set(r["attacks"]) == {"random", "snooping", "optimal"} and r["victim"]["eps_units"] == "raw"
+
+
+def test_module_with_distribution_value_and_normalization():
+    torch.manual_seed(1)
+
+    class Gauss(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.mu = torch.nn.Linear(3, 1)
+
+        def forward(self, x):
+            return torch.distributions.Normal(self.mu(x), torch.ones(x.shape[0], 1))
+
+    pi, vf = Gauss(), torch.nn.Linear(3, 1)
+    norm = ObsNormalization(np.array([0.1, -0.2, 0.3]), np.array([1.0, 4.0, 9.0]))
+    v = from_module(pi, ENV, value=vf, std=[0.5], normalization=norm)
+    assert supported_attacks(v) == list(ATTACK_NAMES) and v.eps_units == "normalised"
+    obs = np.array([[1.0, 2.0, 3.0]])
+    x = (obs - norm.mean) / np.sqrt(norm.var + 1e-8)
+    np.testing.assert_allclose(v.normalize(obs), x, rtol=1e-6)
+    with torch.no_grad():
+        np.testing.assert_allclose(v.act(obs)[0], np.clip(pi.mu(torch.tensor(x, dtype=torch.float32)),
+                                                          -2, 2).numpy(), rtol=1e-6)
+    c = CriticAttack(v, EPS)
+    s = v.normalize(obs)
+    assert np.abs(c.perturb(s) - s).max() <= EPS + 1e-7
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+def test_our_agent_through_the_adapter_is_bit_identical(kind):
+    agent = tiny_agent(kind, seed=5)
+    wrapped = as_victim(agent)
+    assert isinstance(wrapped, AgentVictim) and wrapped.capabilities.recurrent == (kind == "lstm")
+    native = all_attacks(agent, 0.075, seed=2)
+    adapted = all_attacks(wrapped, 0.075, seed=2)
+    for name in native:
+        a = S.run_episodes(agent, native[name], episodes=2, seed=7, max_steps=30)
+        b = S.run_episodes(wrapped, adapted[name], episodes=2, seed=7, max_steps=30)
+        np.testing.assert_array_equal(a.returns, b.returns, err_msg=name)
+    # the wrapper's raw observations re-normalise to the attacked ones (agent's own normaliser)
+    env = ObservationAttack(gym.make("Hopper-v5"), adapted["mad"], wrapped)
+    obs, _ = env.reset(seed=0)
+    clean = env.unwrapped._get_obs()
+    assert np.abs(agent.normalize(obs) - agent.normalize(clean)).max() <= 0.075 + 1e-5
+
+
+def test_our_agent_suite_with_learned_attacks_is_bit_identical():
+    agent = tiny_agent("mlp", seed=6)
+    native = S.run_attack_suite(agent, "all", episodes=1, seed=3, steps=64).to_json()
+    adapted = evaluate_robustness(agent, attacks="all", episodes=1, seed=3, steps=64, log=None)
+    for name in ATTACK_NAMES:
+        assert adapted["attacks"][name]["episodes"] == native["attacks"][name]["episodes"], name
+    assert adapted["worst"] == native["worst"] and adapted["skipped"] == {}
