@@ -34,6 +34,16 @@ from samdp.deep.wrappers import ObservationAttack  # noqa: E402
 
 ENV = "Pendulum-v1"
 EPS = 0.1
+#: seconds-long budgets of the learned attacks
+TINY = {"rs": {"iterations": 1, "steps_per_iteration": 128, "epochs": 1, "num_minibatches": 2},
+        "snooping": {"episodes": 2, "epochs": 2},
+        "optimal": {"steps": 64, "num_steps": 64, "num_minibatches": 2},
+        "paad": {"steps": 64, "num_steps": 64, "num_minibatches": 2, "actor_steps": 2}}
+
+
+def run_tiny(name, victim, eps=EPS, **kw):
+    """Attack ``name`` trained on a tiny budget and evaluated on one episode."""
+    return S.run_attack(name, victim, eps, episodes=1, seed=0, overrides=TINY.get(name), **kw)
 
 
 @pytest.fixture(scope="module")
@@ -84,9 +94,15 @@ def test_sb3_adapter_is_the_models_own_policy(sb3_files):
 
 def test_every_attack_and_evaluate_robustness_on_sb3(sb3_files, tmp_path):
     zip_path, vn_path = sb3_files
-    r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, attacks="all", episodes=2, eps=EPS,
-                            steps=64, out_dir=tmp_path, log=None)
-    assert set(r["attacks"]) == set(ATTACK_NAMES) and r["skipped"] == {}
+    victim = from_sb3(zip_path, ENV, vn_path)
+    for name in ATTACK_NAMES:  # learned ones train against the SB3 policy
+        res = run_tiny(name, victim, out_dir=tmp_path / name)
+        assert res.attack == name and len(res.episodes) == 1 and np.isfinite(res.mean)
+    assert (tmp_path / "optimal" / "adversary.pt").exists()
+    assert (tmp_path / "paad" / "director.pt").exists()
+    r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, attacks="random,critic,mad",
+                            episodes=2, eps=EPS, log=None)
+    assert set(r["attacks"]) == {"random", "critic", "mad"} and r["skipped"] == {}
     means = {k: v["mean"] for k, v in r["attacks"].items()}
     assert r["worst"] == min(means, key=means.get)
     for v in r["attacks"].values():
@@ -94,8 +110,6 @@ def test_every_attack_and_evaluate_robustness_on_sb3(sb3_files, tmp_path):
         assert v["natural_mean"] == pytest.approx(r["natural"]["mean"])
     assert r["victim"]["eps_units"] == "normalised"
     assert "VecNormalize" in r["victim"]["normalization"]
-    assert (tmp_path / "optimal" / "adversary.pt").exists()
-    assert (tmp_path / "paad" / "director.pt").exists()
     json.dumps(r)  # the same JSON-able structure as evaluate --out
 
 
@@ -118,15 +132,16 @@ def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
     net = torch.nn.Sequential(torch.nn.Linear(3, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
     torch.save(net, tmp_path / "pi.pt")
     out = tmp_path / "module.json"
-    rc = evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--env", ENV, "--attacks",
-                        "all", "--episodes", "1", "--eps", str(EPS), "--steps", "64",
-                        "--out", str(out)])
-    assert rc == 0
+    module = ["--agent", f"module:{tmp_path / 'pi.pt'}", "--env", ENV, "--episodes", "1",
+              "--eps", str(EPS)]
+    assert evaluate.main(module + ["--attacks", "random,mad", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert set(d["attacks"]) == {"random", "mad", "snooping", "optimal", "paad"}
-    assert set(d["skipped"]) == {"critic", "rs"} and "value function" in d["skipped"]["critic"]
-    assert d["victim"]["eps_units"] == "raw"
+    assert set(d["attacks"]) == {"random", "mad"} and d["victim"]["eps_units"] == "raw"
+    assert not d["victim"]["capabilities"]["value_function"]
     assert "RAW observation units" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # the critic attack refuses a policy without a value
+        evaluate.main(module + ["--attacks", "random,critic"])
+    assert "'critic' needs a differentiable value function" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # an outside policy needs --env
         evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--attacks", "random"])
 
@@ -203,9 +218,9 @@ def test_black_box_callable_refused_by_gradient_attacks(sb3_files):
         require(mod, "rs")
     MADAttack(mod, EPS)  # fine
     assert set(REQUIREMENTS) == set(ATTACK_NAMES)
-    # the black-box attacks do run on it (their adversary trains against the callable)
-    r = evaluate_robustness(cb, ENV, "all", episodes=1, eps=EPS, steps=64, log=None)
-    assert set(r["attacks"]) == {"random", "snooping", "optimal"} and r["victim"]["eps_units"] == "raw"
+    # the black-box attacks do run on it (the imitator and the adversary learn from the callable)
+    for name in ("random", "snooping", "optimal"):
+        assert np.isfinite(run_tiny(name, cb).mean)
 
 
 def test_module_with_distribution_value_and_normalization():
@@ -252,10 +267,14 @@ def test_our_agent_through_the_adapter_is_bit_identical(kind):
     assert np.abs(agent.normalize(obs) - agent.normalize(clean)).max() <= 0.075 + 1e-5
 
 
-def test_our_agent_suite_with_learned_attacks_is_bit_identical():
+def test_our_agent_with_learned_attacks_is_bit_identical():
     agent = tiny_agent("mlp", seed=6)
-    native = S.run_attack_suite(agent, "all", episodes=1, seed=3, steps=64).to_json()
-    adapted = evaluate_robustness(agent, attacks="all", episodes=1, seed=3, steps=64, log=None)
-    for name in ATTACK_NAMES:
+    for name in ("rs", "snooping", "optimal", "paad"):  # trained against each, then evaluated
+        a, b = run_tiny(name, agent, 0.075), run_tiny(name, as_victim(agent), 0.075)
+        assert a.episodes == b.episodes, name
+    native = S.run_attack_suite(agent, "random,critic,mad", episodes=2, seed=3).to_json()
+    adapted = evaluate_robustness(agent, attacks="random,critic,mad", episodes=2, seed=3, log=None)
+    assert adapted["natural"]["episodes"] == native["natural"]["episodes"]
+    for name in ("random", "critic", "mad"):
         assert adapted["attacks"][name]["episodes"] == native["attacks"][name]["episodes"], name
     assert adapted["worst"] == native["worst"] and adapted["skipped"] == {}
