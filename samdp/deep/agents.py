@@ -232,18 +232,22 @@ class OutsideVictim:
         Hidden sizes of the networks learned attacks build (``arch["hidden"]``).
     seed : int
         Seed of stochastic actions.
+    policy_mlp, value_mlp : torch.nn.Sequential, optional
+        ``mean_fn`` / ``value_fn`` written as a tanh MLP (``Linear``, ``Tanh``, ..., ``Linear``):
+        the attacks then use their numpy fast paths (:class:`~samdp.deep.attacks.base.NumpyMLP`),
+        as for our own MLP agents. Without one, ``policy_net`` / ``value_net`` are None and the
+        attacks differentiate ``mean_fn`` / ``value_fn`` with torch.
     """
 
     recurrent = False
-    #: no numpy copy of the networks (the attacks then take their torch paths)
-    policy_net = None
-    value_net = None
 
     def __init__(self, env_id: str, mean_fn: Callable[[torch.Tensor], torch.Tensor], *,
                  value_fn: Callable[[torch.Tensor], torch.Tensor] | None = None,
                  std: Any = None, normalization: ObsNormalization | None = None,
                  action_gradients: bool = True, source: str = "outside policy",
-                 attacker_hidden: tuple[int, ...] = DEFAULT_ATTACKER_HIDDEN, seed: int = 0) -> None:
+                 attacker_hidden: tuple[int, ...] = DEFAULT_ATTACKER_HIDDEN, seed: int = 0,
+                 policy_mlp: torch.nn.Sequential | None = None,
+                 value_mlp: torch.nn.Sequential | None = None) -> None:
         import gymnasium as gym
 
         from .envs import make_env
@@ -274,6 +278,8 @@ class OutsideVictim:
                      "normalization": None if normalization is None else normalization.source,
                      "capabilities": asdict(self.capabilities)}
         self._rng = np.random.default_rng(seed)
+        self.policy_net = _TanhMLP.maybe(policy_mlp) if action_gradients else None
+        self.value_net = _TanhMLP.maybe(value_mlp) if value_fn is not None else None
 
     @property
     def eps_units(self) -> str:
@@ -337,6 +343,42 @@ class OutsideVictim:
     def __repr__(self) -> str:
         return f"OutsideVictim({self.meta['source']}, env={self.meta['env_id']}, eps in " \
                f"{self.eps_units} units)"
+
+
+class _TanhMLP:
+    """Where the attacks look for a numpy copy of an MLP victim (``.net``, as our value nets)."""
+
+    recurrent = False
+
+    def __init__(self, seq: torch.nn.Sequential) -> None:
+        self.net = seq
+
+    @classmethod
+    def maybe(cls, seq: torch.nn.Module | None) -> _TanhMLP | None:
+        """A view of ``seq`` if it is a tanh MLP the numpy copies handle, else None."""
+        from .attacks.base import NumpyMLP
+
+        if not isinstance(seq, torch.nn.Sequential):
+            return None
+        try:
+            NumpyMLP(seq)
+        except TypeError:
+            return None
+        return cls(seq)
+
+
+def _sb3_mlps(policy: Any) -> tuple[torch.nn.Sequential | None, torch.nn.Sequential | None]:
+    """PPO/A2C ``MlpPolicy`` (flat Box observations, Gaussian without squashing) as two plain
+    ``nn.Sequential`` of its own modules: the mean action and the value (else None, None)."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    ext = getattr(policy, "mlp_extractor", None)
+    if (ext is None or policy.squash_output or len(policy.observation_space.shape) != 1
+            or not all(isinstance(getattr(policy, f, None), FlattenExtractor)
+                       for f in ("pi_features_extractor", "vf_features_extractor"))):
+        return None, None
+    return (torch.nn.Sequential(*ext.policy_net, policy.action_net),
+            torch.nn.Sequential(*ext.value_net, policy.value_net))
 
 
 class AgentVictim:
@@ -444,11 +486,15 @@ def from_sb3(model: Any, env_id: str, vecnormalize: Any = None, *, seed: int = 0
     std = None
     from stable_baselines3.common.distributions import DiagGaussianDistribution
 
+    mlps: tuple[Any, Any] = (None, None)
     if isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution):
-        std = torch.exp(policy.log_std.detach()).cpu().numpy()
+        std = torch.exp(policy.log_std).detach().cpu().numpy()
+        if str(device) == "cpu":
+            mlps = _sb3_mlps(policy)
     norm = None if vecnormalize is None else ObsNormalization.from_vecnormalize(vecnormalize)
     return OutsideVictim(env_id, mean_fn, value_fn=value_fn, std=std, normalization=norm,
-                         source=source, attacker_hidden=attacker_hidden, seed=seed)
+                         source=source, attacker_hidden=attacker_hidden, seed=seed,
+                         policy_mlp=mlps[0], value_mlp=mlps[1])
 
 
 def from_module(module: torch.nn.Module, env_id: str, *, value: torch.nn.Module | None = None,
@@ -486,7 +532,9 @@ def from_module(module: torch.nn.Module, env_id: str, *, value: torch.nn.Module 
         return out.reshape(x.shape[0], -1)
 
     return OutsideVictim(env_id, mean_fn, value_fn=value, std=std, normalization=normalization,
-                         source=source, attacker_hidden=attacker_hidden, seed=seed)
+                         source=source, attacker_hidden=attacker_hidden, seed=seed,
+                         policy_mlp=module if isinstance(module, torch.nn.Sequential) else None,
+                         value_mlp=value if isinstance(value, torch.nn.Sequential) else None)
 
 
 def from_callable(fn: Callable[[np.ndarray], Any], env_id: str, *,

@@ -82,6 +82,16 @@ def test_sb3_adapter_is_the_models_own_policy(sb3_files):
     assert v.capabilities.action_gradients and v.capabilities.value_function
     assert v.capabilities.stochastic and not v.capabilities.recurrent
     assert v.eps_units == "normalised" and supported_attacks(v) == list(ATTACK_NAMES)
+    # the attacks' numpy fast path sees the same MLP (mean action and value)
+    from samdp.deep.attacks.base import AgentTarget
+
+    t = AgentTarget(v)
+    assert t.np_mean is not None and t.np_value is not None
+    with torch.no_grad():
+        np.testing.assert_allclose(t.np_mean.forward(x.numpy())[0], v.policy_mean(x)[0],
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(t.np_value.forward(x.numpy())[0][:, 0], v.value(x)[0],
+                                   rtol=1e-5, atol=1e-6)
     # denormalize inverts normalize up to float rounding (inside the clip)
     s = v.normalize(obs)
     np.testing.assert_allclose(v.normalize(v.denormalize(s)), s, atol=1e-5)
