@@ -63,13 +63,18 @@ def sb3_files(tmp_path_factory):
     return d / "ppo.zip", d / "vecnormalize.pkl"
 
 
-def test_sb3_adapter_is_the_models_own_policy(sb3_files):
+def load_sb3(sb3_files):
+    """The saved model and its VecNormalize, loaded the SB3 way (a peer of the adapter)."""
     from stable_baselines3 import PPO
 
-    zip_path, vn_path = sb3_files
-    model = PPO.load(zip_path, device="cpu")
-    with open(vn_path, "rb") as f:
+    with open(sb3_files[1], "rb") as f:
         vn = pickle.load(f)
+    return PPO.load(sb3_files[0], device="cpu"), vn
+
+
+def test_sb3_adapter_is_the_models_own_policy(sb3_files):
+    zip_path, vn_path = sb3_files
+    model, vn = load_sb3(sb3_files)
     v = from_sb3(zip_path, ENV, vn_path)
     obs = np.random.default_rng(0).normal(size=(7, 3)) * 3
     np.testing.assert_array_equal(v.normalize(obs), vn.normalize_obs(obs))
@@ -157,12 +162,7 @@ def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
 
 
 def test_wrapper_observations_stay_in_the_ball(sb3_files):
-    from stable_baselines3 import PPO
-
-    zip_path, vn_path = sb3_files
-    model = PPO.load(zip_path, device="cpu")
-    with open(vn_path, "rb") as f:
-        vn = pickle.load(f)
+    model, vn = load_sb3(sb3_files)
     victim = from_sb3(model, ENV, vn)
     env = ObservationAttack(gym.make(ENV), "mad", victim, eps=EPS, seed=3)
     obs, _ = env.reset(seed=0)
