@@ -52,7 +52,7 @@ import torch
 
 __all__ = ["Capabilities", "REQUIREMENTS", "MissingCapability", "capabilities_of", "require",
            "supported_attacks", "ObsNormalization", "OutsideVictim", "AgentVictim", "as_victim",
-           "from_sb3", "from_module", "from_callable", "load_victim", "victim_record",
+           "from_sb3", "from_module", "from_callable", "load_victim", "victim_record", "eps_sentence",
            "DEFAULT_ATTACKER_HIDDEN"]
 
 #: hidden sizes of the imitator (snooping) and adversary networks a learned attack builds against

@@ -252,8 +252,8 @@ def test_module_with_distribution_value_and_normalization():
     x = (obs - norm.mean) / np.sqrt(norm.var + 1e-8)
     np.testing.assert_allclose(v.normalize(obs), x, rtol=1e-6)
     with torch.no_grad():
-        np.testing.assert_allclose(v.act(obs)[0], np.clip(pi.mu(torch.tensor(x, dtype=torch.float32)),
-                                                          -2, 2).numpy(), rtol=1e-6)
+        mu = pi.mu(torch.tensor(x, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(v.act(obs)[0], np.clip(mu, -2, 2), rtol=1e-6)
     c = CriticAttack(v, EPS)
     s = v.normalize(obs)
     assert np.abs(c.perturb(s) - s).max() <= EPS + 1e-7
