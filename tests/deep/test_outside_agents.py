@@ -288,3 +288,32 @@ def test_our_agent_with_learned_attacks_is_bit_identical():
     for name in ("random", "critic", "mad"):
         assert adapted["attacks"][name]["episodes"] == native["attacks"][name]["episodes"], name
     assert adapted["worst"] == native["worst"] and adapted["skipped"] == {}
+
+
+@pytest.mark.parametrize("algo", ["SAC", "TD3", "A2C"])
+def test_sb3_other_algorithms(algo, tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    cls = getattr(sb3, algo)
+    kw = {"learning_starts": 20, "batch_size": 16} if algo != "A2C" else {"n_steps": 16}
+    model = cls("MlpPolicy", ENV, seed=0, device="cpu", policy_kwargs={"net_arch": [16, 16]},
+                **kw)
+    model.learn(40)
+    model.save(tmp_path / "m.zip")
+    v = from_sb3(tmp_path / "m.zip", ENV)  # the algorithm is read from the archive
+    assert algo in v.meta["source"]
+    obs = np.random.default_rng(1).normal(size=(6, 3))
+    np.testing.assert_allclose(v.act(obs)[0], model.predict(obs, deterministic=True)[0],
+                               rtol=1e-6, atol=1e-6)
+    assert v.capabilities.value_function and v.capabilities.stochastic == (algo == "A2C")
+    x = torch.from_numpy(v.normalize(obs))
+    assert v.value(x)[0].shape == (6,)
+    for att in (CriticAttack(v, EPS), MADAttack(v, EPS)):
+        att.reset(6)
+        assert np.abs(att.perturb(v.normalize(obs)) - v.normalize(obs)).max() <= EPS + 1e-6
+    if algo != "A2C":  # the critics at the deterministic action: V(s) = min_i Q_i(s, mu(s))
+        with torch.no_grad():
+            mu = model.actor(x, deterministic=True) if algo == "SAC" else model.actor(x)
+            q = model.critic(x, mu)
+            np.testing.assert_allclose(v.value(x)[0], torch.min(*q)[:, 0], rtol=1e-5, atol=1e-6)
+        with pytest.raises(MissingCapability, match="'rs' needs a stochastic"):
+            require(v, "rs")
