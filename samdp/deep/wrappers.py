@@ -15,11 +15,13 @@ again here so that any object with the attack protocol stays inside the ball).
 
 What comes back is what the user's policy consumes, the RAW observation
 ``obs_hat = victim.denormalize(s_hat)`` (for a victim without normalisation ``s`` is the raw
-observation and ``obs_hat = s_hat``, as float32). Exactness: the policy's own normaliser maps
-``obs_hat`` back to ``s_hat`` up to float rounding (a few float32 ulps, from the float64 inverse
-``s_hat * scale + mean``), except on components where ``|s_hat|`` exceeds the normaliser's clip
+observation and ``obs_hat = s_hat``, exactly). Exactness with a normaliser: ``obs_hat`` is the
+float64 inverse ``s_hat * scale + mean`` cast to the observation space's dtype, so the policy's
+own normaliser maps it back to ``s_hat`` up to that one rounding divided by ``scale`` (below 1e-6
+normalised units for float64 observations such as MuJoCo's; for float32 ones about
+``1e-7 * |obs| / scale``), except on components where ``|s_hat|`` exceeds the normaliser's clip
 (10), which it clips back: there the policy sees ``+-clip``, a point still inside the ball.
-``obs_hat`` is cast to the observation space's dtype and may lie outside its bounds.
+``obs_hat`` may lie outside the observation space's bounds.
 """
 
 from __future__ import annotations
