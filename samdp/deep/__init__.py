@@ -8,7 +8,9 @@ loading agents), ``run_episodes``, ``run_attack``, ``run_attack_suite``, ``make_
 ``register_method``; the attacks are listed in ``samdp.deep.attacks.REGISTRY`` (``from samdp.deep
 import REGISTRY, register_attack, AttackEntry`` to add one). Commands (thin layers over them):
 ``python -m samdp.deep.train``, ``python -m samdp.deep.evaluate``, ``python -m samdp.deep.attack``,
-``python -m samdp.deep.sweep``.
+``python -m samdp.deep.sweep``. Outside
+policies (Stable-Baselines3, torch modules, callables): ``evaluate_robustness``,
+``ObservationAttack``, ``as_victim``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from typing import Any
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
            "run_episodes", "make_vec_env", "register_method", "MethodSpec", "run_attack",
            "run_attack_suite", "AttackResult", "REGISTRY", "AttackEntry", "register_attack",
-           "attack_names", "resolve_config", "train_agent"]
+           "attack_names", "resolve_config", "train_agent", "ObservationAttack",
+           "evaluate_robustness", "as_victim"]
 
 _LAZY = {
     "load_agent": "samdp.deep.policy",
@@ -41,6 +44,9 @@ _LAZY = {
     "MethodSpec": "samdp.deep.methods",
     "resolve_config": "samdp.deep.training",
     "train_agent": "samdp.deep.training",
+    "ObservationAttack": "samdp.deep.wrappers",
+    "evaluate_robustness": "samdp.deep.robustness",
+    "as_victim": "samdp.deep.agents",
 }
 
 

@@ -136,8 +136,11 @@ def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
     progress : bool
         A progress bar while an RL-trained attack trains.
     """
+    from .agents import require
+
     entry = get_attack(name)
     settings = entry.make_settings(overrides, steps)
+    require(agent, name)  # the victim offers what the attack needs (entry.needs)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

@@ -442,16 +442,23 @@ def test_train_adversary_with_project_ppo(agents):
     assert np.abs(att.perturb(s) - s).max() <= 0.075 + 1e-6
 
 
-def test_adversary_env_needs_a_victim_with_numpy_copies_and_training_registers_nothing(agents):
+def test_adversary_env_runs_a_victim_without_numpy_copies_exactly_and_registers_nothing(agents):
     """The victim reaches the adversary's env through ``env_fn`` (no Gymnasium id is registered
-    while an adversary trains); a policy network without numpy copies is refused, not run by a
-    slower second code path."""
+    while an adversary trains); a policy network outside the numpy-copied family (here with a
+    ReLU) is never run through a wrong numpy copy: the env acts through its torch policy_mean."""
     from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
 
     victim = tiny_agent("mlp", seed=9)
     victim.policy_net.mean_net.append(torch.nn.ReLU())  # not the Linear/Tanh family
-    with pytest.raises(ValueError, match="no numpy copy"):
-        AdversaryEnv("Hopper-v5", victim, eps=0.075)
+    env = AdversaryEnv("Hopper-v5", victim, eps=0.075)
+    assert env._snap is None
+    s, _ = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    with torch.no_grad():
+        want = victim.policy_mean(torch.from_numpy(info["obs_hat"][None]), None)[0][0].numpy()
+    np.testing.assert_array_equal(info["victim_action"],
+                                  np.clip(want, victim.action_low, victim.action_high))
+    assert (info["victim_action"] >= 0).all()  # the ReLU was applied
     ids = set(gym.registry)
     train_adversary(agents["mlp"], 0.075, AdversarySettings(steps=64, num_steps=64))
     assert set(gym.registry) == ids

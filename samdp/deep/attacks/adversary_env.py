@@ -28,8 +28,9 @@ copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 The victim's policy runs as a numpy copy (:func:`samdp.deep.networks.mlp_snapshot` /
 :func:`~samdp.deep.networks.lstm_snapshot`) and the PA-AD actor's gradients through
 :class:`~samdp.deep.attacks.base.NumpyMLP` / :class:`~samdp.deep.attacks.base.NumpyLSTMStep`;
-every network :func:`samdp.deep.networks.make_networks` builds has these copies, and a victim
-without them is refused.
+every network :func:`samdp.deep.networks.make_networks` builds has these copies. A victim
+without them (an outside policy, :mod:`samdp.deep.agents`) acts, and gives the PA-AD actor its
+gradients, through its own torch ``policy_mean``.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from ..networks import lstm_snapshot, mlp_snapshot
 from .projection import project_linf
@@ -102,6 +104,8 @@ class AdversaryEnv(gym.Env):
         self._rng = np.random.default_rng(seed)
         self._s: np.ndarray | None = None
         self._h: list[np.ndarray] | None = None
+        self._gen = torch.Generator().manual_seed(int(seed))
+        self._vstate: Any = None
         self._snap: Any = None
         self._np_mean: Any = None
         self.set_victim(self.victim)
@@ -118,25 +122,28 @@ class AdversaryEnv(gym.Env):
             raise ValueError("the new victim has other observation/action dimensions")
         from .base import NumpyLSTMStep, NumpyMLP
 
-        net = victim.policy_net
-        # numpy copies of the frozen victim: its forward pass, and the PA-AD actor's gradients
-        # (the same functions as the torch networks, tested)
-        np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
-        if np_mean is None:
-            raise ValueError(f"the victim's policy network ({type(net).__name__}) has no numpy "
-                             f"copy; build it with samdp.deep.networks.make_networks")
         self.victim = victim
-        self._np_mean = np_mean
-        self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
+        net = victim.policy_net
+        # numpy copies of the frozen victim (the same functions as the torch networks, tested):
+        # the PA-AD actor's gradients, and the forward pass; else the victim's torch policy_mean
+        self._np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
+        self._snap = None
+        if self._np_mean is not None:  # the Linear/Tanh (or our LSTM) family, copied exactly
+            self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
 
     def _victim_reset(self) -> None:
         if self.victim.recurrent:
             H = self.victim.policy_net.hidden_size
             self._h = [np.zeros((1, H), np.float32), np.zeros((1, H), np.float32)]
+            self._vstate = self.victim.initial_state(1)
 
     def _victim_act(self, s_hat: np.ndarray) -> np.ndarray:
         v = self.victim
-        if v.recurrent:
+        if self._snap is None:
+            with torch.no_grad():
+                m, self._vstate = v.policy_mean(torch.from_numpy(s_hat[None]), self._vstate)
+            mean = m[0].numpy()
+        elif v.recurrent:
             mean, h, c = self._snap(s_hat[None], self._h[0], self._h[1])
             self._h = [h, c]
             mean = mean[0]
@@ -152,13 +159,23 @@ class AdversaryEnv(gym.Env):
         a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0)  # hardtanh
         if self.mode == "state":
             x = s + self.eps * a
-        else:
+        elif self._np_mean is not None:
             from .paad import paad_actor_np
 
             if self.victim.recurrent:
                 self._np_mean.bind(self._h[0], self._h[1])  # the state before this step
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
                               self._rng, self.actor_objective)[0]
+        else:
+            from .paad import paad_actor
+
+            st = self._vstate
+
+            def mean_fn(x: torch.Tensor) -> torch.Tensor:
+                return self.victim.policy_mean(x, st)[0]
+
+            x = paad_actor(mean_fn, s[None], a[None], self.eps, self.actor_steps,
+                           self._gen, self.actor_objective)[0]
         return project_linf(np.asarray(x, np.float32), s, self.eps)
 
     # -- gym API ------------------------------------------------------------------------------
@@ -166,6 +183,7 @@ class AdversaryEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+            self._gen = torch.Generator().manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed)
         self._victim_reset()
         self._s = self.victim.normalize(obs)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, uniform
 from .registry import AttackEntry, BuildContext, register_attack
 
@@ -45,6 +46,7 @@ class CriticAttack(IterativeAttack):
 
     def __init__(self, agent, eps: float, settings: CriticSettings | None = None,
                  seed: int = 0) -> None:
+        require(agent, "critic")
         super().__init__(settings or CriticSettings(), eps, seed, AgentTarget(agent))
 
     def _perturb(self, x: np.ndarray) -> np.ndarray:
@@ -73,4 +75,5 @@ def _build(ctx: BuildContext) -> CriticAttack:
 
 
 register_attack(AttackEntry(name="critic", label="Critic", build=_build, settings=CriticSettings,
+                            needs=("value_function",),
                             column=10))

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
 from .registry import AttackEntry, BuildContext, register_attack
 
@@ -68,6 +69,8 @@ class MADAttack(IterativeAttack):
 
     def __init__(self, agent, eps: float, settings: MADSettings | None = None, seed: int = 0,
                  target=None) -> None:
+        if target is None:
+            require(agent, "mad")
         super().__init__(settings or MADSettings(), eps, seed,
                          target if target is not None else AgentTarget(agent))
 
@@ -110,4 +113,5 @@ def _build(ctx: BuildContext) -> MADAttack:
 
 
 register_attack(AttackEntry(name="mad", label="MAD", build=_build, settings=MADSettings,
+                            needs=("action_gradients",),
                             column=30))

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..agents import require
 from .base import AgentTarget, BaseAttack, NumpyLSTMStep, NumpyMLP, pgd_linf, pgd_linf_np, uniform
 from .registry import AttackEntry, register_attack
 
@@ -175,6 +176,7 @@ class PAADAttack(BaseAttack):
 
     def __init__(self, victim: Any, director: Any, eps: float, actor_steps: int | None = None,
                  seed: int = 0, actor_objective: str | None = None) -> None:
+        require(victim, "paad")
         if director.act_dim != victim.act_dim:
             raise ValueError(f"the director outputs {director.act_dim} values but the victim has "
                              f"{victim.act_dim} action dimensions")
@@ -222,6 +224,7 @@ def _register() -> None:
 
     register_attack(AttackEntry(
         name="paad", label="PA-AD", settings=AdversarySettings, training="rl",
+        needs=("action_gradients",),
         build=lambda ctx: build_learned_attack(ctx, "paad", "direction"), budget_field="steps",
         grid=ADVERSARY_GRID, column=70))
 

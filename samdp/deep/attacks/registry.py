@@ -102,6 +102,11 @@ class AttackEntry:
         Environment steps per unit of ``budget_field`` (Robust Sarsa: 2048 per iteration).
     grid : tuple of dict
         The attack's hyperparameter scan (one settings-override dict per point; empty: none).
+    needs : tuple of str
+        What the attack needs of its victim: fields of
+        :class:`samdp.deep.agents.Capabilities` (``"action_gradients"``, ``"value_function"``,
+        ``"stochastic"``, ``"recurrent"``); a victim without one is refused with a message naming
+        the attack and what is missing (:func:`samdp.deep.agents.require`).
     column : int
         Position among the attacks (lower first): the order of :func:`attack_names`, of
         ``--attacks all`` and of the table columns; ties keep the registration order. The
@@ -117,6 +122,7 @@ class AttackEntry:
     budget_field: str | None = None
     budget_unit: int = 1
     grid: tuple[dict[str, Any], ...] = ()
+    needs: tuple[str, ...] = ()
     column: int = 100
 
     def __post_init__(self) -> None:
@@ -134,6 +140,12 @@ class AttackEntry:
         if self.budget_field is not None and self.budget_field not in known:
             raise ValueError(f"attack {self.name!r}: budget_field {self.budget_field!r} is not a "
                              f"settings field ({', '.join(known) or 'no settings'})")
+        from ..agents import Capabilities
+
+        unknown = sorted(set(self.needs) - {f.name for f in fields(Capabilities)})
+        if unknown:
+            raise ValueError(f"attack {self.name!r}: unknown needs {unknown} (known: "
+                             f"{', '.join(f.name for f in fields(Capabilities))})")
         if self.budget_unit < 1:
             raise ValueError(f"attack {self.name!r}: budget_unit must be >= 1")
         for point in self.grid:
