@@ -8,7 +8,7 @@ every setting of it and keeps the strongest.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -43,7 +43,8 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
                      eps: float | None = None, seed: int = EVAL_SEED, steps: int | None = None,
                      grid: bool = False, out_dir: str | Path | None = None,
                      batch: int | None = None, log: Callable[[str], None] = _quiet,
-                     progress: bool = False) -> SuiteResult:
+                     progress: bool = False,
+                     overrides: Mapping[str, Mapping[str, Any]] | None = None) -> SuiteResult:
     """Natural episodes plus every attack in ``attacks``.
 
     Parameters
@@ -65,10 +66,18 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
         Lockstep episodes under an attack.
     progress : bool
         A progress bar while an RL-trained attack trains.
+    overrides : mapping, optional
+        ``{attack name: {settings field: value}}`` for attacks of ``attacks`` (win over
+        ``steps``).
     """
     names = parse_attacks(attacks)
+    overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+    extra = sorted(set(overrides) - set(names))
+    if extra:
+        raise ValueError(f"settings given for {extra}, which are not among the attacks run "
+                         f"({', '.join(names)})")
     for n in names:  # every request is checked before any episode runs
-        check_attack(n, steps=steps, grid=grid and bool(get_attack(n).grid))
+        check_attack(n, overrides.get(n), steps=steps, grid=grid and bool(get_attack(n).grid))
     eps = default_eps(agent.meta.get("env_id", "")) if eps is None else float(eps)
     log(f"natural: {episodes} episodes")
     natural = evaluate_attack(agent, None, episodes, seed)
@@ -78,7 +87,8 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
         entry = get_attack(n)
         sub = Path(out_dir) / n if out_dir is not None and entry.trained else None
         r = run_attack(agent, n, eps=eps, episodes=episodes, seed=seed, steps=steps,
-                       grid=grid and bool(entry.grid), natural=False, out_dir=sub, batch=batch,
+                       grid=grid and bool(entry.grid), overrides=overrides.get(n),
+                       natural=False, out_dir=sub, batch=batch,
                        log=log, progress=progress)
         res[n] = replace(r, natural_mean=natural.mean)
         log(res[n].summary())

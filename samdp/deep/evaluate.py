@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from .cli_args import add_set_argument
 from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
 from .table import Table, cell, to_text
 
@@ -63,9 +64,13 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--eps", type=float, help="l_inf radius, normalised units (default: env's)")
     a.add_argument("--steps", type=int, help="training budget of the learned attacks")
     a.add_argument("--grid", action="store_true", help="scan attack hyperparameters")
+    add_set_argument(a, "ATTACK.KEY=VALUE: a setting of one attack of --attacks (e.g. "
+                        "mad.steps=20 rs.iterations=5), checked before any episode runs")
     args = p.parse_args(argv)
     if args.attacks:
         return _attack_main(p, args)
+    if args.set:
+        p.exit(2, f"{p.prog}: error: --set sets attack settings: it needs --attacks\n")
     try:
         import torch
 
@@ -97,6 +102,21 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def attack_overrides(items: list[str]) -> dict[str, dict]:
+    """``["mad.steps=20", ...]`` -> ``{"mad": {"steps": 20}}``, each attack's settings checked
+    (names, with suggestions, and types) by :func:`samdp.deep.attack.check_overrides`."""
+    from .attack import check_overrides, parse_overrides
+    from .cli_args import split_assignments
+
+    by_attack: dict[str, list[str]] = {}
+    for key, value in split_assignments(items).items():
+        name, dot, field = key.partition(".")
+        if not dot or not name or not field:
+            raise ValueError(f"--set expects ATTACK.KEY=VALUE (e.g. mad.steps=20), got {key!r}")
+        by_attack.setdefault(name, []).append(f"{field}={value}")
+    return {n: check_overrides(n, parse_overrides(kv)) for n, kv in by_attack.items()}
+
+
 def _attack_main(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """--attacks: natural run plus each attack, via samdp.deep.robustness.run_robustness
     (the attack suite on our agent or an outside policy)."""
@@ -111,13 +131,14 @@ def _attack_main(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if args.stochastic or args.max_steps is not None:
             raise ValueError("--stochastic and --max-steps apply to a natural evaluation only, "
                              "not with --attacks")
+        overrides = attack_overrides(args.set)
         agent = load_victim(args.agent, args.env, log=lambda m: print(m, file=sys.stderr))
         out_dir = Path(args.out).with_suffix("") if args.out else None
         suite, extra = run_robustness(agent, args.attacks, episodes=args.episodes, eps=args.eps,
                                       seed=args.seed, steps=args.steps, grid=args.grid,
                                       out_dir=out_dir,
                                       log=lambda m: print(m, file=sys.stderr) if args.progress
-                                      else None, progress=args.progress)
+                                      else None, progress=args.progress, overrides=overrides)
     except (ValueError, FileNotFoundError) as e:
         p.exit(2, f"{p.prog}: error: {e}\n")
     print(format_markdown(suite, label=str(args.agent)))

@@ -84,7 +84,8 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
                    eps: float | None = None, *, env_id: str | None = None,
                    vecnormalize: Any = None, seed: int = 10_000, steps: int | None = None,
                    grid: bool = False, out_dir: str | Path | None = None,
-                   log: Log | None = _stderr, progress: bool = False) -> tuple[Any, dict]:
+                   log: Log | None = _stderr, progress: bool = False,
+                   overrides: dict[str, dict] | None = None) -> tuple[Any, dict]:
     """:func:`evaluate_robustness` as ``(SuiteResult, extra)``; ``extra`` holds ``victim`` and
     ``skipped`` (the shared core of the function and of ``python -m samdp.deep.evaluate``)."""
     victim = as_victim(policy, env_id, vecnormalize=vecnormalize)
@@ -97,7 +98,8 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
     from .attack_suite import run_attack_suite
 
     suite = run_attack_suite(victim, names, episodes=episodes, eps=e, seed=seed, steps=steps,
-                             grid=grid, out_dir=out_dir, log=log, progress=progress)
+                             grid=grid, out_dir=out_dir, log=log, progress=progress,
+                             overrides=overrides)
     return suite, {**victim_record(victim), "skipped": skipped}
 
 
@@ -105,7 +107,8 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
                         attacks: str | Sequence[str] = "all", episodes: int = 50,
                         eps: float | None = None, *, vecnormalize: Any = None,
                         seed: int = 10_000, steps: int | None = None, grid: bool = False,
-                        out_dir: str | Path | None = None, log: Log | None = _stderr) -> dict:
+                        out_dir: str | Path | None = None, log: Log | None = _stderr,
+                        overrides: dict[str, dict] | None = None) -> dict:
     """Natural and attacked returns of ``policy`` on ``env_id``, and the worst attack.
 
     Parameters
@@ -125,7 +128,7 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
         Default: the environment's (e.g. Hopper 0.075).
     vecnormalize : VecNormalize or path, optional
         An SB3 model's observation statistics.
-    seed, steps, grid, out_dir
+    seed, steps, grid, out_dir, overrides
         As :func:`samdp.deep.attack_suite.run_attack_suite` (``steps``: training budget of the
         learned attacks; default 1M adversary steps).
     log : callable or None
@@ -140,5 +143,5 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
     """
     suite, extra = run_robustness(policy, attacks, episodes, eps, env_id=env_id,
                                   vecnormalize=vecnormalize, seed=seed, steps=steps, grid=grid,
-                                  out_dir=out_dir, log=log)
+                                  out_dir=out_dir, log=log, overrides=overrides)
     return {**suite.to_json(), **extra}

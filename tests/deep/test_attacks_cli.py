@@ -126,3 +126,32 @@ def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path, capsys):
     assert doc["selected_at_steps"] in (256, 384) and doc["seconds"] > 0
     d = json.loads((out / "attack.json").read_text())
     assert d["settings"]["actor_objective"] == "projection"
+
+
+def test_evaluate_set_gives_each_attack_its_settings_checked_before_any_episode(agent_dir, tmp_path,
+                                                                                capsys, monkeypatch):
+    from samdp.deep import agents
+    from samdp.deep.evaluate import main as evaluate_main
+
+    calls = []
+    real = agents.load_victim
+    monkeypatch.setattr(agents, "load_victim", lambda *a, **k: calls.append(1) or real(*a, **k))
+    for bad, word in ((["mad.stepz=3"], "did you mean steps"), (["steps=3"], "ATTACK.KEY"),
+                      (["madd.steps=3"], "mad"), (["critic.steps=x"], "not an integer"),
+                      (["random.steps=3"], "takes no settings")):
+        with pytest.raises(SystemExit) as e:
+            evaluate_main(["--agent", str(agent_dir), "--attacks", "mad,critic", "--episodes",
+                           "1", "--set", *bad])
+        assert e.value.code == 2 and word in capsys.readouterr().err, bad
+    assert calls == []  # refused before the agent was even loaded
+    out = tmp_path / "eval.json"
+    evaluate_main(["--agent", str(agent_dir), "--attacks", "mad,critic", "--episodes", "1",
+                   "--set", "mad.steps=2", "--set", "critic.steps=3", "mad.step_eps=0.01",
+                   "--out", str(out)])
+    d = json.loads(out.read_text())
+    assert calls == [1]
+    assert d["attacks"]["mad"]["settings"]["steps"] == 2
+    assert d["attacks"]["mad"]["settings"]["step_eps"] == 0.01
+    assert d["attacks"]["critic"]["settings"]["steps"] == 3
+    with pytest.raises(ValueError, match="not among the attacks run"):
+        S.run_attack_suite(load_agent(agent_dir), "mad", episodes=1, overrides={"critic": {}})
