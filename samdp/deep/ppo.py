@@ -48,6 +48,7 @@ from .networks import (
     mlp_snapshot,
 )
 from .normalize import ObsNormalizer, RewardScaler
+from .numpy_ppo import LossSettings, NumpyMLPStep
 from .policy import Agent, library_version
 from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
@@ -73,6 +74,9 @@ class PPOTrainer:
     """
 
     config_cls = PPOConfig
+    #: MLP update: "numpy" (:class:`samdp.deep.numpy_ppo.NumpyMLPStep`, the default) or "torch"
+    #: (the autograd reference it is tested against)
+    update_backend = "numpy"
 
     def __init__(self, config: PPOConfig, env_fn: Callable[[], Any] | None = None) -> None:
         self.config = cfg = config
@@ -99,6 +103,7 @@ class PPOTrainer:
             self.optimizer = torch.optim.Adam(groups, eps=cfg.adam_eps)
         self.obs_norm = ObsNormalizer(self.obs_dim, clip=cfg.obs_clip)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, clip=cfg.reward_clip)
+        self._np_step: NumpyMLPStep | None = None
         self.iteration = 0
         self.steps = 0
         self.episode_returns: deque[float] = deque(maxlen=100)
@@ -263,6 +268,80 @@ class PPOTrainer:
                 "adv": torch.from_numpy(adv.reshape(-1)), "ret": torch.from_numpy(ret.reshape(-1))}
 
     def _update_mlp(self, buf: RolloutBuffer) -> dict[str, float]:
+        if self.update_backend == "numpy":
+            return self._update_mlp_numpy(buf)
+        if self.update_backend != "torch":
+            raise ValueError(f"update_backend must be 'numpy' or 'torch', got {self.update_backend!r}")
+        return self._update_mlp_torch(buf)
+
+    def _numpy_step(self) -> NumpyMLPStep:
+        if self._np_step is None:
+            cfg = self.config
+            self._np_step = NumpyMLPStep(
+                self.policy_net, self.value_net, self.optimizer,
+                LossSettings(clip_eps=cfg.clip_eps, clip_value=cfg.clip_value,
+                             value_clip_eps=cfg.value_clip_eps, entropy_coef=cfg.entropy_coef,
+                             normalize_advantages=cfg.normalize_advantages,
+                             max_grad_norm=cfg.max_grad_norm, adam_eps=cfg.adam_eps,
+                             betas=tuple(self.optimizer.param_groups[0]["betas"])))
+        return self._np_step
+
+    def _extra_grad_fn(self, obs: np.ndarray, step: NumpyMLPStep):
+        """The :meth:`extra_policy_loss` hook for the numpy step: evaluated in torch at the current
+        parameters, returned as gradients (see :meth:`NumpyMLPStep.loss_and_grad`)."""
+        params = list(self.policy_net.parameters())
+
+        def f(mean: np.ndarray):
+            step.store_params()
+            mean_t = torch.from_numpy(mean).requires_grad_(True)
+            extra = self.extra_policy_loss(torch.from_numpy(obs), mean_t)
+            if extra is None:
+                return None, None, None
+            grads = torch.autograd.grad(extra, [mean_t, *params], allow_unused=True)
+            flat = np.concatenate([np.zeros(p.numel(), np.float32) if g is None
+                                   else g.reshape(-1).numpy() for p, g in zip(params, grads[1:],
+                                                                              strict=True)])
+            dm = None if grads[0] is None else grads[0].numpy()
+            return dm, flat, float(extra.detach())
+
+        return f
+
+    def _update_mlp_numpy(self, buf: RolloutBuffer) -> dict[str, float]:
+        """:meth:`_update_mlp_torch` with the minibatch step in numpy (same minibatches, same
+        order, same losses; float32 rounding aside)."""
+        cfg = self.config
+        d = self._prepare_mlp(buf)
+        B, D = d["obs"].shape
+        A = d["act"].shape[1]
+        data = np.concatenate([d["obs"].numpy(), d["act"].numpy(),
+                               np.stack([d[k].numpy() for k in ("old_logp", "adv", "old_v", "ret")],
+                                        axis=1)], axis=1)
+        step = self._numpy_step()
+        step.load()
+        hook = type(self).extra_policy_loss is not PPOTrainer.extra_policy_loss
+        lr_p, lr_v = (g["lr"] for g in self.optimizer.param_groups)
+        stats: dict[str, float] = {}
+        st: dict[str, float] = {}
+        for epoch in range(cfg.epochs):
+            perm = self.rng.permutation(B)
+            for k, mb in enumerate(np.array_split(perm, cfg.num_minibatches)):
+                x = data[mb]
+                obs = np.ascontiguousarray(x[:, :D])
+                want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and
+                                                   k == cfg.num_minibatches - 1)
+                st = step.loss_and_grad(obs, x[:, D:D + A], x[:, D + A], x[:, D + A + 1],
+                                        x[:, D + A + 2], x[:, D + A + 3],
+                                        extra_grad=self._extra_grad_fn(obs, step) if hook else None,
+                                        want_stats=want)
+                step.adam_step(lr_p, lr_v)
+                if epoch == 0 and k == 0:
+                    stats["ratio_dev0"] = st["ratio_dev"]
+        step.store()
+        stats.update({k: st[k] for k in ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")})
+        return stats
+
+    def _update_mlp_torch(self, buf: RolloutBuffer) -> dict[str, float]:
+        """The autograd reference of the MLP update (``update_backend = "torch"``)."""
         cfg = self.config
         d = self._prepare_mlp(buf)
         B = d["obs"].shape[0]
