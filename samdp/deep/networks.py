@@ -38,6 +38,7 @@ __all__ = [
     "mlp_snapshot",
     "lstm_snapshot",
     "lstm_numpy_weights",
+    "lstm_pair_snapshot",
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -277,5 +278,47 @@ def lstm_snapshot(net: _LSTMCore):
         c = fg * c + i * gg
         h = o * np.tanh(c)
         return h @ wo + bo, h, c
+
+    return f
+
+
+def lstm_pair_snapshot(policy_net: _LSTMCore, value_net: _LSTMCore):
+    """One numpy step of a policy LSTM and a value LSTM together, for the rollout loop.
+
+    Returns ``f(x (B, obs_dim), h (B, 2H), c (B, 2H)) -> (mean (B, act_dim), h, c)`` where the
+    states are ``[policy | value]`` side by side. Same equations as two :func:`lstm_snapshot` steps
+    (the value output is not needed while acting), in one set of array calls: the gates of both
+    networks are interleaved (input, forget, cell, output, each ``[policy | value]``), the recurrent
+    weights are block-diagonal, and the sigmoid gates use ``sigmoid(g) = (tanh(g / 2) + 1) / 2`` with
+    the halving folded (exactly, a power of two) into their weights, so one ``tanh`` covers all gates.
+    """
+    wp, wv = lstm_numpy_weights(policy_net), lstm_numpy_weights(value_net)
+    H = policy_net.hidden_size
+    if value_net.hidden_size != H:
+        raise ValueError(f"policy and value LSTMs differ in width ({H}, {value_net.hidden_size})")
+    scale = np.ones(8 * H, np.float32)
+    scale[:4 * H] = 0.5   # input and forget gates
+    scale[6 * H:] = 0.5   # output gate
+
+    def interleave(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # (..., 4H) x 2 -> (..., 8H)
+        return np.stack([a.reshape(*a.shape[:-1], 4, H), b.reshape(*b.shape[:-1], 4, H)],
+                        axis=-2).reshape(*a.shape[:-1], 8 * H)
+
+    w_x = interleave(wp[0], wv[0]) * scale
+    b_x = interleave(wp[1], wv[1]) * scale
+    whh = np.zeros((2 * H, 8 * H), np.float32)
+    whh[:H] = interleave(wp[2], np.zeros_like(wv[2]))
+    whh[H:] = interleave(np.zeros_like(wp[2]), wv[2])
+    whh *= scale
+    wo, bo = wp[3], wp[4]
+    H2 = 2 * H
+
+    def f(x: np.ndarray, h: np.ndarray, c: np.ndarray):
+        t = np.tanh(np.asarray(x, dtype=np.float32) @ w_x + b_x + h @ whh)
+        sig = t[:, :H2], t[:, H2:2 * H2], t[:, 3 * H2:]
+        i, fg, o = ((s + 1.0) * 0.5 for s in sig)
+        c = fg * c + i * t[:, 2 * H2:3 * H2]
+        h = o * np.tanh(c)
+        return h[:, :H] @ wo + bo, h, c
 
     return f

@@ -20,6 +20,12 @@ import numpy as np
 __all__ = ["RunningMeanStd", "ObsNormalizer", "RewardScaler"]
 
 
+def _clip(x: np.ndarray, c: float) -> np.ndarray:
+    """``np.clip(x, -c, c)`` (same values, NaN included) without its Python-level dispatch,
+    which costs more than the arithmetic at the rollout's batch of one."""
+    return np.minimum(np.maximum(x, -c), c)
+
+
 class RunningMeanStd:
     """Running mean and variance of vectors of a fixed shape.
 
@@ -126,7 +132,7 @@ class ObsNormalizer:
         if update and not self.frozen:
             self.rms.update(obs.reshape(-1, self.obs_dim))
         out = (obs - self.rms.mean) / (self.rms.std + self.eps)
-        return np.clip(out, -self.clip, self.clip).astype(np.float32)
+        return _clip(out, self.clip).astype(np.float32)
 
     def state_dict(self) -> dict[str, Any]:
         return {"rms": self.rms.state_dict(), "clip": self.clip, "eps": self.eps}
@@ -167,7 +173,7 @@ class RewardScaler:
         """Scale rewards ``r_t`` (shape ``(num_envs,)``); ``done_t`` marks episode ends."""
         self.ret = self.ret * self.gamma + r_t
         self.rms.update(self.ret)
-        out = np.clip(r_t / (self.rms.std + self.eps), -self.clip, self.clip)
+        out = _clip(r_t / (self.rms.std + self.eps), self.clip)
         self.ret = np.where(done_t, 0.0, self.ret)
         return out.astype(np.float32)
 

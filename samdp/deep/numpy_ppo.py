@@ -29,6 +29,7 @@ from torch import nn
 __all__ = ["LossSettings", "NumpyMLPStep"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+_sum = np.add.reduce  # ndarray.sum without the Python-level wrapper (axis 0 by default)
 
 
 @dataclass(frozen=True)
@@ -157,7 +158,7 @@ class NumpyMLPStep:
         for i in range(len(layers) - 1, -1, -1):
             w, _, gw, gb = layers[i]
             np.matmul(d.T, acts[i], out=gw)
-            d.sum(axis=0, out=gb)
+            _sum(d, axis=0, out=gb)
             if i > 0:
                 d = (d @ w) * (1.0 - acts[i] * acts[i])
         return d
@@ -192,14 +193,16 @@ class NumpyMLPStep:
         ls = self.log_std
         inv_std = np.exp(-ls)
         z = (act - mean) * inv_std
-        logp = -0.5 * (z * z).sum(-1) - ls.sum() - 0.5 * _LOG_2PI * act.shape[-1]
+        logp = np.float32(-0.5) * _sum(z * z, axis=1) - (_sum(ls) + np.float32(0.5 * _LOG_2PI
+                                                                            * act.shape[-1]))
         log_ratio = logp - old_logp
         ratio = np.exp(log_ratio)
-        if s.normalize_advantages and B > 1:
-            adv = (adv - adv.mean()) / (adv.std(ddof=1) + np.float32(1e-8))
-        lo, hi = 1.0 - s.clip_eps, 1.0 + s.clip_eps
+        if s.normalize_advantages and B > 1:  # torch's unbiased std
+            c = adv - _sum(adv) * np.float32(1.0 / B)
+            adv = c / (np.float32(math.sqrt(float(np.dot(c, c)) / (B - 1))) + np.float32(1e-8))
+        lo, hi = np.float32(1.0 - s.clip_eps), np.float32(1.0 + s.clip_eps)
         surr1 = ratio * adv
-        surr2 = np.clip(ratio, lo, hi) * adv
+        surr2 = np.minimum(np.maximum(ratio, lo), hi) * adv
         # torch's min/max send the gradient to the selected branch, half to each at a tie; the
         # clamped branch passes it only inside the clip range
         inside = ((ratio >= lo) & (ratio <= hi)).astype(np.float32)
@@ -208,10 +211,11 @@ class NumpyMLPStep:
         d_logp = d_ratio * ratio                                  # (B,)
         # logp = -0.5 sum z^2 - sum log_std: dz = -z d_logp; d_mean = -dz inv_std
         d_mean = (d_logp[:, None] * z) * inv_std                  # (B, A)
-        g_ls = (d_logp[:, None] * (z * z)).sum(0) - d_logp.sum() - np.float32(s.entropy_coef)
+        g_ls = _sum(d_logp[:, None] * (z * z)) - _sum(d_logp) - np.float32(s.entropy_coef)
         if s.clip_value:
             dv_raw = v - old_v
-            v_clip = old_v + np.clip(dv_raw, -s.value_clip_eps, s.value_clip_eps)
+            v_clip = old_v + np.minimum(np.maximum(dv_raw, np.float32(-s.value_clip_eps)),
+                                        np.float32(s.value_clip_eps))
             e1, e2 = (v - ret) ** 2, (v_clip - ret) ** 2
             v_in = ((dv_raw >= -s.value_clip_eps) & (dv_raw <= s.value_clip_eps)).astype(np.float32)
             w1 = (e1 > e2) + np.float32(0.5) * (e1 == e2)

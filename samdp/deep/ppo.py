@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from .config import PPOConfig
 from .envs import action_bounds, make_vec_env, vec_env_from_fn
@@ -43,7 +44,7 @@ from .networks import (
     LSTMState,
     gaussian_entropy,
     gaussian_log_prob,
-    lstm_snapshot,
+    lstm_pair_snapshot,
     make_networks,
     mlp_snapshot,
 )
@@ -52,7 +53,34 @@ from .numpy_ppo import LossSettings, NumpyMLPStep
 from .policy import Agent, library_version
 from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
-__all__ = ["PPOTrainer"]
+__all__ = ["PPOTrainer", "step_vec_env"]
+
+
+def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray, dict[str, Any]]:
+    """``env.step(actions)``, for a SAME_STEP ``SyncVectorEnv`` without its per-step info batching.
+
+    Steps and resets the sub-environments exactly as ``SyncVectorEnv.step`` does (same calls, same
+    order, same observations, rewards and flags); the returned info holds only ``final_obs`` (an
+    object array, None for the environments that did not end), the one entry the rollout reads.
+    Any other environment is stepped through its own ``step``.
+    """
+    if type(env) is not SyncVectorEnv or env.autoreset_mode != AutoresetMode.SAME_STEP:
+        return env.step(actions)
+    N = len(env.envs)
+    obs, rew = [None] * N, np.zeros(N)
+    term, trunc = np.zeros(N, bool), np.zeros(N, bool)
+    info: dict[str, Any] = {}
+    for i, e in enumerate(env.envs):
+        obs[i], rew[i], term[i], trunc[i], _ = e.step(actions[i])
+        if term[i] or trunc[i]:
+            if "final_obs" not in info:
+                info["final_obs"] = np.full(N, None, dtype=object)
+            info["final_obs"][i] = obs[i]
+            obs[i], _ = e.reset()
+    env._autoreset_envs = term | trunc
+    return np.stack(obs).astype(env.single_observation_space.dtype, copy=False), rew, term, \
+        trunc, info
 
 
 class PPOTrainer:
@@ -154,10 +182,10 @@ class PPOTrainer:
         buf.episode_start[:] = self._episode_start
         std = torch.exp(self.policy_net.log_std).detach().numpy().astype(np.float32)
         if self.recurrent:
-            pol_step = lstm_snapshot(self.policy_net)
-            val_step = lstm_snapshot(self.value_net)
+            pair_step = lstm_pair_snapshot(self.policy_net, self.value_net)
             self._rollout_start_state = [h.copy() for h in self._h]
             hp, cp, hv, cv = self._h
+            h, c = np.concatenate([hp, hv], axis=1), np.concatenate([cp, cv], axis=1)
         else:
             pol = mlp_snapshot(self.policy_net)
         low, high = self.action_low, self.action_high
@@ -167,12 +195,11 @@ class PPOTrainer:
         for t in range(T):
             o = self.perturb_obs(self.obs_norm(obs, update=True))
             if self.recurrent:
-                mean, hp, cp = pol_step(o, hp, cp)
-                _, hv, cv = val_step(o, hv, cv)
+                mean, h, c = pair_step(o, h, c)
             else:
                 mean = pol(o)
             a = mean + std * self.rng.standard_normal((N, self.act_dim)).astype(np.float32)
-            obs, r, term, trunc, info = self.env.step(np.clip(a, low, high))
+            obs, r, term, trunc, info = step_vec_env(self.env, np.clip(a, low, high))
             done = term | trunc
             buf.obs[t] = o
             buf.act[t] = a
@@ -191,12 +218,12 @@ class PPOTrainer:
                 self._ep_ret[done] = 0.0
                 self._ep_len[done] = 0
                 if self.recurrent:
-                    hp, cp, hv, cv = (np.where(done[:, None], 0.0, x).astype(np.float32)
-                                      for x in (hp, cp, hv, cv))
+                    h, c = (np.where(done[:, None], 0.0, x).astype(np.float32) for x in (h, c))
         self._obs = obs
         self._episode_start = buf.done_t[-1].copy()
         if self.recurrent:
-            self._h = [hp, cp, hv, cv]
+            H = self.config.hidden[0]
+            self._h = [h[:, :H].copy(), c[:, :H].copy(), h[:, H:].copy(), c[:, H:].copy()]
         # successors: the next observation the agent saw, or the true final obs at an episode end
         buf.next_obs[:-1] = buf.obs[1:]
         buf.next_obs[-1] = self.perturb_obs(self.obs_norm(obs, update=False))
