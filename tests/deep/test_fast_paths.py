@@ -1,0 +1,219 @@
+"""Speed paths of the PPO core against the reference paths they replace.
+
+- the numpy MLP step (hand-written backward, Adam on a flat vector) against torch autograd and
+  ``torch.optim.Adam``: gradients on random minibatches, and whole updates (320-step-like epochs of
+  minibatches) from the same state on the same rollout, with and without the SA regulariser hook,
+  value clipping, entropy bonus and gradient-norm clipping;
+- ``step_vec_env`` against ``SyncVectorEnv.step`` (exactly equal transitions, resets included);
+- the paired policy+value LSTM acting step against two single-network steps.
+
+Tolerances: the numpy and torch paths evaluate the same float32 expressions in a different order
+(BLAS kernels, reductions, fused Adam), so they agree to float32 rounding, not bit for bit; an
+update of a few dozen Adam steps moves parameters by ~1e-2, and the paths stay within 1e-6 of each
+other (measured ~1e-7), far below any algorithmic difference (a wrong sign, a missing term or a
+different minibatch order shows up at >= 1e-4).
+"""
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from conftest import tiny_config
+
+from samdp.deep.envs import make_vec_env
+from samdp.deep.networks import LSTMPolicyNet, LSTMValueNet, lstm_pair_snapshot, lstm_snapshot
+from samdp.deep.ppo import PPOTrainer, step_vec_env
+from samdp.deep.sa_ppo import SAPPOConfig, SAPPOTrainer
+
+
+def flat_params(tr: PPOTrainer) -> torch.Tensor:
+    return torch.cat([p.detach().flatten().clone() for g in tr.optimizer.param_groups
+                      for p in g["params"]])
+
+
+def _trainer_with_state(**kw) -> tuple[PPOTrainer, object, dict]:
+    """A trainer after one (torch) update, so that Adam has moments, plus a fresh rollout."""
+    tr = PPOTrainer(tiny_config(**kw))
+    with torch.no_grad():
+        tr.policy_net.mean_net[-1].weight.mul_(50)  # non-trivial means and ratios
+    tr.update_backend = "torch"
+    tr._update_mlp(tr.collect()[0])
+    buf, _ = tr.collect()
+    return tr, buf, copy.deepcopy(tr.state_dict())
+
+
+SETTINGS = [dict(),
+            dict(clip_value=True, entropy_coef=0.01),
+            dict(normalize_advantages=False, clip_eps=0.05),
+            dict(max_grad_norm=0.05, clip_value=True, value_clip_eps=0.01)]
+
+
+@pytest.mark.parametrize("kw", SETTINGS)
+def test_numpy_gradient_equals_autograd(kw):
+    tr, buf, _ = _trainer_with_state(**kw)
+    d = tr._prepare_mlp(buf)
+    mb = torch.arange(0, 64, 3)
+    step = tr._numpy_step()
+    step.load()
+    args = [d[k][mb].numpy() for k in ("obs", "act", "old_logp", "adv", "old_v", "ret")]
+    # move the parameters away from the rollout's so that ratios leave the clip range
+    step.theta += np.random.default_rng(0).normal(0, 0.05, step.theta.shape).astype(np.float32)
+    step.store_params()
+    st = step.loss_and_grad(*args, want_stats=True)
+    obs = d["obs"][mb]
+    pg, vl, ent, ref = tr._losses(tr.policy_net(obs), tr.policy_net.log_std, d["act"][mb],
+                                  d["old_logp"][mb], d["adv"][mb], tr.value_net(obs),
+                                  d["old_v"][mb], d["ret"][mb])
+    loss = pg + vl - tr.config.entropy_coef * ent
+    tr.optimizer.zero_grad()
+    loss.backward()
+    g_ref = torch.cat([p.grad.flatten() for g in tr.optimizer.param_groups for p in g["params"]])
+    assert ref["clip_frac"] > 0  # the clipped branch is exercised
+    np.testing.assert_allclose(step.grad, g_ref.numpy(), rtol=1e-4, atol=1e-6)
+    for k in ("approx_kl", "clip_frac", "ratio_dev"):
+        assert st[k] == pytest.approx(ref[k], rel=1e-4, abs=1e-6)
+    assert st["pg_loss"] == pytest.approx(pg.item(), rel=1e-4, abs=1e-6)
+    assert st["v_loss"] == pytest.approx(vl.item(), rel=1e-4, abs=1e-6)
+    tr.close()
+
+
+def _run_both(tr: PPOTrainer, buf, start: dict):
+    out = {}
+    for backend in ("torch", "numpy"):
+        tr.load_state_dict(copy.deepcopy(start))
+        tr.update_backend = backend
+        stats = tr._update_mlp(buf)
+        out[backend] = (flat_params(tr), stats, copy.deepcopy(tr.optimizer.state_dict()),
+                        tr.rng.bit_generator.state)
+    return out
+
+
+@pytest.mark.parametrize("kw", SETTINGS)
+def test_numpy_update_equals_torch_update(kw):
+    tr, buf, start = _trainer_with_state(num_steps=256, num_minibatches=8, epochs=3, **kw)
+    before = torch.cat([p.flatten() for k in ("policy", "value") for p in start[k].values()])
+    out = _run_both(tr, buf, start)
+    (pt, st_t, opt_t, rng_t), (pn, st_n, opt_n, rng_n) = out["torch"], out["numpy"]
+    assert (pt - before).abs().max() > 1e-3  # the update moved the parameters
+    torch.testing.assert_close(pn, pt, rtol=0, atol=1e-6)
+    for i, s in opt_t["state"].items():
+        assert float(opt_n["state"][i]["step"]) == float(s["step"])
+        torch.testing.assert_close(opt_n["state"][i]["exp_avg"], s["exp_avg"], rtol=0, atol=1e-7)
+        torch.testing.assert_close(opt_n["state"][i]["exp_avg_sq"], s["exp_avg_sq"], rtol=1e-4,
+                                   atol=1e-10)
+    assert rng_t == rng_n  # the same minibatch permutations were drawn
+    for k in ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac"):
+        assert st_n[k] == pytest.approx(st_t[k], rel=1e-4, abs=1e-6)
+    assert st_n["ratio_dev0"] < 1e-5 and st_t["ratio_dev0"] < 1e-5
+    tr.close()
+
+
+def test_numpy_update_with_sa_regulariser_hook_equals_torch():
+    """SA-PPO's convex regulariser runs in torch inside the numpy step: same update as autograd."""
+    cfg = SAPPOConfig(env_id="Pendulum-v1", total_steps=4 * 128, num_steps=128, num_minibatches=4,
+                      epochs=2, eps=0.1, kappa=0.5, tensorboard=False, checkpoint_every=0)
+    tr = SAPPOTrainer(cfg)
+    tr.iteration = 3  # past the ramp: the regulariser is on
+    buf, _ = tr.collect()
+    start = copy.deepcopy(tr.state_dict())
+    out = {}
+    for backend in ("torch", "numpy"):
+        tr.load_state_dict(copy.deepcopy(start))
+        tr._sa_values = []
+        tr.update_backend = backend
+        tr._update_mlp(buf)
+        out[backend] = (flat_params(tr), list(tr._sa_values))
+    assert len(out["numpy"][1]) == 8 and min(out["numpy"][1]) > 0
+    np.testing.assert_allclose(out["numpy"][1], out["torch"][1], rtol=1e-4)
+    torch.testing.assert_close(out["numpy"][0], out["torch"][0], rtol=0, atol=1e-6)
+    tr.close()
+
+
+def test_seeded_training_with_fast_paths_is_deterministic():
+    def run():
+        tr = PPOTrainer(tiny_config(total_steps=3 * 64))
+        while not tr.done:
+            tr.iterate()
+        p = flat_params(tr)
+        tr.close()
+        return p
+
+    assert torch.equal(run(), run())
+
+
+@pytest.mark.parametrize("env_id", ["Hopper-v5", "Pendulum-v1"])
+def test_step_vec_env_equals_sync_vector_env_step(env_id):
+    """Same observations, rewards, flags, final observations and resets as gymnasium's step."""
+    fast, ref = make_vec_env(env_id, 2), make_vec_env(env_id, 2)
+    o1, _ = fast.reset(seed=3)
+    o2, _ = ref.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(450):
+        a = rng.uniform(-1, 1, (2, *fast.single_action_space.shape)).astype(np.float32)
+        a = np.clip(a, fast.single_action_space.low, fast.single_action_space.high)
+        got, want = step_vec_env(fast, a), ref.step(a)
+        for x, y in zip(got[:4], want[:4], strict=True):
+            assert x.dtype == y.dtype
+            np.testing.assert_array_equal(x, y)
+        done = want[2] | want[3]
+        if done.any():
+            ends += int(done.sum())
+            for n in np.flatnonzero(done):
+                np.testing.assert_array_equal(got[4]["final_obs"][n], want[4]["final_obs"][n])
+        else:
+            assert "final_obs" not in got[4]
+    assert ends >= 2  # resets were exercised
+    fast.close()
+    ref.close()
+
+
+def test_step_vec_env_passes_other_envs_through():
+    class Proxy:
+        def __init__(self, env):
+            self.env = env
+
+        def step(self, a):
+            return ("proxied", a)
+
+    assert step_vec_env(Proxy(None), 1) == ("proxied", 1)
+    env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")],
+                                   autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+    env.reset(seed=0)
+    out = step_vec_env(env, np.zeros((1, 1), np.float32))
+    assert "final_obs" not in out[4] and out[0].shape == (1, 3)
+    env.close()
+
+
+def test_lstm_pair_step_equals_two_single_steps():
+    torch.manual_seed(0)
+    pol, val = LSTMPolicyNet(5, 2, hidden=8), LSTMValueNet(5, hidden=8)
+    with torch.no_grad():
+        pol.head.weight.mul_(50)
+    fp, fv, f2 = lstm_snapshot(pol), lstm_snapshot(val), lstm_pair_snapshot(pol, val)
+    rng = np.random.default_rng(1)
+    hp = cp = hv = cv = np.zeros((3, 8), np.float32)
+    h = c = np.zeros((3, 16), np.float32)
+    for _ in range(200):
+        x = (3 * rng.standard_normal((3, 5))).astype(np.float32)
+        m1, hp, cp = fp(x, hp, cp)
+        _, hv, cv = fv(x, hv, cv)
+        m2, h, c = f2(x, h, c)
+        # same float32 expressions; only BLAS blocking of the wider products could reorder sums
+        np.testing.assert_allclose(m2, m1, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(h, np.concatenate([hp, hv], 1), rtol=0, atol=1e-6)
+        np.testing.assert_allclose(c, np.concatenate([cp, cv], 1), rtol=0, atol=1e-6)
+    assert np.abs(m1).max() > 0.1
+    with pytest.raises(ValueError, match="differ in width"):
+        lstm_pair_snapshot(pol, LSTMValueNet(5, hidden=4))
+
+
+def test_unknown_update_backend_is_rejected():
+    tr = PPOTrainer(tiny_config())
+    tr.update_backend = "jax"
+    with pytest.raises(ValueError, match="update_backend"):
+        tr._update_mlp(tr.collect()[0])
+    tr.close()
