@@ -102,8 +102,10 @@ class PPOTrainer:
     """
 
     config_cls = PPOConfig
-    #: MLP update: "numpy" (:class:`samdp.deep.numpy_ppo.NumpyMLPStep`, the default) or "torch"
-    #: (the autograd reference it is tested against)
+    #: "numpy" (default): the fast paths, i.e. the MLP update by
+    #: :class:`samdp.deep.numpy_ppo.NumpyMLPStep` and, for an LSTM with one minibatch per epoch,
+    #: chunk states and forward in one pass (:meth:`_chunked_forward`); "torch": the reference
+    #: paths they are tested against
     update_backend = "numpy"
 
     def __init__(self, config: PPOConfig, env_fn: Callable[[], Any] | None = None) -> None:
@@ -443,22 +445,63 @@ class PPOTrainer:
         c = torch.stack([s.c for s in states], dim=2).flatten(1, 2)[:, keep]
         return LSTMState(h.contiguous(), c.contiguous())
 
+    def _chunked_forward(self, net, d: dict[str, Any], init: LSTMState
+                         ) -> tuple[torch.Tensor, LSTMState]:
+        """``net`` over every kept chunk, with gradient, in the order of ``d["xc"]``, and the
+        (detached) state entering each chunk.
+
+        One pass of truncated BPTT: chunk column ``k`` of all segments in one call, from the
+        detached state after column ``k - 1``. At the epoch's parameters this is the same function
+        as :meth:`_LSTMCore.chunk_states` (a no-gradient pass) followed by a forward of all chunks
+        from those states, without the first pass. Valid for one minibatch per epoch only (the
+        parameters do not change between chunks).
+        """
+        B, K, C = d["B"], d["K"], self.config.bptt_len
+        keep = d["keep"].view(B, K)
+        h, c = init.h, init.c
+        outs, hs, cs, ids = [], [], [], []
+        for k in range(K):
+            rows = torch.nonzero(keep[:, k]).squeeze(1)
+            if rows.numel() == 0:
+                break
+            hk, ck = h[:, rows], c[:, rows]
+            out, st = net(d["x"][rows, k * C:(k + 1) * C], LSTMState(hk, ck))
+            outs.append(out)
+            hs.append(hk)
+            cs.append(ck)
+            ids.append(rows * K + k)
+            if k + 1 < K:
+                h, c = h.clone(), c.clone()
+                h[:, rows], c[:, rows] = st.h.detach(), st.c.detach()
+        # column-major -> the segment-major order of the kept chunks (that of d["xc"])
+        order = torch.argsort(torch.cat(ids))
+        return (torch.cat(outs)[order],
+                LSTMState(torch.cat(hs, 1)[:, order], torch.cat(cs, 1)[:, order]))
+
     def _update_lstm(self, buf: RolloutBuffer) -> dict[str, float]:
         cfg = self.config
         d = self._prepare_lstm(buf)
         M = d["xc"].shape[0]
         n_mb = min(cfg.num_minibatches, M)
+        one_pass = n_mb == 1 and self.update_backend == "numpy"
         stats: dict[str, float] = {}
         for epoch in range(cfg.epochs):
-            sp = self._stack_chunk_states(
-                self.policy_net.chunk_states(d["x"], cfg.bptt_len, d["s_pol"]), d["keep"])
-            sv = self._stack_chunk_states(
-                self.value_net.chunk_states(d["x"], cfg.bptt_len, d["s_val"]), d["keep"])
+            if one_pass:  # chunk states and the gradient forward in one pass (same function)
+                mean_all, sp = self._chunked_forward(self.policy_net, d, d["s_pol"])
+                v_all, sv = self._chunked_forward(self.value_net, d, d["s_val"])
+            else:
+                sp = self._stack_chunk_states(
+                    self.policy_net.chunk_states(d["x"], cfg.bptt_len, d["s_pol"]), d["keep"])
+                sv = self._stack_chunk_states(
+                    self.value_net.chunk_states(d["x"], cfg.bptt_len, d["s_val"]), d["keep"])
             perm = torch.from_numpy(self.rng.permutation(M))
             for k, mb in enumerate(torch.tensor_split(perm, n_mb)):
                 xb = d["xc"][mb]
-                mean, _ = self.policy_net(xb, LSTMState(sp.h[:, mb], sp.c[:, mb]))
-                v, _ = self.value_net(xb, LSTMState(sv.h[:, mb], sv.c[:, mb]))
+                if one_pass:
+                    mean, v = mean_all[mb], v_all[mb]
+                else:
+                    mean, _ = self.policy_net(xb, LSTMState(sp.h[:, mb], sp.c[:, mb]))
+                    v, _ = self.value_net(xb, LSTMState(sv.h[:, mb], sv.c[:, mb]))
                 mask = d["valid"][mb]
                 want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and k == n_mb - 1)
                 pg, vl, ent, st = self._losses(mean, self.policy_net.log_std, d["act"][mb],
