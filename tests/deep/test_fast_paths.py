@@ -217,3 +217,56 @@ def test_unknown_update_backend_is_rejected():
     with pytest.raises(ValueError, match="update_backend"):
         tr._update_mlp(tr.collect()[0])
     tr.close()
+
+
+def _lstm_updates_both_ways(tr: PPOTrainer, buf) -> dict[str, torch.Tensor]:
+    start = copy.deepcopy(tr.state_dict())
+    gen = tr._sa_gen.get_state() if hasattr(tr, "_sa_gen") else None
+    out = {}
+    for backend in ("torch", "numpy"):
+        tr.load_state_dict(copy.deepcopy(start))
+        if gen is not None:
+            tr._sa_gen.set_state(gen.clone())
+        tr.update_backend = backend
+        tr._update_lstm(buf)
+        out[backend] = flat_params(tr)
+    before = torch.cat([p.flatten() for k in ("policy", "value") for p in start[k].values()])
+    assert (out["torch"] - before).abs().max() > 3e-4  # a few Adam steps moved the parameters
+    return out
+
+
+def test_lstm_one_pass_update_equals_chunk_states_then_forward():
+    """Pendulum (200-step episodes) over 2 x 256 steps: segments of 2-3 BPTT chunks, some
+    continuing from the previous rollout; one minibatch per epoch."""
+    tr = PPOTrainer(tiny_config(network="lstm", num_steps=256, num_envs=2, num_minibatches=1,
+                                epochs=3))
+    tr.collect()
+    buf, _ = tr.collect()
+    d = tr._prepare_lstm(buf)
+    assert d["K"] >= 2 and not buf.episode_start.all()
+    mean, st = tr._chunked_forward(tr.policy_net, d, d["s_pol"])
+    sp = tr._stack_chunk_states(tr.policy_net.chunk_states(d["x"], 100, d["s_pol"]), d["keep"])
+    with torch.no_grad():
+        ref, _ = tr.policy_net(d["xc"], sp)
+    torch.testing.assert_close(st.h, sp.h, rtol=0, atol=1e-6)
+    torch.testing.assert_close(mean.detach(), ref, rtol=0, atol=1e-6)
+    out = _lstm_updates_both_ways(tr, buf)
+    torch.testing.assert_close(out["numpy"], out["torch"], rtol=0, atol=1e-6)
+    tr.close()
+
+
+def test_lstm_one_pass_update_with_sgld_regulariser_equals_reference():
+    from samdp.deep.atla import ATLAConfig, ATLATrainer
+
+    tr = ATLATrainer(ATLAConfig(env_id="Pendulum-v1", network="lstm", kappa=0.3,
+                                sa_method="sgld", sa_sgld_steps=2, eps=0.1, hidden=(16,),
+                                num_steps=256, num_minibatches=1, epochs=2, total_steps=4 * 256,
+                                tensorboard=False, checkpoint_every=0))
+    tr.iteration = 3  # regulariser at full radius
+    tr.collect()
+    buf, _ = tr.collect()
+    tr._sa_values = []
+    out = _lstm_updates_both_ways(tr, buf)
+    assert len(tr._sa_values) == 2 * 2 and min(tr._sa_values) > 0
+    torch.testing.assert_close(out["numpy"], out["torch"], rtol=0, atol=1e-6)
+    tr.close()
