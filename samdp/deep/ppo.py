@@ -55,6 +55,8 @@ from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
 __all__ = ["PPOTrainer", "step_vec_env"]
 
+_TRIM_GROUPS = 4  # groups of similar real length per chunk column (see _chunked_forward)
+
 
 def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                           np.ndarray, dict[str, Any]]:
@@ -433,6 +435,7 @@ class PPOTrainer:
 
         keep = chunks(valid).any(dim=1)
         return {"x": x, "s_pol": s_pol, "s_val": s_val, "keep": keep, "B": B, "K": K,
+                "valid_rows": chunks(valid).sum(dim=1),
                 "xc": chunks(x)[keep], "act": chunks(act)[keep], "valid": chunks(valid)[keep],
                 "old_logp": chunks(old_logp)[keep], "old_v": chunks(v_pad)[keep],
                 "adv": chunks(torch.from_numpy(L.gather(adv)))[keep],
@@ -445,19 +448,25 @@ class PPOTrainer:
         c = torch.stack([s.c for s in states], dim=2).flatten(1, 2)[:, keep]
         return LSTMState(h.contiguous(), c.contiguous())
 
-    def _chunked_forward(self, net, d: dict[str, Any], init: LSTMState
+    def _chunked_forward(self, net, d: dict[str, Any], init: LSTMState, trim: bool = False
                          ) -> tuple[torch.Tensor, LSTMState]:
         """``net`` over every kept chunk, with gradient, in the order of ``d["xc"]``, and the
         (detached) state entering each chunk.
 
-        One pass of truncated BPTT: chunk column ``k`` of all segments in one call, from the
-        detached state after column ``k - 1``. At the epoch's parameters this is the same function
-        as :meth:`_LSTMCore.chunk_states` (a no-gradient pass) followed by a forward of all chunks
+        One pass of truncated BPTT: chunk column ``k`` of all segments, from the detached state
+        after column ``k - 1``. At the epoch's parameters this is the same function as
+        :meth:`_LSTMCore.chunk_states` (a no-gradient pass) followed by a forward of all chunks
         from those states, without the first pass. Valid for one minibatch per epoch only (the
         parameters do not change between chunks).
+
+        ``trim``: run each column's chunks in up to ``_TRIM_GROUPS`` groups of similar real length,
+        each cut after its longest real step (real steps are a prefix of every chunk, and only a
+        full chunk carries its state on). Outputs on the padded slots are then zeros instead of
+        the network's output on padding: only for losses that mask those slots out.
         """
         B, K, C = d["B"], d["K"], self.config.bptt_len
         keep = d["keep"].view(B, K)
+        n_valid = d["valid_rows"].view(B, K)  # real steps in each chunk
         h, c = init.h, init.c
         outs, hs, cs, ids = [], [], [], []
         for k in range(K):
@@ -465,14 +474,32 @@ class PPOTrainer:
             if rows.numel() == 0:
                 break
             hk, ck = h[:, rows], c[:, rows]
-            out, st = net(d["x"][rows, k * C:(k + 1) * C], LSTMState(hk, ck))
-            outs.append(out)
+            if trim:
+                lengths = n_valid[rows, k]
+                order = torch.argsort(lengths, descending=True, stable=True)
+                rows, hk, ck, lengths = rows[order], hk[:, order], ck[:, order], lengths[order]
+                groups = torch.tensor_split(torch.arange(rows.numel()),
+                                            min(_TRIM_GROUPS, rows.numel()))
+            else:
+                groups = [slice(None)]
+            parts, h_last, c_last = [], [], []
+            for g in groups:
+                L = int(lengths[g].max()) if trim else C
+                out, st = net(d["x"][rows[g], k * C:k * C + L], LSTMState(hk[:, g], ck[:, g]))
+                if L < C:
+                    pad = [0, 0] * (out.dim() - 2) + [0, C - L]
+                    out = torch.nn.functional.pad(out, pad)
+                parts.append(out)
+                h_last.append(st.h)
+                c_last.append(st.c)
+            outs.append(torch.cat(parts) if len(parts) > 1 else parts[0])
             hs.append(hk)
             cs.append(ck)
             ids.append(rows * K + k)
-            if k + 1 < K:
+            if k + 1 < K:  # rows with a next chunk are full (length C), so their state is right
                 h, c = h.clone(), c.clone()
-                h[:, rows], c[:, rows] = st.h.detach(), st.c.detach()
+                h[:, rows] = torch.cat(h_last, 1).detach()
+                c[:, rows] = torch.cat(c_last, 1).detach()
         # column-major -> the segment-major order of the kept chunks (that of d["xc"])
         order = torch.argsort(torch.cat(ids))
         return (torch.cat(outs)[order],
@@ -484,11 +511,13 @@ class PPOTrainer:
         M = d["xc"].shape[0]
         n_mb = min(cfg.num_minibatches, M)
         one_pass = n_mb == 1 and self.update_backend == "numpy"
+        # padded outputs of the policy are only masked out when no regulariser reads them
+        trim = type(self).extra_policy_loss_seq is PPOTrainer.extra_policy_loss_seq
         stats: dict[str, float] = {}
         for epoch in range(cfg.epochs):
             if one_pass:  # chunk states and the gradient forward in one pass (same function)
-                mean_all, sp = self._chunked_forward(self.policy_net, d, d["s_pol"])
-                v_all, sv = self._chunked_forward(self.value_net, d, d["s_val"])
+                mean_all, sp = self._chunked_forward(self.policy_net, d, d["s_pol"], trim=trim)
+                v_all, sv = self._chunked_forward(self.value_net, d, d["s_val"], trim=True)
             else:
                 sp = self._stack_chunk_states(
                     self.policy_net.chunk_states(d["x"], cfg.bptt_len, d["s_pol"]), d["keep"])

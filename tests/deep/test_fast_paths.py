@@ -250,6 +250,13 @@ def test_lstm_one_pass_update_equals_chunk_states_then_forward():
         ref, _ = tr.policy_net(d["xc"], sp)
     torch.testing.assert_close(st.h, sp.h, rtol=0, atol=1e-6)
     torch.testing.assert_close(mean.detach(), ref, rtol=0, atol=1e-6)
+    # trimmed groups: same outputs on the real steps, zeros on the padding, same entering states
+    lengths = d["valid"].sum(1)
+    assert len(set(lengths.tolist())) >= 3 and lengths.min() < 100  # partial chunks, mixed
+    mean_t, st_t = tr._chunked_forward(tr.policy_net, d, d["s_pol"], trim=True)
+    torch.testing.assert_close(st_t.h, sp.h, rtol=0, atol=1e-6)
+    torch.testing.assert_close(mean_t.detach()[d["valid"]], ref[d["valid"]], rtol=0, atol=1e-6)
+    assert (mean_t[~d["valid"]] == 0).all()
     out = _lstm_updates_both_ways(tr, buf)
     torch.testing.assert_close(out["numpy"], out["torch"], rtol=0, atol=1e-6)
     tr.close()
