@@ -14,7 +14,12 @@ Deliberate differences from the reference (each a bug fix or a speed-up with the
 - the rollout runs a numpy copy of the policy (torch's per-call overhead dominates at batch 1); the
   log-probs and values PPO uses are recomputed in torch, in one batched pass, from the stored
   observations and actions, so the first minibatch's ratio is exactly 1 (``ratio_dev0`` in the
-  stats; tested).
+  stats; tested);
+- the MLP minibatch step (forward, backward, Adam of both networks) runs in numpy
+  (:mod:`samdp.deep.numpy_ppo`): same losses, minibatches and Adam, float32 rounding aside (tested
+  against the autograd path, ``update_backend = "torch"``);
+- a SAME_STEP ``SyncVectorEnv`` is stepped by :func:`step_vec_env` (same transitions, without
+  gymnasium's per-step info batching); the LSTM policy and value nets act in one numpy step.
 
 LSTM (STYLE.md item 8; CleanRL ``ppo_atari_lstm.py``): the policy and value states at the start of
 each rollout are kept; the rollout is cut into episode segments (a segment that continues an
@@ -22,7 +27,10 @@ episode from the previous rollout starts from the kept state, the others from ze
 cut into ``bptt_len``-step chunks. Each epoch recomputes the (detached) state entering every chunk
 with the current parameters, then takes gradient steps over minibatches of chunks: truncated BPTT
 with the state carried across chunks. With one minibatch this is the reference's full-batch
-update.
+update; it is then computed in one pass (the entering states are by-products of the gradient
+forward, chunk column by chunk column) and, where no regulariser reads the padded outputs, on
+each chunk's real steps only (:meth:`PPOTrainer._chunked_forward`; tested against the two-pass
+path).
 """
 
 from __future__ import annotations
