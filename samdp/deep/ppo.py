@@ -78,19 +78,20 @@ def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     if type(env) is not SyncVectorEnv or env.autoreset_mode != AutoresetMode.SAME_STEP:
         return env.step(actions)
     N = len(env.envs)
-    obs, rew = [None] * N, np.zeros(N)
+    obs = np.empty((N, *env.single_observation_space.shape), env.single_observation_space.dtype)
+    rew = np.zeros(N)
     term, trunc = np.zeros(N, bool), np.zeros(N, bool)
     info: dict[str, Any] = {}
     for i, e in enumerate(env.envs):
-        obs[i], rew[i], term[i], trunc[i], _ = e.step(actions[i])
+        o, rew[i], term[i], trunc[i], _ = e.step(actions[i])
         if term[i] or trunc[i]:
             if "final_obs" not in info:
                 info["final_obs"] = np.full(N, None, dtype=object)
-            info["final_obs"][i] = obs[i]
-            obs[i], _ = e.reset()
+            info["final_obs"][i] = o
+            o, _ = e.reset()
+        obs[i] = o
     env._autoreset_envs = term | trunc
-    return np.stack(obs).astype(env.single_observation_space.dtype, copy=False), rew, term, \
-        trunc, info
+    return obs, rew, term, trunc, info
 
 
 class PPOTrainer:
@@ -211,7 +212,8 @@ class PPOTrainer:
             else:
                 mean = pol(o)
             a = mean + std * self.rng.standard_normal((N, self.act_dim)).astype(np.float32)
-            obs, r, term, trunc, info = step_vec_env(self.env, np.clip(a, low, high))
+            # np.minimum/np.maximum: np.clip's values without its per-call dispatch
+            obs, r, term, trunc, info = step_vec_env(self.env, np.minimum(np.maximum(a, low), high))
             done = term | trunc
             buf.obs[t] = o
             buf.act[t] = a
