@@ -1,11 +1,13 @@
 """Speed paths of the PPO core against the reference paths they replace.
 
 - the numpy MLP step (hand-written backward, Adam on a flat vector) against torch autograd and
-  ``torch.optim.Adam``: gradients on random minibatches, and whole updates (320-step-like epochs of
+  ``torch.optim.Adam``: gradients on random minibatches, and whole updates (several epochs of
   minibatches) from the same state on the same rollout, with and without the SA regulariser hook,
   value clipping, entropy bonus and gradient-norm clipping;
 - ``step_vec_env`` against ``SyncVectorEnv.step`` (exactly equal transitions, resets included);
-- the paired policy+value LSTM acting step against two single-network steps.
+- the paired policy+value LSTM acting step against two single-network steps;
+- the one-pass (and length-grouped) LSTM update against chunk states + forward, with and without
+  the SGLD regulariser.
 
 Tolerances: the numpy and torch paths evaluate the same float32 expressions in a different order
 (BLAS kernels, reductions, fused Adam), so they agree to float32 rounding, not bit for bit; an
