@@ -14,7 +14,12 @@ Deliberate differences from the reference (each a bug fix or a speed-up with the
 - the rollout runs a numpy copy of the policy (torch's per-call overhead dominates at batch 1); the
   log-probs and values PPO uses are recomputed in torch, in one batched pass, from the stored
   observations and actions, so the first minibatch's ratio is exactly 1 (``ratio_dev0`` in the
-  stats; tested).
+  stats; tested);
+- the MLP minibatch step (forward, backward, Adam of both networks) runs in numpy
+  (:mod:`samdp.deep.numpy_ppo`): same losses, minibatches and Adam, float32 rounding aside (tested
+  against the autograd path, ``update_backend = "torch"``);
+- a SAME_STEP ``SyncVectorEnv`` is stepped by :func:`step_vec_env` (same transitions, without
+  gymnasium's per-step info batching); the LSTM policy and value nets act in one numpy step.
 
 LSTM (as CleanRL's ``ppo_atari_lstm.py``): the policy and value states at the start of
 each rollout are kept; the rollout is cut into episode segments (a segment that continues an
@@ -22,7 +27,10 @@ episode from the previous rollout starts from the kept state, the others from ze
 cut into ``bptt_len``-step chunks. Each epoch recomputes the (detached) state entering every chunk
 with the current parameters, then takes gradient steps over minibatches of chunks: truncated BPTT
 with the state carried across chunks. With one minibatch this is the reference's full-batch
-update.
+update; it is then computed in one pass (the entering states are by-products of the gradient
+forward, chunk column by chunk column) and, where no regulariser reads the padded outputs, on
+each chunk's real steps only (:meth:`PPOTrainer._chunked_forward`; tested against the two-pass
+path).
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from .config import PPOConfig
 from .envs import action_bounds, make_vec_env, vec_env_from_fn
@@ -44,15 +53,16 @@ from .networks import (
     LSTMState,
     gaussian_entropy,
     gaussian_log_prob,
-    lstm_snapshot,
+    lstm_pair_snapshot,
     make_networks,
     mlp_snapshot,
 )
 from .normalize import ObsNormalizer, RewardScaler
+from .numpy_ppo import LossSettings, NumpyMLPStep
 from .policy import Agent, library_version
 from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
-__all__ = ["PPOTrainer", "ObsRole"]
+__all__ = ["PPOTrainer", "ObsRole", "step_vec_env"]
 
 
 class ObsRole(enum.Enum):
@@ -69,6 +79,37 @@ class ObsRole(enum.Enum):
     ACT = "act"
     FINAL = "final"
     NEXT = "next"
+
+
+_TRIM_GROUPS = 4  # groups of similar real length per chunk column (see _chunked_forward)
+
+
+def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray, dict[str, Any]]:
+    """``env.step(actions)``, for a SAME_STEP ``SyncVectorEnv`` without its per-step info batching.
+
+    Steps and resets the sub-environments exactly as ``SyncVectorEnv.step`` does (same calls, same
+    order, same observations, rewards and flags); the returned info holds only ``final_obs`` (an
+    object array, None for the environments that did not end), the one entry the rollout reads.
+    Any other environment is stepped through its own ``step``.
+    """
+    if type(env) is not SyncVectorEnv or env.autoreset_mode != AutoresetMode.SAME_STEP:
+        return env.step(actions)
+    N = len(env.envs)
+    obs = np.empty((N, *env.single_observation_space.shape), env.single_observation_space.dtype)
+    rew = np.zeros(N)
+    term, trunc = np.zeros(N, bool), np.zeros(N, bool)
+    info: dict[str, Any] = {}
+    for i, e in enumerate(env.envs):
+        o, rew[i], term[i], trunc[i], _ = e.step(actions[i])
+        if term[i] or trunc[i]:
+            if "final_obs" not in info:
+                info["final_obs"] = np.full(N, None, dtype=object)
+            info["final_obs"][i] = o
+            o, _ = e.reset()
+        obs[i] = o
+    env._autoreset_envs = term | trunc
+    return obs, rew, term, trunc, info
 
 
 class PPOTrainer:
@@ -91,6 +132,11 @@ class PPOTrainer:
     """
 
     config_cls = PPOConfig
+    #: "numpy" (default): the fast paths, i.e. the MLP update by
+    #: :class:`samdp.deep.numpy_ppo.NumpyMLPStep` and, for an LSTM with one minibatch per epoch,
+    #: chunk states and forward in one pass (:meth:`_chunked_forward`); "torch": the reference
+    #: paths they are tested against
+    update_backend = "numpy"
 
     def __init__(self, config: PPOConfig, env_fn: Callable[[], Any] | None = None) -> None:
         self.config = cfg = config
@@ -117,6 +163,7 @@ class PPOTrainer:
             self.optimizer = torch.optim.Adam(groups, eps=cfg.adam_eps)
         self.obs_norm = ObsNormalizer(self.obs_dim, clip=cfg.obs_clip)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, clip=cfg.reward_clip)
+        self._np_step: NumpyMLPStep | None = None
         self.iteration = 0
         self.steps = 0
         self.episode_returns: deque[float] = deque(maxlen=100)
@@ -175,10 +222,10 @@ class PPOTrainer:
         buf.episode_start[:] = self._episode_start
         std = torch.exp(self.policy_net.log_std).detach().numpy().astype(np.float32)
         if self.recurrent:
-            pol_step = lstm_snapshot(self.policy_net)
-            val_step = lstm_snapshot(self.value_net)
+            pair_step = lstm_pair_snapshot(self.policy_net, self.value_net)
             self._rollout_start_state = [h.copy() for h in self._h]
             hp, cp, hv, cv = self._h
+            h, c = np.concatenate([hp, hv], axis=1), np.concatenate([cp, cv], axis=1)
         else:
             pol = mlp_snapshot(self.policy_net)
         low, high = self.action_low, self.action_high
@@ -189,12 +236,12 @@ class PPOTrainer:
         for t in range(T):
             o = self.perturb_obs(self.obs_norm(obs, update=True), ObsRole.ACT, all_envs)
             if self.recurrent:
-                mean, hp, cp = pol_step(o, hp, cp)
-                _, hv, cv = val_step(o, hv, cv)
+                mean, h, c = pair_step(o, h, c)
             else:
                 mean = pol(o)
             a = mean + std * self.rng.standard_normal((N, self.act_dim)).astype(np.float32)
-            obs, r, term, trunc, info = self.env.step(np.clip(a, low, high))
+            # np.minimum/np.maximum: np.clip's values without its per-call dispatch
+            obs, r, term, trunc, info = step_vec_env(self.env, np.minimum(np.maximum(a, low), high))
             done = term | trunc
             buf.obs[t] = o
             buf.act[t] = a
@@ -214,12 +261,12 @@ class PPOTrainer:
                 self._ep_ret[done] = 0.0
                 self._ep_len[done] = 0
                 if self.recurrent:
-                    hp, cp, hv, cv = (np.where(done[:, None], 0.0, x).astype(np.float32)
-                                      for x in (hp, cp, hv, cv))
+                    h, c = (np.where(done[:, None], 0.0, x).astype(np.float32) for x in (h, c))
         self._obs = obs
         self._episode_start = buf.done_t[-1].copy()
         if self.recurrent:
-            self._h = [hp, cp, hv, cv]
+            H = self.config.hidden[0]
+            self._h = [h[:, :H].copy(), c[:, :H].copy(), h[:, H:].copy(), c[:, H:].copy()]
         # successors: the next observation the agent saw, or the true final obs at an episode end
         buf.next_obs[:-1] = buf.obs[1:]
         buf.next_obs[-1] = self.perturb_obs(self.obs_norm(obs, update=False), ObsRole.NEXT,
@@ -292,6 +339,80 @@ class PPOTrainer:
                 "adv": torch.from_numpy(adv.reshape(-1)), "ret": torch.from_numpy(ret.reshape(-1))}
 
     def _update_mlp(self, buf: RolloutBuffer) -> dict[str, float]:
+        if self.update_backend == "numpy":
+            return self._update_mlp_numpy(buf)
+        if self.update_backend != "torch":
+            raise ValueError(f"update_backend must be 'numpy' or 'torch', got {self.update_backend!r}")
+        return self._update_mlp_torch(buf)
+
+    def _numpy_step(self) -> NumpyMLPStep:
+        if self._np_step is None:
+            cfg = self.config
+            self._np_step = NumpyMLPStep(
+                self.policy_net, self.value_net, self.optimizer,
+                LossSettings(clip_eps=cfg.clip_eps, clip_value=cfg.clip_value,
+                             value_clip_eps=cfg.value_clip_eps, entropy_coef=cfg.entropy_coef,
+                             normalize_advantages=cfg.normalize_advantages,
+                             max_grad_norm=cfg.max_grad_norm, adam_eps=cfg.adam_eps,
+                             betas=tuple(self.optimizer.param_groups[0]["betas"])))
+        return self._np_step
+
+    def _extra_grad_fn(self, obs: np.ndarray, step: NumpyMLPStep):
+        """The :meth:`extra_policy_loss` hook for the numpy step: evaluated in torch at the current
+        parameters, returned as gradients (see :meth:`NumpyMLPStep.loss_and_grad`)."""
+        params = list(self.policy_net.parameters())
+
+        def f(mean: np.ndarray):
+            step.store_params()
+            mean_t = torch.from_numpy(mean).requires_grad_(True)
+            extra = self.extra_policy_loss(torch.from_numpy(obs), mean_t)
+            if extra is None:
+                return None, None, None
+            grads = torch.autograd.grad(extra, [mean_t, *params], allow_unused=True)
+            flat = np.concatenate([np.zeros(p.numel(), np.float32) if g is None
+                                   else g.reshape(-1).numpy() for p, g in zip(params, grads[1:],
+                                                                              strict=True)])
+            dm = None if grads[0] is None else grads[0].numpy()
+            return dm, flat, float(extra.detach())
+
+        return f
+
+    def _update_mlp_numpy(self, buf: RolloutBuffer) -> dict[str, float]:
+        """:meth:`_update_mlp_torch` with the minibatch step in numpy (same minibatches, same
+        order, same losses; float32 rounding aside)."""
+        cfg = self.config
+        d = self._prepare_mlp(buf)
+        B, D = d["obs"].shape
+        A = d["act"].shape[1]
+        data = np.concatenate([d["obs"].numpy(), d["act"].numpy(),
+                               np.stack([d[k].numpy() for k in ("old_logp", "adv", "old_v", "ret")],
+                                        axis=1)], axis=1)
+        step = self._numpy_step()
+        step.load()
+        hook = type(self).extra_policy_loss is not PPOTrainer.extra_policy_loss
+        lr_p, lr_v = (g["lr"] for g in self.optimizer.param_groups)
+        stats: dict[str, float] = {}
+        st: dict[str, float] = {}
+        for epoch in range(cfg.epochs):
+            perm = self.rng.permutation(B)
+            for k, mb in enumerate(np.array_split(perm, cfg.num_minibatches)):
+                x = data[mb]
+                obs = np.ascontiguousarray(x[:, :D])
+                want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and
+                                                   k == cfg.num_minibatches - 1)
+                st = step.loss_and_grad(obs, x[:, D:D + A], x[:, D + A], x[:, D + A + 1],
+                                        x[:, D + A + 2], x[:, D + A + 3],
+                                        extra_grad=self._extra_grad_fn(obs, step) if hook else None,
+                                        want_stats=want)
+                step.adam_step(lr_p, lr_v)
+                if epoch == 0 and k == 0:
+                    stats["ratio_dev0"] = st["ratio_dev"]
+        step.store()
+        stats.update({k: st[k] for k in ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")})
+        return stats
+
+    def _update_mlp_torch(self, buf: RolloutBuffer) -> dict[str, float]:
+        """The autograd reference of the MLP update (``update_backend = "torch"``)."""
         cfg = self.config
         d = self._prepare_mlp(buf)
         B = d["obs"].shape[0]
@@ -354,6 +475,7 @@ class PPOTrainer:
 
         keep = chunks(valid).any(dim=1)
         return {"x": x, "s_pol": s_pol, "s_val": s_val, "keep": keep, "B": B, "K": K,
+                "valid_rows": chunks(valid).sum(dim=1),
                 "xc": chunks(x)[keep], "act": chunks(act)[keep], "valid": chunks(valid)[keep],
                 "old_logp": chunks(old_logp)[keep], "old_v": chunks(v_pad)[keep],
                 "adv": chunks(torch.from_numpy(L.gather(adv)))[keep],
@@ -366,22 +488,89 @@ class PPOTrainer:
         c = torch.stack([s.c for s in states], dim=2).flatten(1, 2)[:, keep]
         return LSTMState(h.contiguous(), c.contiguous())
 
+    def _chunked_forward(self, net, d: dict[str, Any], init: LSTMState, trim: bool = False
+                         ) -> tuple[torch.Tensor, LSTMState]:
+        """``net`` over every kept chunk, with gradient, in the order of ``d["xc"]``, and the
+        (detached) state entering each chunk.
+
+        One pass of truncated BPTT: chunk column ``k`` of all segments, from the detached state
+        after column ``k - 1``. At the epoch's parameters this is the same function as
+        :meth:`_LSTMCore.chunk_states` (a no-gradient pass) followed by a forward of all chunks
+        from those states, without the first pass. Valid for one minibatch per epoch only (the
+        parameters do not change between chunks).
+
+        ``trim``: run each column's chunks in up to ``_TRIM_GROUPS`` groups of similar real length,
+        each cut after its longest real step (real steps are a prefix of every chunk, and only a
+        full chunk carries its state on). Outputs on the padded slots are then zeros instead of
+        the network's output on padding: only for losses that mask those slots out.
+        """
+        B, K, C = d["B"], d["K"], self.config.bptt_len
+        keep = d["keep"].view(B, K)
+        n_valid = d["valid_rows"].view(B, K)  # real steps in each chunk
+        h, c = init.h, init.c
+        outs, hs, cs, ids = [], [], [], []
+        for k in range(K):
+            rows = torch.nonzero(keep[:, k]).squeeze(1)
+            if rows.numel() == 0:
+                break
+            hk, ck = h[:, rows], c[:, rows]
+            if trim:
+                lengths = n_valid[rows, k]
+                order = torch.argsort(lengths, descending=True, stable=True)
+                rows, hk, ck, lengths = rows[order], hk[:, order], ck[:, order], lengths[order]
+                groups = torch.tensor_split(torch.arange(rows.numel()),
+                                            min(_TRIM_GROUPS, rows.numel()))
+            else:
+                groups = [slice(None)]
+            parts, h_last, c_last = [], [], []
+            for g in groups:
+                L = int(lengths[g].max()) if trim else C
+                out, st = net(d["x"][rows[g], k * C:k * C + L], LSTMState(hk[:, g], ck[:, g]))
+                if L < C:
+                    pad = [0, 0] * (out.dim() - 2) + [0, C - L]
+                    out = torch.nn.functional.pad(out, pad)
+                parts.append(out)
+                h_last.append(st.h)
+                c_last.append(st.c)
+            outs.append(torch.cat(parts) if len(parts) > 1 else parts[0])
+            hs.append(hk)
+            cs.append(ck)
+            ids.append(rows * K + k)
+            if k + 1 < K:  # rows with a next chunk are full (length C), so their state is right
+                h, c = h.clone(), c.clone()
+                h[:, rows] = torch.cat(h_last, 1).detach()
+                c[:, rows] = torch.cat(c_last, 1).detach()
+        # column-major -> the segment-major order of the kept chunks (that of d["xc"])
+        order = torch.argsort(torch.cat(ids))
+        return (torch.cat(outs)[order],
+                LSTMState(torch.cat(hs, 1)[:, order], torch.cat(cs, 1)[:, order]))
+
     def _update_lstm(self, buf: RolloutBuffer) -> dict[str, float]:
         cfg = self.config
         d = self._prepare_lstm(buf)
         M = d["xc"].shape[0]
         n_mb = min(cfg.num_minibatches, M)
+        one_pass = n_mb == 1 and self.update_backend == "numpy"
+        # padded outputs of the policy are only masked out when no regulariser reads them
+        trim = type(self).extra_policy_loss_seq is PPOTrainer.extra_policy_loss_seq
         stats: dict[str, float] = {}
         for epoch in range(cfg.epochs):
-            sp = self._stack_chunk_states(
-                self.policy_net.chunk_states(d["x"], cfg.bptt_len, d["s_pol"]), d["keep"])
-            sv = self._stack_chunk_states(
-                self.value_net.chunk_states(d["x"], cfg.bptt_len, d["s_val"]), d["keep"])
+            if one_pass:  # chunk states and the gradient forward in one pass (same function)
+                mean_all, sp = self._chunked_forward(self.policy_net, d, d["s_pol"], trim=trim)
+                v_all, sv = self._chunked_forward(self.value_net, d, d["s_val"], trim=True)
+            else:
+                sp = self._stack_chunk_states(
+                    self.policy_net.chunk_states(d["x"], cfg.bptt_len, d["s_pol"]), d["keep"])
+                sv = self._stack_chunk_states(
+                    self.value_net.chunk_states(d["x"], cfg.bptt_len, d["s_val"]), d["keep"])
             perm = torch.from_numpy(self.rng.permutation(M))
             for k, mb in enumerate(torch.tensor_split(perm, n_mb)):
                 xb = d["xc"][mb]
-                mean, _ = self.policy_net(xb, LSTMState(sp.h[:, mb], sp.c[:, mb]))
-                v, _ = self.value_net(xb, LSTMState(sv.h[:, mb], sv.c[:, mb]))
+                if one_pass:
+                    mean, v = mean_all[mb], v_all[mb]
+                else:
+                    mean, _ = self.policy_net(xb, LSTMState(sp.h[:, mb], sp.c[:, mb]))
+                    v, _ = self.value_net(xb, LSTMState(sv.h[:, mb], sv.c[:, mb]))
                 mask = d["valid"][mb]
                 want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and k == n_mb - 1)
                 pg, vl, ent, st = self._losses(mean, self.policy_net.log_std, d["act"][mb],
