@@ -71,27 +71,30 @@ def test_schedule_truncates_last_round_to_the_agent_budget():
     tr.close()
 
 
-def _record_env_obs(tr):
+def _record_env_obs(tr, monkeypatch):
     """Record the raw observation the agent acts on at every step (from the vector env), and the
     true final observations of episodes that end: ``finals[(t, n)]``."""
+    import samdp.deep.ppo as ppo
+
     acted, finals = [], {}
     cur = {"obs": tr._obs.copy()}
-    orig = tr.env.step
+    orig = ppo.step_vec_env
 
-    def step(a):
-        acted.append(cur["obs"].copy())
-        out = orig(a)
-        cur["obs"] = out[0].copy()
-        for n in np.flatnonzero(out[2] | out[3]):
-            finals[(len(acted) - 1, int(n))] = out[4]["final_obs"][n].copy()
+    def step(env, a):
+        out = orig(env, a)
+        if env is tr.env:
+            acted.append(cur["obs"].copy())
+            cur["obs"] = out[0].copy()
+            for n in np.flatnonzero(out[2] | out[3]):
+                finals[(len(acted) - 1, int(n))] = out[4]["final_obs"][n].copy()
         return out
 
-    tr.env.step = step
+    monkeypatch.setattr(ppo, "step_vec_env", step)
     return acted, finals
 
 
 @pytest.mark.parametrize("network,num_envs", [("mlp", 1), ("lstm", 1), ("lstm", 2)])
-def test_agent_rollouts_record_perturbed_observations(network, num_envs):
+def test_agent_rollouts_record_perturbed_observations(network, num_envs, monkeypatch):
     """buf.obs = s + eps * hardtanh(a), a ~ adversary(s), with s the CLEAN normalised state (the
     normaliser updated on clean states); replayed independently from the raw observations, the
     adversary's weights and its random stream (LSTM: state reset at every episode start). The
@@ -107,7 +110,7 @@ def test_agent_rollouts_record_perturbed_observations(network, num_envs):
     std = torch.exp(net.log_std).detach().numpy()
     h, c = (x.copy() for x in tr._adv_h)
     first_starts = tr._ep_len == 0
-    acted, finals = _record_env_obs(tr)
+    acted, finals = _record_env_obs(tr, monkeypatch)
     buf, _ = tr.collect()
     T = tr.config.num_steps
     assert len(acted) == T and buf.done_t.any() and finals  # 25-step episodes end inside

@@ -5,7 +5,6 @@ registry, presets and the CLI. Tiny budgets, CPU."""
 import copy
 import itertools
 import json
-from argparse import Namespace
 
 import numpy as np
 import pytest
@@ -205,14 +204,12 @@ def test_seeded_training_on_hopper_is_deterministic_and_resume_round_trips():
 
 
 def test_registry_presets_and_validation():
-    from samdp.deep.train import resolve_config
+    from samdp.deep import resolve_config
 
     assert get_method("wocar-ppo").load_trainer() is WocaRTrainer
 
     def resolve(env):
-        ns = Namespace(method="wocar-ppo", env=env, config=None, steps=None, seed=None,
-                       threads=None, set=[])
-        return resolve_config(ns)[1]
+        return resolve_config(env, "wocar-ppo")
 
     expect = {"Hopper-v5": (0.075, 0.1, 0.8, 2_000_000), "Walker2d-v5": (0.05, 0.1, 0.8, 2_000_000),
               "HalfCheetah-v5": (0.15, 0.1, 0.5, 2_000_000), "Ant-v5": (0.15, 0.003, 0.8, 10_000_000)}
