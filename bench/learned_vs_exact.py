@@ -7,7 +7,7 @@ coordinates, initial state = the start cell) with policy iteration's agent, then
 SA-MDPs (``samdp.random_models.random_samdp``; seed i, S from 6 to 50, 3 actions, 3 successors
 per (s, a), |B(s)| = 2 + i % 4 with s in B(s), gamma 0.9, uniform initial state, default random
 4-d feature embedding) with policy iteration's optimal policy as the victim. ``--problems N``
-runs the gridworld and the first N - 1 random SA-MDPs.
+runs the gridworld and the first N - 1 random SA-MDPs (``--every k``: of seeds 0, k, 2k, ...).
 
 Both learned attacks use the paper's adversary settings (``AdversarySettings()`` defaults; the
 final adversary is read off) for ``--steps`` adversary steps each: "optimal" (the learned
@@ -31,8 +31,8 @@ from samdp.random_models import random_samdp
 N_RANDOM = 20
 
 
-def problems(n: int) -> list[dict]:
-    """The gridworld, then random SA-MDPs; ``n`` in all."""
+def problems(n: int, every: int = 1) -> list[dict]:
+    """The gridworld, then random SA-MDPs (every ``every``-th seed); ``n`` in all."""
     from gridworld.env import GridWorld
     from gridworld.layouts import PAPER
 
@@ -42,7 +42,7 @@ def problems(n: int) -> list[dict]:
     out = [dict(name="gridworld PAPER", samdp=w.samdp, policy=policy_iteration(w.mdp).policy,
                 kw=dict(features=feats, initial_belief=w.initial_belief))]
     sizes = np.linspace(6, 50, N_RANDOM).round().astype(int)
-    for i in range(min(n - 1, N_RANDOM)):
+    for i in list(range(0, N_RANDOM, every))[:n - 1]:
         sm = random_samdp(int(sizes[i]), 3, n_successors=3, set_size=2 + i % 4, include_self=True,
                           seed=i)
         out.append(dict(name=f"random seed {i}", samdp=sm, policy=policy_iteration(sm.mdp).policy,
@@ -55,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=200_000, help="adversary steps per attack")
     p.add_argument("--problems", type=int, default=N_RANDOM + 1,
                    help="gridworld + (N - 1) random SA-MDPs")
+    p.add_argument("--every", type=int, default=1,
+                   help="run every k-th random SA-MDP only (a subset spanning the sizes)")
     p.add_argument("--attacks", nargs="+", default=["optimal", "paad"])
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     print(head)
     print("|" + "---|" * (5 + 3 * len(a.attacks)))
     t_all = time.perf_counter()
-    for pr in problems(a.problems):
+    for pr in problems(a.problems, a.every):
         sm = pr["samdp"]
         sizes = sm.allowed.sum(axis=1)
         row = None

@@ -31,21 +31,23 @@ rewards ``R[s, a]`` (values depend only on them). The initial state is drawn fro
     action: ``A`` scores in ``[-1, 1]``; the agent takes the allowed action of highest score.
 ``perturber="observation"`` with a tabular ``victim`` (the adversary's MDP, Lemma 1)
     action: the point ``x`` shown to the victim; the env snaps it to ``s_hat`` in B(s) and the
-    victim acts on ``s_hat``. :func:`tabular_victim` wraps this env and an identity
-    :class:`~samdp.deep.policy.Agent` so that :func:`samdp.deep.attacks.optimal.train_adversary`
-    (the paper's learned "optimal" attack, through
-    :class:`~samdp.deep.attacks.adversary_env.AdversaryEnv`) attacks a tabular policy unchanged.
+    victim acts on ``s_hat``; the reward is the victim's ``r`` (AdversaryEnv negates it).
+    :func:`tabular_victim` wraps this env and an identity :class:`~samdp.deep.policy.Agent` so
+    that :func:`samdp.deep.attacks.optimal.train_adversary` (the paper's learned "optimal"
+    attack, through :class:`~samdp.deep.attacks.adversary_env.AdversaryEnv`) attacks a tabular
+    policy unchanged.
 ``perturber="direction"`` with a tabular ``victim`` (PA-AD's director MDP)
-    action: a direction ``d`` in the victim's ACTION space ``R^A``. A tabular victim's actions are
+    action: a direction ``d`` in the victim's ACTION space ``R^A``; the reward is the
+    adversary's, ``-r`` (this env is the director's MDP itself). A tabular victim's actions are
     discrete, so its policy at a shown state is a point ``pi(s_hat)`` of the simplex and the
     reachable policies at s are the finite set ``{pi(s') : s' in B(s)}``. The actor
-    (:func:`tabular_paad_actor`) is PA-AD's "projection" objective maximised exactly over that set:
-    ``s_hat = argmax_{s' in B(s)} <pi(s') - pi(s), d>`` (ties to the lowest id). The gradient
-    actor of :mod:`samdp.deep.attacks.paad` cannot be used: a tabular policy is piecewise constant
-    in the observation, its gradient is zero. Every extreme point of the reachable set (for a
-    deterministic victim: every action some state of B(s) shows) is one direction away, and the
-    Lemma-1 optimum is attained at an extreme point (the backup is linear in ``pi(s_hat)``), so
-    PA-AD's optimum equals the exact optimal adversary's value.
+    (:func:`tabular_paad_actor`) is PA-AD's "projection" objective maximised exactly over that
+    set: ``s_hat = argmax_{s' in B(s)} <pi(s') - pi(s), d>`` (ties to the lowest id). The
+    gradient actor of :mod:`samdp.deep.attacks.paad` cannot be used: a tabular policy is piecewise
+    constant in the observation, its gradient is zero. Every extreme point of the reachable set
+    (for a deterministic victim: every action some state of B(s) shows) is one direction away,
+    and the Lemma-1 optimum is attained at an extreme point (the backup is linear in
+    ``pi(s_hat)``), so PA-AD's optimum equals the exact optimal adversary's value.
 
 Victims are objects with ``reset()`` and ``act(s_hat, rng) -> action`` (:class:`TabularVictim`);
 :class:`PolicyVictim` wraps an ``(S,)`` or ``(S, A)`` policy. A finite-state controller victim
@@ -100,16 +102,21 @@ def ball_radius(samdp: SAMDP, features: np.ndarray) -> float:
     """``max_{s, s' in B(s)} ||phi(s') - phi(s)||_inf``: the smallest radius whose ball around
     every state's features holds the features of all of B(s)."""
     phi = np.asarray(features, np.float64)
+    _check_shape(samdp, phi)
     s, t = np.nonzero(samdp.allowed)
     return float(np.abs(phi[t] - phi[s]).max())
 
 
-def _check_features(samdp: SAMDP, features: np.ndarray, eps: float) -> None:
+def _check_shape(samdp: SAMDP, features: np.ndarray) -> None:
     S = samdp.n_states
     if features.ndim != 2 or features.shape[0] != S or features.shape[1] < 1:
         raise ValueError(f"features must have shape (S, D) = ({S}, D); got {features.shape}")
     if not np.all(np.isfinite(features)):
         raise ValueError("features must be finite")
+
+
+def _check_features(samdp: SAMDP, features: np.ndarray, eps: float) -> None:
+    S = samdp.n_states
     if not np.isfinite(eps) or eps < 0:
         raise ValueError(f"eps must be a finite non-negative radius, got {eps}")
     for s in range(S):
@@ -294,7 +301,7 @@ class SAMDPEnv(gym.Env):
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         s = self.state
-        info: dict[str, Any] = {"state": s}
+        info: dict[str, Any] = {"state": s}  # where this step acted (reset's: the first state)
         if self.victim is None:
             scores = np.where(self._mask[s], np.asarray(action, np.float64), -np.inf)
             a = int(np.argmax(scores))
@@ -304,6 +311,7 @@ class SAMDPEnv(gym.Env):
             info["shown_state"] = s_hat
         info["action"] = a
         r = float(self._R[s, a])
+        info["victim_reward"] = r
         indptr, idx, p = self._P
         lo, hi = indptr[s * self.samdp.n_actions + a], indptr[s * self.samdp.n_actions + a + 1]
         cum = np.cumsum(p[lo:hi])
@@ -313,7 +321,8 @@ class SAMDPEnv(gym.Env):
         term = bool(self.absorbing[self.state]) or (self.continue_prob < 1.0 and
                                                     self._rng.random() >= self.continue_prob)
         trunc = (not term) and self._t >= self.max_episode_steps
-        return self.features[self.state].copy(), r, term, trunc, info
+        reward = -r if self.perturber == "direction" and self.victim is not None else r
+        return self.features[self.state].copy(), reward, term, trunc, info
 
 
 def _register(**kwargs: Any) -> str:
