@@ -259,7 +259,7 @@ class SAMDPEnv(gym.Env):
         self._P = (P.indptr, P.indices, P.data)
         self._R = np.asarray(mdp.expected_rewards, np.float64)
         self._mask = mdp.action_mask
-        stays = np.array([[P[s * A + a, s] == 1.0 for a in range(A)] for s in range(S)])
+        stays = np.asarray(P[np.arange(S * A), np.repeat(np.arange(S), A)]).reshape(S, A) == 1.0
         self.absorbing = np.all(~self._mask | (stays & (self._R == 0.0)), axis=1)
         lo, hi = phi.min(axis=0), phi.max(axis=0)
         self.observation_space = gym.spaces.Box(lo, hi, (D,), np.float32)

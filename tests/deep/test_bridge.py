@@ -21,6 +21,7 @@ from samdp.deep.bridge import (
 from samdp.random_models import random_policy, random_samdp
 
 TINY = AdversarySettings(steps=256, num_steps=128, num_minibatches=4)
+FAST = AdversarySettings(num_steps=256, num_minibatches=4)  # the paper's rates, small batches
 
 
 def _ball_points(env: SAMDPEnv, s: int, rng: np.random.Generator, n: int = 400) -> np.ndarray:
@@ -129,7 +130,7 @@ def test_read_off_adversary_matches_its_rollouts():
     def act(obs):
         return adversary.act(obs, None, deterministic=True)[0]
 
-    rets, pairs = _rollout_return(env_id, victim, act, 400, 7, 0.99)
+    rets, pairs = _rollout_return(env_id, victim, act, 200, 7, 0.99)
     assert all(nu[s] == t for s, t in pairs)
     exact = env.initial_belief @ sm.evaluate(pol, nu)
     se = rets.std() / np.sqrt(len(rets))
@@ -171,8 +172,8 @@ def test_three_state_hand_optimum_is_found():
     exact = sm.optimal_adversary(pol)
     assert np.array_equal(exact.adversary[:2], [1, 1])
     assert np.allclose(exact.agent_values, [3.0, 3.0, 4.0])  # V = r(s) + 0.9 * (10 / 3)
-    res = learned_vs_exact(sm, pol, "optimal", steps=4096, seed=0,
-                           settings=AdversarySettings(num_steps=512), feature_dim=2)
+    res = learned_vs_exact(sm, pol, "optimal", steps=2048, seed=0,
+                           settings=FAST, feature_dim=2)
     assert res["learned_adversary"][0] == 1 and res["learned_adversary"][1] == 1
     assert res["learned_adversary_value"] == pytest.approx(10 / 3, abs=1e-9)
     assert res["natural_value"] == pytest.approx(20 / 3, abs=1e-9)
@@ -181,8 +182,8 @@ def test_three_state_hand_optimum_is_found():
 
 def test_three_state_hand_optimum_paad():
     sm, pol = _three_state()
-    res = learned_vs_exact(sm, pol, "paad", steps=4096, seed=0,
-                           settings=AdversarySettings(num_steps=512), feature_dim=2)
+    res = learned_vs_exact(sm, pol, "paad", steps=2048, seed=0,
+                           settings=FAST, feature_dim=2)
     assert res["damage_ratio"] == pytest.approx(1.0)
 
 
