@@ -429,10 +429,15 @@ def train_director(env_fn: Any, settings: Any, lrs: tuple[float, float], seed: i
 def damage_ratio(natural: float, exact: float, learned: float) -> float:
     """``(natural - learned) / (natural - exact)``: 1 = the learned attack is optimal, 0 = no harm.
 
-    Where no adversary can harm (``natural == exact`` within 1e-9 relative), 1.0 if the learned
-    adversary's value equals the optimum there too, else ``-inf`` (it helped the agent).
+    Where no adversary can harm (``natural == exact`` within 1e-9 relative): 1.0 if the learned
+    adversary's value equals the optimum there too, else ``-inf`` (it helped the agent). Where
+    even the optimal adversary helps (``natural < exact``: possible when s is not in B(s), so
+    "no attack" is not an adversary's choice) the ratio is undefined: ``nan`` (compare
+    ``learned - exact`` instead).
     """
     tol = _TOL * max(1.0, abs(natural))
+    if natural - exact < -tol:
+        return float("nan")
     if natural - exact <= tol:
         return 1.0 if learned - exact <= tol else float("-inf")
     return float((natural - learned) / (natural - exact))
@@ -470,7 +475,7 @@ def learned_vs_exact(samdp: SAMDP, policy: np.ndarray, attack: str = "optimal",
     dict
         ``natural_value``, ``exact_adversary_value`` (Lemma 1), ``learned_adversary_value`` (the
         read-off tabular adversary evaluated exactly), all ``initial_belief @ V``;
-        ``damage_ratio`` (:func:`damage_ratio`); ``learned_adversary`` and ``exact_adversary``
+        ``damage_ratio`` (:func:`damage_ratio`); ``optimality_gap`` = learned - exact (>= 0); ``learned_adversary`` and ``exact_adversary``
         ``(S,)``; ``attack``, ``steps`` (adversary steps trained), ``eps``, ``seconds``,
         ``adversary`` (the trained Agent).
     """
@@ -507,6 +512,7 @@ def learned_vs_exact(samdp: SAMDP, policy: np.ndarray, attack: str = "optimal",
     return {"attack": attack, "natural_value": natural, "exact_adversary_value": exact_v,
             "learned_adversary_value": learned_v,
             "damage_ratio": damage_ratio(natural, exact_v, learned_v),
+            "optimality_gap": learned_v - exact_v,
             "learned_adversary": nu, "exact_adversary": exact.adversary, "steps": int(s.steps),
             "eps": env.eps, "seconds": seconds, "adversary": adversary}
 

@@ -178,6 +178,7 @@ def test_three_state_hand_optimum_is_found():
     assert res["learned_adversary_value"] == pytest.approx(10 / 3, abs=1e-9)
     assert res["natural_value"] == pytest.approx(20 / 3, abs=1e-9)
     assert res["damage_ratio"] == pytest.approx(1.0)
+    assert res["optimality_gap"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_three_state_hand_optimum_paad():
@@ -191,3 +192,4 @@ def test_damage_ratio():
     assert damage_ratio(10.0, 2.0, 4.0) == pytest.approx(0.75)
     assert damage_ratio(5.0, 5.0, 5.0) == 1.0
     assert damage_ratio(5.0, 5.0, 6.0) == float("-inf")
+    assert np.isnan(damage_ratio(4.0, 5.0, 6.0))  # the optimal adversary helps: undefined
