@@ -476,8 +476,8 @@ def learned_vs_exact(samdp: SAMDP, policy: np.ndarray, attack: str = "optimal",
         ``natural_value``, ``exact_adversary_value`` (Lemma 1), ``learned_adversary_value`` (the
         read-off tabular adversary evaluated exactly), all ``initial_belief @ V``;
         ``damage_ratio`` (:func:`damage_ratio`); ``optimality_gap`` = learned - exact (>= 0);
-        ``learned_adversary`` and ``exact_adversary`` ``(S,)``; ``attack``, ``steps`` (adversary steps trained), ``eps``, ``seconds``,
-        ``adversary`` (the trained Agent).
+        ``learned_adversary`` and ``exact_adversary`` ``(S,)``; ``attack``, ``steps`` (adversary
+        steps trained), ``eps``, ``seconds``, ``adversary`` (the trained Agent).
     """
     from .attacks.optimal import AdversarySettings, adversary_lrs, train_adversary
 
