@@ -7,7 +7,8 @@ coordinates, initial state = the start cell) with policy iteration's agent, then
 SA-MDPs (``samdp.random_models.random_samdp``; seed i, S from 6 to 50, 3 actions, 3 successors
 per (s, a), |B(s)| = 2 + i % 4 with s in B(s), gamma 0.9, uniform initial state, default random
 4-d feature embedding) with policy iteration's optimal policy as the victim. ``--problems N``
-runs the gridworld and the first N - 1 random SA-MDPs (``--every k``: of seeds 0, k, 2k, ...).
+runs the gridworld and the first N - 1 random SA-MDPs (``--every k``: of seeds 0, k, 2k, ...);
+``--select i j`` only those positions of that list.
 
 Both learned attacks use the paper's adversary settings (``AdversarySettings()`` defaults; the
 final adversary is read off) for ``--steps`` adversary steps each: "optimal" (the learned
@@ -57,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="gridworld + (N - 1) random SA-MDPs")
     p.add_argument("--every", type=int, default=1,
                    help="run every k-th random SA-MDP only (a subset spanning the sizes)")
+    p.add_argument("--select", type=int, nargs="+", default=None,
+                   help="run only these positions of the problem list (0 = gridworld)")
     p.add_argument("--attacks", nargs="+", default=["optimal", "paad"])
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
@@ -69,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     print(head)
     print("|" + "---|" * (5 + 3 * len(a.attacks)))
     t_all = time.perf_counter()
-    for pr in problems(a.problems, a.every):
+    todo = problems(a.problems, a.every)
+    for pr in (todo if a.select is None else [todo[i] for i in a.select]):
         sm = pr["samdp"]
         sizes = sm.allowed.sum(axis=1)
         row = None
