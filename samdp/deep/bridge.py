@@ -70,7 +70,7 @@ import numpy as np
 
 from ..policy import as_policy_matrix
 from ..samdp import SAMDP
-from ..solve import evaluate_policy
+from ..dynamic_programming import evaluate_policy
 
 __all__ = ["SAMDPEnv", "TabularVictim", "PolicyVictim", "random_features", "ball_radius",
            "tabular_victim", "tabular_paad_actor", "read_off_optimal", "read_off_paad",
