@@ -68,9 +68,9 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from ..dynamic_programming import evaluate_policy
 from ..policy import as_policy_matrix
 from ..samdp import SAMDP
-from ..dynamic_programming import evaluate_policy
 
 __all__ = ["SAMDPEnv", "TabularVictim", "PolicyVictim", "random_features", "ball_radius",
            "tabular_victim", "tabular_paad_actor", "read_off_optimal", "read_off_paad",
