@@ -30,7 +30,7 @@ Outputs: ``adversary.pt`` beside ``agent.pt`` (a :class:`samdp.deep.policy.Agent
 victim's normalised state to ``a``; :class:`samdp.deep.attacks.optimal.OptimalAttack` applies its
 mean, the paper's learned attack), adversary snapshots ``checkpoints/adversary_iterNNNNN.pt``, the
 adversary's full training state inside ``checkpoint.pt`` (``--resume`` restores both learners),
-and ``atla_log.csv`` (one row per round: agent and adversary statistics, written at each save).
+and ``atla_log.csv`` (one row per round: agent and adversary statistics, appended every round).
 
 Usage::
 
@@ -50,7 +50,6 @@ Choices where the reference differs or is silent:
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 import time
@@ -234,7 +233,7 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self._sa_setup()
         self._perturb_setup()
         self.schedule: list[str] = []
-        self._log_rows: list[dict[str, float]] = []  # written to atla_log.csv at each save
+        self._log_rows: list[dict[str, float]] = []  # drained into atla_log.csv every round
         self.adv_rng = np.random.default_rng([int(cfg.seed), 7_919])
         adv_env_fn = adversary_env_fn(cfg.env_id, self.agent(), self.eps, mode="state",
                                       max_episode_steps=cfg.max_episode_steps,
@@ -360,34 +359,27 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         """Write the adversary beside the agent (called by ``samdp.deep.train`` at each save):
         ``checkpoints/adversary_iterNNNNN.pt`` and, at the end, ``adversary.pt``."""
         out = Path(out)
-        self._write_log(out / "atla_log.csv")
         adv = self.adversary()
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
         save_agent(adv, out / "checkpoints" / f"adversary_iter{self.iteration:05d}.pt")
         if final:
             save_agent(adv, out / "adversary.pt")
 
-    def _write_log(self, path: Path) -> None:
-        """Append the rounds since the last save (agent and adversary statistics, one row per
-        round; log.csv of ``samdp.deep.train`` holds the agent's standard columns)."""
+    def drain_logs(self) -> dict[str, tuple[list[str], list[dict[str, float]]]]:
+        """The rows of the extra logs since the last call, ``{file name: (columns, rows)}``:
+        ``atla_log.csv``, one row per round (agent and adversary statistics; ``log.csv`` holds
+        the agent's standard columns). The training loop appends them after every round, before
+        any checkpoint, and a resume cuts them back to the checkpoint's ``iteration``."""
         rows, self._log_rows = self._log_rows, []
-        if not rows:
-            return
-        new = not path.exists()
-        with open(path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=ATLA_LOG_FIELDS)
-            if new:
-                w.writeheader()
-            for r in rows:
-                w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else f"{v:.6g}")
-                            for k, v in r.items()})
+        return {"atla_log.csv": (ATLA_LOG_FIELDS, rows)}
 
     def state_dict(self) -> dict[str, Any]:
         d = super().state_dict()
         d.update(self._sa_state())
         d["atla"] = {"adversary": self.adv.state_dict(),
                      "adv_rng": self.adv_rng.bit_generator.state,
-                     "schedule": list(self.schedule)}
+                     "schedule": list(self.schedule),
+                     "adv_h": [h.copy() for h in self._adv_h]}
         return d
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
@@ -398,6 +390,8 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self.adv.obs_norm.frozen = True
         self.adv_rng.bit_generator.state = a["adv_rng"]
         self.schedule = list(a["schedule"])
+        if "adv_h" in a and d.get("env_state") is not None:
+            self._adv_h = [np.array(h, copy=True) for h in a["adv_h"]]
         self._log_rows = []
 
     def close(self) -> None:

@@ -21,6 +21,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import torch
 
+from .atomic_io import DamagedFileError, torch_load_checked, torch_save_atomic
 from .networks import LSTMState, make_networks
 from .normalize import ObsNormalizer
 
@@ -190,9 +191,11 @@ def agent_payload(policy_net: torch.nn.Module, value_net: torch.nn.Module,
 
 
 def save_agent(agent: Agent, path: str | Path) -> None:
-    """Write ``agent`` to ``path`` (an ``agent.pt`` file)."""
-    torch.save(agent_payload(agent.policy_net, agent.value_net, agent.normalizer,
-                             agent.action_low, agent.action_high, agent.arch, agent.meta), path)
+    """Write ``agent`` to ``path`` (an ``agent.pt`` file), atomically: a reader or a killed
+    writer never leaves a partial file (:func:`samdp.deep.atomic_io.torch_save_atomic`)."""
+    torch_save_atomic(agent_payload(agent.policy_net, agent.value_net, agent.normalizer,
+                                    agent.action_low, agent.action_high, agent.arch, agent.meta),
+                      path)
 
 
 def _resolve(path: str | Path) -> Path:
@@ -216,9 +219,10 @@ def _resolve(path: str | Path) -> Path:
 
 
 def agent_from_payload(d: dict, seed: int = 0) -> Agent:
-    if d.get("format") != AGENT_FORMAT:
-        raise ValueError(f"not a samdp agent file (format {d.get('format')!r}, "
-                         f"expected {AGENT_FORMAT!r})")
+    """The :class:`Agent` of an ``agent.pt`` payload (:func:`agent_payload`)."""
+    if not isinstance(d, dict) or d.get("format") != AGENT_FORMAT:
+        fmt = d.get("format") if isinstance(d, dict) else type(d).__name__
+        raise ValueError(f"not a samdp agent file (format {fmt!r}, expected {AGENT_FORMAT!r})")
     arch = d["arch"]
     pol, val = make_networks(arch)
     pol.load_state_dict(d["policy"])
@@ -235,6 +239,20 @@ def load_agent(path: str | Path, seed: int = 0) -> Agent:
     """Load an agent from a run directory, an ``agent.pt`` path, or ``"pretrained:NAME"``.
 
     ``NAME`` is one of :data:`PRETRAINED`. ``seed`` seeds the agent's stochastic actions.
+
+    Raises
+    ------
+    FileNotFoundError
+        No agent file there.
+    samdp.deep.atomic_io.DamagedFileError
+        (a ``ValueError``) The file is empty, cut short, or not a samdp agent file.
     """
-    d = torch.load(_resolve(path), map_location="cpu", weights_only=True)
-    return agent_from_payload(d, seed=seed)
+    p = _resolve(path)
+    remedy = (f"Re-train (or re-run the sweep trial that wrote it), or load a snapshot from "
+              f"{p.parent / 'checkpoints'}/ if the run has one.")
+    d = torch_load_checked(p, what="agent file", remedy=remedy, weights_only=True)
+    try:
+        return agent_from_payload(d, seed=seed)
+    except (ValueError, KeyError, RuntimeError, TypeError, AttributeError) as e:
+        raise DamagedFileError(p, f"not a samdp agent file: {type(e).__name__}: {e}",
+                               remedy) from e

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from .config import PPOConfig
+from .env_state import capture_env_state, restore_env_state
 from .envs import action_bounds, make_vec_env, vec_env_from_fn
 from .networks import (
     LSTMState,
@@ -455,11 +456,33 @@ class PPOTrainer:
                 "reward_scaler": self.reward_scaler.state_dict(),
                 "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                 "episode_returns": list(self.episode_returns),
-                "episode_lengths": list(self.episode_lengths)}
+                "episode_lengths": list(self.episode_lengths),
+                "env_state": self.env_state_dict()}
+
+    def env_state_dict(self) -> dict[str, Any] | None:
+        """The environments mid-episode: simulator and wrapper state, random generators
+        (:func:`samdp.deep.env_state.capture_env_state`), the current observations, the episode
+        returns and lengths in progress, the LSTM states. None for subprocess environments."""
+        venv = capture_env_state(self.env)
+        if venv is None:
+            return None
+        return {"vec": venv, "obs": np.array(self._obs, copy=True),
+                "episode_start": self._episode_start.copy(), "ep_ret": self._ep_ret.copy(),
+                "ep_len": self._ep_len.copy(), "lstm": [h.copy() for h in self._h]}
+
+    def load_env_state_dict(self, d: dict[str, Any]) -> None:
+        """Restore :meth:`env_state_dict` into this trainer's (freshly built) environments."""
+        restore_env_state(self.env, d["vec"])
+        self._obs = np.array(d["obs"], copy=True)
+        self._episode_start = np.array(d["episode_start"], copy=True)
+        self._ep_ret = np.array(d["ep_ret"], copy=True)
+        self._ep_len = np.array(d["ep_len"], copy=True)
+        self._h = [np.array(h, copy=True) for h in d["lstm"]]
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`. Environments restart at a fresh episode (MuJoCo state is
-        not checkpointed), seeded from the iteration count."""
+        """Restore :meth:`state_dict`: the run continues exactly as if never interrupted. A
+        state without the environments' (subprocess environments, or written by an older
+        version) restarts them at a fresh episode, seeded from the iteration count."""
         self.iteration, self.steps = int(d["iteration"]), int(d["steps"])
         self.episodes = int(d.get("episodes", 0))
         self.policy_net.load_state_dict(d["policy"])
@@ -471,7 +494,10 @@ class PPOTrainer:
         torch.set_rng_state(d["torch_rng"])
         self.episode_returns.extend(d.get("episode_returns", []))
         self.episode_lengths.extend(d.get("episode_lengths", []))
-        self._reset_envs(self.config.seed + 1_000_003 * self.iteration)
+        if d.get("env_state") is not None and hasattr(self.env, "envs"):
+            self.load_env_state_dict(d["env_state"])
+        else:
+            self._reset_envs(self.config.seed + 1_000_003 * self.iteration)
 
     def close(self) -> None:
         self.env.close()

@@ -18,21 +18,33 @@ Examples
 
 from __future__ import annotations
 
-import csv
+import contextlib
 import json
 import math
-import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .atomic_io import (
+    CsvLog,
+    DamagedFileError,
+    fault_point,
+    read_json_checked,
+    remove_stale_temporaries,
+    torch_load_checked,
+    torch_save_atomic,
+    truncate_csv,
+    write_text_atomic,
+)
 from .cli_args import coerce_fields
 from .config import config_from_dict, load_config_file, preset_path
 from .methods import get_method
 
-__all__ = ["resolve_config", "resume_config", "train_agent", "CSV_FIELDS"]
+__all__ = ["resolve_config", "resume_config", "train_agent", "load_checkpoint", "CSV_FIELDS"]
 
 CSV_FIELDS = ["iteration", "steps", "time_s", "fps", "ep_return", "ep_return_100", "ep_length",
               "episodes", "pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac", "std",
@@ -103,11 +115,23 @@ def resolve_config(env: str | None = None, method: str | None = None, *, steps: 
 def resume_config(out: str | Path, *, steps: int | None = None,
                   threads: int | None = None) -> Any:
     """The config of the run in ``out`` (its ``config.json``), with a new ``steps`` budget or
-    ``threads`` count; for :func:`train_agent` with ``resume=True``."""
+    ``threads`` count; for :func:`train_agent` with ``resume=True``.
+
+    Raises
+    ------
+    ValueError
+        No run to resume there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
+        ``config.json``.
+    """
     out = Path(out)
     if not (out / "checkpoint.pt").exists() or not (out / "config.json").exists():
         raise ValueError(f"{out}: no checkpoint.pt/config.json there, nothing to resume")
-    d = json.loads((out / "config.json").read_text())
+    d = read_json_checked(out / "config.json", what="run's config file",
+                          remedy="Restore it from the sweep's spec (or re-create it with the "
+                                 "run's settings) and resume again, or start a new run.")
+    if not isinstance(d, dict):
+        raise DamagedFileError(out / "config.json", "it does not hold a config (a JSON object)",
+                               "Start a new run.")
     if steps is not None:
         d["total_steps"] = steps
     if threads is not None:
@@ -116,32 +140,87 @@ def resume_config(out: str | Path, *, steps: int | None = None,
     return config_from_dict(spec.load_trainer().config_cls, d, where=str(out / "config.json"))
 
 
-def _fmt(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if math.isnan(v) else f"{v:.6g}"
-    return v
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The training state in a ``checkpoint.pt`` (``trainer.state_dict()``).
 
-
-def _atomic_torch_save(obj: Any, path: Path) -> None:
-    import torch
-
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    Raises
+    ------
+    samdp.deep.atomic_io.DamagedFileError
+        (a ``ValueError``) The file is empty, cut short or not a checkpoint, naming it.
+    """
+    path = Path(path)
+    snaps = path.parent / "checkpoints"
+    remedy = ("It cannot be resumed from: move it aside and start the run again (the agent "
+              f"snapshots in {snaps}/ are intact and loadable with load_agent).")
+    d = torch_load_checked(path, what="training checkpoint", remedy=remedy, weights_only=False)
+    if not isinstance(d, dict) or "iteration" not in d or "policy" not in d:
+        raise DamagedFileError(path, "not a training checkpoint of this package (no iteration "
+                                     "or policy in it)", remedy)
+    return d
 
 
 def _save(trainer, out: Path, final: bool = False) -> None:
+    """Snapshots first, ``checkpoint.pt`` last: a kill before it is complete resumes from the
+    previous checkpoint and writes the same snapshots again (every file atomically)."""
     from .policy import save_agent
 
-    _atomic_torch_save(trainer.state_dict(), out / "checkpoint.pt")
     agent = trainer.agent()
     (out / "checkpoints").mkdir(exist_ok=True)
     save_agent(agent, out / "checkpoints" / f"agent_iter{trainer.iteration:05d}.pt")
+    save_artifacts = getattr(trainer, "save_artifacts", None)
+    if save_artifacts is not None:  # e.g. ATLA's adversary snapshots
+        save_artifacts(out, False)
+    torch_save_atomic(trainer.state_dict(), out / "checkpoint.pt")
     if final:
         save_agent(agent, out / "agent.pt")
-    save_artifacts = getattr(trainer, "save_artifacts", None)
-    if save_artifacts is not None:  # e.g. ATLA's adversary.pt
-        save_artifacts(out, final)
+        if save_artifacts is not None:  # e.g. ATLA's adversary.pt
+            save_artifacts(out, True)
+
+
+def _open_logs(out: Path, resume: bool, iteration: int) -> tuple[list[str] | None, float]:
+    """On resume: cut ``log.csv`` and the method's extra logs back to the checkpoint's
+    iteration (rows logged after it are logged again) and drop a last line cut short; returns
+    log.csv's header (None when new) and its last ``time_s``."""
+    header, t_offset = None, 0.0
+    log_path = out / "log.csv"
+    if not resume:
+        for p in [log_path, *out.glob("*_log.csv")]:
+            p.unlink(missing_ok=True)
+        return None, 0.0
+    for p in out.glob("*_log.csv"):
+        truncate_csv(p, iteration)
+    header = truncate_csv(log_path, iteration)
+    if header is not None and "time_s" in header:
+        import csv
+
+        with open(log_path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if rows and rows[-1].get("time_s"):
+            t_offset = float(rows[-1]["time_s"])
+    return header, t_offset
+
+
+@contextlib.contextmanager
+def _deferred_interrupt():
+    """While training (main thread only): the first Ctrl-C (SIGINT) sets ``flag["hit"]`` and
+    the loop stops after the current iteration, with a checkpoint; a second one stops at once."""
+    flag = {"hit": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag["hit"]:
+            raise KeyboardInterrupt
+        flag["hit"] = True
+        print("\ninterrupt: finishing this iteration, then writing a checkpoint (Ctrl-C again "
+              "to stop at once, without one)", file=sys.stderr)
+
+    prev = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, prev)
 
 
 def train_agent(config: Any, out: str | Path, *, resume: bool = False,
@@ -155,9 +234,15 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         its ``method`` names the trainer.
     out : str or Path
         Run directory: ``config.json``, ``log.csv``, ``tb/``, ``checkpoint.pt``,
-        ``checkpoints/agent_iterNNNNN.pt`` and the final ``agent.pt``.
+        ``checkpoints/agent_iterNNNNN.pt`` and the final ``agent.pt``. Every file is written
+        atomically (``log.csv`` row by row, append-safely).
     resume : bool
-        Continue the run in ``out`` from its ``checkpoint.pt``.
+        Continue the run in ``out`` from its ``checkpoint.pt``. The checkpoint holds the full
+        state, the environments mid-episode included (simulator, time-limit counters, random
+        generators, episode statistics in progress), so the resumed run is bit-identical to an
+        uninterrupted one (agent files and every log column but the timings); ``log.csv`` is
+        cut back to the checkpoint's iteration first. Environments in subprocesses
+        (``vectorization="async"``) are not captured: they restart at a fresh episode.
     progress : bool
         Show a tqdm progress bar.
 
@@ -170,42 +255,36 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     ------
     ValueError
         When ``out`` already holds a run (and ``resume`` is False) or holds no checkpoint to
-        resume.
+        resume; :class:`~samdp.deep.atomic_io.DamagedFileError` when its checkpoint or log is
+        damaged.
     KeyboardInterrupt
-        After saving a checkpoint, so that the run can be resumed.
+        On Ctrl-C (SIGINT): the current iteration is finished and a checkpoint written first,
+        so that the run can be resumed; a second Ctrl-C stops at once, and the run resumes from
+        its previous checkpoint.
     """
-    import torch
-
     out = Path(out)
     if resume and not (out / "checkpoint.pt").exists():
         raise ValueError(f"{out}: no checkpoint.pt to resume")
     if not resume and (out / "checkpoint.pt").exists():
         raise ValueError(f"{out} already holds a run; resume it or choose another directory")
     cfg = config
+    state = load_checkpoint(out / "checkpoint.pt") if resume else None
     trainer = get_method(cfg.method).load_trainer()(cfg)
-    if resume:
-        trainer.load_state_dict(torch.load(out / "checkpoint.pt", map_location="cpu",
-                                           weights_only=False))
+    if state is not None:
+        trainer.load_state_dict(state)
+        del state
         print(f"resumed {out} at iteration {trainer.iteration}, step {trainer.steps}",
               file=sys.stderr)
+        for d in (out, out / "checkpoints"):
+            remove_stale_temporaries(d)
     else:
         out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    write_text_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
     # log.csv: CSV_FIELDS first, then any extra scalar stats of the method (e.g. ATLA's adversary
     # statistics), fixed by the first iteration; a resumed run keeps the file's header and clock
-    fields: list[str] | None = None
-    t_offset = 0.0
-    log_path = out / "log.csv"
-    if resume and log_path.exists():
-        with open(log_path, newline="") as f:
-            rows = list(csv.DictReader(f))
-            fields = list(rows[0].keys()) if rows else None
-        if rows and rows[-1].get("time_s"):
-            t_offset = float(rows[-1]["time_s"])
-        csv_f = open(log_path, "a", newline="")
-    else:
-        csv_f = open(log_path, "w", newline="")
-    writer = None
+    fields, t_offset = _open_logs(out, resume, trainer.iteration)
+    drain = getattr(trainer, "drain_logs", None)
+    logs: dict[str, CsvLog] = {}
     tb = None
     if cfg.tensorboard:
         try:
@@ -221,20 +300,24 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         bar = tqdm(total=cfg.num_iterations * cfg.batch_size, initial=trainer.steps,
                    unit="step", dynamic_ncols=True, desc=f"{cfg.method} {cfg.env_id}")
     t_start = time.time() - t_offset
+    stack = contextlib.ExitStack()
     try:
+        interrupt = stack.enter_context(_deferred_interrupt())
         while not trainer.done:
             stats = trainer.iterate()
             stats["time_s"] = time.time() - t_start
-            if writer is None:
+            if "log.csv" not in logs:
                 if fields is None:
                     fields = CSV_FIELDS + sorted(k for k, v in stats.items() if k not in
                                                  CSV_FIELDS and isinstance(v, int | float))
-                    writer = csv.DictWriter(csv_f, fieldnames=fields, extrasaction="ignore")
-                    writer.writeheader()
-                else:
-                    writer = csv.DictWriter(csv_f, fieldnames=fields, extrasaction="ignore")
-            writer.writerow({k: _fmt(stats.get(k, math.nan)) for k in fields})
-            csv_f.flush()
+                logs["log.csv"] = CsvLog(out / "log.csv", fields)
+            logs["log.csv"].write(stats)
+            for name, (cols, rows) in (drain() if drain is not None else {}).items():
+                if name not in logs:
+                    logs[name] = CsvLog(out / name, cols)
+                for r in rows:
+                    logs[name].write(r)
+            fault_point(f"iteration:{trainer.iteration}")
             if tb is not None:
                 for k, v in stats.items():
                     if k not in ("iteration", "steps", "time_s") and \
@@ -243,17 +326,19 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
             if bar is not None:
                 bar.update(cfg.batch_size)
                 bar.set_postfix(ret=f"{stats['ep_return_100']:.0f}", sps=f"{stats['fps']:.0f}")
+            if interrupt["hit"]:
+                _save(trainer, out)
+                raise KeyboardInterrupt
             if cfg.checkpoint_every and trainer.iteration % cfg.checkpoint_every == 0:
                 _save(trainer, out)
-    except KeyboardInterrupt:
-        _save(trainer, out)
-        raise
     finally:
+        stack.close()
         if bar is not None:
             bar.close()
         if tb is not None:
             tb.close()
-        csv_f.close()
+        for log in logs.values():
+            log.close()
     _save(trainer, out, final=True)
     trainer.close()
     print(f"done: {trainer.steps} steps, {trainer.iteration} iterations; agent in {out}/agent.pt",
