@@ -84,8 +84,9 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, ``os.replace``, dir fsync)."""
+def write_bytes_atomic(path: str | Path, data: bytes, fsync: bool = True) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file, ``os.replace``); with ``fsync``
+    (default) the file and its directory are synced too, so that it survives a power loss."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -97,24 +98,27 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
                 fault_point(f"mid:{path.name}")
             f.write(data[half:])
             f.flush()
-            os.fsync(f.fileno())
+            if fsync:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_dir(path.parent)
+    if fsync:
+        _fsync_dir(path.parent)
     fault_point(f"replaced:{path.name}")
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
+def write_text_atomic(path: str | Path, text: str, fsync: bool = True) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
-    write_bytes_atomic(path, text.encode())
+    write_bytes_atomic(path, text.encode(), fsync=fsync)
 
 
-def write_json_atomic(path: str | Path, obj: Any, *, indent: int | None = 1,
-                      sort_keys: bool = True) -> None:
+def write_json_atomic(path: str | Path, obj: Any, fsync: bool = True, *,
+                      indent: int | None = 1, sort_keys: bool = True) -> None:
     """Write ``obj`` as JSON (one trailing newline) to ``path`` atomically."""
-    write_text_atomic(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
+    write_text_atomic(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n",
+                      fsync=fsync)
 
 
 def torch_save_atomic(obj: Any, path: str | Path) -> None:

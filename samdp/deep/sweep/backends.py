@@ -8,7 +8,10 @@ same payloads, with one torch/BLAS thread per worker, so results do not depend o
 - ``local`` (default): :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start
   method (no fork of a process that holds torch/MuJoCo state). A worker that dies (killed,
   out of memory) breaks the pool; its trials and those not started are reported as failed and a
-  re-run of the sweep picks them up.
+  re-run of the sweep picks them up. Workers die with their driver (each watches its parent
+  pid, every 0.2 s): a killed driver leaves no orphan running or taking trials; and every
+  trial holds a lock while it runs (:func:`samdp.deep.sweep.trials.trial_lock`), so a re-run
+  never runs a trial beside another process.
 - ``ray``: Ray core tasks, ``num_cpus=1`` each, on ``ray.init(address=...)`` (an existing
   cluster; the output directory must then be on a file system every node sees) or on a local Ray
   started with ``num_cpus=workers``. Ray is the optional ``[ray]`` extra, imported only here.
@@ -18,6 +21,9 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -52,8 +58,26 @@ class InlineBackend(Backend):
             yield execute_trial(p)
 
 
-def _init_worker() -> None:
+#: seconds between a pool worker's checks that its driver is alive
+WATCH_S = 0.2
+
+
+def _die_with(parent_pid: int) -> None:
+    """In a pool worker: a daemon thread that SIGKILLs this process as soon as its parent (the
+    sweep driver) is gone (the worker is re-parented), so that no orphan takes queued trials
+    or runs one beside a re-run of the sweep."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(WATCH_S)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="samdp-die-with-driver", daemon=True).start()
+
+
+def _init_worker(parent_pid: int) -> None:
     limit_threads()
+    _die_with(parent_pid)
 
 
 class LocalBackend(Backend):
@@ -79,7 +103,8 @@ class LocalBackend(Backend):
             os.environ.update(THREAD_ENV)
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_init_worker)
+                                             initializer=_init_worker,
+                                             initargs=(os.getpid(),))
         return self._pool
 
     def run(self, payloads: Iterable[dict[str, Any]]) -> Iterator[dict[str, Any]]:

@@ -43,6 +43,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -51,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..atomic_io import DamagedFileError, read_json_checked, write_text_atomic
 from ..cli_args import plain_text
 from .backends import BACKENDS, Backend, make_backend
 from .kinds import KIND_MODULES
@@ -157,11 +159,35 @@ def _prepare(out: Path, t: Trial) -> None:
     spec = {"id": t.id, "stage": t.stage, "deps": list(t.deps), "params": t.params}
     p = d / "spec.json"
     if p.exists():
-        old = json.loads(p.read_text())
+        try:
+            old = read_json_checked(p, what="trial spec", remedy="")
+        except DamagedFileError as e:  # written atomically: damaged from outside; rewrite it
+            print(f"warning: {str(e).rstrip('. ')}; written again", file=sys.stderr)
+            write_json_atomic(p, spec)
+            return
+        if not isinstance(old, dict):
+            old = {}
         if old.get("params") != t.params:  # a hash collision or a hand-edited directory
             raise RuntimeError(f"{p} holds other parameters than trial {t.id}; remove {d}")
         return
     write_json_atomic(p, spec)
+
+
+class _JsonLines:
+    """Append-safe JSON lines: one ``write`` per line; a line a kill cut short is ended first
+    (``results.jsonl`` is rewritten whole, atomically, at the end of every sweep)."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
+        size = os.fstat(self.fd).st_size
+        if size and os.pread(self.fd, 1, size - 1) != b"\n":
+            os.write(self.fd, b"\n")
+
+    def write(self, obj: dict[str, Any]) -> None:
+        os.write(self.fd, (json.dumps(obj, sort_keys=True) + "\n").encode())
+
+    def close(self) -> None:
+        os.close(self.fd)
 
 
 def _result_line(t: Trial, rec: dict[str, Any]) -> dict[str, Any]:
@@ -193,14 +219,13 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
         bar = tqdm(total=len(trials), initial=len(records), desc=f"{stage:>7}", unit="trial",
                    dynamic_ncols=True, file=sys.stderr)
     try:
-        with open(out / "results.jsonl", "a") as res_f:
+        with contextlib.closing(_JsonLines(out / "results.jsonl")) as res_f:
             for rec in backend.run(_payload(out, t) for t in todo):
                 t = by_id[rec["id"]]
                 if rec.get("status") == "ok":
                     records[t.id] = rec
                     executed += 1
-                    res_f.write(json.dumps(_result_line(t, rec), sort_keys=True) + "\n")
-                    res_f.flush()
+                    res_f.write(_result_line(t, rec))
                 else:
                     failed.append(t.id)
                     print(f"trial {t.id} ({stage} {t.params['setup']}) failed: "
@@ -342,12 +367,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
 
 def _rewrite_results(out: Path, trials: list[Trial], records: dict[str, Any]) -> None:
     """One line per finished trial, in plan order (identical for every backend and every run)."""
-    tmp = out / ".results.jsonl.tmp"
-    with open(tmp, "w") as f:
-        for t in trials:
-            if t.id in records:
-                f.write(json.dumps(_result_line(t, records[t.id]), sort_keys=True) + "\n")
-    os.replace(tmp, out / "results.jsonl")
+    write_text_atomic(out / "results.jsonl",
+                      "".join(json.dumps(_result_line(t, records[t.id]), sort_keys=True) + "\n"
+                              for t in trials if t.id in records))
 
 
 # ---------------------------------------------------------------------------------------------

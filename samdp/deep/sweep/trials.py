@@ -7,13 +7,17 @@
     log.txt         the trial's stdout/stderr (line-buffered: ``tail -f`` shows a long trial's progress)
     ...             its outputs (a training run in run/, an attack's result files)
     error.json      the traceback of a failed attempt (removed by the next attempt)
-    done.json       the result, written atomically (temporary file + os.replace) as the LAST step,
-                    with the attempt number and a digest of the library code that ran it
+    done.json       the result, written atomically (temporary file + fsync + os.replace) as the
+                    LAST step, with the attempt number and a digest of the library code that ran it
+    .lock           held (``flock``) by the process running the trial: a trial never runs twice
+                    at once; the kernel releases it when that process dies
 
 A directory with ``done.json`` is finished and is never executed again; any other directory is
-cleared (except spec.json and attempts.jsonl) and run from scratch, so a trial killed half-way
-leaves no partial state behind and its result does not depend on where it was killed. Local
-processes and Ray workers run this same function, so both give identical results.
+cleared (except spec.json, attempts.jsonl and set-aside records) and run from scratch, so a
+trial killed half-way leaves no partial state behind and its result does not depend on where it
+was killed. A damaged ``done.json`` is named in a warning, set aside as
+``done.json.damaged-<UTC time>`` and the trial run again. Local processes and Ray workers run
+this same function, so both give identical results.
 
 What a trial computes is its kind's business (:mod:`samdp.deep.sweep.kinds`; the package's
 ``deep`` kind trains and attacks with the library, :mod:`samdp.deep.sweep.deep_trials`).
@@ -36,15 +40,20 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic_io import DamagedFileError, read_json_checked, write_json_atomic
 from .kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
-           "limit_threads"]
+           "limit_threads", "trial_lock", "TrialBusy"]
 
 #: Environment variables that pin BLAS/OpenMP pools to one thread per worker.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
-KEEP = ("spec.json", "attempts.jsonl")
+LOCK = ".lock"
+DAMAGED_PREFIX = "done.json.damaged-"
+KEEP = ("spec.json", "attempts.jsonl", LOCK)
+#: seconds a trial waits for another process that holds its lock
+LOCK_WAIT_S = 10.0
 
 
 @functools.lru_cache(maxsize=1)
@@ -67,36 +76,86 @@ def limit_threads() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
-def write_json_atomic(path: Path, obj: Any, fsync: bool = False) -> None:
-    """Write JSON to ``path`` via a temporary file in the same directory and ``os.replace``.
-
-    A reader (or a killed writer) never sees a partial file; ``fsync`` also survives a power
-    loss (used for ``done.json``).
-    """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1, sort_keys=True)
-        f.write("\n")
-        if fsync:
-            f.flush()
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def read_done(trial_dir: Path) -> dict[str, Any] | None:
-    """The ``done.json`` record of a finished trial, or None."""
+    """The ``done.json`` record of a finished trial, or None.
+
+    A damaged record (not JSON, cut short, or without ``status: ok`` and a result) is named in
+    a warning on stderr and set aside as ``done.json.damaged-<UTC time>``, and None is
+    returned: the trial is run again.
+    """
     p = Path(trial_dir) / "done.json"
     if not p.exists():
         return None
-    return json.loads(p.read_text())
+    try:
+        rec = read_json_checked(p, what="trial record", remedy="")
+        if not isinstance(rec, dict) or rec.get("status") != "ok" or "result" not in rec:
+            raise DamagedFileError(p, "not a finished-trial record (no status 'ok' and result)",
+                                   "")
+    except DamagedFileError as e:
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        aside = p.with_name(f"{DAMAGED_PREFIX}{stamp}")
+        with contextlib.suppress(FileNotFoundError):  # another reader set it aside first
+            os.replace(p, aside)
+        print(f"warning: trial {p.parent.name}: {str(e).rstrip('. ')}; set aside as {aside}, "
+              f"the trial is run again", file=sys.stderr)
+        return None
+    return rec
 
 
 def attempts(trial_dir: Path) -> list[dict[str, Any]]:
-    """The attempt log of a trial (list of ``{"event": "start"|"end", ...}``)."""
+    """The attempt log of a trial (list of ``{"event": "start"|"end", ...}``); a line that a
+    kill cut short is skipped."""
     p = Path(trial_dir) / "attempts.jsonl"
     if not p.exists():
         return []
-    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+    out = []
+    for line in p.read_text(errors="replace").splitlines():
+        try:
+            ev = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(ev, dict) and "event" in ev:
+            out.append(ev)
+    return out
+
+
+class TrialBusy(RuntimeError):
+    """The trial is being run by another process (its lock is held)."""
+
+
+@contextlib.contextmanager
+def trial_lock(trial_dir: Path, wait_s: float = LOCK_WAIT_S):
+    """Hold ``trial_dir/.lock`` (an exclusive ``flock``) while the trial runs, so that no trial
+    runs twice at once (the kernel releases it when its holder dies, however it dies).
+
+    Waits up to ``wait_s`` seconds for another holder; then raises :class:`TrialBusy` naming
+    the holder's pid. A no-op where ``fcntl`` is missing (Windows).
+    """
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    path = Path(trial_dir) / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    holder = os.pread(fd, 100, 0).decode(errors="replace").strip() or "?"
+                    raise TrialBusy(f"trial {Path(trial_dir).name} is being run by another "
+                                    f"process ({holder}); it is not run twice at once: re-run "
+                                    f"the sweep when that one has finished") from None
+                time.sleep(0.1)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {platform.node()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _log_attempt(trial_dir: Path, event: dict[str, Any]) -> None:
@@ -111,7 +170,7 @@ def _log_attempt(trial_dir: Path, event: dict[str, Any]) -> None:
 
 def _clear(trial_dir: Path) -> None:
     for p in trial_dir.iterdir():
-        if p.name in KEEP:
+        if p.name in KEEP or p.name.startswith(DAMAGED_PREFIX):
             continue
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
@@ -137,10 +196,18 @@ def execute_trial(payload: dict[str, Any]) -> dict[str, Any]:
     """
     limit_threads()
     d = Path(payload["dir"])
+    d.mkdir(parents=True, exist_ok=True)
+    try:
+        with trial_lock(d):
+            return _execute_locked(payload, d)
+    except TrialBusy as e:
+        return {"id": payload["id"], "status": "error", "error": str(e)}
+
+
+def _execute_locked(payload: dict[str, Any], d: Path) -> dict[str, Any]:
     done = read_done(d)
     if done is not None:
         return done
-    d.mkdir(parents=True, exist_ok=True)
     n = sum(1 for a in attempts(d) if a["event"] == "start") + 1
     _log_attempt(d, {"event": "start", "attempt": n})
     _clear(d)
