@@ -3,8 +3,21 @@
 Writes into DIR: config.json (fully resolved), log.csv (one row per iteration), TensorBoard
 events (tb/), checkpoint.pt (full training state, every checkpoint_every iterations and at the
 end), checkpoints/agent_iterNNNNN.pt (agent snapshots) and agent.pt (the final agent, loadable
-with samdp.deep.load_agent). --resume DIR continues a killed run from DIR/checkpoint.pt; Ctrl-C
-writes a checkpoint before exiting.
+with samdp.deep.load_agent). Every file is written atomically (log rows append-safely): a run
+killed at any moment leaves complete files only.
+
+Resume: --resume DIR continues a killed or interrupted run (same --steps) from
+DIR/checkpoint.pt, and gives exactly the run that was never interrupted: the same agent files,
+bit for bit, and the same log rows (but the timing columns). The checkpoint holds the whole
+state, the environments in mid-episode included (MuJoCo simulator state, time-limit counters,
+every random generator, the episode returns in progress, normalisers, optimiser), so episodes
+continue where they were; log.csv (and atla_log.csv) are cut back to the checkpoint's iteration
+first, so each iteration is logged once. (Environments in subprocesses, --set
+vectorization=async, are not captured: they restart at a fresh episode.) With the default
+checkpoint_every=50 a kill loses up to 50 iterations of work; the environments add about
+6 KB and 0.1 ms to a Hopper checkpoint. Ctrl-C finishes the current iteration and writes a
+checkpoint before exiting (a second Ctrl-C stops at once; the run then resumes from its
+previous checkpoint).
 
 Config layers, later winning: defaults < method < preset configs/<env>_<method>.json <
 --config FILE < --env/--steps/--seed/--threads < --set. Keys and values of --config and --set
@@ -24,6 +37,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .atomic_io import DamagedFileError
 from .cli_args import add_set_argument, plain_text, split_assignments
 from .methods import method_names
 from .training import resolve_config, resume_config, train_agent
@@ -72,8 +86,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     try:
         train_agent(cfg, out, resume=bool(args.resume), progress=not args.no_progress)
+    except DamagedFileError as e:
+        parser.exit(2, f"{parser.prog}: error: {e}\n")
     except KeyboardInterrupt:
-        print(f"\ninterrupted: checkpoint saved in {out}; continue with: "
+        print(f"\ninterrupted; continue from the last checkpoint in {out} with: "
               f"python -m samdp.deep.train --resume {out}", file=sys.stderr)
         return 130
     return 0

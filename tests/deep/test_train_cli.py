@@ -82,7 +82,11 @@ def test_evaluate_bad_agent(capsys):
 
 
 def test_ctrl_c_saves_checkpoint_then_resume(tmp_path, monkeypatch, capsys):
-    """KeyboardInterrupt during training writes checkpoint.pt (exit 130); --resume continues."""
+    """Ctrl-C (SIGINT) during an iteration: it is finished, checkpoint.pt written (exit 130);
+    --resume continues."""
+    import os
+    import signal
+
     from samdp.deep.ppo import PPOTrainer
 
     real = PPOTrainer.iterate
@@ -91,7 +95,7 @@ def test_ctrl_c_saves_checkpoint_then_resume(tmp_path, monkeypatch, capsys):
     def flaky(self):
         calls["n"] += 1
         if calls["n"] == 2:
-            raise KeyboardInterrupt
+            os.kill(os.getpid(), signal.SIGINT)
         return real(self)
 
     monkeypatch.setattr(PPOTrainer, "iterate", flaky)
@@ -105,3 +109,5 @@ def test_ctrl_c_saves_checkpoint_then_resume(tmp_path, monkeypatch, capsys):
     from samdp.deep import load_agent
 
     assert load_agent(out).meta["iteration"] == 3
+    assert [r.split(",")[0] for r in (out / "log.csv").read_text().splitlines()[1:]] == \
+        ["1", "2", "3"]
