@@ -275,10 +275,9 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         del state
         print(f"resumed {out} at iteration {trainer.iteration}, step {trainer.steps}",
               file=sys.stderr)
-        for d in (out, out / "checkpoints"):
-            remove_stale_temporaries(d)
-    else:
-        out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    for d in (out, out / "checkpoints"):  # left by a killed writer
+        remove_stale_temporaries(d)
     write_text_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
     # log.csv: CSV_FIELDS first, then any extra scalar stats of the method (e.g. ATLA's adversary
     # statistics), fixed by the first iteration; a resumed run keeps the file's header and clock
