@@ -124,12 +124,13 @@ class TrialBusy(RuntimeError):
 
 
 @contextlib.contextmanager
-def trial_lock(trial_dir: Path, wait_s: float = LOCK_WAIT_S):
+def trial_lock(trial_dir: Path, wait_s: float | None = None):
     """Hold ``trial_dir/.lock`` (an exclusive ``flock``) while the trial runs, so that no trial
     runs twice at once (the kernel releases it when its holder dies, however it dies).
 
-    Waits up to ``wait_s`` seconds for another holder; then raises :class:`TrialBusy` naming
-    the holder's pid. A no-op where ``fcntl`` is missing (Windows).
+    Waits up to ``wait_s`` seconds (default :data:`LOCK_WAIT_S`) for another holder; then
+    raises :class:`TrialBusy` naming the holder's pid. A no-op where ``fcntl`` is missing
+    (Windows).
     """
     try:
         import fcntl
@@ -139,7 +140,7 @@ def trial_lock(trial_dir: Path, wait_s: float = LOCK_WAIT_S):
     path = Path(trial_dir) / LOCK
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        deadline = time.monotonic() + wait_s
+        deadline = time.monotonic() + (LOCK_WAIT_S if wait_s is None else wait_s)
         while True:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -1,0 +1,134 @@
+"""A killed sweep driver takes its workers with it; a trial never runs twice at once; a damaged
+done.json is named, set aside and its trial run again."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import sweep_toy
+import yaml
+
+from samdp.deep.sweep import trials as trials_mod
+from samdp.deep.sweep.backends import InlineBackend
+from samdp.deep.sweep.kinds import KIND_MODULES
+from samdp.deep.sweep.plan import train_trials
+from samdp.deep.sweep.runner import main, run_sweep
+from samdp.deep.sweep.spec import parse_spec
+from samdp.deep.sweep.trials import attempts, execute_trial, read_done, trial_lock
+
+
+def toy_spec(**train_kw):
+    train = {"envs": ["Hopper-v5"], "methods": ["ppo"], "seeds": [0, 1], "steps": 100,
+             "eval_episodes": 2, **train_kw}
+    return {"name": "t", "kind": "toy", "train": train,
+            "attacks": {"episodes": 2, "eps": 0.075, "suite": ["random"]}}
+
+
+def starts(d):
+    return sum(1 for a in attempts(d) if a["event"] == "start")
+
+
+def children(pid):
+    """Pids whose parent is ``pid`` (from /proc)."""
+    out = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                stat = (p / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(p.name))
+    return out
+
+
+def running(pid):
+    """Alive and not a zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_killed_driver_takes_its_workers_and_no_trial_runs_twice(tmp_path):
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(yaml.safe_dump(toy_spec(seeds=[0, 1, 2, 3],
+                                                 overrides={"toy_sleep_s": 2.0})))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", sweep_toy.CLI, str(spec_file), "--out", str(out),
+           "--workers", "2", "--no-progress"]
+    p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    try:
+        t0 = time.time()
+        while not any(starts(d) for d in out.glob("trials/*")):
+            assert p.poll() is None, "the sweep ended before it could be killed"
+            assert time.time() - t0 < 120, "no trial started within 120 s"
+            time.sleep(0.05)
+        workers = children(p.pid)
+        assert workers, "the driver has no worker processes"
+        os.kill(p.pid, signal.SIGKILL)  # the driver only, not its process group
+        p.wait()
+        t0 = time.time()
+        while any(running(w) for w in workers) and time.time() - t0 < 10:
+            time.sleep(0.05)
+        survivors = [w for w in workers if running(w)]
+        assert not survivors, f"workers {survivors} outlived their driver"
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not list(out.glob("trials/*/done.json"))  # killed while the first trials slept
+    assert main([str(spec_file), "--out", str(out), "--workers", "0", "--no-progress"]) == 0
+    for td in (out / "trials").iterdir():
+        done = read_done(td)
+        assert done is not None and done["attempt"] == starts(td), td.name
+        assert not (td / "error.json").exists(), td.name  # no orphan attempt failed beside it
+        assert starts(td) <= 2
+
+
+def test_a_held_trial_lock_is_respected(tmp_path, monkeypatch):
+    spec = parse_spec(toy_spec())
+    t = train_trials(spec)[0]
+    d = tmp_path / "trials" / t.id
+    d.mkdir(parents=True)
+    payload = {"id": t.id, "dir": str(d), "params": t.params, "deps": {},
+               "kind_module": KIND_MODULES["toy"]}
+    monkeypatch.setattr(trials_mod, "LOCK_WAIT_S", 0.3)
+    with trial_lock(d):  # another process running the trial
+        rec = execute_trial(payload)
+        assert rec["status"] == "error" and "being run by another process" in rec["error"]
+        assert f"pid {os.getpid()}" in rec["error"]
+        assert starts(d) == 0 and not (d / "done.json").exists()
+    rec = execute_trial(payload)  # the lock is free again
+    assert rec["status"] == "ok" and starts(d) == 1
+
+
+@pytest.mark.parametrize("damage", [b"", b'{"id": "x", "stat', b'[1, 2]', b'{"status": "error"}'])
+def test_damaged_done_json_is_set_aside_and_the_trial_rerun(tmp_path, capsys, damage):
+    spec = parse_spec(toy_spec())
+    res = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    assert res.complete
+    before = (tmp_path / "results.jsonl").read_text()
+    t = train_trials(spec)[1]
+    td = tmp_path / "trials" / t.id
+    good = json.loads((td / "done.json").read_text())
+    (td / "done.json").write_bytes(damage)
+    capsys.readouterr()
+    res2 = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    err = capsys.readouterr().err
+    assert res2.complete and res2.executed == 1
+    assert f"trial {t.id}" in err and str(td / "done.json") in err and "run again" in err
+    aside = list(td.glob("done.json.damaged-*"))
+    assert len(aside) == 1 and aside[0].read_bytes() == damage
+    new = json.loads((td / "done.json").read_text())
+    assert new["result"] == good["result"] and new["attempt"] == 2 == starts(td)
+    assert (tmp_path / "results.jsonl").read_text() == before
