@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .atomic_io import write_text_atomic
 from .cli_args import add_set_argument, coerce_fields, split_assignments
 
 __all__ = ["main", "parse_overrides", "check_overrides"]
@@ -119,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "attack.json").write_text(json.dumps(res.to_json(), indent=2))
+    write_text_atomic(out / "attack.json", json.dumps(res.to_json(), indent=2))
     print(res.summary())
     return 0
 

@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from .atomic_io import write_text_atomic
 from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
 from .table import Table, cell, to_text
 
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     if out is None and Path(args.agent).is_dir():
         out = str(Path(args.agent) / "eval.json")
     if out:
-        Path(out).write_text(json.dumps(d, indent=2) + "\n")
+        write_text_atomic(out, json.dumps(d, indent=2) + "\n")
         print(f"wrote {out}", file=sys.stderr)
     else:
         print(json.dumps({k: d[k] for k in ("mean", "std", "min", "max", "episodes")}))
@@ -118,7 +119,7 @@ def _attack_main(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print(format_markdown(suite, label=str(args.agent)))
     print(format_latex(suite, label=str(args.agent)))
     if args.out:
-        Path(args.out).write_text(json.dumps(suite.to_json(), indent=2) + "\n")
+        write_text_atomic(args.out, json.dumps(suite.to_json(), indent=2) + "\n")
         print(f"wrote {args.out}", file=sys.stderr)
     return 0
 
