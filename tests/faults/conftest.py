@@ -25,8 +25,10 @@ from samdp.deep.sweep.kinds import register_kind  # noqa: E402
 
 register_kind("toy", sweep_toy.PATH)
 
-#: log columns that measure time (they differ between any two runs)
-TIMING = {"time_s", "fps", "rollout_s", "update_s", "round_s"}
+def timing(column):
+    """Log columns that measure time (``time_s``, ``fps``, ``rollout_s``, ``adv_fps``, ...):
+    they differ between any two runs."""
+    return column.endswith("_s") or column.endswith("fps")
 
 
 @pytest.fixture(autouse=True)
@@ -83,7 +85,7 @@ def train(method, out, steps, overrides, resume=False):
 def log_rows(path):
     """The rows of a CSV log without the timing columns."""
     with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if not timing(k)} for r in csv.DictReader(f)]
 
 
 def agent_files(run):

@@ -121,7 +121,7 @@ def test_resume_twice_in_a_row(references, tmp_path):
     """Killed, resumed and killed again, then resumed: still the uninterrupted run."""
     method, steps, ov, ref_dir = references["ppo"]
     out = tmp_path / "run"
-    assert run_forked(train, method, out, steps, ov, env={FAULT_ENV: "iteration:1@1"}) == -9
+    assert run_forked(train, method, out, steps, ov, env={FAULT_ENV: "replaced:checkpoint.pt@1"}) == -9
     assert run_forked(train, method, out, steps, ov, True,
                       env={FAULT_ENV: "mid:checkpoint.pt@2"}) == -9
     assert run_forked(train, method, out, steps, ov, True) == 0
