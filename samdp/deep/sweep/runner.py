@@ -316,7 +316,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
     with _Lock(out):
         sweep_file = out / "sweep.json"
         resolved = json.loads(json.dumps({"format": SWEEP_FORMAT, "spec": spec.to_dict()}))
-        if sweep_file.exists() and json.loads(sweep_file.read_text()) != resolved:
+        if sweep_file.exists() and read_json_checked(
+                sweep_file, what="sweep record",
+                remedy="Delete it (it is written again from the spec) and re-run the sweep"
+                ) != resolved:
             warnings.warn(f"{out} holds a sweep of a different spec; finished trials that the new "
                           f"spec shares are reused, the others are run", stacklevel=2)
         write_json_atomic(sweep_file, resolved)
