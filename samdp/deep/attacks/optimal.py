@@ -312,7 +312,9 @@ def write_training_history(res: AdversaryTrainingResult, path: str | Path) -> No
     doc = {"seconds": float(res.seconds),
            "selected_at_steps": res.adversary.meta.get("selected_at_steps"),
            "history": [{k: clean(v) for k, v in rec.items()} for rec in res.history]}
-    Path(path).write_text(json.dumps(doc, allow_nan=False))
+    from ..atomic_io import write_text_atomic
+
+    write_text_atomic(path, json.dumps(doc, allow_nan=False))
 
 
 def _progress_callback(ctx: BuildContext, name: str, total: int
