@@ -31,7 +31,6 @@ from .pointbased import (
     _CALL,
     WORK_PER_SECOND,
     _Alphas,
-    _argmax_max_rows,
     _Backup,
     _backup,
     _Clock,
@@ -324,5 +323,3 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
             break
     return h.al, hist, converged, msg, np.asarray(h.Bstore), h
 
-
-_ = _argmax_max_rows

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bounds import _Kernel, _kernel, _require_discounted, blind_lower_bound
+from .bounds import _Kernel, _kernel, blind_lower_bound
 
-__all__ = ["pbvi", "perseus", "collect_beliefs"]
+__all__ = ["collect_beliefs"]
 
 _CHUNK = 1 << 22  # elements of a score block computed at once (32 MB of float64)
 _PG_MAX = 40_000  # largest nodes * states for an exact policy-graph evaluation step
@@ -438,21 +438,6 @@ def _l1_min(C: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-def pbvi(pomdp, **kw):
-    """PBVI; see :func:`samdp.pomdp.solvers.solve` (``method="pbvi"``) for options and result."""
-    from .solvers import solve
-
-    return solve(pomdp, method="pbvi", **kw)
-
-
-def perseus(pomdp, **kw):
-    """Perseus; see :func:`samdp.pomdp.solvers.solve` (``method="perseus"``)."""
-    from .solvers import solve
-
-    return solve(pomdp, method="perseus", **kw)
-
-
-_ = _require_discounted  # re-exported for solvers
 
 
 # ----------------------------------------------------------------------------------------------
