@@ -331,14 +331,8 @@ def _sawtooth(B: np.ndarray, P: np.ndarray, v: np.ndarray, c: np.ndarray) -> np.
     return base + best
 
 
-def _support_bits(mask: np.ndarray) -> np.ndarray:
-    """Pack boolean supports (n, S) into uint64 words (n, W) for fast subset tests."""
-    n, S = mask.shape
-    W = (S + 63) // 64
-    packed = np.packbits(mask, axis=1, bitorder="little")
-    pad = np.zeros((n, 8 * W), dtype=np.uint8)
-    pad[:, : packed.shape[1]] = packed
-    return pad.view(np.uint64)
+_INV_MAX = 1e300  # cap of 1 / p: a smaller ratio only weakens the sawtooth term (still valid)
+_SAW_CHUNK = 1 << 21  # elements of a (beliefs x point nonzeros) block computed at once
 
 
 class _UpperBound:
@@ -346,121 +340,167 @@ class _UpperBound:
 
     Holds the FIB vectors (a convex upper bound), the corner values and a growing point set.
     ``value(B) = min(max_a fib[a] @ b, sawtooth(b))``: the minimum of two valid upper bounds.
-    Support-inclusion tests use packed bitsets (one uint64 word per 64 states).
+    The points are stored sparse (CSR-like buffers: support indices, ``1 / p`` on the support,
+    row pointers), so that a sawtooth evaluation costs ``n_beliefs * nnz(points)``, not
+    ``n_beliefs * m * S``: ``phi_i(b) = min_{s in supp p_i} b[s] / p_i[s]`` is one gather, one
+    product and one ``minimum.reduceat``; a zero of b on the support gives the exact ``phi = 0``.
     """
 
     def __init__(self, fib: np.ndarray, capacity: int = 1024) -> None:
         self.fib = fib
         self.S = fib.shape[1]
         self.corner = fib.max(axis=0).copy()
-        W = (self.S + 63) // 64
-        self.P = np.zeros((capacity, self.S))
-        self.invP = np.zeros((capacity, self.S))
-        self.bits = np.zeros((capacity, W), dtype=np.uint64)
+        self.idx = np.zeros(capacity * 4, dtype=np.int64)
+        self.inv = np.zeros(capacity * 4)
+        self.pv = np.zeros(capacity * 4)  # the points' probabilities on their support
+        self.ptr = np.zeros(capacity + 1, dtype=np.int64)
         self.d = np.zeros(capacity)  # values - corner @ point  (< 0)
         self.v = np.zeros(capacity)
         self.m = 0
 
-    def value(self, B: np.ndarray) -> np.ndarray:
-        """Upper bound at beliefs ``B`` (n, S) -> (n,)."""
+    @property
+    def nnz(self) -> int:
+        """Stored nonzeros of all points."""
+        return int(self.ptr[self.m])
+
+    def first_point(self, nnz_max: int | None) -> int:
+        """Index of the oldest point such that the newer ones hold at most ``nnz_max`` nonzeros."""
+        if nnz_max is None or self.nnz <= nnz_max:
+            return 0
+        return int(np.searchsorted(self.ptr[: self.m + 1], self.nnz - nnz_max, side="left"))
+
+    def value(self, B: np.ndarray, nnz_max: int | None = None) -> np.ndarray:
+        """Upper bound at beliefs ``B`` (n, S) -> (n,).
+
+        ``nnz_max``: use only the newest points holding at most this many nonzeros (cheaper; any
+        subset of the points gives a valid, if looser, bound).
+        """
         fibv = (B @ self.fib.T).max(axis=1)
         base = B @ self.corner
-        m = self.m
-        if m:
-            base = base + self._saw(B)
+        m0 = self.first_point(nnz_max)
+        if self.m > m0:
+            base = base + self._saw(B, m0)
         return np.minimum(fibv, base)
 
-    def _saw(self, B: np.ndarray) -> np.ndarray:
-        """``min(0, min_i phi_i(b) d_i)`` per belief (n,).
+    def _phi(self, B: np.ndarray, m0: int = 0) -> np.ndarray:
+        """``phi_i(b)`` for every belief of ``B`` (n, S) and point ``i >= m0``: (n, m - m0)."""
+        lo, hi = self.ptr[m0], self.ptr[self.m]
+        X = B[:, self.idx[lo:hi]]
+        X *= self.inv[lo:hi]
+        return np.minimum.reduceat(X, self.ptr[m0 : self.m] - lo, axis=1)
 
-        ``phi_i(b) = min_s b[s] * invP[i, s]`` with ``invP = inf`` off the support of point i;
-        ``fmin`` skips the ``0 * inf = nan`` terms, and a zero of b on the support of point i gives
-        the exact ``phi = 0``. Sparse beliefs: candidates (support of point i inside support of b)
-        are found first with packed bitsets; dense beliefs: one broadcast product.
-        """
-        m, n = self.m, B.shape[0]
-        qbits = _support_bits(B > 0)
-        ok = ((self.bits[None, :m, :] & ~qbits[:, None, :]) == 0).all(axis=2)  # (n, m)
-        best = np.zeros(n)
-        ncand = int(np.count_nonzero(ok))
-        if ncand == 0:
-            return best
-        with np.errstate(invalid="ignore"):
-            if ncand > 0.3 * n * m:
-                step = max(1, (1 << 21) // (m * self.S))
-                for lo in range(0, n, step):
-                    ph = np.fmin.reduce(
-                        B[lo : lo + step, None, :] * self.invP[None, :m, :], axis=2
-                    )  # (n', m)
-                    best[lo : lo + step] = np.minimum((ph * self.d[None, :m]).min(axis=1), 0.0)
-            else:
-                jj, ii = np.nonzero(ok)
-                ph = np.fmin.reduce(B[jj] * self.invP[ii], axis=1)
-                np.minimum.at(best, jj, ph * self.d[ii])
+    def _saw(self, B: np.ndarray, m0: int = 0) -> np.ndarray:
+        """``min(0, min_{i >= m0} phi_i(b) d_i)`` per belief (n,), in memory-bounded chunks."""
+        n = B.shape[0]
+        best = np.empty(n)
+        step = max(1, _SAW_CHUNK // max(1, self.nnz - int(self.ptr[m0])))
+        d = self.d[m0 : self.m]
+        for lo in range(0, n, step):
+            ph = self._phi(B[lo : lo + step], m0)
+            best[lo : lo + step] = np.minimum((ph * d).min(axis=1), 0.0)
         return best
+
+    def points_dense(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """The stored points ``ids`` (default all) as dense rows (k, S)."""
+        m = self.m
+        ids = np.arange(m) if ids is None else np.asarray(ids)
+        out = np.zeros((ids.size, self.S))
+        for r, i in enumerate(ids):
+            lo, hi = self.ptr[i], self.ptr[i + 1]
+            out[r, self.idx[lo:hi]] = self.pv[lo:hi]
+        return out
+
+    def _point_corner_values(self) -> np.ndarray:
+        m, nz = self.m, self.nnz
+        if m == 0:
+            return np.zeros(0)
+        prod = self.pv[:nz] * self.corner[self.idx[:nz]]
+        return np.add.reduceat(prod, self.ptr[:m])
 
     def add(self, b: np.ndarray, v: float) -> None:
         """Record ``V*(b) <= v`` (the caller guarantees validity)."""
-        nz = b > 0
-        if nz.sum() == 1:  # a corner: tighten the corner value instead
-            s = int(np.argmax(b))
+        nzi = np.flatnonzero(b > 0)
+        if nzi.size == 1:  # a corner: tighten the corner value instead
+            s = int(nzi[0])
             if v < self.corner[s]:
                 self.corner[s] = v
-                self.d[: self.m] = self.v[: self.m] - self.P[: self.m] @ self.corner
+                self.d[: self.m] = self.v[: self.m] - self._point_corner_values()
             return
-        if self.m == self.P.shape[0]:
-            cap = 2 * self.m
-            for name in ("P", "invP", "bits", "d", "v"):
-                old = getattr(self, name)
-                new = np.zeros((cap,) + old.shape[1:], dtype=old.dtype)
-                new[: self.m] = old[: self.m]
-                setattr(self, name, new)
         d = v - b @ self.corner
         if d >= 0:
             return
-        self.P[self.m] = b
-        with np.errstate(divide="ignore"):
-            self.invP[self.m] = np.where(nz, 1.0 / np.where(nz, b, 1.0), np.inf)
-        self.bits[self.m] = _support_bits(nz[None])[0]
+        if self.m + 1 >= self.d.size:
+            self._grow_rows(2 * self.d.size)
+        nz = self.nnz
+        if nz + nzi.size > self.idx.size:
+            self._grow_nnz(max(2 * self.idx.size, nz + nzi.size))
+        pv = b[nzi]
+        self.idx[nz : nz + nzi.size] = nzi
+        self.pv[nz : nz + nzi.size] = pv
+        self.inv[nz : nz + nzi.size] = np.minimum(1.0 / np.maximum(pv, 1.0 / _INV_MAX), _INV_MAX)
         self.v[self.m] = v
         self.d[self.m] = d
         self.m += 1
+        self.ptr[self.m] = nz + nzi.size
 
-    def keep(self, idx: np.ndarray) -> None:
-        """Keep only the points ``idx`` (used by pruning)."""
-        n = idx.size
-        for name in ("P", "invP", "bits", "d", "v"):
+    def _grow_rows(self, cap: int) -> None:
+        for name in ("d", "v"):
+            old = getattr(self, name)
+            new = np.zeros(cap)
+            new[: old.size] = old
+            setattr(self, name, new)
+        ptr = np.zeros(cap + 1, dtype=np.int64)
+        ptr[: self.ptr.size] = self.ptr
+        self.ptr = ptr
+
+    def _grow_nnz(self, cap: int) -> None:
+        for name in ("idx", "inv", "pv"):
+            old = getattr(self, name)
+            new = np.zeros(cap, dtype=old.dtype)
+            new[: old.size] = old
+            setattr(self, name, new)
+
+    def keep(self, ids: np.ndarray) -> None:
+        """Keep only the points ``ids`` (increasing; used by pruning)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        lo, hi = self.ptr[ids], self.ptr[ids + 1]
+        lens = hi - lo
+        src = np.repeat(lo - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens) + np.arange(
+            int(lens.sum())
+        )
+        for name in ("idx", "inv", "pv"):
             arr = getattr(self, name)
-            arr[:n] = arr[idx]
-        self.m = n
+            arr[: src.size] = arr[src]
+        self.ptr[1 : ids.size + 1] = np.cumsum(lens)
+        self.v[: ids.size] = self.v[ids]
+        self.d[: ids.size] = self.d[ids]
+        self.m = int(ids.size)
 
     def prune(self) -> None:
         """Drop points that the other points (and the corners/FIB) already bound at least as well.
 
         A point whose value is >= the bound obtained without it is redundant; tested for all
         points at once against the full set minus itself (a conservative pass: a pair of
-        mutually-redundant identical points keeps the earlier one).
+        mutually-redundant identical points keeps the earlier one). Dropping points never breaks
+        validity (any subset of valid points gives a valid bound), only tightness.
         """
         m = self.m
         if m < 2:
             return
-        P = self.P[:m]
-        qbits = self.bits[:m]
-        ok = ((self.bits[None, :m, :] & ~qbits[:, None, :]) == 0).all(axis=2)  # (j, i)
-        np.fill_diagonal(ok, False)
-        jj, ii = np.nonzero(ok)
-        bound = np.minimum((P @ self.fib.T).max(axis=1), P @ self.corner)
-        if jj.size:
-            Pi = P[ii]
-            pm = Pi > 0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(pm, P[jj] / np.where(pm, Pi, 1.0), np.inf).min(1)
-            val = P[jj] @ self.corner + ratio * self.d[ii]
+        red = np.zeros(m, dtype=bool)
+        d = self.d[:m]
+        v = self.v[:m]
+        step = max(1, _SAW_CHUNK // max(1, self.nnz, self.S))
+        ii = np.arange(m)
+        for lo in range(0, m, step):
+            jj = np.arange(lo, min(m, lo + step))
+            P = self.points_dense(jj)
+            ph = self._phi(P)  # (c, m): phi_i(p_j)
+            val = (P @ self.corner)[:, None] + ph * d[None, :]
+            val[np.arange(jj.size), jj] = np.inf  # not itself
             # only let earlier-or-strictly-better points dominate, so ties keep one copy
-            strict = (val < self.v[jj] - 1e-12) | ((val <= self.v[jj] + 1e-12) & (ii < jj))
-            red = np.zeros(m, dtype=bool)
-            red[jj[strict]] = True
-        else:
-            red = np.zeros(m, dtype=bool)
-        red |= bound <= self.v[:m]
+            vj = v[jj][:, None]
+            strict = (val < vj - 1e-12) | ((val <= vj + 1e-12) & (ii[None, :] < jj[:, None]))
+            bound = np.minimum((P @ self.fib.T).max(axis=1), P @ self.corner)
+            red[jj] = strict.any(axis=1) | (bound <= v[jj])
         self.keep(np.nonzero(~red)[0])

@@ -93,6 +93,10 @@ class HSVIOptions:
     burst_beliefs: int = 300
     burst_rounds: int = 8
     burst_share: float = 0.1
+    trial_saw_nnz: int = 4096
+    """Nonzeros of the newest sawtooth points used for a trial's successor beliefs and the corner
+    backups (all points are used at b0 and at the belief being backed up). Any subset of the
+    points is a valid bound; the cap keeps a trial step's cost bounded when beliefs are dense."""
 
 
 class _Children:
@@ -102,9 +106,10 @@ class _Children:
 
 
 class _HSVI:
-    def __init__(self, k: _Kernel, opts: HSVIOptions) -> None:
+    def __init__(self, k: _Kernel, opts: HSVIOptions, clock: _Clock | None = None) -> None:
         self.k = k
         self.o = opts
+        self.clock = clock
         fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
         self.ub = _UpperBound(fib.vectors)
         self.al: _Alphas = _init_alphas(k)
@@ -114,11 +119,17 @@ class _HSVI:
         self.n_prune_ub = 1
 
     # ------------------------------------------------------------------ bounds
-    def ub_value(self, B: np.ndarray) -> np.ndarray:
-        """Upper bound at B (n, S), its work counted (FIB vectors, corners, sawtooth points)."""
-        self.al.work += B.shape[0] * (self.ub.fib.shape[0] + 1 + self.ub.m) * self.k.n_states
+    def ub_value(self, B: np.ndarray, cheap: bool = False) -> np.ndarray:
+        """Upper bound at B (n, S), its work counted (FIB vectors, corners, sawtooth points).
+
+        ``cheap``: only the newest sawtooth points, at most ``trial_saw_nnz`` nonzeros (used for
+        the many successor beliefs of a trial and of the corner backups; still a valid bound).
+        """
+        nnz_max = self.o.trial_saw_nnz if cheap else None
+        used = self.ub.nnz - int(self.ub.ptr[self.ub.first_point(nnz_max)])
+        self.al.work += B.shape[0] * ((self.ub.fib.shape[0] + 1) * self.k.n_states + 2 * used)
         self.al.work += _CALL
-        return self.ub.value(B)
+        return self.ub.value(B, nnz_max)
 
     def lb_value(self, B: np.ndarray) -> np.ndarray:
         """Lower bound at B (n, S), its work counted."""
@@ -139,7 +150,7 @@ class _HSVI:
         c = _Children()
         c.p, c.aa, c.oo, c.nb = pr, aa, oo, nb
         self.al.work += A * S * (k.n_observations + 1) + 2 * _CALL  # successor beliefs
-        c.U = self.ub_value(nb)
+        c.U = self.ub_value(nb, cheap=True)
         c.L = self.lb_value(nb)
         rb = b @ k.R
         c.qU = rb + k.gamma * np.bincount(aa, weights=pr * c.U, minlength=A)
@@ -188,7 +199,7 @@ class _HSVI:
             al.prune_at(B)
             self.n_prune_alpha = al.active.size
         if self.ub.m > self.o.prune_growth * self.n_prune_ub + 16:
-            al.work += self.ub.m * self.ub.m * self.k.n_states + 4 * _CALL  # dominance tests
+            al.work += self.ub.m * (2 * self.ub.nnz + self.k.n_states) + 4 * _CALL  # dominance tests
             self.ub.prune()
             self.n_prune_ub = max(1, self.ub.m)
 
@@ -208,7 +219,7 @@ class _HSVI:
         U0, L0 = self.bounds_at(b[None])
         gap = float(U0[0] - L0[0])
         for _ in range(self.o.max_depth):
-            if gap <= eps * gi:
+            if gap <= eps * gi or (self.clock is not None and self.clock.out):
                 break
             c = self.children(b)
             a = int(c.qU.argmax())
@@ -247,7 +258,7 @@ class _HSVI:
         self.batch_update(B)
         k = self.k
         self.batch_upper(np.eye(k.n_states))
-        cost = B.shape[0] * k.n_actions * k.n_observations * max(1, self.ub.m) * k.n_states
+        cost = B.shape[0] * k.n_actions * k.n_observations * (self.ub.nnz + k.n_states)
         if cost <= 2e5:
             self.batch_upper(B)
 
@@ -261,7 +272,7 @@ class _HSVI:
             ii, aa, oo = np.nonzero(p > 1e-15)
             pr = p[ii, aa, oo]
             nb = BT[aa, :, ii] * k.Z[aa, :, oo] / pr[:, None]
-            U = self.ub_value(nb)
+            U = self.ub_value(nb, cheap=True)
             q = Bb @ k.R
             np.add.at(q, (ii, aa), k.gamma * pr * U)
             new = q.max(axis=1)
@@ -271,7 +282,7 @@ class _HSVI:
 
 
 def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: int, opts):
-    h = _HSVI(k, opts)
+    h = _HSVI(k, opts, clock)
     U, L = h.bounds_at(k.b0[None])
     hist = [(clock.elapsed, float(L[0]), float(U[0]))]
     converged, msg = False, "iteration limit reached"
