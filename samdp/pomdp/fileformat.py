@@ -35,6 +35,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from samdp.pomdp.model import ROW_SUM_TOL, TabularPOMDP
 
@@ -72,6 +73,80 @@ _ROLES = {  # what each ':'-separated part of an entry names
     "R": ("actions", "states", "states", "observations"),
 }
 _MAX_DENSE = 200_000_000  # entries of the largest dense array the reader allocates
+_DENSE_REWARD_MAX = 20_000_000  # observation-dependent rewards: largest A*S*S*O reduced densely
+
+
+class _RowStore:
+    """The rows ``(a, s)`` of a T or O table as ``{column: value}`` dicts, filled entry by entry
+    (later entries override earlier ones): memory proportional to the entries the file sets, not
+    to ``A * S * n``. ``line[a, s]`` is the last line that set something in row ``(a, s)``."""
+
+    def __init__(self, A: int, S: int, n: int) -> None:
+        self.A, self.S, self.n = A, S, n
+        self.rows: list[dict[int, dict[int, float]]] = [{} for _ in range(A)]
+        self.line = np.zeros((A, S), dtype=np.int64)
+
+    @staticmethod
+    def _each(i, n: int):
+        return range(n) if isinstance(i, slice) else (int(i),)
+
+    def set(self, a, s, c, x: float, line: int) -> None:
+        """Entry ``(a, s, c) = x``; any of the three may be a ``*`` (a slice)."""
+        for aa in self._each(a, self.A):
+            ra = self.rows[aa]
+            for ss in self._each(s, self.S):
+                row = ra.setdefault(ss, {})
+                if isinstance(c, slice):
+                    row.update(dict.fromkeys(range(self.n), x))
+                else:
+                    row[int(c)] = x
+        self.line[a, s] = line
+
+    def set_row(self, a, s, vec: np.ndarray, line: int) -> None:
+        """Row ``(a, s)`` = ``vec`` (n,)."""
+        nz = np.flatnonzero(vec)
+        d = dict(zip(nz.tolist(), vec[nz].tolist(), strict=True))
+        for aa in self._each(a, self.A):
+            ra = self.rows[aa]
+            for ss in self._each(s, self.S):
+                ra[ss] = dict(d)
+        self.line[a, s] = line
+
+    def set_matrix(self, a, M: np.ndarray | None, line: int) -> None:
+        """Matrix of action(s) ``a`` = ``M`` (S, n); ``None``: the identity."""
+        for aa in self._each(a, self.A):
+            if M is None:
+                self.rows[aa] = {s: {s: 1.0} for s in range(self.S)}
+            else:
+                for s in range(self.S):
+                    self.set_row(aa, s, M[s], line)
+        self.line[a] = line
+
+    def sums(self) -> np.ndarray:
+        """Row sums (A, S)."""
+        out = np.zeros((self.A, self.S))
+        for a, ra in enumerate(self.rows):
+            for s, row in ra.items():
+                out[a, s] = sum(row.values())
+        return out
+
+    def csr(self) -> sp.csr_matrix:
+        """The table as CSR ``(S*A, n)``, row ``s*A + a`` (the model's layout)."""
+        r, c, v = [], [], []
+        A = self.A
+        for a, ra in enumerate(self.rows):
+            for s, row in ra.items():
+                r.extend([s * A + a] * len(row))
+                c.extend(row.keys())
+                v.extend(row.values())
+        M = sp.csr_matrix(
+            (np.asarray(v, dtype=np.float64), (np.asarray(r, np.int64), np.asarray(c, np.int64))),
+            shape=(self.S * A, self.n),
+        )
+        M.sum_duplicates()
+        M.eliminate_zeros()
+        M.sort_indices()
+        return M
 
 
 class PomdpFormatError(ValueError):
@@ -131,10 +206,8 @@ class _Parser:
         self.start: np.ndarray | None = None
         self.start_line: int | None = None
         self.reset_used_line: int | None = None
-        self.T: np.ndarray | None = None
-        self.Z: np.ndarray | None = None
-        self.t_line: np.ndarray | None = None
-        self.o_line: np.ndarray | None = None
+        self.T: _RowStore | None = None
+        self.Z: _RowStore | None = None
         self.last_line = {"T": None, "O": None}
         self.r_entries: list[tuple[int, tuple, str, np.ndarray]] = []
         self.n_lines = text.count("\n") + 1
@@ -348,14 +421,8 @@ class _Parser:
         if self.T is not None:
             return
         S, A, O = self.need_sizes(line)
-        if max(A * S * S, A * S * O) > _MAX_DENSE:
-            raise self.err(
-                f"problem too large for the dense reader (S={S}, A={A}, O={O})", line
-            )
-        self.T = np.zeros((A, S, S))
-        self.Z = np.zeros((A, S, O))
-        self.t_line = np.zeros((A, S), dtype=np.int64)
-        self.o_line = np.zeros((A, S), dtype=np.int64)
+        self.T = _RowStore(A, S, S)
+        self.Z = _RowStore(A, S, O)
 
     def parse_entry(self, key: _Tok) -> None:
         self.alloc(key.line)
@@ -389,8 +456,7 @@ class _Parser:
         a = idx[0]
         if len(idx) == 3:
             (x,) = self.numbers(vals, 1, label, line, prob=True)
-            self.T[a, idx[1], idx[2]] = x
-            self.t_line[a, idx[1]] = line
+            self.T.set(a, idx[1], idx[2], float(x), line)
         elif len(idx) == 2:
             if kw == "uniform":
                 row = np.full(S, 1.0 / S)
@@ -404,21 +470,24 @@ class _Parser:
                 raise self.err(f"'identity' is for whole matrices, not the row {label}", line)
             else:
                 row = self.numbers(vals, S, f"{label} (a row over next states)", line, prob=True)
-            self.T[a, idx[1], :] = row
-            self.t_line[a, idx[1]] = line
+            self.T.set_row(a, idx[1], row, line)
         else:
             if kw == "uniform":
+                self._dense_ok(S * S, label, line)
                 M = np.full((S, S), 1.0 / S)
             elif kw == "identity":
-                M = np.eye(S)
+                M = None
             elif kw == "reset":
                 raise self.err(f"'reset' is for rows (T: a : s reset), not {label}", line)
             else:
                 M = self.numbers(vals, S * S, f"{label} (an S x S matrix)", line, prob=True)
                 M = M.reshape(S, S)
-            self.T[a] = M
-            self.t_line[a] = line
+            self.T.set_matrix(a, M, line)
         self.last_line["T"] = line
+
+    def _dense_ok(self, n: int, label: str, line: int) -> None:
+        if n > _MAX_DENSE:
+            raise self.err(f"{label}: a dense matrix of {n} entries is too large to read", line)
 
     def entry_O(self, idx, vals, label, line, S, O) -> None:
         kw = self._keyword(vals)
@@ -427,8 +496,7 @@ class _Parser:
             raise self.err(f"'reset' is only meaningful for T: rows, not {label}", line)
         if len(idx) == 3:
             (x,) = self.numbers(vals, 1, label, line, prob=True)
-            self.Z[a, idx[1], idx[2]] = x
-            self.o_line[a, idx[1]] = line
+            self.Z.set(a, idx[1], idx[2], float(x), line)
         elif len(idx) == 2:
             if kw == "uniform":
                 row = np.full(O, 1.0 / O)
@@ -436,22 +504,21 @@ class _Parser:
                 raise self.err(f"'identity' is for whole matrices, not the row {label}", line)
             else:
                 row = self.numbers(vals, O, f"{label} (a row over observations)", line, prob=True)
-            self.Z[a, idx[1], :] = row
-            self.o_line[a, idx[1]] = line
+            self.Z.set_row(a, idx[1], row, line)
         else:
             if kw == "uniform":
+                self._dense_ok(S * O, label, line)
                 M = np.full((S, O), 1.0 / O)
             elif kw == "identity":
                 if S != O:
                     raise self.err(
                         f"'identity' in {label} needs as many observations as states", line
                     )
-                M = np.eye(S)
+                M = None
             else:
                 M = self.numbers(vals, S * O, f"{label} (an S x O matrix)", line, prob=True)
                 M = M.reshape(S, O)
-            self.Z[a] = M
-            self.o_line[a] = line
+            self.Z.set_matrix(a, M, line)
         self.last_line["O"] = line
 
     def entry_R(self, idx, vals, label, line, S, O) -> None:
@@ -469,12 +536,11 @@ class _Parser:
         self.r_entries.append((line, idx, label, data))
 
     # ------------------------------------------------------------------ assembly
-    def _rows(
-        self, M: np.ndarray, where: np.ndarray, kind: str, repairs: list[str]
-    ) -> None:
-        """Check/rescale rows of ``M`` (A, S, n) in place; ``where[a, s]``: last line setting it."""
+    def _rows(self, M: _RowStore, kind: str, repairs: list[str]) -> None:
+        """Check/rescale the rows of ``M`` in place; ``M.line[a, s]``: last line setting it."""
         sn, an = self.names["states"], self.names["actions"]
-        sums = M.sum(axis=2)
+        where = M.line
+        sums = M.sums()
         bad = np.abs(sums - 1.0) > FORMAT_TOLERANCE
         if bad.any() and not self.repair:
             a, s = (int(i) for i in np.argwhere(bad)[0])
@@ -501,15 +567,17 @@ class _Parser:
             )
         fixed_zero, fixed_scale = [], []
         for a, s in np.argwhere(bad):
+            row = M.rows[a].setdefault(int(s), {})
             if sums[a, s] <= 0.0:
+                row.clear()
                 if kind == "transition":
-                    M[a, s, :] = 0.0
-                    M[a, s, s] = 1.0
+                    row[int(s)] = 1.0
                 else:
-                    M[a, s, :] = 1.0 / M.shape[2]
+                    row.update(dict.fromkeys(range(M.n), 1.0 / M.n))
                 fixed_zero.append(f"(a={_nm(an, a)}, s={_nm(sn, s)})")
             else:
-                M[a, s, :] /= sums[a, s]
+                for j in row:
+                    row[j] /= sums[a, s]
                 fixed_scale.append(f"(a={_nm(an, a)}, s={_nm(sn, s)}, sum {sums[a, s]:.6g})")
         if fixed_zero:
             how = "self-loops" if kind == "transition" else "uniform over observations"
@@ -526,7 +594,10 @@ class _Parser:
         if off.any():
             self.rescaled[kind] = int(off.sum())
             self.max_dev = max(self.max_dev, float(np.abs(sums[off] - 1.0).max()))
-            M[off] /= sums[off][:, None]
+            for a, s in np.argwhere(off):
+                row = M.rows[a][int(s)]
+                for j in row:
+                    row[j] /= sums[a, s]
 
     def finish(self) -> TabularPOMDP:
         if self.gamma is None:
@@ -534,8 +605,9 @@ class _Parser:
         S, A, O = self.need_sizes(self.n_lines)
         self.alloc(self.n_lines)
         repairs: list[str] = []
-        self._rows(self.T, self.t_line, "transition", repairs)
-        self._rows(self.Z, self.o_line, "observation", repairs)
+        self._rows(self.T, "transition", repairs)
+        self._rows(self.Z, "observation", repairs)
+        T, Z = self.T.csr(), self.Z.csr()
         b0 = np.full(S, 1.0 / S) if self.start is None else self.start.copy()
         total = b0.sum()
         if abs(total - 1.0) > FORMAT_TOLERANCE:
@@ -551,7 +623,7 @@ class _Parser:
             self.rescaled["start"] = 1
             self.max_dev = max(self.max_dev, abs(total - 1.0))
             b0 /= total
-        R = self.rewards(S, A, O)
+        R = self.rewards(S, A, O, T, Z)
         if self.cost:
             R = -R
         # stacklevel 4: finish <- parse <- read_pomdp/parse_pomdp <- the caller
@@ -574,8 +646,8 @@ class _Parser:
             )
         try:
             return TabularPOMDP(
-                self.T.transpose(1, 0, 2),
-                self.Z.transpose(1, 0, 2),
+                T,
+                Z,
                 R,
                 self.gamma,
                 b0,
@@ -586,12 +658,13 @@ class _Parser:
         except ValueError as e:  # should not happen after the checks above; keep the location
             raise self.err(str(e), None) from e
 
-    def rewards(self, S: int, A: int, O: int) -> np.ndarray:
+    def rewards(self, S: int, A: int, O: int, T: sp.csr_matrix, Z: sp.csr_matrix) -> np.ndarray:
         """Apply the R: entries in order (later overrides) and reduce to ``R[s, a]``.
 
-        The reward tensor is kept only as detailed as the entries need: ``(A, S)`` when no entry
-        names an end state or observation, ``(A, S, S)`` when none names an observation, else
-        ``(A, S, S, O)``.
+        ``T`` and ``Z`` are the CSR tables (rows ``s*A + a``). The reward table is kept only as
+        detailed as the entries need: ``(A, S)`` when no entry names an end state or
+        observation; per-row overrides of single end states (sparse) when none names an
+        observation; else dense ``(A, S, S, O)``, for problems up to ``_DENSE_REWARD_MAX``.
         """
         def star(i) -> bool:
             return isinstance(i, slice)
@@ -603,14 +676,30 @@ class _Parser:
                 R2[idx[0], idx[1]] = data[0]
             return R2.T.copy()
         if all(len(idx) == 4 and star(idx[3]) for _, idx, _, _ in entries):
-            R3 = np.zeros((A, S, S))
+            # base[a, s] for "s' = *", then overrides {s': value} per row (a, s)
+            base = np.zeros((A, S))
+            over: dict[tuple[int, int], dict[int, float]] = {}
+            each = _RowStore._each
             for _, idx, _, data in entries:
-                R3[idx[0], idx[1], idx[2]] = data[0]
-            return np.einsum("ast,ast->sa", self.T, R3)
-        if A * S * S * O > _MAX_DENSE:
+                if star(idx[2]):
+                    base[idx[0], idx[1]] = data[0]
+                    for a in each(idx[0], A):
+                        for s in each(idx[1], S):
+                            over.pop((a, s), None)
+                else:
+                    for a in each(idx[0], A):
+                        for s in each(idx[1], S):
+                            over.setdefault((a, s), {})[int(idx[2])] = float(data[0])
+            R = base.T.copy()  # rows of T sum to 1
+            for (a, s), d in over.items():
+                row = T.getrow(s * A + a)
+                vals = dict(zip(row.indices.tolist(), row.data.tolist(), strict=True))
+                R[s, a] += sum(vals.get(t, 0.0) * (v - base[a, s]) for t, v in d.items())
+            return R
+        if A * S * S * O > _DENSE_REWARD_MAX:
             raise self.err(
                 "rewards depend on the observation and the problem is too large for the dense "
-                "reward reduction",
+                f"reward reduction (A*S*S*O = {A * S * S * O} > {_DENSE_REWARD_MAX})",
                 entries[0][0],
             )
         R4 = np.zeros((A, S, S, O))
@@ -621,7 +710,9 @@ class _Parser:
                 R4[idx[0], idx[1], idx[2], :] = data
             else:
                 R4[idx[0], idx[1], :, :] = data
-        return np.einsum("ast,ato,asto->sa", self.T, self.Z, R4)
+        Td = T.toarray().reshape(S, A, S).transpose(1, 0, 2)
+        Zd = Z.toarray().reshape(S, A, O).transpose(1, 0, 2)
+        return np.einsum("ast,ato,asto->sa", Td, Zd, R4)
 
 
 def _nm(names: tuple[str, ...] | None, i) -> str:

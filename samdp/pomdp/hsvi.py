@@ -117,6 +117,7 @@ class _HSVI:
         self.Bkeys = {np.round(k.b0, 10).tobytes()}
         self.n_prune_alpha = self.al.active.size
         self.n_prune_ub = 1
+        self.corner_next = 0
 
     # ------------------------------------------------------------------ bounds
     def ub_value(self, B: np.ndarray, cheap: bool = False) -> np.ndarray:
@@ -257,10 +258,22 @@ class _HSVI:
         B = np.asarray(self.Bstore)[::-1]
         self.batch_update(B)
         k = self.k
-        self.batch_upper(np.eye(k.n_states))
+        self.corner_upper()
         cost = B.shape[0] * k.n_actions * k.n_observations * (self.ub.nnz + k.n_states)
         if cost <= 2e5:
             self.batch_upper(B)
+
+    def corner_upper(self) -> None:
+        """Upper-bound backups of the corners e_s: all of them when ``S * A * O <= 2^15``, else
+        the next ``2^12 / (A * O)`` corners in turn (so a sweep's cost stays bounded)."""
+        k = self.k
+        S, per = k.n_states, k.n_actions * k.n_observations
+        n = S if S * per <= 1 << 15 else max(1, (1 << 12) // per)
+        ids = (self.corner_next + np.arange(min(n, S))) % S
+        self.corner_next = int((ids[-1] + 1) % S)
+        E = np.zeros((ids.size, S))
+        E[np.arange(ids.size), ids] = 1.0
+        self.batch_upper(E)
 
     def batch_upper(self, B: np.ndarray) -> None:
         """Upper-bound backups at the beliefs B (n, S), in chunks; improved values are added."""
