@@ -144,7 +144,7 @@ class _HSVI:
         k = self.k
         A, S = k.n_actions, k.n_states
         bt = np.asarray(k.TT_stack @ b).reshape(A, S)
-        p = np.einsum("as,aso->ao", bt, k.Z)
+        p = np.matmul(bt[:, None, :], k.Z)[:, 0, :]
         aa, oo = np.nonzero(p > 1e-15)
         pr = p[aa, oo]
         nb = bt[aa] * k.Z[aa, :, oo] / pr[:, None]

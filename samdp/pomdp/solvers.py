@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bounds import _kernel, _require_discounted, fast_informed_bound
-from .pointbased import _Clock, _run_pointbased
+from .pointbased import _Clock, _run_pointbased, certified_bounds
 
 __all__ = ["SolveResult", "PlanGraph", "solve", "METHODS"]
 
@@ -265,11 +265,11 @@ def solve(
     vecs = al.matrix.copy()
     n = al.n
     plans = PlanGraph(al.vec[:n].copy(), al.act[:n].copy(), al.succ[:n].copy(), al.active.copy())
-    lb = float((vecs @ k.b0).max())
+    lb, ub = certified_bounds(k, al, float(H[-1, 2]))  # true in floating point
     return SolveResult(
         method=method,
         lower_bound=lb,
-        upper_bound=float(H[-1, 2]),
+        upper_bound=ub,
         alpha_vectors=vecs,
         actions=al.act[al.active].copy(),
         elapsed=clock.elapsed,

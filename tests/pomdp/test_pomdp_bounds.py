@@ -185,3 +185,47 @@ def test_kernel_layout():
     np.testing.assert_allclose(
         (k.TT_stack @ p.initial_belief).reshape(2, 5), np.einsum("s,sat->at", p.initial_belief, T)
     )
+
+
+def _exact_mdp_value(T, R, gamma, s0):
+    """V*(s0) of a fully observable 2-state MDP in exact rationals (all 4 deterministic policies;
+    the floats of T, R and gamma are taken as the exact numbers they are)."""
+    from fractions import Fraction
+    from itertools import product
+
+    g = Fraction(gamma)
+    best = None
+    for pol in product(range(T.shape[1]), repeat=2):
+        P = [[Fraction(T[s, pol[s], t]) for t in range(2)] for s in range(2)]
+        r = [Fraction(R[s, pol[s]]) for s in range(2)]
+        # (I - g P) v = r, by Cramer's rule
+        a, b = 1 - g * P[0][0], -g * P[0][1]
+        c, d = -g * P[1][0], 1 - g * P[1][1]
+        det = a * d - b * c
+        v = [(r[0] * d - b * r[1]) / det, (a * r[1] - c * r[0]) / det]
+        best = v[s0] if best is None else max(best, v[s0])
+    return best
+
+
+@pytest.mark.parametrize("method", ["hsvi", "perseus"])
+@pytest.mark.parametrize("gamma", [0.9, 0.999, 1 - 1e-6])
+@pytest.mark.parametrize("scale", [1.0, 1e12])
+def test_reported_bounds_hold_in_exact_arithmetic(method, gamma, scale):
+    """Fully observable 2-state problems from a known state: the POMDP value is the MDP value,
+    computed exactly in rationals; the reported bounds must bracket it as exact numbers (not
+    only within a tolerance), up to gamma = 1 - 1e-6 and rewards of 1e12."""
+    from fractions import Fraction
+
+    from samdp.pomdp import TabularPOMDP, solve
+
+    rng = np.random.default_rng(int(gamma * 1e6) + int(scale))
+    for _ in range(3):
+        T = rng.dirichlet(np.ones(2), size=(2, 2))
+        R = rng.normal(size=(2, 2)) * scale / 3.0
+        Z = np.broadcast_to(np.eye(2)[:, None, :], (2, 2, 2))
+        p = TabularPOMDP(T, Z, R, gamma, np.array([1.0, 0.0]))
+        res = solve(p, method=method, time_limit=5.0, target_gap=0.0, max_iter=30)
+        v = _exact_mdp_value(T, R, gamma, 0)
+        assert Fraction(res.lower_bound) <= v <= Fraction(res.upper_bound), (
+            res.lower_bound, float(v), res.upper_bound
+        )
