@@ -10,12 +10,21 @@ Timing: CPU seconds (``time.process_time``), as SARSOP's log; BLAS is limited to
 CPU time is single-core time. The clock starts before the solver compiles the model (the file is
 read before). SARSOP logs in units of 0.01 s; a logged 0 is counted as 0.01 s in the ratio.
 
+Then the generated problems of ``samdp.pomdp.generators`` (Tag, noisy mazes at discount 0.99 and
+0.999, RockSample(5, 7)): bounds and controller values only (no SARSOP curve), and the
+end-to-end RockSample(7, 8) check: write its ``.pomdp`` file, read it back, solve and evaluate the
+controller within 60 s in all, compared with the published 21.27 (HSVI2; SARSOP 21.47).
+
+The upper-bound column ``gap/S`` is our gap over SARSOP's 20 s gap, where SARSOP's gap is below
+10% of its value (else ``-``).
+
 mini-hall2 is malformed on purpose (a transition row sums to 0): it is read with
 ``repair=True`` (zero rows become self-loops, with a warning) and reported as "repaired".
 
 Usage::
 
     python bench/pomdp_solvers.py [--time-limit 20] [--methods hsvi,perseus,pbvi] [--files a,b]
+        [--no-generated]
 """
 
 from __future__ import annotations
@@ -37,7 +46,8 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from samdp.pomdp.fileformat import read_pomdp  # noqa: E402
+from samdp.pomdp.fileformat import read_pomdp, write_pomdp  # noqa: E402
+from samdp.pomdp.generators import noisy_maze, rocksample, tag  # noqa: E402
 from samdp.pomdp.solvers import solve  # noqa: E402
 
 SARSOP_TICK = 0.01  # resolution of SARSOP's log, seconds
@@ -73,6 +83,7 @@ def main() -> None:
     ap.add_argument("--methods", default="hsvi,perseus,pbvi")
     ap.add_argument("--files", default="", help="comma-separated file names (default: all)")
     ap.add_argument("--fsc-nodes-max", type=int, default=200_000)
+    ap.add_argument("--no-generated", action="store_true", help="only the shared files")
     args = ap.parse_args()
 
     shared = shared_dir()
@@ -86,7 +97,7 @@ def main() -> None:
     head = (
         f"{'file':18s} {'method':8s} {'lower':>10s} {'upper':>10s} {'S-lower':>9s} "
         f"{'S-upper':>9s} {'target':>9s} {'t_ours':>7s} {'t_SARSOP':>8s} {'ratio':>6s} "
-        f"{'fsc_val':>10s} {'nodes':>6s} {'fsc_ok':>6s}"
+        f"{'fsc_val':>10s} {'nodes':>6s} {'fsc_ok':>6s} {'gap/S':>6s}"
     )
     print(f"# time limit {args.time_limit} s per run, CPU seconds, 1 BLAS thread")
     print(head)
@@ -110,6 +121,8 @@ def main() -> None:
             s_lo, s_up = f"{cur[-1, 1]:9.4f}", f"{cur[-1, 2]:9.4f}"
         else:
             target, t_s, s_lo, s_up = None, None, "   failed", "   failed"
+        s_gap = cur[-1, 2] - cur[-1, 1] if cur is not None else None
+        gap_ok = s_gap is not None and s_gap < 0.1 * abs(cur[-1, 1])
         for m in methods:
             res = solve(
                 pomdp, method=m, time_limit=args.time_limit, target_gap=1e-3,
@@ -125,12 +138,13 @@ def main() -> None:
                 nodes, fv = 0, float("nan")
                 print(f"  fsc failed: {e}")
             ok = fv >= res.lower_bound - 0.01 * abs(res.lower_bound)
+            gr = res.gap / max(s_gap, 1e-12) if gap_ok else None
             summary.append((f.name, m, ratio, ok))
             print(
                 f"{f.name:18s} {m:8s} {res.lower_bound:10.4f} {res.upper_bound:10.4f} {s_lo} "
                 f"{s_up} {_f(target, 9, 4, 'n/a')} {_f(t_o, 7, 2, '-')} "
                 f"{_f(t_s, 8, 2, 'n/a')} {_f(ratio, 6, 2, '-')} "
-                f"{fv:10.4f} {nodes:6d} {'yes' if ok else 'NO':>6s}{note}",
+                f"{fv:10.4f} {nodes:6d} {'yes' if ok else 'NO':>6s} {_f(gr, 6, 2, '-')}{note}",
                 flush=True,
             )
             note = ""
@@ -144,6 +158,54 @@ def main() -> None:
             f"{sum(r <= 1 for r in rs)}, <= 2 on {sum(r <= 2 for r in rs)}; not reached {miss}; "
             f"FSC ok on {sum(ok for (_, mm, _, ok) in summary if mm == m)}"
         )
+
+    if not args.no_generated:
+        generated(args.time_limit, methods)
+
+
+GENERATED = {
+    "tag": lambda: tag(),
+    "maze(12, 0.99)": lambda: noisy_maze(12, gamma=0.99, seed=0),
+    "maze(16, 0.999)": lambda: noisy_maze(16, gamma=0.999, seed=0),
+    "rocksample(5, 7)": lambda: rocksample(5, 7),
+}
+RS78_PUBLISHED = 21.27  # HSVI2's value for RockSample(7, 8) (Smith & Simmons 2005; SARSOP 21.47)
+
+
+def generated(time_limit: float, methods: list[str]) -> None:
+    """The generated problems, then the 60 s end-to-end RockSample(7, 8) check."""
+    import tempfile
+
+    print()
+    print(f"{'problem':18s} {'method':8s} {'S':>6s} {'lower':>10s} {'upper':>10s} {'fsc_val':>10s}")
+    for name, make in GENERATED.items():
+        p = make()
+        for m in methods:
+            res = solve(p, method=m, time_limit=time_limit, timer=time.process_time)
+            fv = res.fsc().value(p)
+            print(
+                f"{name:18s} {m:8s} {p.n_states:6d} {res.lower_bound:10.4f} "
+                f"{res.upper_bound:10.4f} {fv:10.4f}",
+                flush=True,
+            )
+    budget = 60.0
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "rocksample_7_8.pomdp"
+        write_pomdp(rocksample(7, 8), f)
+        t0 = time.process_time()
+        p = read_pomdp(f)
+        t_read = time.process_time() - t0
+        reserve = 6.0  # controller extraction and exact evaluation
+        res = solve(p, time_limit=budget - t_read - reserve, timer=time.process_time)
+        t_solve = time.process_time() - t0 - t_read
+        fv = res.fsc().value(p)
+        total = time.process_time() - t0
+    print(
+        f"RockSample(7, 8) end to end: read {t_read:.1f} s, solve {t_solve:.1f} s, total with the "
+        f"controller's evaluation {total:.1f} s (budget {budget:.0f} s); lower {res.lower_bound:.3f}, "
+        f"upper {res.upper_bound:.3f}, controller {fv:.3f}; published {RS78_PUBLISHED} "
+        f"({100 * (res.lower_bound / RS78_PUBLISHED - 1):+.1f}%)"
+    )
 
 
 if __name__ == "__main__":

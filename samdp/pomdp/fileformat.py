@@ -32,7 +32,7 @@ import os
 import re
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -173,17 +173,17 @@ class PomdpFormatWarning(UserWarning):
     tolerance, or (with ``repair=True``) rows repaired. One warning per file, saying what."""
 
 
-@dataclass(frozen=True)
-class _Tok:
+class _Tok(NamedTuple):
     text: str
     line: int
 
 
 def _tokenize(text: str) -> list[_Tok]:
     toks: list[_Tok] = []
+    findall = _TOKEN_RE.findall
     for i, raw in enumerate(text.splitlines(), start=1):
-        body = raw.split("#", 1)[0]
-        toks.extend(_Tok(m.group(0), i) for m in _TOKEN_RE.finditer(body))
+        body = raw.split("#", 1)[0] if "#" in raw else raw
+        toks.extend([_Tok(t, i) for t in findall(body)])
     return toks
 
 
