@@ -16,6 +16,10 @@ Departures from the papers, each for speed in numpy:
   product), and every ``sweep_every`` trials all stored beliefs are backed up as batches in
   reverse order of discovery: cheap in numpy, and it propagates value faster than single-belief
   backups alone.
+- A trial's successor beliefs are bounded with the newest sawtooth points only (at most
+  ``trial_saw_nnz`` nonzeros; still a valid bound), the points are stored sparse, and the
+  corners' upper-bound backups of a sweep are capped (round robin over the corners on large
+  models): the cost of a trial step stays bounded when beliefs are dense or S is large.
 - Alpha vectors are pruned to those that are maximal at some stored belief (SARSOP-like pruning
   by the sampled belief set); sawtooth points that other points dominate are dropped.
 """
@@ -49,6 +53,13 @@ __all__ = ["HSVIOptions"]
 class HSVIOptions:
     """Settings of the heuristic-search solver.
 
+    One set of defaults for every problem. They were chosen on 13 public Cassandra benchmark
+    files (1d, 4x3.95, 4x4.95, cheese.95, hallway, hallway2, mini-hall2, network, shuttle.95,
+    tiger-grid, tiger.95, mit, iff: 2 to 204 states, discount 0.75 to 0.999) and checked on
+    problems outside that set, the generators of :mod:`samdp.pomdp.generators` (Tag, 870
+    states; RockSample(5, 7) and (7, 8), 3,201 and 12,545 states; noisy mazes at discount 0.99
+    and 0.999); ``bench/pomdp_solvers.py`` runs both sets.
+
     Attributes
     ----------
     zeta : float
@@ -76,7 +87,13 @@ class HSVIOptions:
         three rounds (values move about one belief-tree level per round), or once its counted
         work exceeds ``burst_share`` of the time limit's nominal work (``time_limit *
         WORK_PER_SECOND``). Cheap, and on small problems it finds the optimal controller before
-        the first trial ends. The defaults (300, 8) were tuned on the shared benchmark files.
+        the first trial ends.
+    trial_saw_nnz : int
+        Nonzeros of the newest sawtooth points used to bound a trial's successor beliefs and
+        the corners' backups (all points are used at b0 and at the belief being backed up).
+        Any subset of the points is a valid bound; with dense beliefs (noisy sensors) the full
+        sawtooth made a trial step cost ``A * O * nnz(points)`` and starved the lower bound
+        (on mit, 204 states at discount 0.99: 8 trials in 20 s).
     burst_share : float
         Work budget of that burst, as a fraction of ``time_limit * WORK_PER_SECOND`` (about the
         fraction of the time limit on a quiet machine; a result depends on ``time_limit`` only
@@ -94,9 +111,6 @@ class HSVIOptions:
     burst_rounds: int = 8
     burst_share: float = 0.1
     trial_saw_nnz: int = 4096
-    """Nonzeros of the newest sawtooth points used for a trial's successor beliefs and the corner
-    backups (all points are used at b0 and at the belief being backed up). Any subset of the
-    points is a valid bound; the cap keeps a trial step's cost bounded when beliefs are dense."""
 
 
 class _Children:
