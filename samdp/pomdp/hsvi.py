@@ -16,6 +16,10 @@ Departures from the papers, each for speed in numpy:
   product), and every ``sweep_every`` trials all stored beliefs are backed up as batches in
   reverse order of discovery: cheap in numpy, and it propagates value faster than single-belief
   backups alone.
+- A trial's successor beliefs are bounded with the newest sawtooth points only (at most
+  ``trial_saw_nnz`` nonzeros; still a valid bound), the points are stored sparse, and the
+  corners' upper-bound backups of a sweep are capped (round robin over the corners on large
+  models): the cost of a trial step stays bounded when beliefs are dense or S is large.
 - Alpha vectors are pruned to those that are maximal at some stored belief (SARSOP-like pruning
   by the sampled belief set); sawtooth points that other points dominate are dropped.
 """
@@ -31,7 +35,6 @@ from .pointbased import (
     _CALL,
     WORK_PER_SECOND,
     _Alphas,
-    _argmax_max_rows,
     _Backup,
     _backup,
     _Clock,
@@ -49,6 +52,13 @@ __all__ = ["HSVIOptions"]
 @dataclass(frozen=True)
 class HSVIOptions:
     """Settings of the heuristic-search solver.
+
+    One set of defaults for every problem. They were chosen on 13 public Cassandra benchmark
+    files (1d, 4x3.95, 4x4.95, cheese.95, hallway, hallway2, mini-hall2, network, shuttle.95,
+    tiger-grid, tiger.95, mit, iff: 2 to 204 states, discount 0.75 to 0.999) and checked on
+    problems outside that set, the generators of :mod:`samdp.pomdp.generators` (Tag, 870
+    states; RockSample(5, 7) and (7, 8), 3,201 and 12,545 states; noisy mazes at discount 0.99
+    and 0.999); ``bench/pomdp_solvers.py`` runs both sets.
 
     Attributes
     ----------
@@ -77,7 +87,13 @@ class HSVIOptions:
         three rounds (values move about one belief-tree level per round), or once its counted
         work exceeds ``burst_share`` of the time limit's nominal work (``time_limit *
         WORK_PER_SECOND``). Cheap, and on small problems it finds the optimal controller before
-        the first trial ends. The defaults (300, 8) were tuned on the shared benchmark files.
+        the first trial ends.
+    trial_saw_nnz : int
+        Nonzeros of the newest sawtooth points used to bound a trial's successor beliefs and
+        the corners' backups (all points are used at b0 and at the belief being backed up).
+        Any subset of the points is a valid bound; with dense beliefs (noisy sensors) the full
+        sawtooth made a trial step cost ``A * O * nnz(points)`` and starved the lower bound
+        (on mit, 204 states at discount 0.99: 8 trials in 20 s).
     burst_share : float
         Work budget of that burst, as a fraction of ``time_limit * WORK_PER_SECOND`` (about the
         fraction of the time limit on a quiet machine; a result depends on ``time_limit`` only
@@ -94,6 +110,7 @@ class HSVIOptions:
     burst_beliefs: int = 300
     burst_rounds: int = 8
     burst_share: float = 0.1
+    trial_saw_nnz: int = 4096
 
 
 class _Children:
@@ -103,9 +120,10 @@ class _Children:
 
 
 class _HSVI:
-    def __init__(self, k: _Kernel, opts: HSVIOptions) -> None:
+    def __init__(self, k: _Kernel, opts: HSVIOptions, clock: _Clock | None = None) -> None:
         self.k = k
         self.o = opts
+        self.clock = clock
         fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
         self.ub = _UpperBound(fib.vectors)
         self.al: _Alphas = _init_alphas(k)
@@ -113,13 +131,20 @@ class _HSVI:
         self.Bkeys = {np.round(k.b0, 10).tobytes()}
         self.n_prune_alpha = self.al.active.size
         self.n_prune_ub = 1
+        self.corner_next = 0
 
     # ------------------------------------------------------------------ bounds
-    def ub_value(self, B: np.ndarray) -> np.ndarray:
-        """Upper bound at B (n, S), its work counted (FIB vectors, corners, sawtooth points)."""
-        self.al.work += B.shape[0] * (self.ub.fib.shape[0] + 1 + self.ub.m) * self.k.n_states
+    def ub_value(self, B: np.ndarray, cheap: bool = False) -> np.ndarray:
+        """Upper bound at B (n, S), its work counted (FIB vectors, corners, sawtooth points).
+
+        ``cheap``: only the newest sawtooth points, at most ``trial_saw_nnz`` nonzeros (used for
+        the many successor beliefs of a trial and of the corner backups; still a valid bound).
+        """
+        nnz_max = self.o.trial_saw_nnz if cheap else None
+        used = self.ub.nnz - int(self.ub.ptr[self.ub.first_point(nnz_max)])
+        self.al.work += B.shape[0] * ((self.ub.fib.shape[0] + 1) * self.k.n_states + 2 * used)
         self.al.work += _CALL
-        return self.ub.value(B)
+        return self.ub.value(B, nnz_max)
 
     def lb_value(self, B: np.ndarray) -> np.ndarray:
         """Lower bound at B (n, S), its work counted."""
@@ -133,14 +158,14 @@ class _HSVI:
         k = self.k
         A, S = k.n_actions, k.n_states
         bt = np.asarray(k.TT_stack @ b).reshape(A, S)
-        p = np.einsum("as,aso->ao", bt, k.Z)
+        p = np.matmul(bt[:, None, :], k.Z)[:, 0, :]
         aa, oo = np.nonzero(p > 1e-15)
         pr = p[aa, oo]
         nb = bt[aa] * k.Z[aa, :, oo] / pr[:, None]
         c = _Children()
         c.p, c.aa, c.oo, c.nb = pr, aa, oo, nb
         self.al.work += A * S * (k.n_observations + 1) + 2 * _CALL  # successor beliefs
-        c.U = self.ub_value(nb)
+        c.U = self.ub_value(nb, cheap=True)
         c.L = self.lb_value(nb)
         rb = b @ k.R
         c.qU = rb + k.gamma * np.bincount(aa, weights=pr * c.U, minlength=A)
@@ -189,7 +214,7 @@ class _HSVI:
             al.prune_at(B)
             self.n_prune_alpha = al.active.size
         if self.ub.m > self.o.prune_growth * self.n_prune_ub + 16:
-            al.work += self.ub.m * self.ub.m * self.k.n_states + 4 * _CALL  # dominance tests
+            al.work += self.ub.m * (2 * self.ub.nnz + self.k.n_states) + 4 * _CALL  # dominance tests
             self.ub.prune()
             self.n_prune_ub = max(1, self.ub.m)
 
@@ -209,7 +234,7 @@ class _HSVI:
         U0, L0 = self.bounds_at(b[None])
         gap = float(U0[0] - L0[0])
         for _ in range(self.o.max_depth):
-            if gap <= eps * gi:
+            if gap <= eps * gi or (self.clock is not None and self.clock.out):
                 break
             c = self.children(b)
             a = int(c.qU.argmax())
@@ -247,10 +272,22 @@ class _HSVI:
         B = np.asarray(self.Bstore)[::-1]
         self.batch_update(B)
         k = self.k
-        self.batch_upper(np.eye(k.n_states))
-        cost = B.shape[0] * k.n_actions * k.n_observations * max(1, self.ub.m) * k.n_states
+        self.corner_upper()
+        cost = B.shape[0] * k.n_actions * k.n_observations * (self.ub.nnz + k.n_states)
         if cost <= 2e5:
             self.batch_upper(B)
+
+    def corner_upper(self) -> None:
+        """Upper-bound backups of the corners e_s: all of them when ``S * A * O <= 2^15``, else
+        the next ``2^12 / (A * O)`` corners in turn (so a sweep's cost stays bounded)."""
+        k = self.k
+        S, per = k.n_states, k.n_actions * k.n_observations
+        n = S if S * per <= 1 << 15 else max(1, (1 << 12) // per)
+        ids = (self.corner_next + np.arange(min(n, S))) % S
+        self.corner_next = int((ids[-1] + 1) % S)
+        E = np.zeros((ids.size, S))
+        E[np.arange(ids.size), ids] = 1.0
+        self.batch_upper(E)
 
     def batch_upper(self, B: np.ndarray) -> None:
         """Upper-bound backups at the beliefs B (n, S), in chunks; improved values are added."""
@@ -262,7 +299,7 @@ class _HSVI:
             ii, aa, oo = np.nonzero(p > 1e-15)
             pr = p[ii, aa, oo]
             nb = BT[aa, :, ii] * k.Z[aa, :, oo] / pr[:, None]
-            U = self.ub_value(nb)
+            U = self.ub_value(nb, cheap=True)
             q = Bb @ k.R
             np.add.at(q, (ii, aa), k.gamma * pr * U)
             new = q.max(axis=1)
@@ -272,7 +309,7 @@ class _HSVI:
 
 
 def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: int, opts):
-    h = _HSVI(k, opts)
+    h = _HSVI(k, opts, clock)
     U, L = h.bounds_at(k.b0[None])
     hist = [(clock.elapsed, float(L[0]), float(U[0]))]
     converged, msg = False, "iteration limit reached"
@@ -324,5 +361,3 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
             break
     return h.al, hist, converged, msg, np.asarray(h.Bstore), h
 
-
-_ = _argmax_max_rows
