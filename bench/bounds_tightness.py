@@ -15,7 +15,7 @@ import time
 
 import torch
 
-from samdp.deep.bounds import METHODS, compute_bounds
+from samdp.deep.bounds import BOUND_METHODS, compute_bounds
 from samdp.deep.networks import MLPPolicyNet
 from samdp.deep.sa_reg import sa_regularizer_convex, sa_regularizer_sgld
 
@@ -52,8 +52,8 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|---|")
         for eps in (0.01, 0.05, 0.075, 0.15, 0.3):
             with torch.no_grad():
-                w = [compute_bounds(net, obs, eps, method=m).width.mean().item() for m in METHODS]
-                r = [sa_regularizer_convex(net, None, obs, eps, method=m).item() for m in METHODS]
+                w = [compute_bounds(net, obs, eps, method=m).width.mean().item() for m in BOUND_METHODS]
+                r = [sa_regularizer_convex(net, None, obs, eps, method=m).item() for m in BOUND_METHODS]
             g = torch.Generator().manual_seed(0)
             s = sa_regularizer_sgld(net, None, obs, eps, steps=10, generator=g).item()
             print(f"| {eps} | " + " | ".join(f"{v:.4g}" for v in w + r + [s]) + " |")
@@ -61,7 +61,7 @@ def main() -> None:
           f"{args.threads} thread(s)")
     print("| method | bounds (no grad) | regulariser forward+backward |")
     print("|---|---|---|")
-    for m in METHODS:
+    for m in BOUND_METHODS:
         def fwd(m=m):
             with torch.no_grad():
                 compute_bounds(net, obs, 0.075, method=m)

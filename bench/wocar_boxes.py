@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from samdp.deep.bounds import METHODS
+from samdp.deep.bounds import BOUND_METHODS
 from samdp.deep.policy import load_agent
 from samdp.deep.wocar import action_box
 
@@ -64,12 +64,12 @@ def main() -> None:
     net = agent.policy_net
     print(f"{args.agent} ({env_id}), {x.shape[0]} states of one episode")
     for eps in eps_list:
-        widths = {m: float(action_box(net, x, eps, m).width.mean()) for m in METHODS}
+        widths = {m: float(action_box(net, x, eps, m).width.mean()) for m in BOUND_METHODS}
         s = float(sampled_range(net, x, eps).mean())
         print(f"eps {eps:g}: " + ", ".join(f"{m} {w:.3f}" for m, w in widths.items())
               + f"; sampled range >= {s:.3f}")
     xb = x[torch.randint(0, x.shape[0], (2048,), generator=torch.Generator().manual_seed(0))]
-    for m in METHODS:
+    for m in BOUND_METHODS:
         c0 = time.process_time()
         for _ in range(5):
             action_box(net, xb, eps_list[-1], m)

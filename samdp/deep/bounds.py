@@ -54,12 +54,11 @@ Soundness is up to floating-point rounding of the float32 network (about 1e-6 re
 bounds for training and attacks, not a verified-arithmetic certificate.
 
 Accepted networks (:func:`as_layers`): an ``nn.Sequential`` (nested ones are flattened); a list,
-tuple or ``nn.ModuleList`` of modules; a single ``nn.Linear``; or any ``nn.Module`` holding such a
-network in an attribute, searched in the order ``mean_net, mu, mean, policy_mean, net, body,
-layers, model, mlp``, then its only ``nn.Sequential`` child (e.g. ``MLPPolicyNet.mean_net`` of
-:mod:`samdp.deep.networks`). For such a wrapper, :func:`compute_bounds` checks on the first input
-that the wrapper's ``forward`` (when it returns a tensor of the same shape) equals the layers it
-found, and raises ``ValueError`` otherwise. Any other layer type raises ``TypeError``.
+tuple or ``nn.ModuleList`` of modules; a single ``nn.Linear``; or the package's own MLP networks
+(:class:`~samdp.deep.networks.MLPPolicyNet`: its mean, ``mean_net``;
+:class:`~samdp.deep.networks.MLPValueNet`: ``net``). Any other module raises ``TypeError`` (its
+``forward`` may compute more than its layers: pass the ``nn.Sequential`` that computes the output),
+and so does any other layer type.
 
 Shapes: ``x0`` is ``(B, d)``; ``eps`` is a scalar, ``(B,)`` (one radius per sample), ``(1, d)``
 (one per input dimension) or ``(B, d)`` (e.g. zeros on the action part of a Q-network input
@@ -84,14 +83,12 @@ __all__ = [
     "compute_bounds",
     "interval_bounds",
     "crown_bounds",
-    "METHODS",
+    "BOUND_METHODS",
 ]
 
 Method = Literal["ibp", "crown-ibp", "crown"]
-METHODS: tuple[str, ...] = ("ibp", "crown-ibp", "crown")
+BOUND_METHODS: tuple[str, ...] = ("ibp", "crown-ibp", "crown")
 
-# attribute names searched, in order, on a wrapper module (see module docstring)
-_WRAPPER_ATTRS = ("mean_net", "mu", "mean", "policy_mean", "net", "body", "layers", "model", "mlp")
 _SUPPORTED = (nn.Linear, nn.Tanh, nn.ReLU, nn.Identity)
 _DEGENERATE_WIDTH = 1e-6  # below this interval width, tanh uses constant lines
 # table of CROWN tanh tangent points d*(l) on l in [-40, 0] (see _tangent_table)
@@ -166,28 +163,13 @@ def _flatten(mods: Sequence[nn.Module], where: str) -> list[nn.Module]:
     return out
 
 
-def _find_wrapped(net: nn.Module, depth: int = 0) -> nn.Module | None:
-    if depth > 3:
-        return None
-    for name in _WRAPPER_ATTRS:
-        sub = getattr(net, name, None)
-        if isinstance(sub, nn.Sequential | nn.ModuleList | nn.Linear):
-            return sub
-        if isinstance(sub, nn.Module):
-            found = _find_wrapped(sub, depth + 1)
-            if found is not None:
-                return found
-    seqs = [m for m in net.children() if isinstance(m, nn.Sequential)]
-    return seqs[0] if len(seqs) == 1 else None
-
-
 def as_layers(net: nn.Module | Sequence[nn.Module]) -> list[nn.Module]:
     """The flat list of supported layers that makes up ``net``.
 
     Parameters
     ----------
-    net : nn.Sequential, list/tuple/ModuleList of modules, nn.Linear, or a wrapper module
-        See the module docstring for the search order on wrapper modules.
+    net : nn.Sequential, list/tuple/ModuleList of modules, nn.Linear, MLPPolicyNet or MLPValueNet
+        See the module docstring.
 
     Returns
     -------
@@ -205,13 +187,17 @@ def as_layers(net: nn.Module | Sequence[nn.Module]) -> list[nn.Module]:
     elif isinstance(net, _SUPPORTED):
         layers = [net]
     elif isinstance(net, nn.Module):
-        inner = _find_wrapped(net)
-        if inner is None:
+        from .networks import MLPPolicyNet, MLPValueNet
+
+        if isinstance(net, MLPPolicyNet):
+            layers = as_layers(net.mean_net)
+        elif isinstance(net, MLPValueNet):
+            layers = as_layers(net.net)
+        else:
             raise TypeError(
-                f"cannot bound {type(net).__name__}: pass an nn.Sequential of Linear/Tanh/ReLU/"
-                f"Identity layers, a list of such modules, or a module holding one in one of the "
-                f"attributes {', '.join(_WRAPPER_ATTRS)}")
-        layers = as_layers(inner)
+                f"cannot bound {type(net).__name__}: pass the nn.Sequential (or list) of Linear/"
+                f"Tanh/ReLU/Identity layers that computes its output (a module's forward may do "
+                f"more than its layers), or the package's MLPPolicyNet / MLPValueNet")
     else:
         raise TypeError(f"expected an nn.Module or a list of modules, got {type(net).__name__}")
     if not any(isinstance(m, nn.Linear) for m in layers):
@@ -441,25 +427,6 @@ def _backward(layers: list[nn.Module], j: int, pre: dict[int, tuple[Tensor, Tens
     return Bounds(-up[..., m:], up[..., :m])
 
 
-def _check_wrapper(net: object, layers: list[nn.Module], x0: Tensor) -> None:
-    if isinstance(net, nn.Sequential | nn.ModuleList | list | tuple) or isinstance(net, _SUPPORTED):
-        return
-    with torch.no_grad():
-        try:
-            ref = net(x0[:1])  # type: ignore[operator]
-        except Exception:  # noqa: BLE001 - a forward with another signature: nothing to compare
-            return
-        if not isinstance(ref, Tensor):
-            return
-        ours = x0[:1]
-        for m in layers:
-            ours = m(ours)
-        if ref.shape == ours.shape and not torch.allclose(ref, ours, rtol=1e-4, atol=1e-5):
-            raise ValueError(
-                f"{type(net).__name__}.forward differs from the layers found in it "
-                f"({len(layers)} modules); pass the nn.Sequential that computes the output instead")
-
-
 def box_bounds(net: nn.Module | Sequence[nn.Module], box: Bounds, method: Method = "crown-ibp",
                ibp_weight: float = 0.0) -> Bounds:
     """Bounds of ``net`` over an axis-aligned input box.
@@ -482,8 +449,8 @@ def box_bounds(net: nn.Module | Sequence[nn.Module], box: Bounds, method: Method
     Bounds
         Output bounds, shape (B, k).
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown bound method {method!r}; expected one of {METHODS}")
+    if method not in BOUND_METHODS:
+        raise ValueError(f"unknown bound method {method!r}; expected one of {BOUND_METHODS}")
     layers = as_layers(net)
     first = next(m for m in layers if isinstance(m, nn.Linear))
     if box.lower.shape[-1] != first.in_features:
@@ -495,7 +462,6 @@ def box_bounds(net: nn.Module | Sequence[nn.Module], box: Bounds, method: Method
     with torch.no_grad():
         if bool((box.lower > box.upper).any()):
             raise ValueError("box lower bound exceeds its upper bound")
-    _check_wrapper(net, layers, box.center)
     pre: dict[int, tuple[Tensor, Tensor]] = {}
     # IBP in centre/radius form: c' = W c + b, r' = |W| r (the same box as splitting W by sign)
     l, u = box.lower, box.upper
@@ -534,7 +500,7 @@ def compute_bounds(net: nn.Module | Sequence[nn.Module], x0: Tensor, eps: float 
 
     Parameters
     ----------
-    net : nn.Sequential, list of modules, or a wrapper module (see :func:`as_layers`)
+    net : nn.Sequential, list of modules, MLPPolicyNet or MLPValueNet (see :func:`as_layers`)
     x0 : Tensor, shape (B, d)
         Ball centres.
     eps : float or Tensor of shape (), (B,), (1, d) or (B, d)

@@ -54,7 +54,7 @@ import torch
 from torch import Tensor, nn
 
 from .attacks.base import pgd_linf
-from .bounds import METHODS, Bounds, Method, compute_bounds
+from .bounds import BOUND_METHODS, Bounds, Method, compute_bounds
 from .networks import MLPValueNet
 from .ppo import PPOTrainer
 from .rollout import RolloutBuffer
@@ -119,8 +119,8 @@ class WocaRConfig(RobustPPOConfig):
                              f"network={self.network!r}")
         if not math.isfinite(self.wocar_eps):
             raise ValueError(f"wocar_eps must be finite (negative: eps), got {self.wocar_eps}")
-        if self.wocar_bound not in METHODS:
-            raise ValueError(f"wocar_bound must be one of {METHODS}, got {self.wocar_bound!r}")
+        if self.wocar_bound not in BOUND_METHODS:
+            raise ValueError(f"wocar_bound must be one of {BOUND_METHODS}, got {self.wocar_bound!r}")
         if not (self.wocar_weight >= 0 and math.isfinite(self.wocar_weight)):
             raise ValueError(f"wocar_weight must be a finite weight >= 0, got {self.wocar_weight}")
         if not 0 < self.wocar_ramp_fraction <= 1:

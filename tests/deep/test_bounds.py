@@ -15,7 +15,7 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from samdp.deep.bounds import (  # noqa: E402
-    METHODS,
+    BOUND_METHODS,
     Bounds,
     _relu_relaxation,
     _tanh_relaxation,
@@ -69,7 +69,7 @@ def max_violation(b: Bounds, y: torch.Tensor) -> float:
     return float(v.detach().max())
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", BOUND_METHODS)
 @pytest.mark.parametrize("act", ["tanh", "relu"])
 @pytest.mark.parametrize("depth", [1, 2, 3])
 def test_bounds_contain_sampled_outputs(method, act, depth):
@@ -86,7 +86,7 @@ def test_bounds_contain_sampled_outputs(method, act, depth):
         assert bool((b.lower <= b.upper).all())
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", BOUND_METHODS)
 def test_bounds_sound_float32_and_eps_shapes(method):
     net = random_mlp(7, "tanh", 2, dtype=torch.float32, scale=3.0)
     g = torch.Generator().manual_seed(1)
@@ -106,7 +106,7 @@ def test_linear_layer_bound_is_exact():
     eps = torch.rand(4, 5, dtype=torch.float64)
     centre = x0 @ lin.weight.T + lin.bias
     radius = eps @ lin.weight.abs().T  # |W| eps
-    for method in METHODS:
+    for method in BOUND_METHODS:
         for net in (lin, nn.Sequential(lin), [lin], nn.Sequential(nn.Identity(), lin)):
             b = compute_bounds(net, x0, eps, method=method)
             torch.testing.assert_close(b.lower, centre - radius)
@@ -133,7 +133,7 @@ def test_two_linear_layers_crown_exact_ibp_not():
     assert bool((ibp.upper >= centre + radius - 1e-12).all())
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", BOUND_METHODS)
 def test_zero_eps_gives_the_output(method):
     net = random_mlp(3, "tanh", 3)
     x0 = torch.randn(4, 4, dtype=torch.float64)
@@ -158,7 +158,7 @@ def test_crown_tighter_than_ibp_on_policy_sized_net():
     x0 = torch.randn(64, 11)
     for eps in (0.01, 0.05):
         with torch.no_grad():
-            w = {m: float(compute_bounds(net, x0, eps, method=m).width.mean()) for m in METHODS}
+            w = {m: float(compute_bounds(net, x0, eps, method=m).width.mean()) for m in BOUND_METHODS}
         assert w["crown-ibp"] < w["ibp"]
         assert w["crown"] <= w["crown-ibp"]
 
@@ -197,7 +197,7 @@ def test_relu_relaxation_lines_are_sound():
     assert float(((r.a_l[:, None] * z + r.c_l[:, None]) - f).max()) <= 1e-12
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", BOUND_METHODS)
 def test_bounds_are_differentiable(method):
     net = random_mlp(5, "tanh", 2, dtype=torch.float32)
     x0 = torch.randn(8, 4, requires_grad=True)
@@ -238,7 +238,7 @@ def test_network_ending_in_activation_and_nested_sequential():
     net = nn.Sequential(inner, nn.Sequential(nn.Linear(5, 2), nn.Tanh())).double()
     x0 = torch.randn(4, 3, dtype=torch.float64)
     assert len(as_layers(net)) == 4
-    for method in METHODS:
+    for method in BOUND_METHODS:
         b = compute_bounds(net, x0, 0.4, method=method)
         with torch.no_grad():
             y = net(ball_points(x0, torch.tensor(0.4, dtype=torch.float64).reshape(1, 1)
@@ -247,45 +247,37 @@ def test_network_ending_in_activation_and_nested_sequential():
 
 
 class _Wrapper(nn.Module):
-    """Policy-like module: MLP mean in ``mean_net``, state-independent ``log_std``."""
+    """Policy-like module: MLP mean in ``mean_net``, and a forward that scales it."""
 
     def __init__(self, forward_scale: float = 1.0) -> None:
         super().__init__()
         self.mean_net = nn.Sequential(nn.Linear(4, 6), nn.Tanh(), nn.Linear(6, 2))
-        self.log_std = nn.Parameter(torch.zeros(2))
         self.forward_scale = forward_scale
 
     def forward(self, x):
         return self.forward_scale * self.mean_net(x)
 
 
-class _Holder(nn.Module):
-    def __init__(self) -> None:
-        super().__init__()
-        self.mlp = _Wrapper()
+def test_accepted_networks():
+    from samdp.deep.networks import MLPPolicyNet, MLPValueNet
 
-
-def test_accepted_wrappers():
     w = _Wrapper()
     x0 = torch.randn(3, 4)
     ref = compute_bounds(w.mean_net, x0, 0.1)
-    for net in (w, _Holder(), list(w.mean_net)):
-        if isinstance(net, _Holder):
-            net.mlp = w
-        b = compute_bounds(net, x0, 0.1)
-        torch.testing.assert_close(b.upper, ref.upper)
-    try:  # the project's policy network, if present
-        from samdp.deep.networks import MLPPolicyNet
-    except ImportError:
-        return
-    pol = MLPPolicyNet(4, 2)
-    b = compute_bounds(pol, x0, 0.1)
-    torch.testing.assert_close(b.upper, compute_bounds(pol.mean_net, x0, 0.1).upper)
+    for net in (list(w.mean_net), nn.ModuleList(w.mean_net)):
+        torch.testing.assert_close(compute_bounds(net, x0, 0.1).upper, ref.upper)
+    pol, val = MLPPolicyNet(4, 2), MLPValueNet(4)
+    torch.testing.assert_close(compute_bounds(pol, x0, 0.1).upper,
+                               compute_bounds(pol.mean_net, x0, 0.1).upper)
+    torch.testing.assert_close(compute_bounds(val, x0, 0.1).upper,
+                               compute_bounds(val.net, x0, 0.1).upper)
 
 
-def test_wrapper_whose_forward_differs_is_refused():
-    with pytest.raises(ValueError, match="differs"):
-        compute_bounds(_Wrapper(forward_scale=2.0), torch.randn(3, 4), 0.1)
+def test_other_modules_are_refused_not_searched():
+    """A module's forward may compute more than the layers it holds (here 2x): never guessed."""
+    for net in (_Wrapper(), _Wrapper(forward_scale=2.0)):
+        with pytest.raises(TypeError, match="nn.Sequential"):
+            compute_bounds(net, torch.randn(3, 4), 0.1)
 
 
 def test_unsupported_layers_raise_type_error():
@@ -322,7 +314,7 @@ def test_layers_without_bias_and_identity_between_linears():
     eps = torch.tensor(0.3, dtype=torch.float64).reshape(1, 1).expand(1, 3)
     with torch.no_grad():
         y = net(ball_points(x0, eps, 1000, 0))
-    for method in METHODS:
+    for method in BOUND_METHODS:
         assert max_violation(compute_bounds(net, x0, 0.3, method=method), y) <= 1e-9
 
 
@@ -334,7 +326,7 @@ def test_box_bounds_on_an_asymmetric_box_and_bad_boxes():
     pts = lo[:, None] + (hi - lo)[:, None] * torch.rand(3, 1000, 4, generator=g, dtype=torch.float64)
     with torch.no_grad():
         y = net(pts)
-    for method in METHODS:
+    for method in BOUND_METHODS:
         assert max_violation(box_bounds(net, Bounds(lo, hi), method=method), y) <= 1e-9
     with pytest.raises(ValueError, match="exceeds"):
         box_bounds(net, Bounds(hi, lo))

@@ -11,7 +11,7 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from samdp.deep.attacks.projection import project_linf  # noqa: E402
-from samdp.deep.bounds import METHODS  # noqa: E402
+from samdp.deep.bounds import BOUND_METHODS  # noqa: E402
 from samdp.deep.sa_reg import (  # noqa: E402
     deviation,
     linear_ramp,
@@ -43,7 +43,7 @@ def sampled_max(net, log_std, x0, eps, n=1000, seed=0):
         return deviation(net(pts), net(x0)[:, None], torch.exp(log_std)).max(1).values
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", BOUND_METHODS)
 @pytest.mark.parametrize("act", [nn.Tanh, nn.ReLU])
 def test_convex_regulariser_upper_bounds_the_sampled_max(method, act):
     net = policy_mean(1, act, dtype=torch.float64)
@@ -158,16 +158,10 @@ def test_gradients_flow_to_the_policy(kind):
 
 
 def test_detach_options_and_log_std_from_module():
-    class Pol(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.mean_net = policy_mean(6)
-            self.log_std = nn.Parameter(torch.zeros(2))
+    from samdp.deep.networks import MLPPolicyNet
 
-        def forward(self, x):
-            return self.mean_net(x)
-
-    pol = Pol()
+    torch.manual_seed(6)
+    pol = MLPPolicyNet(4, 2, (16, 16))
     x0 = torch.randn(8, 4)
     sa_regularizer_convex(pol, None, x0, 0.1, detach_std=True).backward()
     assert pol.log_std.grad is None
