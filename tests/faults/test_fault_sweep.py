@@ -117,7 +117,11 @@ def test_damaged_done_json_is_set_aside_and_the_trial_rerun(tmp_path, capsys, da
     spec = parse_spec(toy_spec())
     res = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
     assert res.complete
-    before = (tmp_path / "results.jsonl").read_text()
+    def results() -> list[dict]:  # every line, without its (timing) elapsed_s
+        return [{k: v for k, v in json.loads(line).items() if k != "elapsed_s"}
+                for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+
+    before = results()
     t = train_trials(spec)[1]
     td = tmp_path / "trials" / t.id
     good = json.loads((td / "done.json").read_text())
@@ -131,4 +135,4 @@ def test_damaged_done_json_is_set_aside_and_the_trial_rerun(tmp_path, capsys, da
     assert len(aside) == 1 and aside[0].read_bytes() == damage
     new = json.loads((td / "done.json").read_text())
     assert new["result"] == good["result"] and new["attempt"] == 2 == starts(td)
-    assert (tmp_path / "results.jsonl").read_text() == before
+    assert results() == before
