@@ -77,6 +77,9 @@ class AttackResult:
                 f"{self.std:.1f} over {len(self.episodes)} episodes [min {self.min:.0f}, "
                 f"max {self.max:.0f}]{nat}")
 
+    def __repr__(self) -> str:
+        return f"AttackResult({self.summary()})"
+
 
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):

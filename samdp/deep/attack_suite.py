@@ -33,6 +33,11 @@ class SuiteResult:
     attacks: dict
     worst: str
 
+    def __repr__(self) -> str:
+        cols = ", ".join(f"{k} {v.mean:.0f}" for k, v in self.attacks.items())
+        return (f"SuiteResult({self.natural.env_id}: natural {self.natural.mean:.0f}; {cols}; "
+                f"worst {self.worst})")
+
     def to_json(self) -> dict[str, Any]:
         return {"natural": self.natural.to_json(),
                 "attacks": {k: v.to_json() for k, v in self.attacks.items()},

@@ -286,12 +286,9 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     logs: dict[str, CsvLog] = {}
     tb = None
     if cfg.tensorboard:
-        try:
-            from torch.utils.tensorboard import SummaryWriter
+        from torch.utils.tensorboard import SummaryWriter  # the [deep] extra installs it
 
-            tb = SummaryWriter(str(out / "tb"), purge_step=trainer.iteration or None)
-        except ImportError:
-            print("tensorboard not installed: writing only log.csv", file=sys.stderr)
+        tb = SummaryWriter(str(out / "tb"), purge_step=trainer.iteration or None)
     bar = None
     if progress:
         from tqdm import tqdm

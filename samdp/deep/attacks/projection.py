@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import TypeVar
 
 import numpy as np
+import torch
 
 __all__ = ["project_linf"]
 
@@ -41,11 +42,7 @@ def project_linf(x_hat: ArrayT, x: ArrayT, eps: float | ArrayT) -> ArrayT:
     if tuple(np.shape(x_hat)) != tuple(np.shape(x)):
         raise ValueError(f"x_hat {tuple(np.shape(x_hat))} and x {tuple(np.shape(x))} must have "
                          "the same shape")
-    try:
-        import torch
-    except ImportError:  # numpy-only install
-        torch = None
-    if torch is not None and isinstance(x_hat, torch.Tensor):
+    if isinstance(x_hat, torch.Tensor):
         e = torch.as_tensor(eps, dtype=x_hat.dtype, device=x_hat.device)
         if bool(torch.isnan(e).any()) or bool((e < 0).any()):
             raise ValueError(f"eps must be non-negative, got {eps}")
