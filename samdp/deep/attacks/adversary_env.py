@@ -19,6 +19,19 @@ Two perturbers:
     (:func:`samdp.deep.attacks.paad.paad_actor`, gradient steps through the victim) finds the state
     perturbation that moves the victim's action along it.
 
+The memory view (``observe_memory=True``, white box). Against an LSTM victim the clean state
+alone is not Markov for the adversary: what the victim does next depends on its recurrent state
+too. The adversary's MDP state is the pair (true state, victim's memory), Lemma 1 applied to the
+victim as a finite-state controller (the tabular half's :func:`samdp.robust.fsc_worst_case` uses
+the same node-aware adversary). With ``observe_memory`` the observation is
+:func:`~.base.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state ``(D,)`` and
+the victim's policy LSTM state ``h``, ``c`` ``(H,)`` each, taken BEFORE the victim consumes this
+step's perturbed observation (``(D + 2H,)`` in all). That pair is Markov, so the adversary needs
+no memory of its own: :func:`samdp.deep.attacks.optimal.train_adversary` then trains an MLP
+adversary over it. Without the option (the default) an LSTM victim's adversary sees ``s`` only
+and is itself an LSTM (the paper's black-box adversary). A victim without memory (an MLP) has an
+empty memory view: the option changes nothing there.
+
 Episodes end when the underlying environment's do (termination and the time limit, as
 ``terminated``/``truncated``). The recurrent state of an LSTM victim is reset at every episode
 start. Train the adversary with the project's PPO: :func:`adversary_env_fn` gives the factory that
@@ -42,6 +55,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..networks import lstm_snapshot, mlp_snapshot
+from .base import memory_size, memory_view
 from .projection import project_linf
 
 __all__ = ["AdversaryEnv", "adversary_env_fn", "register_adversary_env", "MODES"]
@@ -73,14 +87,21 @@ class AdversaryEnv(gym.Env):
         (:data:`samdp.deep.attacks.paad.ACTOR_OBJECTIVES`).
     seed : int
         Seed of the victim's action noise (when stochastic).
+    observe_memory : bool
+        Observe :func:`~.base.memory_view` (clean state and the victim's LSTM state) instead of the
+        clean state alone (see module docstring).
+    memory_horizon : int
+        ``actor_objective="memory"`` only: future steps the actor looks ahead
+        (:func:`samdp.deep.attacks.paad.paad_actor_np`).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, env_id: str, victim: Any, eps: float, mode: str = "state",
                  victim_deterministic: bool = True, actor_steps: int = 10, seed: int = 0,
-                 actor_objective: str = "projection") -> None:
-        from .paad import check_actor_objective
+                 actor_objective: str = "projection", observe_memory: bool = False,
+                 memory_horizon: int = 4) -> None:
+        from .paad import check_actor_objective, check_memory_horizon
 
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -94,11 +115,14 @@ class AdversaryEnv(gym.Env):
         self.victim_deterministic = bool(victim_deterministic)
         self.actor_steps = int(actor_steps)
         self.actor_objective = check_actor_objective(actor_objective)
+        self.memory_horizon = check_memory_horizon(memory_horizon)
+        self.observe_memory = bool(observe_memory)
         D, A = self.victim.obs_dim, self.victim.act_dim
         if self.env.observation_space.shape != (D,):
             raise ValueError(f"victim expects obs_dim {D}, {env_id} has "
                              f"{self.env.observation_space.shape}")
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
+        self._memory = memory_size(victim) if self.observe_memory else 0
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D + self._memory,), np.float32)
         k = D if mode == "state" else A
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
         self._rng = np.random.default_rng(seed)
@@ -115,9 +139,10 @@ class AdversaryEnv(gym.Env):
         The numpy copies of the victim's policy used for speed are rebuilt here, so call this
         after the victim's weights or normaliser change. Takes effect at the next ``reset``.
         """
-        if victim.obs_dim != self.observation_space.shape[0] or \
+        if victim.obs_dim + self._memory != self.observation_space.shape[0] or \
+                (self.observe_memory and memory_size(victim) != self._memory) or \
                 (self.mode == "direction" and victim.act_dim != self.action_space.shape[0]):
-            raise ValueError("the new victim has other observation/action dimensions")
+            raise ValueError("the new victim has other observation/action/memory dimensions")
         from .base import NumpyLSTMStep, NumpyMLP
 
         net = victim.policy_net
@@ -160,8 +185,15 @@ class AdversaryEnv(gym.Env):
             if self.victim.recurrent:
                 self._np_mean.bind(self._h[0], self._h[1])  # the state before this step
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
-                              self._rng, self.actor_objective)[0]
+                              self._rng, self.actor_objective, self.memory_horizon)[0]
         return project_linf(np.asarray(x, np.float32), s, self.eps)
+
+    def _obs(self) -> np.ndarray:
+        """What the adversary observes now: ``s``, or :func:`~.base.memory_view` of ``s`` and the
+        victim's state before it consumes this step's observation."""
+        if self._memory:
+            return memory_view(self._s, self._h[0][0], self._h[1][0])
+        return self._s.copy()
 
     # -- gym API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -171,7 +203,7 @@ class AdversaryEnv(gym.Env):
         obs, info = self.env.reset(seed=seed)
         self._victim_reset()
         self._s = self.victim.normalize(obs)
-        return self._s.copy(), info
+        return self._obs(), info
 
     def step(self, action: np.ndarray):
         if self._s is None:
@@ -184,7 +216,7 @@ class AdversaryEnv(gym.Env):
         info["obs_hat"] = s_hat
         info["victim_action"] = a_v
         self._s = self.victim.normalize(obs)
-        return self._s.copy(), -float(r), bool(term), bool(trunc), info
+        return self._obs(), -float(r), bool(term), bool(trunc), info
 
     def close(self) -> None:
         self.env.close()

@@ -48,6 +48,10 @@ __all__ = [
     "NumpyLSTMStep",
     "randn",
     "uniform",
+    "memory_size",
+    "memory_view",
+    "memory_input",
+    "observes_memory",
 ]
 
 #: l_inf radius per environment family, in normalised-observation units (ATLA paper, Table 1).
@@ -96,6 +100,55 @@ def as_batch(obs: np.ndarray, obs_dim: int | None = None) -> tuple[np.ndarray, b
     if not np.all(np.isfinite(x)):
         raise ValueError("observations must be finite")
     return x, single
+
+
+def memory_size(victim: Any) -> int:
+    """Length of ``victim``'s memory in :func:`memory_view`: ``2 H`` for an LSTM policy of width
+    ``H`` (its ``h`` and ``c``), 0 for a memoryless (MLP) one."""
+    return 2 * int(victim.policy_net.hidden_size) if victim.recurrent else 0
+
+
+def memory_view(s: np.ndarray, h: np.ndarray | None, c: np.ndarray | None) -> np.ndarray:
+    """The memory-observing adversary's input: ``[s, h, c]`` along the last axis.
+
+    Parameters
+    ----------
+    s : ndarray, shape (..., D)
+        Clean normalised state(s).
+    h, c : ndarray, shape (..., H), or None
+        The victim's policy LSTM state before it consumes this step's observation; None for a
+        memoryless victim (the view is then ``s``).
+
+    Returns
+    -------
+    ndarray, shape (..., D + 2H), float32
+    """
+    s = np.asarray(s, np.float32)
+    if h is None or c is None:
+        return s.copy()
+    return np.concatenate([s, np.asarray(h, np.float32), np.asarray(c, np.float32)], axis=-1)
+
+
+def memory_input(x: np.ndarray, state: LSTMState | None) -> np.ndarray:
+    """:func:`memory_view` of clean states ``x`` ``(B, D)`` and a mirrored policy state
+    (:attr:`AgentTarget.policy_state`, None for a memoryless victim): ``(B, D + 2H)``."""
+    if state is None:
+        return memory_view(x, None, None)
+    return memory_view(x, state.h[0].numpy(), state.c[0].numpy())
+
+
+def observes_memory(victim: Any, adversary: Any) -> bool:
+    """Whether a learned ``adversary`` (or director) of ``victim`` reads :func:`memory_view`
+    (its input has ``D + 2H`` entries) rather than the state alone (``D``); ``ValueError`` for
+    any other input size."""
+    D, m = int(victim.obs_dim), memory_size(victim)
+    if adversary.obs_dim == D:
+        return False
+    if m and adversary.obs_dim == D + m:
+        return True
+    raise ValueError(f"the adversary observes {adversary.obs_dim} values, but the victim's state "
+                     f"has {D}" + (f" and state + memory {D + m}" if m else "")
+                     + ": not an adversary of this victim")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -433,22 +486,69 @@ class NumpyLSTMStep:
 
     def forward(self, x: np.ndarray) -> tuple[np.ndarray, tuple]:
         """Mean action ``(B, A)`` of one step on ``x`` ``(B, D)``, and the cache for :meth:`vjp`."""
-        H = self.H
-        g = np.asarray(x, np.float32) @ self.w_x + self.b_x + self.h @ self.w_hh
-        i, f = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H])
-        gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
-        c = np.broadcast_to(self.c, i.shape)
-        tc = np.tanh(f * c + i * gg)
-        return (o * tc) @ self.w_o + self.b_o, (i, f, gg, o, c, tc)
+        mu, _, _, cache = self.cell(x, self.h, self.c)
+        return mu, cache
 
     def vjp(self, cache: tuple, g_out: np.ndarray) -> np.ndarray:
         """``g_out (B, A)`` -> gradient w.r.t. the step's input ``(B, D)``."""
+        return self.cell_vjp(cache, g_out)[0]
+
+    def cell(self, x: np.ndarray, h: np.ndarray, c: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """One step from the state ``(h, c)`` (each ``(B, H)`` or ``(1, H)``) on ``x`` ``(B, D)``:
+        mean action ``(B, A)``, the new ``h`` and ``c`` ``(B, H)``, and the cache for
+        :meth:`cell_vjp`."""
+        H = self.H
+        g = np.asarray(x, np.float32) @ self.w_x + self.b_x + h @ self.w_hh
+        i, f = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H])
+        gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
+        c = np.broadcast_to(c, i.shape)
+        c_new = f * c + i * gg
+        tc = np.tanh(c_new)
+        h_new = o * tc
+        return h_new @ self.w_o + self.b_o, h_new, c_new, (i, f, gg, o, c, tc)
+
+    def cell_vjp(self, cache: tuple, g_mu: np.ndarray, g_h: np.ndarray | None = None,
+                 g_c: np.ndarray | None = None, need_state: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Backward of :meth:`cell`: the gradients ``g_mu`` ``(B, A)`` of the mean action and
+        (optionally) ``g_h``, ``g_c`` ``(B, H)`` of the new state -> gradients w.r.t. the step's
+        input ``(B, D)`` and, with ``need_state``, w.r.t. the state it started from (``h``, ``c``,
+        each ``(B, H)``; else None)."""
         i, f, gg, o, c, tc = cache
-        dh = g_out @ self.w_o.T
+        dh = g_mu @ self.w_o.T
+        if g_h is not None:
+            dh = dh + g_h
         dc = dh * o * (1.0 - tc * tc)
+        if g_c is not None:
+            dc = dc + g_c
         d_gates = np.concatenate([dc * gg * i * (1.0 - i), dc * c * f * (1.0 - f),
                                   dc * i * (1.0 - gg * gg), dh * tc * o * (1.0 - o)], axis=1)
-        return d_gates @ self.w_x.T
+        if not need_state:
+            return d_gates @ self.w_x.T, None, None
+        return d_gates @ self.w_x.T, d_gates @ self.w_hh.T, dc * f
+
+    def rollout(self, x: np.ndarray, x_next: np.ndarray, horizon: int
+                ) -> tuple[np.ndarray, list[tuple]]:
+        """Mean actions of ``1 + horizon`` steps from the bound state: the first on ``x``
+        ``(B, D)``, the next ``horizon`` on ``x_next`` ``(B, D)`` (held fixed): ``(B, 1 + horizon,
+        A)``, and the caches for :meth:`rollout_vjp`."""
+        mus, caches = [], []
+        h, c = self.h, self.c
+        for k in range(1 + int(horizon)):
+            mu, h, c, cache = self.cell(x if k == 0 else x_next, h, c)
+            mus.append(mu)
+            caches.append(cache)
+        return np.stack(mus, axis=1), caches
+
+    def rollout_vjp(self, caches: list[tuple], g_mus: np.ndarray) -> np.ndarray:
+        """Backward of :meth:`rollout` (through the recurrent state): ``g_mus`` ``(B, 1 + horizon,
+        A)`` -> gradient w.r.t. the first step's input ``x`` ``(B, D)`` (``x_next`` is held
+        fixed)."""
+        g_h = g_c = None
+        for k in range(len(caches) - 1, 0, -1):
+            _, g_h, g_c = self.cell_vjp(caches[k], g_mus[:, k], g_h, g_c, need_state=True)
+        return self.cell_vjp(caches[0], g_mus[:, 0], g_h, g_c)[0]
 
 
 def pgd_linf_np(grad_fn, x: np.ndarray, eps: float, steps: int, step_size: float,

@@ -7,6 +7,17 @@ the victim's clean normalised state, action ``a`` with ``s_hat = s + eps * hardt
 rates of :func:`victim_lrs` (below). The adversary is a :class:`samdp.deep.policy.Agent` (with
 its own observation normaliser, which PPO fits on the adversary's inputs).
 
+Black box and white box against a victim with memory. By default an LSTM victim's adversary sees
+the clean state only and is an LSTM itself (the paper's black-box adversary: it must infer the
+victim's memory from the states it has seen). With ``observe_memory=True`` (the
+``optimal-memory`` attack, or ``--set observe_memory=true`` on ``optimal``) it observes the clean
+state AND the victim's LSTM state (h, c) before the victim consumes this step's perturbed
+observation (:func:`~.base.memory_view`): the Markov state of the adversary's MDP for a victim
+with memory (Lemma 1 applied to the victim as a finite-state controller). An MLP over that pair
+is then enough, so the adversary is an MLP of two layers of the victim's LSTM width, trained with
+minibatched PPO; at test time :class:`OptimalAttack` mirrors the victim's recurrent state to feed
+it. Against a memoryless (MLP) victim the option changes nothing.
+
 Test time (:class:`OptimalAttack`): the adversary's MEAN action, ``s_hat = s + eps * hardtanh(mu)``.
 Difference from the reference (a flaw there): an LSTM adversary's hidden state is reset at every
 episode start (``reset``); the reference never reset it between test episodes.
@@ -43,12 +54,13 @@ from typing import Any
 import numpy as np
 
 from .adversary_env import adversary_env_fn
-from .base import BaseAttack
+from .base import AgentTarget, BaseAttack, memory_input, observes_memory
 from .registry import AttackEntry, BuildContext, register_attack
 
-__all__ = ["AdversarySettings", "AdversaryTrainingResult", "train_adversary", "adversary_grid",
-           "OptimalAttack", "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR",
-           "build_learned_attack", "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID"]
+__all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",
+           "AdversaryTrainingResult", "train_adversary", "adversary_grid", "OptimalAttack",
+           "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR", "build_learned_attack",
+           "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID"]
 
 PLAIN_VICTIM_LR_FACTOR = 10.0
 """Base adversary rates against an agent trained without an adversary, in multiples of its own
@@ -85,8 +97,15 @@ class AdversarySettings:
     actor_steps : int
         PA-AD only: PGD steps of the actor.
     actor_objective : str
-        PA-AD only: what the actor maximises, ``"projection"`` (default, the stronger on Hopper)
-        or ``"cos+norm"`` (the authors'); :data:`samdp.deep.attacks.paad.ACTOR_OBJECTIVES`.
+        PA-AD only: what the actor maximises, ``"projection"`` (default, the stronger on Hopper),
+        ``"cos+norm"`` (the authors') or ``"memory"`` (this action and the next
+        ``memory_horizon`` ones of an LSTM victim); :data:`samdp.deep.attacks.paad.ACTOR_OBJECTIVES`.
+    memory_horizon : int
+        PA-AD with ``actor_objective="memory"`` only: future steps the actor looks ahead.
+    observe_memory : bool
+        The adversary (or director) observes the victim's LSTM state besides the clean state, and
+        is an MLP (white box); False: the clean state only, an LSTM adversary for an LSTM victim
+        (the paper's black box). No effect on a memoryless victim.
     init_log_std : float
         Initial log-std of the adversary's Gaussian (reference: 0, i.e. std 1; with the hardtanh
         a third of the samples then sit on the ball's faces, and the mean action used at test
@@ -116,6 +135,8 @@ class AdversarySettings:
     victim_deterministic: bool = True
     actor_steps: int = 10
     actor_objective: str = "projection"
+    memory_horizon: int = 4
+    observe_memory: bool = False
     init_log_std: float = 0.0
     select_every: int = 0
     select_episodes: int = 5
@@ -123,9 +144,28 @@ class AdversarySettings:
     train_seed: int | None = None
 
     def __post_init__(self) -> None:
-        from .paad import check_actor_objective
+        from .paad import check_actor_objective, check_memory_horizon
 
         check_actor_objective(self.actor_objective)
+        check_memory_horizon(self.memory_horizon)
+        if not isinstance(self.observe_memory, bool):
+            raise ValueError(f"observe_memory must be true or false, got {self.observe_memory!r}")
+
+
+@dataclass(frozen=True)
+class MemoryAdversarySettings(AdversarySettings):
+    """:class:`AdversarySettings` of the ``optimal-memory`` attack: ``observe_memory=True``."""
+
+    observe_memory: bool = True
+
+
+@dataclass(frozen=True)
+class MemoryPAADSettings(AdversarySettings):
+    """:class:`AdversarySettings` of the ``paad-memory`` attack: a director that observes the
+    victim's memory (``observe_memory=True``) and the ``"memory"`` actor objective."""
+
+    actor_objective: str = "memory"
+    observe_memory: bool = True
 
 
 @dataclass(frozen=True)
@@ -191,14 +231,19 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     env_fn = adversary_env_fn(env_id, victim, eps, mode=mode,
                               victim_deterministic=s.victim_deterministic,
                               actor_steps=s.actor_steps, seed=seed,
-                              actor_objective=s.actor_objective)
+                              actor_objective=s.actor_objective,
+                              observe_memory=s.observe_memory, memory_horizon=s.memory_horizon)
     arch = victim.arch
     hidden = arch["hidden"] if isinstance(arch["hidden"], list | tuple) else [arch["hidden"]]
-    cfg = PPOConfig(env_id=env_id, method="ppo-lstm" if victim.recurrent else "ppo",
-                    network="lstm" if victim.recurrent else "mlp", total_steps=int(s.steps),
+    # the black box needs a memory of its own; the memory view is Markov: an MLP over it
+    lstm = victim.recurrent and not s.observe_memory
+    if victim.recurrent and s.observe_memory:
+        hidden = [hidden[0], hidden[0]]
+    cfg = PPOConfig(env_id=env_id, method="ppo-lstm" if lstm else "ppo",
+                    network="lstm" if lstm else "mlp", total_steps=int(s.steps),
                     seed=seed, num_steps=s.num_steps,
                     num_minibatches=(s.num_minibatches if s.num_minibatches is not None
-                                     else 1 if victim.recurrent else 32),
+                                     else 1 if lstm else 32),
                     policy_lr=p_lr, value_lr=v_lr, anneal_lr=s.anneal_lr,
                     entropy_coef=s.entropy_coef, clip_eps=s.clip_eps, clip_value=False,
                     init_log_std=s.init_log_std, hidden=tuple(int(h) for h in hidden),
@@ -213,7 +258,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
 
         cand = trainer.agent()
         att = (OptimalAttack(victim, cand, eps) if mode == "state" else
-               _paad(victim, cand, eps, s.actor_steps, s.actor_objective))
+               _paad(victim, cand, eps, s))
         return cand, run_episodes(victim, att, s.select_episodes, s.select_seed,
                                   env_id=env_id).mean
 
@@ -240,11 +285,12 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     return AdversaryTrainingResult(adversary, s, tuple(history), time.perf_counter() - t0)
 
 
-def _paad(victim: Any, director: Any, eps: float, actor_steps: int,
-          actor_objective: str, seed: int = 0) -> BaseAttack:
+def _paad(victim: Any, director: Any, eps: float, s: AdversarySettings,
+          seed: int = 0) -> BaseAttack:
     from .paad import PAADAttack
 
-    return PAADAttack(victim, director, eps, actor_steps, seed, actor_objective=actor_objective)
+    return PAADAttack(victim, director, eps, s.actor_steps, seed, actor_objective=s.actor_objective,
+                      memory_horizon=s.memory_horizon)
 
 
 #: The settings fields the paper's adversary grid varies.
@@ -267,9 +313,12 @@ class OptimalAttack(BaseAttack):
     Parameters
     ----------
     victim : samdp.deep.policy.Agent
-        The attacked agent (for its observation dimension).
+        The attacked agent (for its observation dimension, and its memory).
     adversary : samdp.deep.policy.Agent
-        From :func:`train_adversary` (``mode="state"``); acts on the victim's normalised state.
+        From :func:`train_adversary` (``mode="state"``); acts on the victim's normalised state,
+        or (trained with ``observe_memory``, told apart by its input size) on
+        :func:`~.base.memory_view` of it and the victim's LSTM state, which the attack mirrors
+        by stepping a copy of the victim on what it saw.
     eps : float
         l_inf radius, normalised units (the adversary's training radius is recorded in its meta).
     """
@@ -281,20 +330,26 @@ class OptimalAttack(BaseAttack):
             raise ValueError(f"the adversary outputs {adversary.act_dim} values but the victim "
                              f"observes {victim.obs_dim}: not a state-space adversary")
         self.adversary = adversary
+        self.observe_memory = observes_memory(victim, adversary)
         self._astate = None
         super().__init__(eps, seed, obs_dim=victim.obs_dim)
+        if self.observe_memory:  # BaseAttack.perturb advances the mirrored state on s_hat
+            self.target = AgentTarget(victim)
+            self.reset(1, seed)
 
     def _reset_extra(self) -> None:
         # fixes the reference's flaw: an LSTM adversary restarts at every episode start
         self._astate = self.adversary.initial_state(self.batch)
 
     def _perturb(self, x: np.ndarray) -> np.ndarray:
-        a, self._astate = self.adversary.act(x, self._astate, deterministic=True)
+        obs = memory_input(x, self.target.policy_state) if self.observe_memory else x
+        a, self._astate = self.adversary.act(obs, self._astate, deterministic=True)
         return x + self.eps * np.clip(a, -1.0, 1.0)
 
     def settings(self) -> dict[str, Any]:
         d = dict(self.adversary.meta.get("adversary_settings", {}))
-        d.update(eps=self.eps, seed=self.seed, adversary_steps=self.adversary.meta.get("steps"),
+        d.update(eps=self.eps, seed=self.seed, observe_memory=self.observe_memory,
+                 adversary_steps=self.adversary.meta.get("steps"),
                  adversary_lrs=self.adversary.meta.get("adversary_lrs"))
         return d
 
@@ -363,10 +418,15 @@ def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
         write_training_history(res, ctx.out_dir / f"{stem}_history.json")
     if mode == "state":
         return OptimalAttack(ctx.agent, res.adversary, ctx.eps, ctx.seed)
-    return _paad(ctx.agent, res.adversary, ctx.eps, s.actor_steps, s.actor_objective, ctx.seed)
+    return _paad(ctx.agent, res.adversary, ctx.eps, s, ctx.seed)
 
 
 register_attack(AttackEntry(
     name="optimal", label="\u201cOptimal\u201d", settings=AdversarySettings, training="rl",
     build=lambda ctx: build_learned_attack(ctx, "optimal", "state"), budget_field="steps",
     grid=ADVERSARY_GRID, column=60))
+# the same attack with the white-box memory view preset (see the module docstring)
+register_attack(AttackEntry(
+    name="optimal-memory", label="\u201cOptimal\u201d (memory)", settings=MemoryAdversarySettings,
+    training="rl", build=lambda ctx: build_learned_attack(ctx, "optimal-memory", "state"),
+    budget_field="steps", grid=ADVERSARY_GRID, column=65))
