@@ -36,7 +36,8 @@ from samdp.deep.evaluate import main as evaluate_main  # noqa: E402
 from samdp.deep.policy import load_agent, save_agent  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
-SHIPPED = ("critic", "random", "mad", "snooping", "rs", "optimal", "paad")
+SHIPPED = ("critic", "random", "mad", "snooping", "rs", "optimal", "optimal-memory", "paad",
+           "paad-memory")
 
 
 @dataclass(frozen=True)
@@ -81,8 +82,9 @@ def test_shipped_attacks_in_column_order_with_their_training_kinds():
     assert attack_names() == SHIPPED
     assert attack_names(trained=False) == ("critic", "random", "mad")
     assert attack_names(trained="fitted") == ("snooping", "rs")
-    assert attack_names(trained="rl") == ("optimal", "paad")
-    assert attack_names(trained=True) == ("snooping", "rs", "optimal", "paad")
+    assert attack_names(trained="rl") == ("optimal", "optimal-memory", "paad", "paad-memory")
+    assert attack_names(trained=True) == ("snooping", "rs", "optimal", "optimal-memory", "paad",
+                                          "paad-memory")
     assert len(get_attack("rs").grid) == 30 and len(get_attack("optimal").grid) == 72
     assert get_attack("paad").grid == get_attack("optimal").grid
     assert get_attack("optimal").budget_field == "steps" and get_attack("mad").budget_field is None
