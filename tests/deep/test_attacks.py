@@ -29,6 +29,7 @@ from samdp.deep.attacks import (  # noqa: E402
     paad_actor,
     project_linf,
 )
+from samdp.deep.attacks.base import memory_size  # noqa: E402
 from samdp.deep.attacks.robust_sarsa import (  # noqa: E402
     SarsaData,
     collect_sarsa_data,
@@ -66,6 +67,7 @@ def all_attacks(agent: Agent, eps: float, seed: int = 0) -> dict:
     imit = MLPPolicyNet(agent.obs_dim, agent.act_dim, (16, 16))
     adv = tiny_agent(agent.arch["kind"], seed + 2, agent.obs_dim, agent.obs_dim)
     director = tiny_agent(agent.arch["kind"], seed + 3, agent.obs_dim, agent.act_dim)
+    m = memory_size(agent)
     return {
         "random": RandomAttack(eps, seed, obs_dim=agent.obs_dim),
         "critic": CriticAttack(agent, eps, seed=seed),
@@ -74,6 +76,12 @@ def all_attacks(agent: Agent, eps: float, seed: int = 0) -> dict:
         "snooping": SnoopingAttack(imit, eps, seed=seed),
         "optimal": OptimalAttack(agent, adv, eps, seed=seed),
         "paad": PAADAttack(agent, director, eps, actor_steps=3, seed=seed),
+        # white box: adversary and director read the victim's memory too (empty for an MLP)
+        "optimal-memory": OptimalAttack(agent, tiny_agent("mlp", seed + 4, D + m, D), eps,
+                                        seed=seed),
+        "paad-memory": PAADAttack(agent, tiny_agent("mlp", seed + 5, D + m, A), eps,
+                                  actor_steps=3, seed=seed, actor_objective="memory",
+                                  memory_horizon=2),
     }
 
 
