@@ -101,7 +101,65 @@ def test_memory_view_of_a_memoryless_victim_is_the_state():
     obs, _ = env.reset(seed=0)
     assert env.observation_space.shape == (D,)
     np.testing.assert_array_equal(obs, env._s)
-    np.testing.assert_array_equal(memory_view(obs, None, None), obs)
+    np.testing.assert_array_equal(memory_view(obs, None), obs)
+    env.close()
+
+
+class _TwoNodeController:
+    """A finite-state controller victim (2 memory nodes, one-hot memory): the node flips when
+    the first observed coordinate is positive; the action is the node's constant."""
+
+    memory_size = 2
+
+    def reset(self, batch: int = 1) -> None:
+        self.node = np.zeros(batch, int)
+
+    def memory(self) -> np.ndarray:
+        return np.eye(2, dtype=np.float32)[self.node]
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        self.node = np.where(x[:, 0] > 0, 1 - self.node, self.node)
+        return np.where(self.node[:, None] == 1, 0.5, -0.5).astype(np.float32) * np.ones((1, A))
+
+
+class _FSCVictim:
+    """The duck-typed victim the deep attacks take (no policy network): its own numpy copy."""
+
+    obs_dim, act_dim, recurrent, meta = D, A, False, {"env_id": "Hopper-v5"}
+    action_low, action_high = -np.ones(A, np.float32), np.ones(A, np.float32)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs, np.float32)
+
+    def numpy_victim(self) -> _TwoNodeController:
+        return _TwoNodeController()
+
+
+def test_a_victim_with_its_own_memory_is_attacked_through_its_numpy_victim():
+    """The hook a tabular finite-state controller uses: the memory-observing adversary MDP reads
+    the controller's node, stepped on what it saw, and the test-time attack mirrors it."""
+    v = _FSCVictim()
+    env = AdversaryEnv("Hopper-v5", v, EPS, observe_memory=True)
+    assert env.observation_space.shape == (D + 2,)
+    adv = tiny_agent("mlp", seed=2, obs_dim=D + 2, act_dim=D)
+    att = OptimalAttack(v, adv, EPS)
+    att.reset(1)
+    obs, _ = env.reset(seed=0)
+    node, seen = 0, set()
+    for _ in range(30):
+        np.testing.assert_array_equal(obs[D:], np.eye(2)[node])
+        seen.add(node)
+        a, _ = adv.act(obs, None, deterministic=True)
+        x_hat = att.perturb(obs[:D])
+        obs, _, term, trunc, info = env.step(a)
+        np.testing.assert_array_equal(x_hat, info["obs_hat"])
+        node = 1 - node if info["obs_hat"][0] > 0 else node
+        np.testing.assert_array_equal(info["victim_action"], np.full(A, 0.5 if node else -0.5))
+        if term or trunc:
+            break
+    assert seen == {0, 1}
+    with pytest.raises(ValueError, match="no numpy copy"):  # PA-AD needs its gradients
+        AdversaryEnv("Hopper-v5", v, EPS, mode="direction")
     env.close()
 
 

@@ -24,13 +24,14 @@ alone is not Markov for the adversary: what the victim does next depends on its 
 too. The adversary's MDP state is the pair (true state, victim's memory), Lemma 1 applied to the
 victim as a finite-state controller (the tabular half's :func:`samdp.robust.fsc_worst_case` uses
 the same node-aware adversary). With ``observe_memory`` the observation is
-:func:`~.base.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state ``(D,)`` and
-the victim's policy LSTM state ``h``, ``c`` ``(H,)`` each, taken BEFORE the victim consumes this
-step's perturbed observation (``(D + 2H,)`` in all). That pair is Markov, so the adversary needs
-no memory of its own: :func:`samdp.deep.attacks.optimal.train_adversary` then trains an MLP
-adversary over it. Without the option (the default) an LSTM victim's adversary sees ``s`` only
-and is itself an LSTM (the paper's black-box adversary). A victim without memory (an MLP) has an
-empty memory view: the option changes nothing there.
+:func:`~.base.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state
+``(D,)`` and the victim's policy LSTM state ``h``, ``c`` ``(H,)`` each
+(:meth:`~.base.NumpyVictim.memory`), taken BEFORE the victim consumes this step's perturbed
+observation (``(D + 2H,)`` in all). That pair is Markov, so the adversary needs no memory of its
+own: :func:`samdp.deep.attacks.optimal.train_adversary` then trains an MLP adversary over it.
+Without the option (the default) an LSTM victim's adversary sees ``s`` only and is itself an LSTM
+(the paper's black-box adversary). A victim without memory (an MLP) has an empty memory view:
+the option changes nothing there.
 
 Episodes end when the underlying environment's do (termination and the time limit, as
 ``terminated``/``truncated``). The recurrent state of an LSTM victim is reset at every episode
@@ -38,11 +39,14 @@ start. Train the adversary with the project's PPO: :func:`adversary_env_fn` give
 :class:`samdp.deep.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
 copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 
-The victim's policy runs as a numpy copy (:func:`samdp.deep.networks.mlp_snapshot` /
-:func:`~samdp.deep.networks.lstm_snapshot`) and the PA-AD actor's gradients through
-:class:`~samdp.deep.attacks.base.NumpyMLP` / :class:`~samdp.deep.attacks.base.NumpyLSTMStep`;
-every network :func:`samdp.deep.networks.make_networks` builds has these copies, and a victim
-without them is refused.
+The victim's policy runs as a numpy copy with its memory (:class:`~.base.NumpyVictim`, over
+:func:`samdp.deep.networks.mlp_snapshot` / :func:`~samdp.deep.networks.lstm_snapshot`) and the
+PA-AD actor's gradients through :class:`~samdp.deep.attacks.base.NumpyMLP` /
+:class:`~samdp.deep.attacks.base.NumpyLSTMStep`; every network
+:func:`samdp.deep.networks.make_networks` builds has these copies, and a victim without them is
+refused. A victim of another kind (a tabular finite-state controller, say) brings its own copy
+by defining ``numpy_victim()`` (:func:`~.base.numpy_victim`); its memory is then what the
+memory view shows (``mode="state"`` only: PA-AD needs the gradients).
 """
 
 from __future__ import annotations
@@ -54,8 +58,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..networks import lstm_snapshot, mlp_snapshot
-from .base import memory_size, memory_view
+from .base import memory_size, memory_view, numpy_victim
 from .projection import project_linf
 
 __all__ = ["AdversaryEnv", "adversary_env_fn", "register_adversary_env", "MODES"]
@@ -127,8 +130,7 @@ class AdversaryEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
         self._rng = np.random.default_rng(seed)
         self._s: np.ndarray | None = None
-        self._h: list[np.ndarray] | None = None
-        self._snap: Any = None
+        self._victim_np: Any = None
         self._np_mean: Any = None
         self.set_victim(self.victim)
 
@@ -145,30 +147,23 @@ class AdversaryEnv(gym.Env):
             raise ValueError("the new victim has other observation/action/memory dimensions")
         from .base import NumpyLSTMStep, NumpyMLP
 
-        net = victim.policy_net
-        # numpy copies of the frozen victim: its forward pass, and the PA-AD actor's gradients
-        # (the same functions as the torch networks, tested)
-        np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
-        if np_mean is None:
+        net = getattr(victim, "policy_net", None)
+        # numpy copies of the frozen victim: its forward pass with its memory, and the PA-AD
+        # actor's gradients (the same functions as the torch networks, tested). A victim that
+        # brings its own forward pass (numpy_victim()) needs the gradients only for PA-AD.
+        np_mean = (None if net is None else
+                   NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net))
+        own = callable(getattr(victim, "numpy_victim", None))
+        if np_mean is None and (self.mode == "direction" or not own):
             raise ValueError(f"the victim's policy network ({type(net).__name__}) has no numpy "
                              f"copy; build it with samdp.deep.networks.make_networks")
         self.victim = victim
         self._np_mean = np_mean
-        self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
-
-    def _victim_reset(self) -> None:
-        if self.victim.recurrent:
-            H = self.victim.policy_net.hidden_size
-            self._h = [np.zeros((1, H), np.float32), np.zeros((1, H), np.float32)]
+        self._victim_np = numpy_victim(victim)
 
     def _victim_act(self, s_hat: np.ndarray) -> np.ndarray:
         v = self.victim
-        if v.recurrent:
-            mean, h, c = self._snap(s_hat[None], self._h[0], self._h[1])
-            self._h = [h, c]
-            mean = mean[0]
-        else:
-            mean = self._snap(s_hat[None])[0]
+        mean = self._victim_np.step(s_hat[None])[0]  # advances an LSTM victim's state
         if not self.victim_deterministic:
             std = v.policy_std().detach().numpy()
             mean = mean + std * self._rng.standard_normal(mean.shape).astype(np.float32)
@@ -182,8 +177,8 @@ class AdversaryEnv(gym.Env):
         else:
             from .paad import paad_actor_np
 
-            if self.victim.recurrent:
-                self._np_mean.bind(self._h[0], self._h[1])  # the state before this step
+            if self.victim.recurrent:  # the state before this step
+                self._np_mean.bind(self._victim_np.h, self._victim_np.c)
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
                               self._rng, self.actor_objective, self.memory_horizon)[0]
         return project_linf(np.asarray(x, np.float32), s, self.eps)
@@ -192,7 +187,7 @@ class AdversaryEnv(gym.Env):
         """What the adversary observes now: ``s``, or :func:`~.base.memory_view` of ``s`` and the
         victim's state before it consumes this step's observation."""
         if self._memory:
-            return memory_view(self._s, self._h[0][0], self._h[1][0])
+            return memory_view(self._s, self._victim_np.memory()[0])
         return self._s.copy()
 
     # -- gym API ------------------------------------------------------------------------------
@@ -201,7 +196,7 @@ class AdversaryEnv(gym.Env):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         obs, info = self.env.reset(seed=seed)
-        self._victim_reset()
+        self._victim_np.reset(1)
         self._s = self.victim.normalize(obs)
         return self._obs(), info
 

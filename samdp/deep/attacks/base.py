@@ -48,6 +48,8 @@ __all__ = [
     "NumpyLSTMStep",
     "randn",
     "uniform",
+    "NumpyVictim",
+    "numpy_victim",
     "memory_size",
     "memory_view",
     "memory_input",
@@ -102,39 +104,94 @@ def as_batch(obs: np.ndarray, obs_dim: int | None = None) -> tuple[np.ndarray, b
     return x, single
 
 
+class NumpyVictim:
+    """Float32 numpy copy of a victim's policy with its memory, stepped on what the victim sees:
+    how the adversary's MDP (:class:`~.adversary_env.AdversaryEnv`) and the memory-observing
+    "optimal" attack run the victim.
+
+    Built from a network of :func:`samdp.deep.networks.make_networks` (an MLP: no memory; an
+    LSTM of width ``H``: memory ``[h, c]``, ``2 H`` numbers, zeros at an episode start). A victim
+    of another kind (e.g. a tabular finite-state controller wrapped for the deep attacks) takes
+    part by defining ``numpy_victim()``, which returns an object with this class's interface
+    (``memory_size``, ``reset``, ``memory``, ``step``): :func:`numpy_victim` uses it, and the
+    memory-observing adversary then reads that memory (e.g. a one-hot controller node).
+    """
+
+    def __init__(self, agent: Any) -> None:
+        from ..networks import lstm_snapshot, mlp_snapshot
+
+        net = agent.policy_net
+        self.recurrent = bool(agent.recurrent)
+        self._f = lstm_snapshot(net) if self.recurrent else mlp_snapshot(net)
+        self.H = int(net.hidden_size) if self.recurrent else 0
+        #: length of :meth:`memory` (0 for a memoryless victim)
+        self.memory_size = 2 * self.H
+        self.reset(1)
+
+    def reset(self, batch: int = 1) -> None:
+        """Start ``batch`` episodes (an LSTM's state at zeros)."""
+        z = np.zeros((int(batch), self.H), np.float32)
+        self.h, self.c = (z, z.copy()) if self.recurrent else (None, None)
+
+    def memory(self) -> np.ndarray:
+        """The memory now, before the next :meth:`step`: ``(B, memory_size)`` (``[h, c]``)."""
+        if not self.recurrent:
+            return np.zeros((1, 0), np.float32)
+        return np.concatenate([self.h, self.c], axis=-1)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        """Mean action ``(B, A)`` on observations ``x`` ``(B, D)``; advances the memory."""
+        if not self.recurrent:
+            return self._f(x)
+        mean, self.h, self.c = self._f(x, self.h, self.c)
+        return mean
+
+
+def numpy_victim(victim: Any) -> Any:
+    """``victim.numpy_victim()`` where the victim defines it, else :class:`NumpyVictim` of its
+    policy network."""
+    hook = getattr(victim, "numpy_victim", None)
+    return hook() if callable(hook) else NumpyVictim(victim)
+
+
 def memory_size(victim: Any) -> int:
     """Length of ``victim``'s memory in :func:`memory_view`: ``2 H`` for an LSTM policy of width
-    ``H`` (its ``h`` and ``c``), 0 for a memoryless (MLP) one."""
+    ``H`` (its ``h`` and ``c``), 0 for a memoryless (MLP) one, ``numpy_victim().memory_size``
+    for a victim that defines it."""
+    hook = getattr(victim, "numpy_victim", None)
+    if callable(hook):
+        return int(hook().memory_size)
     return 2 * int(victim.policy_net.hidden_size) if victim.recurrent else 0
 
 
-def memory_view(s: np.ndarray, h: np.ndarray | None, c: np.ndarray | None) -> np.ndarray:
-    """The memory-observing adversary's input: ``[s, h, c]`` along the last axis.
+def memory_view(s: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
+    """The memory-observing adversary's input: ``[s, memory]`` along the last axis.
 
     Parameters
     ----------
     s : ndarray, shape (..., D)
         Clean normalised state(s).
-    h, c : ndarray, shape (..., H), or None
-        The victim's policy LSTM state before it consumes this step's observation; None for a
-        memoryless victim (the view is then ``s``).
+    memory : ndarray, shape (..., m), or None
+        The victim's memory before it consumes this step's observation (an LSTM's ``[h, c]``,
+        ``m = 2 H``; :meth:`NumpyVictim.memory`); None or ``m = 0`` for a memoryless victim (the
+        view is then ``s``).
 
     Returns
     -------
-    ndarray, shape (..., D + 2H), float32
+    ndarray, shape (..., D + m), float32
     """
     s = np.asarray(s, np.float32)
-    if h is None or c is None:
+    if memory is None or np.shape(memory)[-1] == 0:
         return s.copy()
-    return np.concatenate([s, np.asarray(h, np.float32), np.asarray(c, np.float32)], axis=-1)
+    return np.concatenate([s, np.asarray(memory, np.float32)], axis=-1)
 
 
 def memory_input(x: np.ndarray, state: LSTMState | None) -> np.ndarray:
     """:func:`memory_view` of clean states ``x`` ``(B, D)`` and a mirrored policy state
     (:attr:`AgentTarget.policy_state`, None for a memoryless victim): ``(B, D + 2H)``."""
     if state is None:
-        return memory_view(x, None, None)
-    return memory_view(x, state.h[0].numpy(), state.c[0].numpy())
+        return memory_view(x, None)
+    return memory_view(x, np.concatenate([state.h[0].numpy(), state.c[0].numpy()], axis=-1))
 
 
 def observes_memory(victim: Any, adversary: Any) -> bool:

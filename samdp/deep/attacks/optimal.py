@@ -54,7 +54,8 @@ from typing import Any
 import numpy as np
 
 from .adversary_env import adversary_env_fn
-from .base import AgentTarget, BaseAttack, memory_input, observes_memory
+from .base import BaseAttack, memory_view, numpy_victim, observes_memory
+from .projection import project_linf
 from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",
@@ -331,20 +332,26 @@ class OptimalAttack(BaseAttack):
                              f"observes {victim.obs_dim}: not a state-space adversary")
         self.adversary = adversary
         self.observe_memory = observes_memory(victim, adversary)
+        # the victim's memory, mirrored by stepping a copy of it on what it sees
+        self._victim = numpy_victim(victim) if self.observe_memory else None
         self._astate = None
         super().__init__(eps, seed, obs_dim=victim.obs_dim)
-        if self.observe_memory:  # BaseAttack.perturb advances the mirrored state on s_hat
-            self.target = AgentTarget(victim)
-            self.reset(1, seed)
 
     def _reset_extra(self) -> None:
         # fixes the reference's flaw: an LSTM adversary restarts at every episode start
         self._astate = self.adversary.initial_state(self.batch)
+        if self._victim is not None:
+            self._victim.reset(self.batch)
 
     def _perturb(self, x: np.ndarray) -> np.ndarray:
-        obs = memory_input(x, self.target.policy_state) if self.observe_memory else x
-        a, self._astate = self.adversary.act(obs, self._astate, deterministic=True)
-        return x + self.eps * np.clip(a, -1.0, 1.0)
+        if self._victim is None:
+            a, self._astate = self.adversary.act(x, self._astate, deterministic=True)
+            return x + self.eps * np.clip(a, -1.0, 1.0)
+        a, self._astate = self.adversary.act(memory_view(x, self._victim.memory()), self._astate,
+                                             deterministic=True)
+        x_hat = project_linf(x + self.eps * np.clip(a, -1.0, 1.0), x, self.eps)
+        self._victim.step(x_hat)  # what the victim sees, as the projection leaves it
+        return x_hat
 
     def settings(self) -> dict[str, Any]:
         d = dict(self.adversary.meta.get("adversary_settings", {}))
