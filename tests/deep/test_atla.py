@@ -207,7 +207,7 @@ def test_adversary_env_victim_is_the_current_agent():
     aenv = tr.adv.env.envs[0].unwrapped
     with torch.no_grad():
         agent_mean = tr.policy_net(torch.from_numpy(x)).numpy()
-    np.testing.assert_allclose(aenv._snap(x), agent_mean, atol=1e-5)
+    np.testing.assert_allclose(aenv._victim_np.step(x), agent_mean, atol=1e-5)
     assert aenv.victim.normalizer is not tr.obs_norm
     tr.iterate()  # the agent moved; the next adversary phase sees the new one
     with torch.no_grad():

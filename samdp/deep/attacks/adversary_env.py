@@ -159,7 +159,10 @@ class AdversaryEnv(gym.Env):
                              f"copy; build it with samdp.deep.networks.make_networks")
         self.victim = victim
         self._np_mean = np_mean
-        self._victim_np = numpy_victim(victim)
+        prev, self._victim_np = self._victim_np, numpy_victim(victim)
+        # an LSTM victim's state carries on until the next reset (ATLA swaps victims mid-episode)
+        if getattr(prev, "h", None) is not None and getattr(self._victim_np, "H", -1) == prev.H:
+            self._victim_np.h, self._victim_np.c = prev.h, prev.c
 
     def _victim_act(self, s_hat: np.ndarray) -> np.ndarray:
         v = self.victim
