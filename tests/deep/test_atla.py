@@ -213,7 +213,7 @@ def test_adversary_env_victim_is_the_current_agent():
     with torch.no_grad():
         agent_mean2 = tr.policy_net(torch.from_numpy(x)).numpy()
     assert not np.allclose(agent_mean, agent_mean2)
-    np.testing.assert_allclose(aenv._snap(x), agent_mean2, atol=1e-5)
+    np.testing.assert_allclose(aenv._victim_np.step(x), agent_mean2, atol=1e-5)
     tr.close()
 
 
