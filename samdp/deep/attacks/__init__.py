@@ -6,7 +6,9 @@ Every attack perturbs the agent's NORMALISED observation inside the l_inf ball o
 (:mod:`.registry`); ``attack_names()`` lists them, and each entry says how the attack is built,
 trained, budgeted, scanned and labelled in tables. Importing this package registers the shipped
 attacks: ``random`` (:mod:`.random_noise`), ``critic``, ``mad``, ``rs`` (:mod:`.robust_sarsa`),
-``snooping``, ``optimal`` and ``paad``.
+``snooping``, ``optimal`` and ``paad`` (:mod:`.optimal`, :mod:`.paad`), and their white-box
+versions against agents with memory, ``optimal-memory`` and ``paad-memory`` (the adversary sees
+the agent's LSTM state; :mod:`.adversary_env`).
 
 Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.attack_run`);
 every attack on one agent: :mod:`samdp.deep.attack_suite`.
