@@ -161,6 +161,8 @@ def test_a_victim_with_its_own_memory_is_attacked_through_its_numpy_victim():
     with pytest.raises(ValueError, match="no numpy copy"):  # PA-AD needs its gradients
         AdversaryEnv("Hopper-v5", v, EPS, mode="direction")
     env.close()
+    trained = train_adversary(v, EPS, MemoryAdversarySettings(steps=64, num_steps=64)).adversary
+    assert trained.obs_dim == D + 2 and not trained.recurrent
 
 
 def test_test_time_attacks_feed_the_adversary_what_it_trained_on(lstm_victim):

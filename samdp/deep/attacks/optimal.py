@@ -234,7 +234,8 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
                               actor_steps=s.actor_steps, seed=seed,
                               actor_objective=s.actor_objective,
                               observe_memory=s.observe_memory, memory_horizon=s.memory_horizon)
-    arch = victim.arch
+    # the victim's widths (a victim without networks, e.g. a wrapped tabular controller: 64, 64)
+    arch = getattr(victim, "arch", None) or {"hidden": [64, 64]}
     hidden = arch["hidden"] if isinstance(arch["hidden"], list | tuple) else [arch["hidden"]]
     # the black box needs a memory of its own; the memory view is Markov: an MLP over it
     lstm = victim.recurrent and not s.observe_memory
