@@ -19,18 +19,35 @@ Two perturbers:
     (:func:`samdp.deep.attacks.paad.paad_actor`, gradient steps through the victim) finds the state
     perturbation that moves the victim's action along it.
 
+The memory view (``observe_memory=True``, white box). Against an LSTM victim the clean state
+alone is not Markov for the adversary: what the victim does next depends on its recurrent state
+too. The adversary's MDP state is the pair (true state, victim's memory), Lemma 1 applied to the
+victim as a finite-state controller (the tabular half's :func:`samdp.robust.fsc_worst_case` uses
+the same node-aware adversary). With ``observe_memory`` the observation is
+:func:`~.base.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state
+``(D,)`` and the victim's policy LSTM state ``h``, ``c`` ``(H,)`` each
+(:meth:`~.base.NumpyVictim.memory`), taken BEFORE the victim consumes this step's perturbed
+observation (``(D + 2H,)`` in all). That pair is Markov, so the adversary needs no memory of its
+own: :func:`samdp.deep.attacks.optimal.train_adversary` then trains an MLP adversary over it.
+Without the option (the default) an LSTM victim's adversary sees ``s`` only and is itself an LSTM
+(the paper's black-box adversary). A victim without memory (an MLP) has an empty memory view:
+the option changes nothing there.
+
 Episodes end when the underlying environment's do (termination and the time limit, as
 ``terminated``/``truncated``). The recurrent state of an LSTM victim is reset at every episode
 start. Train the adversary with the project's PPO: :func:`adversary_env_fn` gives the factory that
 :class:`samdp.deep.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
 copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 
-The victim's policy runs as a numpy copy (:func:`samdp.deep.networks.mlp_snapshot` /
-:func:`~samdp.deep.networks.lstm_snapshot`) and the PA-AD actor's gradients through
-:class:`~samdp.deep.attacks.base.NumpyMLP` / :class:`~samdp.deep.attacks.base.NumpyLSTMStep`;
-every network :func:`samdp.deep.networks.make_networks` builds has these copies. A victim
-without them (an outside policy, :mod:`samdp.deep.agents`) acts, and gives the PA-AD actor its
-gradients, through its own torch ``policy_mean``.
+The victim's policy runs as a numpy copy with its memory (:class:`~.base.NumpyVictim`, over
+:func:`samdp.deep.networks.mlp_snapshot` / :func:`~samdp.deep.networks.lstm_snapshot`) and the
+PA-AD actor's gradients through :class:`~samdp.deep.attacks.base.NumpyMLP` /
+:class:`~samdp.deep.attacks.base.NumpyLSTMStep`; every network
+:func:`samdp.deep.networks.make_networks` builds has these copies. A victim of another kind (a
+tabular finite-state controller, say) brings its own copy by defining ``numpy_victim()``
+(:func:`~.base.numpy_victim`); its memory is then what the memory view shows. Any other victim
+(an outside policy, :mod:`samdp.deep.agents`) acts through its own torch ``policy_mean``
+(:class:`~.base.TorchVictim`), which also gives the PA-AD actor its gradients.
 """
 
 from __future__ import annotations
@@ -42,7 +59,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..networks import lstm_snapshot, mlp_snapshot
+from .base import memory_size, memory_view, numpy_victim
 from .projection import project_linf
 
 __all__ = ["AdversaryEnv", "adversary_env_fn", "MODES"]
@@ -73,14 +90,21 @@ class AdversaryEnv(gym.Env):
         (:data:`samdp.deep.attacks.paad.ACTOR_OBJECTIVES`).
     seed : int
         Seed of the victim's action noise (when stochastic).
+    observe_memory : bool
+        Observe :func:`~.base.memory_view` (clean state and the victim's LSTM state) instead of the
+        clean state alone (see module docstring).
+    memory_horizon : int
+        ``actor_objective="memory"`` only: future steps the actor looks ahead
+        (:func:`samdp.deep.attacks.paad.paad_actor_np`).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, env_id: str, victim: Any, eps: float, mode: str = "state",
                  victim_deterministic: bool = True, actor_steps: int = 10, seed: int = 0,
-                 actor_objective: str = "projection") -> None:
-        from .paad import check_actor_objective
+                 actor_objective: str = "projection", observe_memory: bool = False,
+                 memory_horizon: int = 4) -> None:
+        from .paad import check_actor_objective, check_memory_horizon
 
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -94,19 +118,20 @@ class AdversaryEnv(gym.Env):
         self.victim_deterministic = bool(victim_deterministic)
         self.actor_steps = int(actor_steps)
         self.actor_objective = check_actor_objective(actor_objective)
+        self.memory_horizon = check_memory_horizon(memory_horizon)
+        self.observe_memory = bool(observe_memory)
         D, A = self.victim.obs_dim, self.victim.act_dim
         if self.env.observation_space.shape != (D,):
             raise ValueError(f"victim expects obs_dim {D}, {env_id} has "
                              f"{self.env.observation_space.shape}")
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
+        self._memory = memory_size(victim) if self.observe_memory else 0
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D + self._memory,), np.float32)
         k = D if mode == "state" else A
         self.action_space = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
         self._rng = np.random.default_rng(seed)
-        self._s: np.ndarray | None = None
-        self._h: list[np.ndarray] | None = None
         self._gen = torch.Generator().manual_seed(int(seed))
-        self._vstate: Any = None
-        self._snap: Any = None
+        self._s: np.ndarray | None = None
+        self._victim_np: Any = None
         self._np_mean: Any = None
         self.set_victim(self.victim)
 
@@ -117,38 +142,32 @@ class AdversaryEnv(gym.Env):
         The numpy copies of the victim's policy used for speed are rebuilt here, so call this
         after the victim's weights or normaliser change. Takes effect at the next ``reset``.
         """
-        if victim.obs_dim != self.observation_space.shape[0] or \
+        if victim.obs_dim + self._memory != self.observation_space.shape[0] or \
+                (self.observe_memory and memory_size(victim) != self._memory) or \
                 (self.mode == "direction" and victim.act_dim != self.action_space.shape[0]):
-            raise ValueError("the new victim has other observation/action dimensions")
+            raise ValueError("the new victim has other observation/action/memory dimensions")
         from .base import NumpyLSTMStep, NumpyMLP
 
+        net = getattr(victim, "policy_net", None)
+        # numpy copies of the frozen victim: its forward pass with its memory, and the PA-AD
+        # actor's gradients (the same functions as the torch networks, tested); a victim without
+        # them runs (and gives the actor its gradients) through torch (base.TorchVictim)
+        np_mean = (None if net is None else
+                   NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net))
+        if (np_mean is None and self.mode == "direction" and self.actor_objective == "memory"
+                and victim.recurrent):
+            raise ValueError("actor_objective='memory' needs a numpy copy of the victim's LSTM "
+                             "(a network built by samdp.deep.networks.make_networks)")
         self.victim = victim
-        net = victim.policy_net
-        # numpy copies of the frozen victim (the same functions as the torch networks, tested):
-        # the PA-AD actor's gradients, and the forward pass; else the victim's torch policy_mean
-        self._np_mean = NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net)
-        self._snap = None
-        if self._np_mean is not None:  # the Linear/Tanh (or our LSTM) family, copied exactly
-            self._snap = lstm_snapshot(net) if victim.recurrent else mlp_snapshot(net)
-
-    def _victim_reset(self) -> None:
-        if self.victim.recurrent:
-            H = self.victim.policy_net.hidden_size
-            self._h = [np.zeros((1, H), np.float32), np.zeros((1, H), np.float32)]
-            self._vstate = self.victim.initial_state(1)
+        self._np_mean = np_mean
+        prev, self._victim_np = self._victim_np, numpy_victim(victim)
+        # an LSTM victim's state carries on until the next reset (ATLA swaps victims mid-episode)
+        if getattr(prev, "h", None) is not None and getattr(self._victim_np, "H", -1) == prev.H:
+            self._victim_np.h, self._victim_np.c = prev.h, prev.c
 
     def _victim_act(self, s_hat: np.ndarray) -> np.ndarray:
         v = self.victim
-        if self._snap is None:
-            with torch.no_grad():
-                m, self._vstate = v.policy_mean(torch.from_numpy(s_hat[None]), self._vstate)
-            mean = m[0].numpy()
-        elif v.recurrent:
-            mean, h, c = self._snap(s_hat[None], self._h[0], self._h[1])
-            self._h = [h, c]
-            mean = mean[0]
-        else:
-            mean = self._snap(s_hat[None])[0]
+        mean = self._victim_np.step(s_hat[None])[0]  # advances an LSTM victim's state
         if not self.victim_deterministic:
             std = v.policy_std().detach().numpy()
             mean = mean + std * self._rng.standard_normal(mean.shape).astype(np.float32)
@@ -162,21 +181,30 @@ class AdversaryEnv(gym.Env):
         elif self._np_mean is not None:
             from .paad import paad_actor_np
 
-            if self.victim.recurrent:
-                self._np_mean.bind(self._h[0], self._h[1])  # the state before this step
+            if self.victim.recurrent:  # the state before this step
+                self._np_mean.bind(self._victim_np.h, self._victim_np.c)
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
-                              self._rng, self.actor_objective)[0]
+                              self._rng, self.actor_objective, self.memory_horizon)[0]
         else:
             from .paad import paad_actor
 
-            st = self._vstate
+            st = self._victim_np.state  # the torch state before this step
 
             def mean_fn(x: torch.Tensor) -> torch.Tensor:
                 return self.victim.policy_mean(x, st)[0]
 
+            # on a memoryless victim the memory objective is the projection one (H = 0)
+            obj = "projection" if self.actor_objective == "memory" else self.actor_objective
             x = paad_actor(mean_fn, s[None], a[None], self.eps, self.actor_steps,
-                           self._gen, self.actor_objective)[0]
+                           self._gen, obj)[0]
         return project_linf(np.asarray(x, np.float32), s, self.eps)
+
+    def _obs(self) -> np.ndarray:
+        """What the adversary observes now: ``s``, or :func:`~.base.memory_view` of ``s`` and the
+        victim's state before it consumes this step's observation."""
+        if self._memory:
+            return memory_view(self._s, self._victim_np.memory()[0])
+        return self._s.copy()
 
     # -- gym API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -185,9 +213,9 @@ class AdversaryEnv(gym.Env):
             self._rng = np.random.default_rng(seed)
             self._gen = torch.Generator().manual_seed(int(seed))
         obs, info = self.env.reset(seed=seed)
-        self._victim_reset()
+        self._victim_np.reset(1)
         self._s = self.victim.normalize(obs)
-        return self._s.copy(), info
+        return self._obs(), info
 
     def step(self, action: np.ndarray):
         if self._s is None:
@@ -200,7 +228,7 @@ class AdversaryEnv(gym.Env):
         info["obs_hat"] = s_hat
         info["victim_action"] = a_v
         self._s = self.victim.normalize(obs)
-        return self._s.copy(), -float(r), bool(term), bool(trunc), info
+        return self._obs(), -float(r), bool(term), bool(trunc), info
 
     def close(self) -> None:
         self.env.close()

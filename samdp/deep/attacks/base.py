@@ -48,6 +48,13 @@ __all__ = [
     "NumpyLSTMStep",
     "randn",
     "uniform",
+    "NumpyVictim",
+    "TorchVictim",
+    "numpy_victim",
+    "memory_size",
+    "memory_view",
+    "memory_input",
+    "observes_memory",
 ]
 
 #: l_inf radius per environment family, in normalised-observation units (ATLA paper, Table 1).
@@ -96,6 +103,149 @@ def as_batch(obs: np.ndarray, obs_dim: int | None = None) -> tuple[np.ndarray, b
     if not np.all(np.isfinite(x)):
         raise ValueError("observations must be finite")
     return x, single
+
+
+class NumpyVictim:
+    """Float32 numpy copy of a victim's policy with its memory, stepped on what the victim sees:
+    how the adversary's MDP (:class:`~.adversary_env.AdversaryEnv`) and the memory-observing
+    "optimal" attack run the victim.
+
+    Built from a network of :func:`samdp.deep.networks.make_networks` (an MLP: no memory; an
+    LSTM of width ``H``: memory ``[h, c]``, ``2 H`` numbers, zeros at an episode start). A victim
+    of another kind (e.g. a tabular finite-state controller wrapped for the deep attacks) takes
+    part by defining ``numpy_victim()``, which returns an object with this class's interface
+    (``memory_size``, ``reset``, ``memory``, ``step``): :func:`numpy_victim` uses it, and the
+    memory-observing adversary then reads that memory (e.g. a one-hot controller node).
+    """
+
+    def __init__(self, agent: Any) -> None:
+        from ..networks import lstm_snapshot, mlp_snapshot
+
+        net = agent.policy_net
+        self.recurrent = bool(agent.recurrent)
+        self._f = lstm_snapshot(net) if self.recurrent else mlp_snapshot(net)
+        self.H = int(net.hidden_size) if self.recurrent else 0
+        #: length of :meth:`memory` (0 for a memoryless victim)
+        self.memory_size = 2 * self.H
+        self.reset(1)
+
+    def reset(self, batch: int = 1) -> None:
+        """Start ``batch`` episodes (an LSTM's state at zeros)."""
+        z = np.zeros((int(batch), self.H), np.float32)
+        self.h, self.c = (z, z.copy()) if self.recurrent else (None, None)
+
+    def memory(self) -> np.ndarray:
+        """The memory now, before the next :meth:`step`: ``(B, memory_size)`` (``[h, c]``)."""
+        if not self.recurrent:
+            return np.zeros((1, 0), np.float32)
+        return np.concatenate([self.h, self.c], axis=-1)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        """Mean action ``(B, A)`` on observations ``x`` ``(B, D)``; advances the memory."""
+        if not self.recurrent:
+            return self._f(x)
+        mean, self.h, self.c = self._f(x, self.h, self.c)
+        return mean
+
+
+class TorchVictim:
+    """:class:`NumpyVictim`'s interface over a victim's own torch ``policy_mean`` (no gradients),
+    for a victim whose network has no exact numpy copy (an outside policy,
+    :mod:`samdp.deep.agents`). Its recurrent state, if any, is opaque: ``memory_size`` 0, and
+    ``state`` is the torch state before the next :meth:`step` (the PA-AD actor reads it)."""
+
+    memory_size = 0
+    h = c = None
+
+    def __init__(self, victim: Any) -> None:
+        self.victim = victim
+        self.recurrent = bool(getattr(victim, "recurrent", False))
+        self.reset(1)
+
+    def reset(self, batch: int = 1) -> None:
+        self.state = self.victim.initial_state(int(batch)) if self.recurrent else None
+
+    def memory(self) -> np.ndarray:
+        return np.zeros((1, 0), np.float32)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            m, self.state = self.victim.policy_mean(torch.from_numpy(np.asarray(x, np.float32)),
+                                                    self.state)
+        return m.numpy()
+
+
+def _copyable(victim: Any) -> bool:
+    net = getattr(victim, "policy_net", None)
+    if net is None:
+        return False
+    cls = NumpyLSTMStep if getattr(victim, "recurrent", False) else NumpyMLP
+    return cls.maybe(net) is not None
+
+
+def numpy_victim(victim: Any) -> Any:
+    """``victim.numpy_victim()`` where the victim defines it, else :class:`NumpyVictim` of its
+    policy network where that network has an exact numpy copy, else :class:`TorchVictim`."""
+    hook = getattr(victim, "numpy_victim", None)
+    if callable(hook):
+        return hook()
+    return NumpyVictim(victim) if _copyable(victim) else TorchVictim(victim)
+
+
+def memory_size(victim: Any) -> int:
+    """Length of ``victim``'s memory in :func:`memory_view`: ``2 H`` for an LSTM policy of width
+    ``H`` (its ``h`` and ``c``), 0 for a memoryless (MLP) one, ``numpy_victim().memory_size``
+    for a victim that defines it."""
+    hook = getattr(victim, "numpy_victim", None)
+    if callable(hook):
+        return int(hook().memory_size)
+    if not _copyable(victim):
+        return 0
+    return 2 * int(victim.policy_net.hidden_size) if victim.recurrent else 0
+
+
+def memory_view(s: np.ndarray, memory: np.ndarray | None) -> np.ndarray:
+    """The memory-observing adversary's input: ``[s, memory]`` along the last axis.
+
+    Parameters
+    ----------
+    s : ndarray, shape (..., D)
+        Clean normalised state(s).
+    memory : ndarray, shape (..., m), or None
+        The victim's memory before it consumes this step's observation (an LSTM's ``[h, c]``,
+        ``m = 2 H``; :meth:`NumpyVictim.memory`); None or ``m = 0`` for a memoryless victim (the
+        view is then ``s``).
+
+    Returns
+    -------
+    ndarray, shape (..., D + m), float32
+    """
+    s = np.asarray(s, np.float32)
+    if memory is None or np.shape(memory)[-1] == 0:
+        return s.copy()
+    return np.concatenate([s, np.asarray(memory, np.float32)], axis=-1)
+
+
+def memory_input(x: np.ndarray, state: LSTMState | None) -> np.ndarray:
+    """:func:`memory_view` of clean states ``x`` ``(B, D)`` and a mirrored policy state
+    (:attr:`AgentTarget.policy_state`, None for a memoryless victim): ``(B, D + 2H)``."""
+    if state is None:
+        return memory_view(x, None)
+    return memory_view(x, np.concatenate([state.h[0].numpy(), state.c[0].numpy()], axis=-1))
+
+
+def observes_memory(victim: Any, adversary: Any) -> bool:
+    """Whether a learned ``adversary`` (or director) of ``victim`` reads :func:`memory_view`
+    (its input has ``D + 2H`` entries) rather than the state alone (``D``); ``ValueError`` for
+    any other input size."""
+    D, m = int(victim.obs_dim), memory_size(victim)
+    if adversary.obs_dim == D:
+        return False
+    if m and adversary.obs_dim == D + m:
+        return True
+    raise ValueError(f"the adversary observes {adversary.obs_dim} values, but the victim's state "
+                     f"has {D}" + (f" and state + memory {D + m}" if m else "")
+                     + ": not an adversary of this victim")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -433,22 +583,69 @@ class NumpyLSTMStep:
 
     def forward(self, x: np.ndarray) -> tuple[np.ndarray, tuple]:
         """Mean action ``(B, A)`` of one step on ``x`` ``(B, D)``, and the cache for :meth:`vjp`."""
-        H = self.H
-        g = np.asarray(x, np.float32) @ self.w_x + self.b_x + self.h @ self.w_hh
-        i, f = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H])
-        gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
-        c = np.broadcast_to(self.c, i.shape)
-        tc = np.tanh(f * c + i * gg)
-        return (o * tc) @ self.w_o + self.b_o, (i, f, gg, o, c, tc)
+        mu, _, _, cache = self.cell(x, self.h, self.c)
+        return mu, cache
 
     def vjp(self, cache: tuple, g_out: np.ndarray) -> np.ndarray:
         """``g_out (B, A)`` -> gradient w.r.t. the step's input ``(B, D)``."""
+        return self.cell_vjp(cache, g_out)[0]
+
+    def cell(self, x: np.ndarray, h: np.ndarray, c: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """One step from the state ``(h, c)`` (each ``(B, H)`` or ``(1, H)``) on ``x`` ``(B, D)``:
+        mean action ``(B, A)``, the new ``h`` and ``c`` ``(B, H)``, and the cache for
+        :meth:`cell_vjp`."""
+        H = self.H
+        g = np.asarray(x, np.float32) @ self.w_x + self.b_x + h @ self.w_hh
+        i, f = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H])
+        gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
+        c = np.broadcast_to(c, i.shape)
+        c_new = f * c + i * gg
+        tc = np.tanh(c_new)
+        h_new = o * tc
+        return h_new @ self.w_o + self.b_o, h_new, c_new, (i, f, gg, o, c, tc)
+
+    def cell_vjp(self, cache: tuple, g_mu: np.ndarray, g_h: np.ndarray | None = None,
+                 g_c: np.ndarray | None = None, need_state: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Backward of :meth:`cell`: the gradients ``g_mu`` ``(B, A)`` of the mean action and
+        (optionally) ``g_h``, ``g_c`` ``(B, H)`` of the new state -> gradients w.r.t. the step's
+        input ``(B, D)`` and, with ``need_state``, w.r.t. the state it started from (``h``, ``c``,
+        each ``(B, H)``; else None)."""
         i, f, gg, o, c, tc = cache
-        dh = g_out @ self.w_o.T
+        dh = g_mu @ self.w_o.T
+        if g_h is not None:
+            dh = dh + g_h
         dc = dh * o * (1.0 - tc * tc)
+        if g_c is not None:
+            dc = dc + g_c
         d_gates = np.concatenate([dc * gg * i * (1.0 - i), dc * c * f * (1.0 - f),
                                   dc * i * (1.0 - gg * gg), dh * tc * o * (1.0 - o)], axis=1)
-        return d_gates @ self.w_x.T
+        if not need_state:
+            return d_gates @ self.w_x.T, None, None
+        return d_gates @ self.w_x.T, d_gates @ self.w_hh.T, dc * f
+
+    def rollout(self, x: np.ndarray, x_next: np.ndarray, horizon: int
+                ) -> tuple[np.ndarray, list[tuple]]:
+        """Mean actions of ``1 + horizon`` steps from the bound state: the first on ``x``
+        ``(B, D)``, the next ``horizon`` on ``x_next`` ``(B, D)`` (held fixed): ``(B, 1 + horizon,
+        A)``, and the caches for :meth:`rollout_vjp`."""
+        mus, caches = [], []
+        h, c = self.h, self.c
+        for k in range(1 + int(horizon)):
+            mu, h, c, cache = self.cell(x if k == 0 else x_next, h, c)
+            mus.append(mu)
+            caches.append(cache)
+        return np.stack(mus, axis=1), caches
+
+    def rollout_vjp(self, caches: list[tuple], g_mus: np.ndarray) -> np.ndarray:
+        """Backward of :meth:`rollout` (through the recurrent state): ``g_mus`` ``(B, 1 + horizon,
+        A)`` -> gradient w.r.t. the first step's input ``x`` ``(B, D)`` (``x_next`` is held
+        fixed)."""
+        g_h = g_c = None
+        for k in range(len(caches) - 1, 0, -1):
+            _, g_h, g_c = self.cell_vjp(caches[k], g_mus[:, k], g_h, g_c, need_state=True)
+        return self.cell_vjp(caches[0], g_mus[:, 0], g_h, g_c)[0]
 
 
 def pgd_linf_np(grad_fn, x: np.ndarray, eps: float, steps: int, step_size: float,
