@@ -208,7 +208,7 @@ def test_black_box_callable_refused_by_gradient_attacks(sb3_files):
 
     model = PPO.load(sb3_files[0], device="cpu")
     cb = from_callable(lambda o: model.predict(o, deterministic=True)[0], ENV)
-    assert supported_attacks(cb) == ["random", "snooping", "optimal"]
+    assert supported_attacks(cb) == ["random", "snooping", "optimal", "optimal-memory"]
     with pytest.raises(MissingCapability, match="'mad' needs gradients of the action"):
         MADAttack(cb, EPS)
     with pytest.raises(ValueError, match="'paad' needs gradients.*callable"):

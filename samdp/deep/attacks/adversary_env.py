@@ -154,6 +154,10 @@ class AdversaryEnv(gym.Env):
         # them runs (and gives the actor its gradients) through torch (base.TorchVictim)
         np_mean = (None if net is None else
                    NumpyLSTMStep.maybe(net) if victim.recurrent else NumpyMLP.maybe(net))
+        if np_mean is None and self.mode == "direction" and \
+                not callable(getattr(victim, "policy_mean", None)):
+            raise ValueError(f"PA-AD's actor needs the victim's action gradients: its policy "
+                             f"({type(net).__name__}) has no numpy copy and no torch policy_mean")
         if (np_mean is None and self.mode == "direction" and self.actor_objective == "memory"
                 and victim.recurrent):
             raise ValueError("actor_objective='memory' needs a numpy copy of the victim's LSTM "
