@@ -220,8 +220,8 @@ def test_black_box_callable_refused_by_gradient_attacks(sb3_files):
     with pytest.raises(ValueError, match="'mad' needs"):  # before anything runs
         evaluate_robustness(cb, ENV, attacks="random,mad", episodes=1, eps=EPS, log=None)
     names, skipped = plan_attacks(cb, "all")
-    assert names == ["random", "snooping", "optimal"] and set(skipped) == {"critic", "mad", "rs",
-                                                                          "paad"}
+    assert names == ["random", "snooping", "optimal", "optimal-memory"]
+    assert set(skipped) == {"critic", "mad", "rs", "paad", "paad-memory"}
     net = torch.nn.Linear(3, 1)  # a module: gradients, but no value function and no std
     mod = as_victim(net, ENV)
     with pytest.raises(ValueError, match="'critic' needs a differentiable value function"):
