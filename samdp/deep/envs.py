@@ -3,8 +3,8 @@
 Any Gymnasium id with a ``Box`` action space works (``Hopper-v5``, ``Walker2d-v5``,
 ``HalfCheetah-v5``, ``Ant-v5``, ...). Vector environments use ``AutoresetMode.SAME_STEP``: when an
 episode ends, ``step`` returns the first observation of the next episode and puts the last one in
-``info["final_obs"]``, so a time-limit truncation can be bootstrapped with ``V(final_obs)`` (STYLE.md
-item 4; the reference treated time-limit ends as terminal). Gymnasium's default ``NEXT_STEP`` mode
+``info["final_obs"]``, so a time-limit truncation can be bootstrapped with ``V(final_obs)``
+(the reference treated time-limit ends as terminal). Gymnasium's default ``NEXT_STEP`` mode
 would instead insert a dummy transition after every episode end.
 """
 

@@ -3,7 +3,7 @@
 Time-major arrays: ``x[t, n]`` is step ``t`` of environment ``n``. Names follow rlax: ``r_t`` is the
 reward of the transition from ``s_t``; ``v_t = V(s_t)``; ``v_next_t`` is the value of the state that
 follows ``s_t`` — the true last state ``final_obs`` when the episode was truncated there (time limit),
-so truncation is bootstrapped, never treated as termination (STYLE.md item 4).
+so truncation is bootstrapped, never treated as termination.
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ ball of observations. For Gaussian policies with a state-independent std ``sigma
 
     R(theta) = E_s [ max_{|s' - s|_inf <= eps} sum_j ((mu_j(s') - mu_j(s)) / sigma_j)^2 ],
 
-added to the PPO loss with weight kappa (SA-PPO convex: 0.1, Ant 0.003; ATLA-LSTM+SA: see
-``reference-code-facts.md``). Two ways to compute the inner max:
+added to the PPO loss with weight kappa (SA-PPO convex: 0.1, Ant 0.003; ATLA-LSTM+SA: the preset's
+``kappa``). Two ways to compute the inner max:
 
 * :func:`sa_regularizer_convex` -- an UPPER bound, from sound bounds ``lb <= mu(s') <= ub`` over
   the ball (:mod:`samdp.deep.bounds`): ``max_{y in [lb, ub]} (y - mu)^2 = max((ub - mu)^2,

@@ -214,7 +214,7 @@ class _Parser:
         self.rescaled: dict[str, int] = {}
         self.max_dev = 0.0
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ small parsers
     def err(self, reason: str, line: int | None) -> PomdpFormatError:
         return PomdpFormatError(reason, line=line, path=self.path)
 
