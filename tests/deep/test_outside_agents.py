@@ -40,6 +40,7 @@ TINY = {"rs": {"iterations": 1, "steps_per_iteration": 128, "epochs": 1, "num_mi
         "snooping": {"episodes": 2, "epochs": 2},
         "optimal": {"steps": 64, "num_steps": 64, "num_minibatches": 2},
         "paad": {"steps": 64, "num_steps": 64, "num_minibatches": 2, "actor_steps": 2}}
+TINY.update({f"{k}-memory": TINY[k] for k in ("optimal", "paad")})
 
 
 def run_tiny(name, victim, eps=EPS, **kw):
