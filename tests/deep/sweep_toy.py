@@ -11,6 +11,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,20 @@ PATH = Path(__file__).resolve()
 CLI = ("import sys; from samdp.deep.sweep.kinds import register_kind; "
        f"register_kind('toy', {str(PATH)!r}); from samdp.deep.sweep.runner import main; "
        "sys.exit(main(sys.argv[1:]))")
+
+
+def start_sweep(spec: dict, tmp_path: Path, workers: int) -> tuple[subprocess.Popen, Path]:
+    """Start the sweep CLI (this kind registered) on ``spec`` in ``tmp_path``, in a session of its
+    own (so that ``os.killpg`` reaches the driver and its workers); returns (process, out dir)."""
+    import yaml
+
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", CLI, str(spec_file), "--out", str(out), "--workers",
+           str(workers), "--no-progress"]
+    return subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), out
 
 
 def known_methods() -> None:

@@ -113,13 +113,7 @@ def test_injected_failure_is_retried_once_on_rerun(tmp_path, monkeypatch):
 def test_killed_sweep_resumes_each_trial_exactly_once(tmp_path):
     """SIGKILL a running sweep (driver and workers) after its first done.json; re-run it."""
     d = toy_spec(seeds=[0, 1, 2, 3], overrides={"toy_sleep_s": 0.4}, methods=["ppo"])
-    spec_file = tmp_path / "spec.yaml"
-    spec_file.write_text(yaml.safe_dump(d))
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-c", sweep_toy.CLI, str(spec_file), "--out", str(out),
-           "--workers", "1", "--no-progress"]
-    p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    p, out = sweep_toy.start_sweep(d, tmp_path, workers=1)
     try:
         t0 = time.time()
         while not list(out.glob("trials/*/done.json")):
@@ -130,10 +124,10 @@ def test_killed_sweep_resumes_each_trial_exactly_once(tmp_path):
         os.killpg(p.pid, signal.SIGKILL)
         p.wait()
     before = {x.parent.name for x in out.glob("trials/*/done.json")}
-    spec = load_spec(spec_file)
+    spec = load_spec(tmp_path / "spec.yaml")
     n_train = len(train_trials(spec))
     assert 1 <= len(before) < n_train  # killed mid-way through the training stage
-    assert main([str(spec_file), "--out", str(out), "--resume", "--workers", "0",
+    assert main([str(tmp_path / "spec.yaml"), "--out", str(out), "--resume", "--workers", "0",
                  "--no-progress"]) == 0
     dirs = list((out / "trials").iterdir())
     assert len(dirs) == n_train * (1 + 4) + 2

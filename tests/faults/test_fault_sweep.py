@@ -4,14 +4,11 @@ done.json is named, set aside and its trial run again."""
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import sweep_toy
-import yaml
 
 from samdp.deep.sweep import trials as trials_mod
 from samdp.deep.sweep.backends import InlineBackend
@@ -58,14 +55,8 @@ def running(pid):
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
 def test_killed_driver_takes_its_workers_and_no_trial_runs_twice(tmp_path):
-    spec_file = tmp_path / "spec.yaml"
-    spec_file.write_text(yaml.safe_dump(toy_spec(seeds=[0, 1, 2, 3],
-                                                 overrides={"toy_sleep_s": 2.0})))
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-c", sweep_toy.CLI, str(spec_file), "--out", str(out),
-           "--workers", "2", "--no-progress"]
-    p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    p, out = sweep_toy.start_sweep(toy_spec(seeds=[0, 1, 2, 3], overrides={"toy_sleep_s": 2.0}),
+                                   tmp_path, workers=2)
     try:
         t0 = time.time()
         while not any(starts(d) for d in out.glob("trials/*")):
@@ -87,7 +78,7 @@ def test_killed_driver_takes_its_workers_and_no_trial_runs_twice(tmp_path):
         except ProcessLookupError:
             pass
     assert not list(out.glob("trials/*/done.json"))  # killed while the first trials slept
-    assert main([str(spec_file), "--out", str(out), "--workers", "0", "--no-progress"]) == 0
+    assert main([str(tmp_path / "spec.yaml"), "--out", str(out), "--workers", "0", "--no-progress"]) == 0
     for td in (out / "trials").iterdir():
         done = read_done(td)
         assert done is not None and done["attempt"] == starts(td), td.name
