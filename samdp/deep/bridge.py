@@ -407,16 +407,11 @@ def train_director(env_fn: Any, settings: Any, lrs: tuple[float, float], seed: i
     """PA-AD's director on a ``perturber="direction"`` :class:`SAMDPEnv`, with the project's PPO
     and the learned adversary's settings (the same fields ``train_adversary`` maps onto
     :class:`~samdp.deep.config.PPOConfig`); returns the final director (an Agent)."""
-    from .config import PPOConfig
+    from .attacks.optimal import adversary_ppo_config
     from .ppo import PPOTrainer
 
-    s = settings
-    cfg = PPOConfig(env_id="SamdpBridgeDirector", method="ppo", network="mlp",
-                    total_steps=int(s.steps), seed=int(seed), num_steps=s.num_steps,
-                    num_minibatches=s.num_minibatches or 32, policy_lr=lrs[0], value_lr=lrs[1],
-                    anneal_lr=s.anneal_lr, entropy_coef=s.entropy_coef, clip_eps=s.clip_eps,
-                    clip_value=False, init_log_std=s.init_log_std, hidden=tuple(hidden),
-                    checkpoint_every=0, tensorboard=False)
+    cfg = adversary_ppo_config(settings, env_id="SamdpBridgeDirector", lstm=False, seed=seed,
+                               lrs=lrs, hidden=hidden)
     trainer = PPOTrainer(cfg, env_fn=env_fn)
     try:
         while not trainer.done:

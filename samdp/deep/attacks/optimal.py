@@ -181,6 +181,26 @@ class AdversaryTrainingResult:
     seconds: float
 
 
+def adversary_ppo_config(settings: AdversarySettings, *, env_id: str, lstm: bool, seed: int,
+                         lrs: tuple[float, float], hidden: Any) -> Any:
+    """The :class:`~samdp.deep.config.PPOConfig` that trains an adversary (or a PA-AD director)
+    with ``settings``: budget, rollout, minibatches (default 32, 1 for an LSTM), the (policy,
+    value) rates ``lrs``, annealing, entropy, clip, initial std and hidden widths; no value
+    clipping, checkpoints or TensorBoard."""
+    from ..config import PPOConfig
+
+    s = settings
+    return PPOConfig(env_id=env_id, method="ppo-lstm" if lstm else "ppo",
+                     network="lstm" if lstm else "mlp", total_steps=int(s.steps),
+                     seed=int(seed), num_steps=s.num_steps,
+                     num_minibatches=(s.num_minibatches if s.num_minibatches is not None
+                                      else 1 if lstm else 32),
+                     policy_lr=lrs[0], value_lr=lrs[1], anneal_lr=s.anneal_lr,
+                     entropy_coef=s.entropy_coef, clip_eps=s.clip_eps, clip_value=False,
+                     init_log_std=s.init_log_std, hidden=tuple(int(h) for h in hidden),
+                     checkpoint_every=0, tensorboard=False)
+
+
 def victim_lrs(victim: Any) -> tuple[float, float]:
     """Base (policy, value) learning rates of an adversary against ``victim`` (the 1x of the
     0.3x-3x grid): its training adversary's for an ATLA agent (its config has ``adv_policy_lr``
@@ -221,7 +241,6 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     callback : callable, optional
         Called with each iteration's stats dict.
     """
-    from ..config import PPOConfig
     from ..ppo import PPOTrainer
 
     require(victim, "optimal" if mode == "state" else "paad")
@@ -243,15 +262,8 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     lstm = victim.recurrent and not s.observe_memory
     if victim.recurrent and s.observe_memory:
         hidden = [hidden[0], hidden[0]]
-    cfg = PPOConfig(env_id=env_id, method="ppo-lstm" if lstm else "ppo",
-                    network="lstm" if lstm else "mlp", total_steps=int(s.steps),
-                    seed=seed, num_steps=s.num_steps,
-                    num_minibatches=(s.num_minibatches if s.num_minibatches is not None
-                                     else 1 if lstm else 32),
-                    policy_lr=p_lr, value_lr=v_lr, anneal_lr=s.anneal_lr,
-                    entropy_coef=s.entropy_coef, clip_eps=s.clip_eps, clip_value=False,
-                    init_log_std=s.init_log_std, hidden=tuple(int(h) for h in hidden),
-                    checkpoint_every=0, tensorboard=False)
+    cfg = adversary_ppo_config(s, env_id=env_id, lstm=lstm, seed=seed, lrs=(p_lr, v_lr),
+                               hidden=hidden)
     t0 = time.perf_counter()
     trainer = PPOTrainer(cfg, env_fn=env_fn)
     history = []
