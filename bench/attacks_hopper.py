@@ -2,10 +2,15 @@
 
     python bench/attacks_hopper.py                          # shipped agent, 50 episodes, eps 0.075
     python bench/attacks_hopper.py --agent runs/hopper-ppo --episodes 20 --optimal-steps 300000
+    python bench/attacks_hopper.py --agent pretrained:hopper-ppo-lstm \
+        --attacks optimal-memory,paad-memory --learned-seeds 1 2 \
+        --set optimal-memory.select_every=4 paad-memory.select_every=4 --resume
 
 Prints the raw environment's steps/s and the attack evaluation's steps/s (random, MAD) from the same
 run, one line per attack (mean +- std over the episodes, and each attack's training budget), and
-the markdown and LaTeX rows with the strongest attack in bold. Gymnasium Hopper-v5 (the paper used
+the markdown and LaTeX rows with the strongest attack in bold. Every finished attack (grid point)
+is saved under the output folder with its request; ``--resume`` reuses those instead of running
+them again, so a stopped run continues where it stopped. Gymnasium Hopper-v5 (the paper used
 gym Hopper-v2 on MuJoCo 1.5: the paper's numbers, natural 3167, RS 794, "optimal" 636, are not
 directly comparable).
 """
@@ -28,6 +33,7 @@ from samdp.deep.attack_run import AttackResult, evaluate_attack, run_attack
 from samdp.deep.attack_suite import SuiteResult, format_latex, format_markdown
 from samdp.deep.attacks import get_attack, parse_attacks
 from samdp.deep.episodes import EVAL_SEED, raw_env_steps_per_s
+from samdp.deep.evaluate import attack_overrides
 from samdp.deep.policy import load_agent
 
 
@@ -66,6 +72,9 @@ def main() -> int:
                    help="adversary training steps of the learned 'optimal' attack")
     p.add_argument("--paad-steps", type=int, default=300_000,
                    help="director training steps of PA-AD")
+    p.add_argument("--memory-steps", type=int, default=200_000,
+                   help="training steps of the memory-aware learned attacks (optimal-memory, "
+                        "paad-memory), which find their strongest adversaries early")
     p.add_argument("--paad-actor-steps", type=int, default=10)
     p.add_argument("--paad-objective", default="projection", choices=("projection", "cos+norm"),
                    help="what PA-AD's actor maximises (samdp.deep.attacks.paad.ACTOR_OBJECTIVES)")
@@ -88,6 +97,11 @@ def main() -> int:
                    help="learned attacks: train one independent adversary (and PA-AD director) "
                         "per training seed and report the strongest of them, a small-scale "
                         "version of the paper's best-of-grid (default: one, seeded by --seed)")
+    p.add_argument("--set", nargs="+", action="extend", default=[], metavar="ATTACK.KEY=VALUE",
+                   help="an attack's settings over the defaults above, e.g. "
+                        "optimal-memory.select_every=4")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse attacks finished under the output folder with the same request")
     p.add_argument("--out", default="runs/attacks_hopper/suite.json")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -96,6 +110,10 @@ def main() -> int:
     agent = load_agent(agent_path, seed=args.seed)
     env_id = agent.meta.get("env_id")
     names = parse_attacks(args.attacks)
+    extra = attack_overrides(args.set)
+    unknown = sorted(set(extra) - set(names))
+    if unknown:
+        raise SystemExit(f"--set names attacks not run: {', '.join(unknown)}")
     out_dir = Path(args.out).parent
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -112,18 +130,21 @@ def main() -> int:
     learned = {"select_every": args.select_every, "select_episodes": args.select_episodes,
                "policy_lr": args.adv_lr[0], "value_lr": args.adv_lr[1]}
     seeds = args.learned_seeds or []
-    if len(seeds) == 1:
-        learned["train_seed"] = seeds[0]
-    seed_grid = [{"train_seed": int(x)} for x in seeds] if len(seeds) > 1 else False
+    learned_attacks = ("optimal", "paad", "optimal-memory", "paad-memory")
     budgets = {
-        "optimal": {"steps": args.optimal_steps, "overrides": {**learned}, "grid": seed_grid},
+        "optimal": {"steps": args.optimal_steps, "overrides": {**learned}},
         "paad": {"steps": args.paad_steps, "overrides": {"actor_steps": args.paad_actor_steps,
                                                          "actor_objective": args.paad_objective,
-                                                         **learned}, "grid": seed_grid},
+                                                         **learned}},
+        "optimal-memory": {"steps": args.memory_steps, "overrides": {**learned}},
+        "paad-memory": {"steps": args.memory_steps, "overrides": {**learned}},
         "rs": {"overrides": {"iterations": args.rs_iterations},
                "grid": rs_subset(args.rs_grid)},
         "snooping": {"overrides": {"episodes": args.snoop_episodes}},
     }
+    for n, ov in extra.items():
+        budgets.setdefault(n, {})["overrides"] = {**budgets.get(n, {}).get("overrides", {}),
+                                                  **ov}
     results: dict[str, AttackResult] = {}
     seconds: dict[str, float] = {}
     for n in names:
@@ -132,11 +153,22 @@ def main() -> int:
         if n in ("random", "mad"):  # the box is shared: measure the raw env right beside it
             raw_now = raw_env_steps_per_s(env_id, 20_000, args.seed)
         t0 = time.perf_counter()
-        r = run_attack(agent, n, eps=args.eps, episodes=args.episodes, seed=args.seed,
-                       steps=b.get("steps"), grid=b.get("grid", False),
-                       overrides=b.get("overrides"), natural=False, out_dir=out_dir / n, log=log)
+        kw = dict(eps=args.eps, episodes=args.episodes, seed=args.seed, steps=b.get("steps"),
+                  grid=b.get("grid", False), natural=False, log=log, resume=args.resume)
+        if n in learned_attacks and seeds:  # one folder per training seed: seeds can be added
+            runs = [run_attack(agent, n, overrides={**b["overrides"], "train_seed": int(t)},
+                               out_dir=out_dir / n / f"seed{t}", **kw) for t in seeds]
+            r = min(runs, key=lambda x: x.mean)
+            if len(runs) > 1:
+                r = replace(r, grid=tuple((x.settings, x.mean) for x in runs))
+        else:
+            r = run_attack(agent, n, overrides=b.get("overrides"), out_dir=out_dir / n, **kw)
         r = replace(r, natural_mean=natural.mean)
-        seconds[n] = time.perf_counter() - t0
+        # a resumed attack reports the time it took when it ran
+        seconds[n] = (sum(x.seconds for x in runs) if n in learned_attacks and seeds
+                      else r.seconds)
+        if math.isnan(seconds[n]):
+            seconds[n] = time.perf_counter() - t0
         results[n] = r
         extra = ""
         if n in ("random", "mad"):
@@ -151,6 +183,8 @@ def main() -> int:
                   "rs": f"{args.rs_iterations}x2048 Sarsa steps, best of {len(r.grid) or 1} "
                         f"settings",
                   "snooping": f"imitator from {args.snoop_episodes} episodes"}.get(n, "")
+        if n in ("optimal-memory", "paad-memory"):
+            budget = f"{args.memory_steps} steps, {b['overrides']}{best_of}"
         print(f"{n:9s}: {r.mean:.0f} +- {r.std:.0f} (min {r.min:.0f}){extra}"
               f"{'  (' + budget + ')' if budget else ''}  [{seconds[n]:.0f} s]", flush=True)
         suite = SuiteResult(natural, dict(results), min(results, key=lambda k:
@@ -160,7 +194,7 @@ def main() -> int:
                  budgets=budgets)
         Path(args.out).write_text(json.dumps(d, indent=1))
     suite = SuiteResult(natural, results, min(results, key=lambda k: results[k].mean))
-    label = "PPO"
+    label = agent_path.removeprefix("pretrained:")
     print()
     print(format_markdown(suite, label))
     print()

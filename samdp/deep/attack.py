@@ -88,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the natural episodes (natural_mean is then null)")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the points already finished in --out with the same request "
+                        "(agent, attack settings, eps, episodes, seed) instead of running them "
+                        "again")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar while a learned attack (optimal, paad) trains")
     return p
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         res = run_attack(args.agent, args.attack, eps=args.eps, episodes=args.episodes,
                          seed=args.seed, steps=args.steps, grid=grid, overrides=overrides,
                          natural=not args.no_natural, out_dir=Path(args.out), batch=args.batch,
-                         log=log, progress=not args.no_progress)
+                         log=log, progress=not args.no_progress, resume=args.resume)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

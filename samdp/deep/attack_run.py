@@ -5,12 +5,17 @@ writes as ``attack.json``. The attack comes from the registry
 (:data:`samdp.deep.attacks.REGISTRY`); its episodes from :func:`samdp.deep.episodes.run_episodes`
 (episode ``k`` starts from ``reset(seed=seed + k)`` for every attack and for the natural run). For
 parameterised attacks (``rs``, ``optimal``, ``paad``) ``grid=True`` trains every setting of the
-attack's scan and keeps the strongest (lowest mean).
+attack's scan and keeps the strongest (lowest mean). With ``out_dir``, each evaluated point's
+result is saved as ``attack.json`` beside its trained pieces, with the request that produced it;
+``resume=True`` loads a point whose saved request equals the current one instead of training it
+again (a long scan or suite stopped part-way continues where it stopped).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -18,11 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from .atomic_io import write_text_atomic
 from .attacks import Attack, BuildContext, default_eps, get_attack
 from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
 
 __all__ = ["AttackResult", "check_attack", "build_attack", "evaluate_attack", "run_attack",
-           "grid_points"]
+           "grid_points", "attack_request", "RESULT_FILE"]
+
+#: A point's saved result (:meth:`AttackResult.to_json`) inside its output folder.
+RESULT_FILE = "attack.json"
 
 Log = Callable[[str], None]
 
@@ -39,7 +48,10 @@ class AttackResult:
     ``std`` (population), ``min``, ``max``; ``natural_mean`` (NaN if not run); ``settings`` of the
     attack (of the strongest grid point under a grid); ``env_id``; ``lengths``; ``steps_per_s``
     (evaluation speed); ``grid`` ((settings, mean) of every grid point, empty without a grid);
-    ``agent`` (where the agent was loaded from, when known).
+    ``agent`` (where the agent was loaded from, when known); ``request`` (what was asked:
+    :func:`attack_request`, empty when not recorded); ``seconds`` (wall seconds to build (train)
+    and evaluate it, summed over the grid points under a grid, the points' own times where they
+    were resumed; NaN when not measured).
     """
 
     attack: str
@@ -56,6 +68,8 @@ class AttackResult:
     steps_per_s: float = math.nan
     grid: tuple = field(default=())
     agent: str = ""
+    request: dict = field(default_factory=dict)
+    seconds: float = math.nan
 
     @classmethod
     def from_batch(cls, attack: str, eps: float, b: EpisodeBatch, settings: dict,
@@ -70,6 +84,21 @@ class AttackResult:
         d["lengths"] = list(self.lengths)
         d["grid"] = [{"settings": s, "mean": m} for s, m in self.grid]
         return _jsonable(d)
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> AttackResult:
+        """The inverse of :meth:`to_json` (NaN where the JSON has null)."""
+        def num(x: Any) -> float:
+            return math.nan if x is None else float(x)
+
+        return cls(str(d["attack"]), float(d["eps"]), tuple(num(x) for x in d["episodes"]),
+                   num(d["mean"]), num(d["std"]), num(d["min"]), num(d["max"]),
+                   num(d.get("natural_mean")), dict(d.get("settings") or {}),
+                   str(d.get("env_id", "")), tuple(int(x) for x in d.get("lengths", ())),
+                   num(d.get("steps_per_s")),
+                   tuple((g["settings"], float(g["mean"])) for g in d.get("grid", ())),
+                   str(d.get("agent", "")), dict(d.get("request") or {}),
+                   num(d.get("seconds")))
 
     def summary(self) -> str:
         nat = "" if math.isnan(self.natural_mean) else f" (natural {self.natural_mean:.0f})"
@@ -99,6 +128,43 @@ def grid_points(name: str, grid: bool | Sequence[dict] = False) -> list[dict]:
     if grid is True:
         return get_attack(name).grid_points()
     return [dict(p) for p in grid] if grid else [{}]
+
+
+def attack_request(agent: Any, name: str, eps: float, episodes: int, seed: int,
+                   steps: int | None = None, overrides: dict | None = None) -> dict[str, Any]:
+    """What decides one evaluated point: the agent (its :func:`~samdp.deep.policy.agent_digest`),
+    the attack and its full settings, eps, the episode count and seed. Two runs with equal
+    requests measure the same thing; ``resume`` relies on it. ``ValueError`` for a victim that
+    cannot be fingerprinted (no torch networks)."""
+    from .policy import agent_digest
+
+    digest = agent_digest(agent)
+    if digest is None:
+        raise ValueError(f"cannot resume attacks on {type(agent).__name__}: it has no networks "
+                         "to fingerprint; run without resume")
+    st = get_attack(name).make_settings(overrides, steps)
+    return _jsonable({"attack": name, "agent_digest": digest, "eps": float(eps),
+                      "episodes": int(episodes), "seed": int(seed),
+                      "settings": asdict(st) if st is not None else {}})
+
+
+def _saved_point(folder: Path | None, request: dict, log: Log) -> AttackResult | None:
+    """The result saved in ``folder`` if its request equals ``request``; else None (said)."""
+    if folder is None or not (folder / RESULT_FILE).exists():
+        return None
+    try:
+        saved = AttackResult.from_json(json.loads((folder / RESULT_FILE).read_text()))
+    except (ValueError, KeyError, TypeError) as e:
+        log(f"  {folder / RESULT_FILE}: unreadable ({e}); running the point again")
+        return None
+    if saved.request != request:
+        diff = sorted(k for k in set(saved.request) | set(request)
+                      if saved.request.get(k) != request.get(k))
+        log(f"  {folder / RESULT_FILE}: another request (differs in {', '.join(diff)}); "
+            "running the point again")
+        return None
+    log(f"  {saved.attack}: resumed from {folder / RESULT_FILE} ({saved.mean:.1f})")
+    return saved
 
 
 def check_attack(name: str, overrides: dict | None = None, steps: int | None = None,
@@ -168,7 +234,7 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
                grid: bool | Sequence[dict] = False, overrides: dict | None = None,
                natural: bool = True, out_dir: str | Path | None = None,
                batch: int | None = None, cache: dict | None = None, log: Log = _quiet,
-               progress: bool = False) -> AttackResult:
+               progress: bool = False, resume: bool = False) -> AttackResult:
     """Attack ``agent`` with attack ``name`` under the evaluation protocol.
 
     The request (name, settings of every grid point) is validated first; then the natural
@@ -196,7 +262,8 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
     natural : bool
         Also run the natural episodes (``natural_mean``; NaN when False).
     out_dir : path, optional
-        Trained pieces go here (``gridNNN/`` per point under a grid).
+        Trained pieces and each point's ``attack.json`` go here (``gridNNN/`` per point under a
+        grid).
     batch : int, optional
         Lockstep episodes under the attack (natural episodes always run one at a time).
     cache : dict, optional
@@ -205,14 +272,21 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         Progress messages.
     progress : bool
         A progress bar while an RL-trained attack trains.
+    resume : bool
+        With ``out_dir``: a point whose saved ``attack.json`` has the same request
+        (:func:`attack_request`) is loaded, not trained and evaluated again.
 
     Returns
     -------
     AttackResult
         ``to_json()`` is the ``attack.json`` of the attack CLI.
     """
+    from .policy import agent_digest
+
     points = grid_points(name, grid)
     check_attack(name, overrides, steps, points)
+    if resume and out_dir is None:
+        raise ValueError("resume needs out_dir (where the finished points were saved)")
     label = ""
     if isinstance(agent, str | Path):
         from .policy import load_agent
@@ -228,18 +302,31 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
     cache = {} if cache is None else cache
     best: AttackResult | None = None
     scanned = []
+    seconds = 0.0
     for i, ov in enumerate(points):
         sub = None
         if out_dir is not None:
             sub = Path(out_dir) / (f"grid{i:03d}" if len(points) > 1 else "")
-        att = build_attack(name, agent, eps, seed=seed, steps=steps,
-                           overrides={**(overrides or {}), **ov}, out_dir=sub, cache=cache,
-                           log=log, progress=progress)
-        r = evaluate_attack(agent, att, episodes, seed, natural_mean, batch, name)
+        point = {**(overrides or {}), **ov}
+        request = {}
+        if sub is not None and (resume or agent_digest(agent) is not None):
+            request = attack_request(agent, name, eps, episodes, seed, steps, point)
+        r = _saved_point(sub, request, log) if resume else None
+        if r is None:
+            t0 = time.perf_counter()
+            att = build_attack(name, agent, eps, seed=seed, steps=steps, overrides=point,
+                               out_dir=sub, cache=cache, log=log, progress=progress)
+            r = evaluate_attack(agent, att, episodes, seed, natural_mean, batch, name)
+            r = replace(r, agent=label, request=request, seconds=time.perf_counter() - t0)
+            if sub is not None:
+                write_text_atomic(sub / RESULT_FILE, json.dumps(r.to_json(), indent=2))
+        r = replace(r, natural_mean=natural_mean)
         scanned.append((r.settings, r.mean))
+        seconds += r.seconds
         if len(points) > 1:
             log(f"  {name} grid {i + 1}/{len(points)} {ov}: {r.mean:.1f}")
         if best is None or r.mean < best.mean:
             best = r
     assert best is not None
-    return replace(best, grid=tuple(scanned) if len(points) > 1 else (), agent=label)
+    return replace(best, grid=tuple(scanned) if len(points) > 1 else (), agent=label,
+                   seconds=seconds)

@@ -49,7 +49,8 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
                      grid: bool = False, out_dir: str | Path | None = None,
                      batch: int | None = None, log: Callable[[str], None] = _quiet,
                      progress: bool = False,
-                     overrides: Mapping[str, Mapping[str, Any]] | None = None) -> SuiteResult:
+                     overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                     resume: bool = False) -> SuiteResult:
     """Natural episodes plus every attack in ``attacks``.
 
     Parameters
@@ -66,7 +67,8 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     grid : bool
         Scan the attacks that have a scan (rs: 30 settings; optimal/paad: 72), keep the strongest.
     out_dir : path, optional
-        Trained attack pieces go to ``out_dir/<attack>/``.
+        Trained attack pieces go to ``out_dir/<attack>/``, with each trained attack's
+        ``attack.json`` (every attack's under ``resume``).
     batch : int, optional
         Lockstep episodes under an attack.
     progress : bool
@@ -74,6 +76,9 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     overrides : mapping, optional
         ``{attack name: {settings field: value}}`` for attacks of ``attacks`` (win over
         ``steps``).
+    resume : bool
+        Load the attacks (grid points) already finished under ``out_dir`` with the same request
+        instead of running them again (:func:`samdp.deep.attack_run.run_attack`).
     """
     names = parse_attacks(attacks)
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
@@ -90,11 +95,11 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     res: dict[str, AttackResult] = {}
     for n in names:
         entry = get_attack(n)
-        sub = Path(out_dir) / n if out_dir is not None and entry.trained else None
+        sub = Path(out_dir) / n if out_dir is not None and (entry.trained or resume) else None
         r = run_attack(agent, n, eps=eps, episodes=episodes, seed=seed, steps=steps,
                        grid=grid and bool(entry.grid), overrides=overrides.get(n),
                        natural=False, out_dir=sub, batch=batch,
-                       log=log, progress=progress)
+                       log=log, progress=progress, resume=resume)
         res[n] = replace(r, natural_mean=natural.mean)
         log(res[n].summary())
     worst = min(res, key=lambda k: res[k].mean) if res else "natural"

@@ -14,6 +14,7 @@ observation, and the differentiable torch pieces are ``agent.policy_mean(obs_nor
 
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -25,7 +26,8 @@ from .atomic_io import DamagedFileError, torch_load_checked, torch_save_atomic
 from .networks import LSTMState, make_networks
 from .normalize import ObsNormalizer
 
-__all__ = ["Policy", "Agent", "save_agent", "load_agent", "AGENT_FORMAT", "PRETRAINED"]
+__all__ = ["Policy", "Agent", "save_agent", "load_agent", "agent_digest", "AGENT_FORMAT",
+           "PRETRAINED"]
 
 AGENT_FORMAT = "samdp.deep.agent/1"
 PRETRAINED = ("hopper-ppo", "hopper-ppo-lstm", "hopper-atla-ppo-lstm-sa")
@@ -256,3 +258,24 @@ def load_agent(path: str | Path, seed: int = 0) -> Agent:
     except (ValueError, KeyError, RuntimeError, TypeError, AttributeError) as e:
         raise DamagedFileError(p, f"not a samdp agent file: {type(e).__name__}: {e}",
                                remedy) from e
+
+
+def agent_digest(agent: Any) -> str | None:
+    """SHA-256 (16 hex) of an agent's parameters and normaliser statistics, in a fixed order:
+    equal digests mean the same policy, value net and normaliser. ``None`` for a victim without
+    torch networks to read (an outside policy known only as a callable)."""
+    nets = [n for n in (getattr(agent, "policy_net", None), getattr(agent, "value_net", None))
+            if n is not None and hasattr(n, "state_dict")]
+    if not nets:
+        return None
+    h = hashlib.sha256()
+    for net in nets:
+        for k, v in sorted(net.state_dict().items()):
+            h.update(k.encode())
+            h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    rms = getattr(getattr(agent, "normalizer", None), "rms", None)
+    if rms is not None:
+        for k, v in sorted(rms.state_dict().items()):
+            h.update(k.encode())
+            h.update(np.asarray(v, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]

@@ -8,7 +8,6 @@ an attack trial runs :func:`samdp.deep.attack_suite.run_attack` on a trained age
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import sys
@@ -21,7 +20,7 @@ from .spec import GRID_KEY, SpecError
 from .trials import episode_stats
 
 __all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "check_overrides",
-           "paper_eps", "SWEEP_TRAIN_DEFAULTS", "agent_digest", "evaluate_natural",
+           "paper_eps", "SWEEP_TRAIN_DEFAULTS", "evaluate_natural",
            "train_result", "trial_config"]
 
 
@@ -40,19 +39,6 @@ def _versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[pkg] = "absent"
     return out
-
-
-def agent_digest(agent: Any) -> str:
-    """SHA-256 (16 hex) of an agent's parameters and normaliser statistics, in a fixed order."""
-    h = hashlib.sha256()
-    for net in (agent.policy_net, agent.value_net):
-        for k, v in sorted(net.state_dict().items()):
-            h.update(k.encode())
-            h.update(v.detach().cpu().contiguous().numpy().tobytes())
-    for k, v in sorted(agent.normalizer.rms.state_dict().items()):
-        h.update(k.encode())
-        h.update(np.asarray(v, dtype=np.float64).tobytes())
-    return h.hexdigest()[:16]
 
 
 def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -80,6 +66,8 @@ def trial_config(params: dict[str, Any]) -> Any:
 
 def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
     """A training trial's result: the natural evaluation of ``agent`` and its identity."""
+    from ..policy import agent_digest
+
     natural = evaluate_natural(agent, params["env"], params["eval_episodes"],
                                params["eval_seed"])
     return {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
