@@ -90,9 +90,9 @@ def main() -> int:
     p.add_argument("--select-episodes", type=int, default=5)
     p.add_argument("--adv-lr", type=float, nargs=2, default=(3e-3, 3e-3),
                    metavar=("POLICY", "VALUE"),
-                   help="learned attacks' Adam learning rates (default: the top of the reference's "
-                        "Hopper PPO scan, 10x the victim's; the victim's own rates learn far "
-                        "slower)")
+                   help="'optimal' and PA-AD: Adam learning rates (default: the top of the "
+                        "reference's Hopper PPO scan, 10x the victim's; the victim's own rates "
+                        "learn far slower); the memory-aware attacks keep the library's")
     p.add_argument("--learned-seeds", type=int, nargs="+", default=None, metavar="SEED",
                    help="learned attacks: train one independent adversary (and PA-AD director) "
                         "per training seed and report the strongest of them, a small-scale "
@@ -127,8 +127,8 @@ def main() -> int:
     natural = evaluate_attack(agent, None, args.episodes, args.seed)
     print(f"natural: {natural.mean:.0f} +- {natural.std:.0f}  "
           f"[{natural.steps_per_s:.0f} steps/s]", flush=True)
-    learned = {"select_every": args.select_every, "select_episodes": args.select_episodes,
-               "policy_lr": args.adv_lr[0], "value_lr": args.adv_lr[1]}
+    select = {"select_every": args.select_every, "select_episodes": args.select_episodes}
+    learned = {**select, "policy_lr": args.adv_lr[0], "value_lr": args.adv_lr[1]}
     seeds = args.learned_seeds or []
     learned_attacks = ("optimal", "paad", "optimal-memory", "paad-memory")
     budgets = {
@@ -136,8 +136,8 @@ def main() -> int:
         "paad": {"steps": args.paad_steps, "overrides": {"actor_steps": args.paad_actor_steps,
                                                          "actor_objective": args.paad_objective,
                                                          **learned}},
-        "optimal-memory": {"steps": args.memory_steps, "overrides": {**learned}},
-        "paad-memory": {"steps": args.memory_steps, "overrides": {**learned}},
+        "optimal-memory": {"steps": args.memory_steps, "overrides": {**select}},
+        "paad-memory": {"steps": args.memory_steps, "overrides": {**select}},
         "rs": {"overrides": {"iterations": args.rs_iterations},
                "grid": rs_subset(args.rs_grid)},
         "snooping": {"overrides": {"episodes": args.snoop_episodes}},
