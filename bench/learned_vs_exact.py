@@ -12,7 +12,10 @@ per (s, a), |B(s)| = 2 + i % 4 with s in B(s), gamma 0.9, uniform initial state,
 runs the gridworld and the first N - 1 random SA-MDPs (``--every k``: of seeds 0, k, 2k, ...);
 ``--select i j`` only those positions of that list.
 
-Both learned attacks use the paper's adversary settings (``AdversarySettings()`` defaults; the
+``--seeds`` (default 0 1) trains one adversary per seed and keeps the strongest (the paper
+reports the best of many adversaries; here two, each within ``--steps``); every finished training
+is saved to ``--out`` as it ends (``--resume`` continues a stopped run). Both learned attacks use
+the paper's adversary settings (``AdversarySettings()`` defaults; the
 final adversary is read off) for ``--steps`` adversary steps each: "optimal" (the learned
 state-space adversary, ``train_adversary``) and "paad" (a PA-AD director with the exact tabular
 actor, see ``samdp.deep.bridge``). The peer is the exact optimum (Lemma 1, policy iteration) on the
@@ -42,7 +45,9 @@ controllers (3 nodes, deterministic) on random SA-MDPs (seed i, S = 8 + 2 i, 3 a
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -51,12 +56,29 @@ from samdp.deep.bridge import learned_vs_exact
 from samdp.random_models import random_samdp
 
 N_RANDOM = 20
+#: What a saved row keeps of :func:`samdp.deep.bridge.learned_vs_exact`'s result.
+ROW_KEYS = ("attack", "natural_value", "exact_adversary_value", "learned_adversary_value",
+            "damage_ratio", "steps", "seconds")
 ATLA_PROBLEMS = 6
 FSC_PROBLEMS = 4
 
 
-def problems(n: int, every: int = 1) -> list[dict]:
-    """The gridworld, then random SA-MDPs (every ``every``-th seed); ``n`` in all."""
+def _load_rows(path: str) -> dict[str, dict]:
+    p = Path(path)
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def _save_rows(path: str, rows: dict[str, dict]) -> None:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(".tmp")
+    tmp.write_text(json.dumps(rows, indent=1))
+    tmp.replace(p)
+
+
+def problems(n: int, every: int = 1, seed_offset: int = 0) -> list[dict]:
+    """The gridworld, then random SA-MDPs (every ``every``-th seed); ``n`` in all. Random
+    problem ``i`` has seed ``seed_offset + i`` (its size and |B(s)| depend on ``i`` only)."""
     from gridworld.env import GridWorld
     from gridworld.layouts import PAPER
 
@@ -68,9 +90,9 @@ def problems(n: int, every: int = 1) -> list[dict]:
     sizes = np.linspace(6, 50, N_RANDOM).round().astype(int)
     for i in list(range(0, N_RANDOM, every))[:n - 1]:
         sm = random_samdp(int(sizes[i]), 3, n_successors=3, set_size=2 + i % 4, include_self=True,
-                          seed=i)
-        out.append(dict(name=f"random seed {i}", samdp=sm, policy=policy_iteration(sm.mdp).policy,
-                        kw={}))
+                          seed=seed_offset + i)
+        out.append(dict(name=f"random seed {seed_offset + i}", samdp=sm,
+                        policy=policy_iteration(sm.mdp).policy, kw={}))
     return out
 
 
@@ -172,10 +194,20 @@ def main(argv: list[str] | None = None) -> int:
                         f"{ATLA_PROBLEMS}, --fsc {FSC_PROBLEMS})")
     p.add_argument("--every", type=int, default=1,
                    help="run every k-th random SA-MDP only (a subset spanning the sizes)")
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="random problem i gets seed OFFSET + i (same sizes): problems outside "
+                        "the set the defaults were chosen on")
     p.add_argument("--select", type=int, nargs="+", default=None,
                    help="run only these positions of the problem list (0 = gridworld)")
     p.add_argument("--attacks", nargs="+", default=["optimal", "paad"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="--atla, --fsc: the training seed")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1],
+                   help="train one adversary per seed and keep the strongest (the paper's "
+                        "best-of-many protocol, on a small scale); each trains --steps")
+    p.add_argument("--out", default="runs/learned_vs_exact.json",
+                   help="every finished training's row is saved here as it ends")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the rows already in --out (same problem, attack, seed, steps)")
     section = p.add_mutually_exclusive_group()
     section.add_argument("--atla", action="store_true",
                          help="deep ATLA vs tabular ATLA (--problems: gridworld + N - 1 random)")
@@ -193,31 +225,45 @@ def main(argv: list[str] | None = None) -> int:
         (run_atla if a.atla else run_fsc)(a)
         print(f"total {time.perf_counter() - t_all:.0f} s")
         return 0
+    done = _load_rows(a.out) if a.resume else {}
     ratios: dict[str, list[float]] = {k: [] for k in a.attacks}
     head = "| problem | S | B(s) | natural | exact |" + "".join(
         f" {k} value | {k} ratio | {k} s |" for k in a.attacks)
     print(head)
     print("|" + "---|" * (5 + 3 * len(a.attacks)))
     t_all = time.perf_counter()
-    todo = problems(a.problems, a.every)
+    todo = problems(a.problems, a.every, a.seed_offset)
     for pr in (todo if a.select is None else [todo[i] for i in a.select]):
         sm = pr["samdp"]
         sizes = sm.allowed.sum(axis=1)
         row = None
         cells = []
         for k in a.attacks:
-            r = learned_vs_exact(sm, pr["policy"], k, steps=a.steps, seed=a.seed, **pr["kw"])
+            runs = []
+            for seed in a.seeds:
+                key = f"{pr['name']}|{k}|seed {seed}|{a.steps} steps"
+                if key not in done:
+                    r = learned_vs_exact(sm, pr["policy"], k, steps=a.steps, seed=seed,
+                                         **pr["kw"])
+                    done[key] = {n: r[n] for n in ROW_KEYS}
+                    _save_rows(a.out, done)
+                runs.append(done[key])
+            r = min(runs, key=lambda x: x["learned_adversary_value"])  # the strongest seed
             ratios[k].append(r["damage_ratio"])
             row = r
-            cells.append(f" {r['learned_adversary_value']:.4f} | {r['damage_ratio']:.3f} | "
-                         f"{r['seconds']:.0f} |")
+            per_seed = "/".join(f"{x['damage_ratio']:.3f}" for x in runs)
+            cells.append(f" {r['learned_adversary_value']:.4f} | {r['damage_ratio']:.3f}"
+                         f"{f' ({per_seed})' if len(runs) > 1 else ''} | "
+                         f"{sum(x['seconds'] for x in runs):.0f} |")
         print(f"| {pr['name']} | {sm.n_states} | {sizes.min()}-{sizes.max()} | "
               f"{row['natural_value']:.4f} | {row['exact_adversary_value']:.4f} |"
               + "".join(cells), flush=True)
+    best_of = f", best of {len(a.seeds)} training seeds" if len(a.seeds) > 1 else ""
     for k, v in ratios.items():
         v = np.array(v)
         print(f"{k}: median damage ratio {np.median(v):.3f}, worst {v.min():.3f}, "
-              f">= 0.95 on {int((v >= 0.95).sum())}/{len(v)}; {a.steps} adversary steps each")
+              f">= 0.95 on {int((v >= 0.95).sum())}/{len(v)}; {a.steps} adversary steps per "
+              f"training{best_of}")
     print(f"total {time.perf_counter() - t_all:.0f} s")
     return 0
 
