@@ -1,7 +1,8 @@
-# Walker2d-v5 at the paper's eps (0.05): PPO, ATLA-PPO (LSTM) + SA Reg and WocaR-PPO, 3 seeds each, 2M
-# agent steps each, under
+# Walker2d-v5 at the paper's eps (0.05): PPO, ATLA-PPO (LSTM) + SA Reg and WocaR-PPO, 3 seeds
+# each; SA-PPO, ATLA-PPO and PPO-LSTM one seed each; 2M agent steps each; under
 # random/critic/MAD/Snooping/RS (6 RS settings sharing one data collection), then each method's
-# median agent under the learned attacks, best of 2 adversary training seeds.
+# median agent under the learned attacks (the memory-aware variants on LSTM agents only), best
+# of 2 adversary training seeds.
 # Long: start the trainings early with `python -m samdp.deep.train` (resumable with --resume) and
 # adopt them when they finish, e.g.
 #   python -m samdp.deep.sweep.adopt bench/sweeps/walker2d_v5.yaml --run ppo:0=runs/walker2d-ppo-s0
@@ -11,8 +12,8 @@ name: walker2d_v5
 kind: deep
 train:
   envs: [Walker2d-v5]
-  methods: [ppo, atla-ppo-lstm-sa, wocar-ppo]
-  seeds: [0, 1, 2]
+  methods: [ppo, atla-ppo-lstm-sa, wocar-ppo, sa-ppo, atla-ppo, ppo-lstm]
+  seeds: {ppo: [0, 1, 2], atla-ppo-lstm-sa: [0, 1, 2], wocar-ppo: [0, 1, 2], default: [0]}
   steps: 2000000
   eval_episodes: 50
 attacks:
@@ -28,6 +29,11 @@ attacks:
     - {name: optimal, steps: 1000000, params: {select_every: 10, select_episodes: 5},
        grid: {train_seed: [1, 2]}}
     - {name: paad, steps: 300000, params: {select_every: 10, select_episodes: 5},
+       grid: {train_seed: [1, 2]}}
+    # the memory-aware attacks, on LSTM agents only (on an MLP agent they equal the two above)
+    - {name: optimal-memory, steps: 200000, params: {select_every: 4, select_episodes: 5},
+       grid: {train_seed: [1, 2]}}
+    - {name: paad-memory, steps: 200000, params: {select_every: 4, select_episodes: 5},
        grid: {train_seed: [1, 2]}}
 selection:
   by: [random, critic, mad, rs]

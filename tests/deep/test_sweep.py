@@ -74,6 +74,19 @@ def test_trial_ids_are_content_addressed():
     assert not {t.id for t in a} & {t.id for t in d}
 
 
+def test_seeds_per_method():
+    """``seeds: {method: ..., default: ...}``: each method trains its own seeds, and the trials
+    it shares with a spec of one seed list are the same trials."""
+    per = train_trials(parse_spec(toy_spec(seeds={"ppo": [0, 1, 2], "default": {"count": 1}})))
+    by_method = {}
+    for t in per:
+        by_method.setdefault(t.params["method"], []).append(t.params["seed"])
+    assert by_method == {"ppo": [0, 1, 2], "atla-ppo-lstm": [0]}
+    flat = {t.id for t in train_trials(parse_spec(toy_spec()))}
+    assert {t.id for t in per} < flat  # 4 of the 6 agents, with the same ids
+    assert parse_spec(toy_spec(seeds={"count": 2, "start": 5})).train.seeds == (5, 6)
+
+
 def test_local_pool_gives_the_inline_results(tmp_path):
     spec = parse_spec(toy_spec())
     run_sweep(spec, tmp_path / "a", InlineBackend(), progress=False)
@@ -224,6 +237,11 @@ def test_grid_inside_one_trial_keeps_the_strongest_point(tmp_path):
     (lambda d: d["train"].update(methods=["ppo", "atla-pp"]), r"unknown method 'atla-pp'"),
     (lambda d: d["train"].update(envs=["Hoper-v5"]), r"unknown Gymnasium environment 'Hoper-v5'"),
     (lambda d: d["train"].update(seeds=[0, 0]), r"seed twice"),
+    (lambda d: d["train"].update(seeds={"ppo": [0], "sa-ppo": [1]}),
+     r"train.seeds.sa-ppo: not one of train.methods"),
+    (lambda d: d["train"].update(methods=["ppo", "ppo-lstm"], seeds={"ppo": [0, 1]}),
+     r"no seeds for \['ppo-lstm'\]"),
+    (lambda d: d["train"].update(seeds={"ppo": [2, 2]}), r"train.seeds.ppo lists a seed twice"),
     (lambda d: d["train"].update(steps=0), r"train.steps must be a positive integer"),
     (lambda d: d["attacks"].update(suite=["randm"]), r"unknown attack 'randm'.*random"),
     (lambda d: d["attacks"].update(eps=-1), r"attacks.eps must be a non-negative"),
@@ -276,6 +294,38 @@ def test_dry_run_plans_without_running(tmp_path, capsys):
     assert "train: 6 trials, 0 finished, 6 to run" in text
     assert "attack: 24 trials" in text and "learned: 4 trials (optimal on the median" in text
     assert not (tmp_path / "o").exists()
+
+
+def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, capsys):
+    """optimal-memory / paad-memory beside optimal / paad: planned on an LSTM agent only (on an
+    MLP agent they equal the memoryless attacks), and counted and reported as such."""
+    pytest.importorskip("torch")
+    from samdp.deep.sweep.deep_trials import redundant_attack
+    from samdp.deep.sweep.plan import attack_trials, skipped_attacks
+
+    d = {"name": "m", "kind": "deep",
+         "train": {"envs": ["Hopper-v5"], "methods": ["ppo", "ppo-lstm"], "seeds": [0, 1],
+                   "steps": 100},
+         "attacks": {"episodes": 2, "suite": ["random"],
+                     "learned": [{"name": "optimal", "grid": {"train_seed": [1, 2]}},
+                                 "optimal-memory", "paad-memory"]}}
+    spec = parse_spec(d)
+    mlp, lstm = (next(t for t in train_trials(spec) if t.params["method"] == m)
+                 for m in ("ppo", "ppo-lstm"))
+    planned = {k: [a.params["attack"] for a in attack_trials(spec, t, spec.learned, "learned")]
+               for k, t in (("mlp", mlp), ("lstm", lstm))}
+    assert planned == {"mlp": ["optimal", "optimal", "paad-memory"],
+                       "lstm": ["optimal", "optimal", "optimal-memory", "paad-memory"]}
+    # paad-memory runs on the MLP agent too: its memoryless equivalent (paad) is not in the list
+    assert skipped_attacks(spec, mlp, spec.learned) == {
+        "optimal-memory": "equals optimal on an agent without memory"}
+    assert redundant_attack(mlp.params, "paad-memory", ("paad", "paad-memory"))
+    assert redundant_attack(lstm.params, "paad-memory", ("paad", "paad-memory")) is None
+    assert redundant_attack(mlp.params, "optimal", ("optimal", "optimal-memory")) is None
+    spec_file = tmp_path / "m.yaml"
+    spec_file.write_text(yaml.safe_dump(d))
+    assert main([str(spec_file), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    assert "learned: 7 trials" in capsys.readouterr().out  # (2 + 1) on ppo, 4 on ppo-lstm
 
 
 def test_example_specs_parse():

@@ -21,7 +21,7 @@ from .trials import episode_stats
 
 __all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "check_overrides",
            "paper_eps", "SWEEP_TRAIN_DEFAULTS", "evaluate_natural",
-           "train_result", "trial_config"]
+           "train_result", "trial_config", "redundant_attack"]
 
 
 #: Sweep defaults for training (a spec's overrides win): no TensorBoard, a checkpoint every 25
@@ -62,6 +62,18 @@ def trial_config(params: dict[str, Any]) -> Any:
                           seed=params["seed"],
                           overrides={**SWEEP_TRAIN_DEFAULTS, **params["overrides"]},
                           where="the trial's overrides")
+
+
+def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ...]) -> str | None:
+    """Why attack ``attack`` would repeat another of ``attacks`` on the agent of training trial
+    ``params``, or None: a memory-aware attack on an agent without memory equals its memoryless
+    equivalent (``AttackEntry.memoryless_equivalent``) when that one runs too."""
+    from ..attacks import get_attack
+
+    same = get_attack(attack).memoryless_equivalent
+    if same is None or same not in attacks or trial_config(params).network == "lstm":
+        return None
+    return f"equals {same} on an agent without memory"
 
 
 def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:

@@ -12,10 +12,11 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from .kinds import load_kind
 from .spec import GRID_KEY, AttackSpec, SweepSpec, product
 
 __all__ = ["SWEEP_FORMAT", "Trial", "canonical_json", "trial_id", "setup_key", "train_trials",
-           "attack_trials"]
+           "attack_trials", "skipped_attacks"]
 
 #: Version of the trial parameter layout; part of every trial id (bump on a layout change).
 SWEEP_FORMAT = "samdp-sweep-1"
@@ -71,7 +72,7 @@ def train_trials(spec: SweepSpec) -> list[Trial]:
             for point in product(t.grid):
                 ovr = {**t.overrides, **t.per_env.get(env, {}), **t.per_method.get(method, {}),
                        **point}
-                for seed in t.seeds:
+                for seed in t.seeds_for(method):
                     params = {"format": SWEEP_FORMAT, "type": "train", "kind": spec.kind,
                               "env": env, "method": method, "seed": seed,
                               "steps": t.steps_for(method),
@@ -84,10 +85,14 @@ def train_trials(spec: SweepSpec) -> list[Trial]:
 
 def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],
                   stage: str) -> list[Trial]:
-    """The trials of ``attacks`` on the trained ``agent`` (one per grid point)."""
+    """The trials of ``attacks`` on the trained ``agent`` (one per grid point), less those
+    :func:`skipped_attacks` names."""
     env = agent.params["env"]
+    skip = skipped_attacks(spec, agent, attacks)
     out = []
     for a in attacks:
+        if a.name in skip:
+            continue
         points = a.points() if a.split or not a.grid else [
             {**a.params, GRID_KEY: product(a.grid)}]
         for point in points:
@@ -97,4 +102,22 @@ def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...]
                       "eps": spec.eps_for(env), "params": point, "episodes": a.episodes,
                       "steps": a.steps, "seed": spec.attack_seed}
             out.append(Trial(trial_id(params), stage, params, deps=(agent.id,)))
+    return out
+
+
+def skipped_attacks(spec: SweepSpec, agent: Trial,
+                    attacks: tuple[AttackSpec, ...]) -> dict[str, str]:
+    """``{attack name: why}`` for the attacks of ``attacks`` that would only repeat another of
+    them on ``agent`` (the kind's optional ``redundant_attack(train_params, name, names)``; the
+    deep kind: a memory-aware attack on an agent without memory, beside its memoryless
+    equivalent)."""
+    redundant = getattr(load_kind(spec.kind), "redundant_attack", None)
+    if redundant is None:
+        return {}
+    names = tuple(a.name for a in attacks)
+    out = {}
+    for n in dict.fromkeys(names):
+        why = redundant(agent.params, n, names)
+        if why:
+            out[n] = why
     return out

@@ -57,7 +57,7 @@ from ..atomic_io import DamagedFileError, read_json_checked, write_text_atomic
 from ..cli_args import plain_text
 from .backends import BACKENDS, Backend, make_backend
 from .kinds import KIND_MODULES
-from .plan import SWEEP_FORMAT, Trial, attack_trials, setup_key, train_trials
+from .plan import SWEEP_FORMAT, Trial, attack_trials, setup_key, skipped_attacks, train_trials
 from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
@@ -241,6 +241,13 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
     return records, failed, executed
 
 
+def _n_learned(spec: SweepSpec, trains: list[Trial]) -> int:
+    """Learned-attack trials the sweep will run: per setup's selected agent (or every agent);
+    the attacks skipped on an agent depend on its setup only."""
+    on = trains if spec.learned_on == "all" else [g[0] for g in _group(trains).values()]
+    return sum(len(attack_trials(spec, t, spec.learned, "learned")) for t in on)
+
+
 def _plan(spec: SweepSpec) -> tuple[list[Trial], list[Trial]]:
     trains = train_trials(spec)
     attacks = [a for t in trains for a in attack_trials(spec, t, spec.suite, "attack")]
@@ -352,9 +359,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         all_trials = trains + attacks + learned
         records = {**train_recs, **attack_recs, **learned_recs}
         summary = summarize(spec, trains, attacks + learned, records, selection)
-        n_learned_expected = (len(_group(trains)) if spec.learned_on == "median" else len(trains)) \
-            * sum(len(a.points()) for a in spec.learned)
-        total = len(trains) + len(attacks) + n_learned_expected
+        total = len(trains) + len(attacks) + _n_learned(spec, trains)
         summary["trials"] = {"total": total, "done": len(records),
                              "failed": sorted(set(failed)), "missing": total - len(records)}
         codes = sorted({str(r.get("code")) for r in records.values()})
@@ -390,7 +395,8 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
 
     An attack's entry on an agent is its strongest grid point (lowest mean return), with the
     point's parameters; ``best_attack`` is the strongest over all attacks (paper, Table 2).
-    ``missing`` lists what is not there yet, in words.
+    ``missing`` lists what is not there yet, in words; ``skipped`` the learned attacks not run
+    on the setup's agents, and why (:func:`samdp.deep.sweep.plan.skipped_attacks`).
     """
     by_agent: dict[str, list[Trial]] = {}
     for a in attacks:
@@ -430,8 +436,9 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
         chosen = next((r for r in rows if sel and r["id"] == sel["id"]), None)
         if chosen is None and rows and (spec.suite or spec.learned):
             missing.append("no agent selected yet (selection attacks unfinished)")
+        skipped = skipped_attacks(spec, agents[0], spec.learned) if agents else {}
         for a in spec.learned:
-            if chosen is not None and a.name not in chosen["attacks"]:
+            if chosen is not None and a.name not in chosen["attacks"] and a.name not in skipped:
                 missing.append(f"learned attack {a.name} not finished on the selected agent")
         if chosen is None and rows and not (spec.suite or spec.learned):
             chosen = sorted(rows, key=lambda r: (r["natural"]["mean"], r["seed"]))[
@@ -451,7 +458,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
             "attacks": {} if chosen is None else chosen["attacks"],
             "best_attack": best, "obs_dim": next((r["obs_dim"] for r in rows), None),
             "versions": next((r["versions"] for r in rows if r["versions"]), None),
-            "missing": missing})
+            "skipped": skipped, "missing": missing})
     return {"format": SWEEP_FORMAT, "name": spec.name, "kind": spec.kind,
             "attack_order": list(dict.fromkeys(a.name for a in (*spec.suite, *spec.learned))),
             "setups": setups}
@@ -506,8 +513,7 @@ def _dry_run(spec: SweepSpec, out: Path) -> int:
     for stage, trials in (("train", trains), ("attack", attacks)):
         done = sum(1 for t in trials if (out / "trials" / t.id / "done.json").exists())
         print(f"  {stage:>7}: {len(trials)} trials, {done} finished, {len(trials) - done} to run")
-    n_sel = len(_group(trains)) if spec.learned_on == "median" else len(trains)
-    n_l = n_sel * sum(len(a.points()) for a in spec.learned)
+    n_l = _n_learned(spec, trains)
     if spec.learned:
         on = "the median agent of each setup" if spec.learned_on == "median" else "every agent"
         print(f"  learned: {n_l} trials ({', '.join(a.name for a in spec.learned)} on {on}), "

@@ -13,7 +13,8 @@ Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
     train:
       envs: [Pendulum-v1]
       methods: [ppo, ppo-lstm]
-      seeds: [0, 1]               # or {count: 21, start: 0}
+      seeds: [0, 1]               # or {count: 21, start: 0}, or per method:
+                                  #   {ppo: [0, 1, 2], default: [0]}
       steps: 512                  # environment steps per agent, or {ppo: 2000000, default: 5000000}
       overrides: {num_steps: 256} # PPOConfig fields, for every agent
       per_method: {ppo-lstm: {bptt_len: 32}}
@@ -117,8 +118,9 @@ class TrainSpec:
     ----------
     envs, methods : tuple of str
         Gymnasium ids and training methods (``python -m samdp.deep.train --method``).
-    seeds : tuple of int
-        Training seeds; one agent per (env, method, grid point, seed).
+    seeds : tuple of int or dict
+        Training seeds; one agent per (env, method, grid point, seed). Or per method,
+        ``{method: seeds, "default": seeds}`` (the paper's tables run some methods on one seed).
     steps : int or dict
         Environment steps per agent; or per method, ``{method: steps, "default": steps}``
         (the paper trains ATLA longer: 5M agent steps against PPO's 2M).
@@ -136,7 +138,7 @@ class TrainSpec:
 
     envs: tuple[str, ...]
     methods: tuple[str, ...]
-    seeds: tuple[int, ...]
+    seeds: tuple[int, ...] | dict[str, tuple[int, ...]]
     steps: int | dict[str, int] = 2_000_000
     overrides: dict[str, Any] = field(default_factory=dict)
     per_method: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -150,6 +152,12 @@ class TrainSpec:
         if isinstance(self.steps, int):
             return self.steps
         return self.steps.get(method, self.steps.get("default", 2_000_000))
+
+    def seeds_for(self, method: str) -> tuple[int, ...]:
+        """Training seeds of ``method``."""
+        if isinstance(self.seeds, tuple):
+            return self.seeds
+        return self.seeds.get(method, self.seeds.get("default", ()))
 
 
 @dataclass(frozen=True)
@@ -298,6 +306,22 @@ def _grid(v: Any, where: str) -> dict[str, list[Any]]:
     return g
 
 
+def _method_seeds(v: Any, methods: tuple[str, ...],
+                  where: str) -> tuple[int, ...] | dict[str, tuple[int, ...]]:
+    """``train.seeds``: one seed list for every method, or ``{method: seeds, "default": seeds}``
+    (a mapping whose keys are not ``count``/``start``)."""
+    if not isinstance(v, dict) or set(v) <= {"count", "start"}:
+        return _seeds(v, where)
+    for k in v:
+        if k != "default" and k not in methods:
+            raise SpecError(f"{where}.{k}: not one of train.methods {list(methods)} "
+                            f"(or 'default', or count/start for one range)")
+    missing = [m for m in methods if m not in v]
+    if missing and "default" not in v:
+        raise SpecError(f"{where} has no seeds for {missing} (add them or 'default')")
+    return {k: _seeds(x, f"{where}.{k}") for k, x in v.items()}
+
+
 def _seeds(v: Any, where: str) -> tuple[int, ...]:
     if isinstance(v, dict):
         _check_keys(v, ["count", "start"], where)
@@ -403,7 +427,8 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
         if k in overrides or k in grid:
             raise SpecError(f"{w}: train: set {k!r} through train.envs/methods/seeds/steps, "
                             f"not as an override")
-    train = TrainSpec(envs=envs, methods=methods, seeds=_seeds(t["seeds"], f"{w}: train.seeds"),
+    train = TrainSpec(envs=envs, methods=methods,
+                      seeds=_method_seeds(t["seeds"], methods, f"{w}: train.seeds"),
                       steps=_steps(t.get("steps", 2_000_000), methods, f"{w}: train.steps"),
                       overrides=overrides, per_method={k: dict(v) for k, v in per_method.items()},
                       per_env={k: dict(v) for k, v in per_env.items()}, grid=grid,
