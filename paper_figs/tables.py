@@ -136,6 +136,15 @@ def _agents_caption(setups: list[dict[str, Any]]) -> str:
             f"random/critic/MAD/RS) of {n} trained agent(s) per setup")
 
 
+def _absent(setup: dict[str, Any], attack: str) -> str:
+    """The text of a cell without a result: "= PA-AD" where the sweep skipped a memory-aware
+    attack on an agent without memory (it equals that attack there), else "n/a"."""
+    if attack not in setup.get("skipped", {}):
+        return "n/a"
+    same = getattr(REGISTRY.get(attack), "memoryless_equivalent", None)
+    return f"= {attack_label(same)}" if same else "skipped"
+
+
 def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Table:
     """Natural return and every attack's return per setup; lowest attack per row in bold."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
@@ -150,7 +159,7 @@ def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
         cells = [_cell(s["env"]), _cell("n/a" if s.get("eps") is None else f"{s['eps']:g}"),
                  _cell(method_label(s)), _cell("n/a", _ms(s.get("natural")))]
         for a in cols:
-            cells.append(_cell("n/a", _ms(att.get(a)),
+            cells.append(_cell(_absent(s, a), _ms(att.get(a)),
                                bold=a in means and means[a] == lowest))
         rows.append(tuple(cells))
     eps_txt = ", ".join(sorted({f"{s['env']} {s['eps']:g}" for s in rows_in

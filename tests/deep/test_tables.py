@@ -63,6 +63,15 @@ def test_table1_bolds_the_lowest_attack_of_each_row(hand_made):
     assert notes == [f"{hand_made}: 2 of 10 trials not finished"]
 
 
+def test_skipped_memory_attack_cell_names_its_equivalent():
+    mlp = setup("Hopper-v5", "ppo", 3000, {"paad": att(400)})
+    mlp["skipped"] = {"paad-memory": "equals paad on an agent without memory"}
+    lstm = setup("Hopper-v5", "ppo-lstm", 3100, {"paad": att(1900), "paad-memory": att(1000)})
+    t = tables.table1([mlp, lstm])
+    md = tables.to_markdown(t)
+    assert "| **400 ± 1** | = PA-AD |" in md and "| 1900 ± 1 | **1000 ± 1** |" in md
+
+
 def test_table2_bolds_the_most_robust_method_per_env(hand_made):
     setups, _ = tables.load_setups([hand_made])
     t = tables.table2(setups)
