@@ -63,7 +63,7 @@ from .numpy_ppo import LossSettings, NumpyMLPStep
 from .policy import Agent, library_version
 from .rollout import RolloutBuffer, build_sequence_layout, compute_gae
 
-__all__ = ["PPOTrainer", "ObsRole", "step_vec_env", "length_groups"]
+__all__ = ["PPOTrainer", "ObsRole", "step_vec_env", "length_groups", "forward_trimmed"]
 
 
 class ObsRole(enum.Enum):
@@ -107,6 +107,58 @@ def length_groups(lengths: torch.Tensor, n_groups: int = _TRIM_GROUPS
     order = torch.argsort(lengths, descending=True, stable=True)
     return [(g, int(lengths[g].max()))
             for g in torch.tensor_split(order, min(n_groups, order.numel()))]
+
+
+def forward_trimmed(net: Any, x: torch.Tensor, state: LSTMState, lengths: torch.Tensor,
+                    n_groups: int = _TRIM_GROUPS) -> tuple[torch.Tensor, LSTMState]:
+    """A recurrent ``net`` over padded sequences, each group of similar real length
+    (:func:`length_groups`) cut after its longest real step.
+
+    Parameters
+    ----------
+    net : callable
+        ``net(x (n, L, D), LSTMState) -> (out (n, L, ...), LSTMState)``, causal.
+    x : Tensor, shape (M, C, D)
+        Sequences whose real steps are a prefix (``lengths``), the rest padding.
+    state : LSTMState
+        Entering each sequence, ``h``, ``c`` of shape ``(layers, M, H)``.
+    lengths : Tensor of int, shape (M,)
+        Real steps per sequence, at least one in all.
+
+    Returns
+    -------
+    out : Tensor, shape (M, C, ...)
+        In the order of ``x``: the network's outputs on the real steps (the values a run over the
+        whole padded batch gives), zeros on the padded slots.
+    state : LSTMState
+        After each sequence's group length ``L`` (its own last state only where it is that long,
+        e.g. a full sequence); a sequence without a real step keeps ``state``.
+    """
+    C = x.shape[1]
+    groups = length_groups(lengths, n_groups)
+    if all(L == 0 for _, L in groups):
+        raise ValueError("forward_trimmed: no sequence has a real step")
+    outs: list[torch.Tensor | None] = []
+    hs, cs = [], []
+    for idx, L in groups:
+        h0, c0 = state.h[:, idx], state.c[:, idx]
+        if L == 0:
+            outs.append(None)
+            hs.append(h0)
+            cs.append(c0)
+            continue
+        out, st = net(x[idx, :L], LSTMState(h0, c0))
+        if L < C:
+            out = torch.nn.functional.pad(out, [0, 0] * (out.dim() - 2) + [0, C - L])
+        outs.append(out)
+        hs.append(st.h)
+        cs.append(st.c)
+    like = next(o for o in outs if o is not None)
+    outs = [o if o is not None else like.new_zeros((idx.numel(), *like.shape[1:]))
+            for o, (idx, _) in zip(outs, groups, strict=True)]
+    inv = torch.argsort(torch.cat([idx for idx, _ in groups]))  # grouped -> x's order
+    return (torch.cat(outs)[inv],
+            LSTMState(torch.cat(hs, 1)[:, inv], torch.cat(cs, 1)[:, inv]))
 
 
 def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -546,32 +598,20 @@ class PPOTrainer:
             rows = torch.nonzero(keep[:, k]).squeeze(1)
             if rows.numel() == 0:
                 break
-            if trim:
-                groups = length_groups(n_valid[rows, k])
-                rows = rows[torch.cat([g for g, _ in groups])]  # grouped order
-                bounds = np.cumsum([0] + [g.numel() for g, _ in groups])
-                groups = [(slice(int(a), int(b)), L)
-                          for a, b, (_, L) in zip(bounds[:-1], bounds[1:], groups, strict=True)]
-            else:
-                groups = [(slice(None), C)]
             hk, ck = h[:, rows], c[:, rows]
-            parts, h_last, c_last = [], [], []
-            for g, L in groups:
-                out, st = net(d["x"][rows[g], k * C:k * C + L], LSTMState(hk[:, g], ck[:, g]))
-                if L < C:
-                    pad = [0, 0] * (out.dim() - 2) + [0, C - L]
-                    out = torch.nn.functional.pad(out, pad)
-                parts.append(out)
-                h_last.append(st.h)
-                c_last.append(st.c)
-            outs.append(torch.cat(parts) if len(parts) > 1 else parts[0])
+            xk = d["x"][rows, k * C:(k + 1) * C]
+            if trim:
+                out, st = forward_trimmed(net, xk, LSTMState(hk, ck), n_valid[rows, k])
+            else:
+                out, st = net(xk, LSTMState(hk, ck))
+            outs.append(out)
             hs.append(hk)
             cs.append(ck)
             ids.append(rows * K + k)
             if k + 1 < K:  # rows with a next chunk are full (length C), so their state is right
                 h, c = h.clone(), c.clone()
-                h[:, rows] = torch.cat(h_last, 1).detach()
-                c[:, rows] = torch.cat(c_last, 1).detach()
+                h[:, rows] = st.h.detach()
+                c[:, rows] = st.c.detach()
         # column-major -> the segment-major order of the kept chunks (that of d["xc"])
         order = torch.argsort(torch.cat(ids))
         return (torch.cat(outs)[order],

@@ -39,7 +39,7 @@ import torch
 
 from .config import PPOConfig
 from .networks import LSTMState
-from .ppo import PPOTrainer, length_groups
+from .ppo import PPOTrainer, forward_trimmed
 from .sa_reg import linear_ramp, sa_regularizer_convex, sa_regularizer_sgld
 
 __all__ = ["RobustPPOConfig", "SAPPOConfig", "SARegularizerMixin", "SAPPOTrainer",
@@ -77,7 +77,7 @@ def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
     reference's SGLD). Padded slots (after an episode's end, or a rollout's) are neither perturbed
     nor counted; the LSTM being causal, they cannot change the real steps' values, so every
     forward runs the chunks in groups of similar real length cut after their longest real step
-    (:func:`samdp.deep.ppo.length_groups`), with the same values on the real steps as the whole
+    (:func:`samdp.deep.ppo.forward_trimmed`), with the same values on the real steps as the whole
     padded chunks.
 
     Parameters
@@ -113,17 +113,10 @@ def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
                          f"{tuple(mask.shape)}")
     if bool((mask[:, 1:] & ~mask[:, :-1]).any()):
         raise ValueError("the real steps of every chunk must be a prefix of it (padding last)")
-    C = mask.shape[1]
-    groups = [(idx, L, LSTMState(state.h[:, idx], state.c[:, idx]))
-              for idx, L in length_groups(mask.sum(1))]
-    inv = torch.argsort(torch.cat([idx for idx, _, _ in groups]))  # grouped -> chunk order
-    A = int(net.log_std.shape[-1])
+    lengths = mask.sum(1)
 
     def mean_fn(o: torch.Tensor) -> torch.Tensor:
-        outs = [torch.nn.functional.pad(net(o[idx, :L], st)[0], (0, 0, 0, C - L)) if L > 0
-                else o.new_zeros(idx.numel(), C, A)  # chunks without a real step
-                for idx, L, st in groups]
-        return torch.cat(outs)[inv]
+        return forward_trimmed(net, o, state, lengths)[0]
 
     return sa_regularizer_sgld(mean_fn, net.log_std, x, eps, steps=steps, generator=generator,
                                best_per="sequence", mean=mean, detach_center=True,
