@@ -57,6 +57,9 @@ def test_toy_sweep_stages_and_rerun_is_a_no_op(tmp_path):
         assert (d / "done.json").exists() and (d / "spec.json").exists()
         assert starts(d) == 1 and ok_ends(d) == 1
         assert not list(d.glob(".*.tmp"))  # atomic writes leave no temporaries
+    for row in (r for st in res.summary["setups"] for r in st["agents"]):
+        assert row["train_elapsed_s"] >= 0  # run times beside the results
+        assert all(a["elapsed_s"] >= 0 for a in row["attacks"].values())
     again = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
     assert again.executed == 0 and again.done == 34
     assert again.summary == res.summary

@@ -395,8 +395,11 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
 
     An attack's entry on an agent is its strongest grid point (lowest mean return), with the
     point's parameters; ``best_attack`` is the strongest over all attacks (paper, Table 2).
-    ``missing`` lists what is not there yet, in words; ``skipped`` the learned attacks not run
-    on the setup's agents, and why (:func:`samdp.deep.sweep.plan.skipped_attacks`).
+    Run times: ``train_elapsed_s`` per agent (its trial's last attempt; a training resumed from
+    a checkpoint also logs its whole clock in ``log.csv``) and, per attack, ``elapsed_s`` summed
+    over its trials (grid points). ``missing`` lists what is not there yet, in words;
+    ``skipped`` the learned attacks not run on the setup's agents, and why
+    (:func:`samdp.deep.sweep.plan.skipped_attacks`).
     """
     by_agent: dict[str, list[Trial]] = {}
     for a in attacks:
@@ -423,13 +426,16 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                 cur = att.get(name)
                 if cur is None or s["mean"] < cur["mean"]:
                     att[name] = {**_stats(s), "params": a.params["params"], "id": a.id,
-                                 "settings": (cur or {}).get("settings", 0)}
+                                 "settings": (cur or {}).get("settings", 0),
+                                 "elapsed_s": (cur or {}).get("elapsed_s", 0.0)}
                 att[name]["settings"] = att[name].get("settings", 0) + 1
+                att[name]["elapsed_s"] = att[name]["elapsed_s"] + (r.get("elapsed_s") or 0.0)
             if n_missing:
                 missing.append(f"agent seed {ag.params['seed']}: {n_missing} attack trial(s) "
                                f"not finished")
             rows.append({"id": ag.id, "seed": ag.params["seed"],
                          "natural": _stats(rec["result"]["natural"]), "attacks": att,
+                         "train_elapsed_s": rec.get("elapsed_s"),
                          "obs_dim": rec["result"].get("obs_dim"),
                          "versions": rec["result"].get("versions")})
         sel = selection.get(key, {}).get("selected")
