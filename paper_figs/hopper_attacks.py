@@ -1,5 +1,5 @@
-"""Attacks on the shipped Hopper-v5 PPO agent: every attack's return, and how fast the two learned
-attacks get there.
+"""Attacks on a shipped Hopper-v5 agent (default: the PPO agent): every attack's return, and how
+fast the learned attacks get there.
 
 Left: natural return and each attack's mean +- std over the 50 evaluation episodes of one
 ``bench/attacks_hopper.py`` run (its ``suite.json``). Right: the victim's return against the
@@ -10,7 +10,7 @@ adversary each time a snapshot was scored, dashed lines the final 50-episode res
 behind the plot are written beside it as JSON (``runs/`` is not kept in git).
 
     python paper_figs/hopper_attacks.py [--suite runs/attacks_hopper_v4/suite.json] \\
-        [--curves runs/attacks_hopper_v5_optimal runs/attacks_hopper_v5_paad]
+        [--curves runs/attacks_hopper_v5_optimal runs/attacks_hopper_v5_paad] [--out PATH]
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -29,7 +30,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 #: Bar labels, in the registry's column order.
 LABELS = {n: REGISTRY[n].label for n in attack_names()}
-COLORS = {"optimal": "C3", "paad": "C0"}
+COLORS = {"optimal": "C3", "paad": "C0", "optimal-memory": "C1", "paad-memory": "C2"}
 
 
 def suite_bars(path: Path) -> dict:
@@ -40,24 +41,37 @@ def suite_bars(path: Path) -> dict:
             "worst": d["worst"], "budgets": d.get("budgets", {})}
 
 
+def _history(train_seed: Any, final: float, hist: Path) -> dict:
+    h = json.loads(hist.read_text())["history"]
+    return {"train_seed": train_seed, "final": final, "steps": [r["steps"] for r in h],
+            "victim_return": [r["victim_return"] for r in h],
+            "scored": [[r["steps"], r["selection_return"]] for r in h
+                       if "selection_return" in r]}
+
+
 def learning_curves(bench_dirs: list[Path]) -> dict:
     """``{attack: [{"train_seed", "final", "steps", "victim_return", "scored": [[steps, ret]]}]}``
-    from the ``gridNNN/*_history.json`` files under each bench run's attack folders."""
+    from the ``*_history.json`` files beside each trained point's ``attack.json`` under each
+    bench run's attack folders (one folder per training seed or grid point; runs whose grid
+    points have no ``attack.json`` of their own: the suite's grid, ``gridNNN/``)."""
     out: dict[str, list] = {}
     for bench in bench_dirs:
         suite = json.loads((bench / "suite.json").read_text())
         for name, res in suite["attacks"].items():
-            for k, g in enumerate(res.get("grid") or []):
-                hist = next((bench / name / f"grid{k:03d}").glob("*_history.json"), None)
-                if hist is None:
-                    continue
-                h = json.loads(hist.read_text())["history"]
-                out.setdefault(name, []).append({
-                    "train_seed": g["settings"].get("train_seed"), "final": g["mean"],
-                    "steps": [r["steps"] for r in h],
-                    "victim_return": [r["victim_return"] for r in h],
-                    "scored": [[r["steps"], r["selection_return"]] for r in h
-                               if "selection_return" in r]})
+            runs = []
+            for point in sorted((bench / name).glob("*/attack.json")):
+                hist = next(point.parent.glob("*_history.json"), None)
+                if hist is not None:
+                    r = json.loads(point.read_text())
+                    runs.append(_history(r["settings"].get("train_seed"), r["mean"], hist))
+            if not runs:
+                for k, g in enumerate(res.get("grid") or []):
+                    hist = next((bench / name / f"grid{k:03d}").glob("*_history.json"), None)
+                    if hist is not None:
+                        runs.append(_history(g["settings"].get("train_seed"), g["mean"],
+                                             hist))
+            if runs:
+                out.setdefault(name, []).extend(runs)
     return out
 
 
@@ -68,8 +82,11 @@ def main() -> None:
                                                    str(ROOT / "runs/attacks_hopper_v5_paad")])
     p.add_argument("--out", default=str(ROOT / "paper_figs/hopper_attacks"))
     args = p.parse_args()
+    suite = json.loads(Path(args.suite).read_text())
     data = {"suite": str(args.suite), "bars": suite_bars(Path(args.suite)),
-            "curves": learning_curves([Path(c) for c in args.curves])}
+            "curves": learning_curves([Path(c) for c in args.curves]),
+            "agent": str(suite.get("agent", "pretrained:hopper-ppo")).removeprefix("pretrained:"),
+            "eps": next(iter(suite["attacks"].values()))["eps"] if suite["attacks"] else None}
     Path(args.out).with_suffix(".json").write_text(json.dumps(data, indent=1))
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11.5, 4.4),
@@ -85,7 +102,7 @@ def main() -> None:
                  fontweight="bold" if names[i] == bars["worst"] else "normal")
     ax0.set_xticks(range(len(names)), ["Natural", *[LABELS[k] for k in names[1:]]], rotation=30)
     ax0.set_ylabel("return (50 deterministic episodes)")
-    ax0.set_title("Hopper-v5 PPO, eps 0.075")
+    ax0.set_title(f"Hopper-v5 {data['agent']}, eps {data['eps']:g}")
 
     for name, runs in data["curves"].items():
         c = COLORS.get(name, "0.35")
