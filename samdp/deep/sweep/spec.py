@@ -279,17 +279,23 @@ def _pos_int(v: Any, where: str) -> int:
     return v
 
 
-def _steps(v: Any, methods: tuple[str, ...], where: str) -> int | dict[str, int]:
-    if not isinstance(v, dict):
-        return _pos_int(v, where)
+def _per_method(v: dict, methods: tuple[str, ...], where: str, what: str,
+                parse: Any) -> dict[str, Any]:
+    """``{method: value, "default": value}``, every method covered, each value by ``parse``."""
     for k in v:
         if k != "default" and k not in methods:
             raise SpecError(f"{where}.{k}: not one of train.methods {list(methods)} "
                             f"(or 'default')")
     missing = [m for m in methods if m not in v]
     if missing and "default" not in v:
-        raise SpecError(f"{where} has no steps for {missing} (add them or 'default')")
-    return {k: _pos_int(x, f"{where}.{k}") for k, x in v.items()}
+        raise SpecError(f"{where} has no {what} for {missing} (add them or 'default')")
+    return {k: parse(x, f"{where}.{k}") for k, x in v.items()}
+
+
+def _steps(v: Any, methods: tuple[str, ...], where: str) -> int | dict[str, int]:
+    if not isinstance(v, dict):
+        return _pos_int(v, where)
+    return _per_method(v, methods, where, "steps", _pos_int)
 
 
 def _int(v: Any, where: str) -> int:
@@ -312,14 +318,7 @@ def _method_seeds(v: Any, methods: tuple[str, ...],
     (a mapping whose keys are not ``count``/``start``)."""
     if not isinstance(v, dict) or set(v) <= {"count", "start"}:
         return _seeds(v, where)
-    for k in v:
-        if k != "default" and k not in methods:
-            raise SpecError(f"{where}.{k}: not one of train.methods {list(methods)} "
-                            f"(or 'default', or count/start for one range)")
-    missing = [m for m in methods if m not in v]
-    if missing and "default" not in v:
-        raise SpecError(f"{where} has no seeds for {missing} (add them or 'default')")
-    return {k: _seeds(x, f"{where}.{k}") for k, x in v.items()}
+    return _per_method(v, methods, where, "seeds", _seeds)
 
 
 def _seeds(v: Any, where: str) -> tuple[int, ...]:
