@@ -110,8 +110,8 @@ def main() -> int:
     agent = load_agent(agent_path, seed=args.seed)
     env_id = agent.meta.get("env_id")
     names = parse_attacks(args.attacks)
-    extra = attack_overrides(args.set)
-    unknown = sorted(set(extra) - set(names))
+    set_overrides = attack_overrides(args.set)
+    unknown = sorted(set(set_overrides) - set(names))
     if unknown:
         raise SystemExit(f"--set names attacks not run: {', '.join(unknown)}")
     out_dir = Path(args.out).parent
@@ -142,7 +142,7 @@ def main() -> int:
                "grid": rs_subset(args.rs_grid)},
         "snooping": {"overrides": {"episodes": args.snoop_episodes}},
     }
-    for n, ov in extra.items():
+    for n, ov in set_overrides.items():
         budgets.setdefault(n, {})["overrides"] = {**budgets.get(n, {}).get("overrides", {}),
                                                   **ov}
     results: dict[str, AttackResult] = {}
