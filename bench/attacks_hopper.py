@@ -171,7 +171,10 @@ def main() -> int:
             seconds[n] = time.perf_counter() - t0
         results[n] = r
         extra = ""
-        if n in ("random", "mad"):
+        resumed = time.perf_counter() - t0 < 0.5 * seconds[n]  # loaded, not run, just now
+        if n in ("random", "mad") and resumed:
+            extra = "  [resumed: its evaluation speed was measured in the run that made it]"
+        elif n in ("random", "mad"):
             extra = (f"  [eval {r.steps_per_s:.0f} steps/s = {r.steps_per_s / raw_now:.0%} of "
                      f"raw env {raw_now:.0f} steps/s measured just before]")
         best_of = f", best of {len(r.grid)} training seeds" if r.grid else ""
