@@ -13,9 +13,10 @@ runs the gridworld and the first N - 1 random SA-MDPs (``--every k``: of seeds 0
 ``--select i j`` only those positions of that list.
 
 ``--seeds`` (default 0 1) trains one adversary per seed and keeps the strongest (the paper
-reports the best of many adversaries; here two, each within ``--steps``); every finished training
-is saved to ``--out`` as it ends (``--resume`` continues a stopped run). Both learned attacks use
-the paper's adversary settings (``AdversarySettings()`` defaults; the
+reports the best of many adversaries; here two, each within ``--steps``; chosen on the 21
+problems above, checked on ten outside them with ``--seed-offset 100``, ``bench/RESULTS.md``);
+every finished training is saved to ``--out`` as it ends (``--resume`` continues a stopped run).
+Both learned attacks use the paper's adversary settings (``AdversarySettings()`` defaults; the
 final adversary is read off) for ``--steps`` adversary steps each: "optimal" (the learned
 state-space adversary, ``train_adversary``) and "paad" (a PA-AD director with the exact tabular
 actor, see ``samdp.deep.bridge``). The peer is the exact optimum (Lemma 1, policy iteration) on the
