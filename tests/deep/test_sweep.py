@@ -34,13 +34,6 @@ def toy_spec(**train_kw):
                         "learned": [{"name": "optimal", "grid": {"policy_lr": [1, 2]}}]}}
 
 
-def untimed(x):
-    """A summary without its run times (which differ between runs of the same trials)."""
-    if isinstance(x, dict):
-        return {k: untimed(v) for k, v in x.items() if not k.endswith("elapsed_s")}
-    return [untimed(v) for v in x] if isinstance(x, list) else x
-
-
 def results(out):
     return {json.loads(x)["id"]: json.loads(x)["result"]
             for x in (Path(out) / "results.jsonl").read_text().splitlines()}
@@ -109,7 +102,7 @@ def test_local_pool_gives_the_inline_results(tmp_path):
     assert (tmp_path / "a" / "results.jsonl").read_text() != ""
     sa = json.loads((tmp_path / "a" / "summary.json").read_text())
     sb = json.loads((tmp_path / "b" / "summary.json").read_text())
-    assert untimed(sa) == untimed(sb)
+    assert sweep_toy.untimed(sa) == sweep_toy.untimed(sb)
 
 
 def test_injected_failure_is_retried_once_on_rerun(tmp_path, monkeypatch):

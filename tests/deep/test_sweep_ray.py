@@ -37,8 +37,9 @@ def lines(out):
 
 def same_summary(a, b):
     """Summaries equal up to ``code_versions`` (the library digest differs if another developer
-    edits samdp/ between the two runs; results must not)."""
-    strip = [{k: v for k, v in x.summary.items() if k != "code_versions"} for x in (a, b)]
+    edits samdp/ between the two runs; results must not) and run times."""
+    strip = [sweep_toy.untimed({k: v for k, v in x.summary.items() if k != "code_versions"})
+             for x in (a, b)]
     return strip[0] == strip[1]
 
 
