@@ -46,13 +46,13 @@ controllers (3 nodes, deterministic) on random SA-MDPs (seed i, S = 8 + 2 i, 3 a
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from samdp import policy_iteration
+from samdp.deep.atomic_io import read_json_checked, write_json_atomic
 from samdp.deep.bridge import learned_vs_exact
 from samdp.random_models import random_samdp
 
@@ -65,16 +65,15 @@ FSC_PROBLEMS = 4
 
 
 def _load_rows(path: str) -> dict[str, dict]:
-    p = Path(path)
-    return json.loads(p.read_text()) if p.exists() else {}
+    if not Path(path).exists():
+        return {}
+    return read_json_checked(path, what="saved rows of learned_vs_exact",
+                             remedy="delete it to start again, or run without --resume")
 
 
 def _save_rows(path: str, rows: dict[str, dict]) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(".tmp")
-    tmp.write_text(json.dumps(rows, indent=1))
-    tmp.replace(p)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, rows)
 
 
 def problems(n: int, every: int = 1, seed_offset: int = 0) -> list[dict]:
