@@ -136,12 +136,23 @@ def attack_request(agent: Any, name: str, eps: float, episodes: int, seed: int,
     the attack and its full settings, eps, the episode count and seed. Two runs with equal
     requests measure the same thing; ``resume`` relies on it. ``ValueError`` for a victim that
     cannot be fingerprinted (no torch networks)."""
+    return _request(_resumable_digest(agent), name, eps, episodes, seed, steps, overrides)
+
+
+def _resumable_digest(agent: Any) -> str:
+    """The agent's digest; ``ValueError`` where it has none (resuming needs one)."""
     from .policy import agent_digest
 
     digest = agent_digest(agent)
     if digest is None:
         raise ValueError(f"cannot resume attacks on {type(agent).__name__}: it has no networks "
                          "to fingerprint; run without resume")
+    return digest
+
+
+def _request(digest: str, name: str, eps: float, episodes: int, seed: int, steps: int | None,
+             overrides: dict | None) -> dict[str, Any]:
+    """:func:`attack_request` for an agent whose digest is known."""
     st = get_attack(name).make_settings(overrides, steps)
     return _jsonable({"attack": name, "agent_digest": digest, "eps": float(eps),
                       "episodes": int(episodes), "seed": int(seed),
@@ -300,6 +311,8 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         natural_mean = nat.mean
         log(nat.summary())
     cache = {} if cache is None else cache
+    digest = (_resumable_digest(agent) if resume else
+              agent_digest(agent) if out_dir is not None else None)
     best: AttackResult | None = None
     scanned = []
     seconds = 0.0
@@ -308,9 +321,8 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         if out_dir is not None:
             sub = Path(out_dir) / (f"grid{i:03d}" if len(points) > 1 else "")
         point = {**(overrides or {}), **ov}
-        request = {}
-        if sub is not None and (resume or agent_digest(agent) is not None):
-            request = attack_request(agent, name, eps, episodes, seed, steps, point)
+        request = ({} if digest is None else
+                   _request(digest, name, eps, episodes, seed, steps, point))
         r = _saved_point(sub, request, log) if resume else None
         if r is None:
             t0 = time.perf_counter()
