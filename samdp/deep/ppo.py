@@ -135,15 +135,14 @@ def forward_trimmed(net: Any, x: torch.Tensor, state: LSTMState, lengths: torch.
         e.g. a full sequence); a sequence without a real step keeps ``state``.
     """
     C = x.shape[1]
-    groups = length_groups(lengths, n_groups)
-    if all(L == 0 for _, L in groups):
+    groups = length_groups(lengths, n_groups)  # longest first
+    if groups[0][1] == 0:
         raise ValueError("forward_trimmed: no sequence has a real step")
-    outs: list[torch.Tensor | None] = []
-    hs, cs = [], []
+    outs, hs, cs = [], [], []
     for idx, L in groups:
         h0, c0 = state.h[:, idx], state.c[:, idx]
-        if L == 0:
-            outs.append(None)
+        if L == 0:  # no real step: zeros shaped like the first (longest) group's output
+            outs.append(outs[0].new_zeros((idx.numel(), *outs[0].shape[1:])))
             hs.append(h0)
             cs.append(c0)
             continue
@@ -153,9 +152,6 @@ def forward_trimmed(net: Any, x: torch.Tensor, state: LSTMState, lengths: torch.
         outs.append(out)
         hs.append(st.h)
         cs.append(st.c)
-    like = next(o for o in outs if o is not None)
-    outs = [o if o is not None else like.new_zeros((idx.numel(), *like.shape[1:]))
-            for o, (idx, _) in zip(outs, groups, strict=True)]
     inv = torch.argsort(torch.cat([idx for idx, _ in groups]))  # grouped -> x's order
     return (torch.cat(outs)[inv],
             LSTMState(torch.cat(hs, 1)[:, inv], torch.cat(cs, 1)[:, inv]))
