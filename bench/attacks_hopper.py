@@ -161,12 +161,11 @@ def main() -> int:
             r = min(runs, key=lambda x: x.mean)
             if len(runs) > 1:
                 r = replace(r, grid=tuple((x.settings, x.mean) for x in runs))
+            seconds[n] = sum(x.seconds for x in runs)
         else:
             r = run_attack(agent, n, overrides=b.get("overrides"), out_dir=out_dir / n, **kw)
+            seconds[n] = r.seconds  # a resumed attack: the time it took when it ran
         r = replace(r, natural_mean=natural.mean)
-        # a resumed attack reports the time it took when it ran
-        seconds[n] = (sum(x.seconds for x in runs) if n in learned_attacks and seeds
-                      else r.seconds)
         if math.isnan(seconds[n]):
             seconds[n] = time.perf_counter() - t0
         results[n] = r
