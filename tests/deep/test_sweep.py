@@ -213,6 +213,38 @@ def test_sweep_selects_the_median_and_attacks_only_it(tmp_path):
         assert setup["missing"] == []
 
 
+def test_only_runs_one_setup_to_the_end_and_the_rest_later(tmp_path, capsys):
+    spec = parse_spec(toy_spec())
+    part = run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["ppo"])
+    # the ppo setup alone, every stage: 3 agents, 12 suite trials, 2 learned points
+    assert (part.total, part.done, part.executed, part.failed) == (17, 17, 17, ())
+    by_setup = {s["setup"]: s for s in part.summary["setups"]}
+    assert by_setup["Hopper-v5/ppo"]["missing"] == [] and by_setup["Hopper-v5/ppo"]["selected"]
+    other = by_setup["Hopper-v5/atla-ppo-lstm"]
+    assert other["agents"] == [] and len(other["missing"]) == 3  # covered, not run
+    assert part.summary["trials"]["total"] == 34 and part.summary["trials"]["done"] == 17
+    assert all(r["setup"] == "Hopper-v5/ppo" for r in
+               (json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()))
+    rest = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    assert (rest.total, rest.done, rest.executed) == (34, 34, 17)
+    whole = run_sweep(spec, tmp_path / "whole", InlineBackend(), progress=False)
+    assert sweep_toy.untimed(rest.summary) == sweep_toy.untimed(whole.summary)
+    # a later partial run reads the other setups' finished trials into the summary
+    again = run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["Hopper-v5/ppo"])
+    assert again.executed == 0 and again.summary == rest.summary
+    with pytest.raises(SpecError, match="did you mean ppo"):
+        run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["ppp"])
+    good = tmp_path / "good.yaml"
+    good.write_text(yaml.safe_dump(toy_spec()))
+    assert main([str(good), "--out", str(tmp_path / "o"), "--only", "atla-ppo-lstm",
+                 "--dry-run"]) == 0
+    assert "train: 3 trials, 0 finished, 3 to run" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main([str(good), "--out", str(tmp_path / "o"), "--only", "Ant-v5"])
+    assert e.value.code == 2 and "matches no setup" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_grid_inside_one_trial_keeps_the_strongest_point(tmp_path):
     d = toy_spec()
     d["attacks"]["suite"] = [{"name": "rs", "grid": {"reg": [0.1, 1]}},

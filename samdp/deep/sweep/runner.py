@@ -1,7 +1,7 @@
 """Sweeps: train envs x methods x seeds, attack every agent, pick median agents, attack those.
 
 ``python -m samdp.deep.sweep SPEC.yaml [--out DIR] [--backend local|ray] [--address ADDR]
-[--resume] [--workers N] [--dry-run]``
+[--resume] [--workers N] [--only SETUP ...] [--dry-run]``
 
 The spec format is documented in :mod:`samdp.deep.sweep.spec`; examples are in ``bench/sweeps/``.
 A sweep runs in four stages, each waiting for the one before:
@@ -13,6 +13,12 @@ A sweep runs in four stages, each waiting for the one before:
    and take the median (:func:`samdp.deep.sweep.selection.select_median`), as in the paper's
    protocol (21 agents per setup);
 4. ``learned``: the learned attacks (``optimal``, ``paad``) on the selected agents.
+
+``--only SETUP`` (repeatable: a method such as ``ppo``, an environment such as ``Walker2d-v5``,
+or a setup key such as ``Walker2d-v5/ppo``) runs the four stages for the matching setups only,
+so one setup's agents are trained, attacked, selected and attacked by the learned attacks
+before another setup's long trainings begin; the trials of the other setups finished earlier are
+still read into the summary, which always covers the whole spec.
 
 Outputs in DIR: ``trials/<id>/`` (one self-contained directory per trial, see
 :mod:`samdp.deep.sweep.trials`), ``sweep.json`` (the resolved spec), ``selection.json``,
@@ -39,16 +45,19 @@ Examples
     python -m samdp.deep.sweep bench/sweeps/tiny.yaml --workers 2
     python -m samdp.deep.sweep bench/sweeps/hopper_ppo_vs_atla.yaml --backend ray --address auto
     python -m samdp.deep.sweep bench/sweeps/tiny.yaml --dry-run
+    python -m samdp.deep.sweep bench/sweeps/walker2d_v5.yaml --only ppo --workers 2
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import json
 import os
 import sys
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,7 +71,8 @@ from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
-__all__ = ["SweepResult", "run_sweep", "summarize", "main", "build_parser", "default_out"]
+__all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "main", "build_parser",
+           "default_out"]
 
 STAGES = ("train", "attack", "learned")
 
@@ -76,9 +86,10 @@ class SweepResult:
     out : Path
         Output directory.
     total : int
-        Trials of the sweep known so far (the learned stage counts only selected agents).
+        Trials of the sweep known so far (the learned stage counts only selected agents); with
+        ``only``, of the selected setups.
     done : int
-        Trials with a ``done.json``.
+        Trials of those with a ``done.json``.
     executed : int
         Trials this invocation ran to completion.
     failed : tuple of str
@@ -241,6 +252,48 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
     return records, failed, executed
 
 
+def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None, out: Path,
+                  backend: Backend, progress: bool, log: Any
+                  ) -> tuple[dict[str, dict[str, Any]], list[str], int]:
+    """:func:`_run_stage` on the trials of the ``wanted`` setups (all when None); the finished
+    trials of the other setups are read, not run."""
+    run = trials if wanted is None else [t for t in trials if t.params["setup"] in wanted]
+    records, failed, executed = _run_stage(stage, run, out, backend, progress, log)
+    if wanted is not None:
+        for t in trials:
+            if t.params["setup"] not in wanted:
+                rec = read_done(out / "trials" / t.id)
+                if rec is not None:
+                    records[t.id] = rec
+    return records, failed, executed
+
+
+def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str] | None:
+    """The setup keys matched by ``only`` (methods, environments or setup keys; see the module
+    docstring), or None for every setup.
+
+    Raises
+    ------
+    SpecError
+        When an entry matches no setup of ``spec`` (with the closest names).
+    """
+    if only is None:
+        return None
+    setups = {key: agents[0].params for key, agents in _group(train_trials(spec)).items()}
+    wanted: set[str] = set()
+    for name in only:
+        hit = {k for k, p in setups.items() if name in (k, p["method"], p["env"])}
+        if not hit:
+            names = sorted({*setups, *(p["method"] for p in setups.values()),
+                            *(p["env"] for p in setups.values())})
+            close = difflib.get_close_matches(name, names, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise SpecError(f"--only {name!r} matches no setup of sweep {spec.name!r} (setups: "
+                            f"{', '.join(setups)}){hint}")
+        wanted |= hit
+    return frozenset(wanted)
+
+
 def _n_learned(spec: SweepSpec, trains: list[Trial]) -> int:
     """Learned-attack trials the sweep will run: per setup's selected agent (or every agent);
     the attacks skipped on an agent depend on its setup only."""
@@ -302,7 +355,7 @@ def _group(trains: list[Trial]) -> dict[str, list[Trial]]:
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool = True,
-              log: Any = None) -> SweepResult:
+              log: Any = None, only: Sequence[str] | None = None) -> SweepResult:
     """Run (or resume) ``spec`` into ``out`` on ``backend``; see the module docstring.
 
     Parameters
@@ -317,8 +370,11 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         tqdm bars on stderr.
     log : file, optional
         Where failures are reported (default stderr).
+    only : sequence of str, optional
+        Run the matching setups only (:func:`select_setups`); the summary covers every setup.
     """
     log = log or sys.stderr
+    wanted = select_setups(spec, only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with _Lock(out):
@@ -335,12 +391,13 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         trains, attacks = _plan(spec)
         failed: list[str] = []
         executed = 0
-        train_recs, f, n = _run_stage("train", trains, out, backend, progress, log)
+        train_recs, f, n = _run_selected("train", trains, wanted, out, backend, progress, log)
         failed += f
         executed += n
         ready = [t for t in trains if t.id in train_recs]
         attack_now = [a for a in attacks if a.params["agent"] in train_recs]
-        attack_recs, f, n = _run_stage("attack", attack_now, out, backend, progress, log)
+        attack_recs, f, n = _run_selected("attack", attack_now, wanted, out, backend, progress,
+                                          log)
         failed += f
         executed += n
         selection = _select(spec, trains, train_recs, attack_now, attack_recs)
@@ -351,7 +408,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
                 t for t in ready
                 if (selection[setup_key(t.params)]["selected"] or {}).get("id") == t.id]
             learned = [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
-            learned_recs, f, n = _run_stage("learned", learned, out, backend, progress, log)
+            learned_recs, f, n = _run_selected("learned", learned, wanted, out, backend,
+                                               progress, log)
             failed += f
             executed += n
         else:
@@ -362,6 +420,12 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         total = len(trains) + len(attacks) + _n_learned(spec, trains)
         summary["trials"] = {"total": total, "done": len(records),
                              "failed": sorted(set(failed)), "missing": total - len(records)}
+        done = len(records)
+        if wanted is not None:
+            mine = [t for t in trains if t.params["setup"] in wanted]
+            total = (len(mine) + sum(1 for a in attacks if a.params["setup"] in wanted)
+                     + _n_learned(spec, mine))
+            done = sum(1 for t in all_trials if t.params["setup"] in wanted and t.id in records)
         codes = sorted({str(r.get("code")) for r in records.values()})
         summary["code_versions"] = codes
         if len(codes) > 1:
@@ -370,7 +434,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
                           f"may not be comparable", stacklevel=2)
         write_json_atomic(out / "summary.json", summary)
         _rewrite_results(out, all_trials, records)
-    return SweepResult(out=out, total=total, done=len(records), executed=executed,
+    return SweepResult(out=out, total=total, done=done, executed=executed,
                        failed=tuple(failed), summary=summary)
 
 
@@ -508,14 +572,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep in the output directory (it must exist); finished "
                         "trials are always skipped, with or without this flag")
+    p.add_argument("--only", action="append", metavar="SETUP",
+                   help="run only the setups of this method, environment or setup key "
+                        "(ENV/METHOD); repeatable; the summary still covers every setup")
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p
 
 
-def _dry_run(spec: SweepSpec, out: Path) -> int:
+def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -> int:
     trains, attacks = _plan(spec)
-    print(f"sweep {spec.name!r} ({spec.kind}) -> {out}")
+    if wanted is not None:
+        trains = [t for t in trains if t.params["setup"] in wanted]
+        attacks = [a for a in attacks if a.params["setup"] in wanted]
+    print(f"sweep {spec.name!r} ({spec.kind}) -> {out}"
+          + ("" if wanted is None else f" (only {', '.join(sorted(wanted))})"))
     for stage, trials in (("train", trains), ("attack", attacks)):
         done = sum(1 for t in trials if (out / "trials" / t.id / "done.json").exists())
         print(f"  {stage:>7}: {len(trials)} trials, {done} finished, {len(trials) - done} to run")
@@ -546,16 +617,17 @@ def main(argv: list[str] | None = None) -> int:
         workers = (os.cpu_count() or 1) if args.workers is None else args.workers
         if workers < 0 or (workers == 0 and args.backend == "ray"):
             raise SpecError(f"--workers must be >= 1 (>= 0 for local), got {workers}")
+        wanted = select_setups(spec, args.only)
     except SpecError as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     if args.dry_run:
-        return _dry_run(spec, out)
+        return _dry_run(spec, out, wanted)
     try:
         backend = make_backend(args.backend, workers, args.address)
     except ImportError as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     try:
-        res = run_sweep(spec, out, backend, progress=not args.no_progress)
+        res = run_sweep(spec, out, backend, progress=not args.no_progress, only=args.only)
     finally:
         backend.close()
     print(format_table(res.summary))
