@@ -30,8 +30,10 @@ __all__ = ["Policy", "Agent", "save_agent", "load_agent", "agent_digest", "AGENT
            "PRETRAINED"]
 
 AGENT_FORMAT = "samdp.deep.agent/1"
-PRETRAINED = ("hopper-ppo", "hopper-ppo-lstm", "hopper-atla-ppo-lstm-sa")
 _PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: Names of the shipped agents (``pretrained:NAME``): the folders of ``samdp/deep/pretrained/``
+#: holding an ``agent.pt``, so that shipping an agent is adding its folder.
+PRETRAINED = tuple(sorted(p.parent.name for p in _PRETRAINED_DIR.glob("*/agent.pt")))
 
 
 @runtime_checkable
@@ -206,11 +208,7 @@ def _resolve(path: str | Path) -> Path:
         name = s.split(":", 1)[1]
         if name not in PRETRAINED:
             raise ValueError(f"unknown pretrained agent {name!r}; available: {', '.join(PRETRAINED)}")
-        p = _PRETRAINED_DIR / name / "agent.pt"
-        if not p.exists():
-            raise FileNotFoundError(f"pretrained agent {name!r} is not shipped in this install "
-                                    f"({p} missing)")
-        return p
+        return _PRETRAINED_DIR / name / "agent.pt"
     p = Path(path)
     if p.is_dir():
         p = p / "agent.pt"

@@ -33,7 +33,7 @@ from samdp.deep.attacks import (  # noqa: E402
 )
 from samdp.deep.episodes import run_episodes  # noqa: E402
 from samdp.deep.evaluate import main as evaluate_main  # noqa: E402
-from samdp.deep.policy import load_agent, save_agent  # noqa: E402
+from samdp.deep.policy import PRETRAINED, load_agent, save_agent  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = ("critic", "random", "mad", "snooping", "rs", "optimal", "optimal-memory", "paad",
@@ -192,15 +192,12 @@ def test_one_natural_return_in_every_command(agent_dir, tmp_path):
     assert got == dict.fromkeys(got, natural)
 
 
-@pytest.mark.parametrize("name", ["hopper-ppo", "hopper-ppo-lstm", "hopper-atla-ppo-lstm-sa"])
+@pytest.mark.parametrize("name", PRETRAINED)
 def test_shipped_eval_json_returns_are_reproduced(name):
     """The first episodes of each shipped agent's recorded natural evaluation, bit for bit (the
     whole 50 episodes: ``python -m samdp.deep.evaluate --agent pretrained:NAME``)."""
     pytest.importorskip("mujoco")
-    rec = REPO / "samdp" / "deep" / "pretrained" / name / "eval.json"
-    if not rec.exists():
-        pytest.skip(f"{name} not shipped")
-    ev = json.loads(rec.read_text())
+    ev = json.loads((REPO / "samdp" / "deep" / "pretrained" / name / "eval.json").read_text())
     res = run_episodes(load_agent(f"pretrained:{name}"), None, 2, ev["seed"])
     assert list(res.returns) == ev["returns"][:2]
     assert list(res.lengths) == ev["lengths"][:2]
