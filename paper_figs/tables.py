@@ -70,8 +70,10 @@ def attack_label(name: str) -> str:
 
 
 def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]]:
-    """The setups of every sweep's ``summary.json`` (later dirs win on a repeated setup), and
-    notes on directories without a summary."""
+    """The setups of every sweep's ``summary.json``, and notes on directories without a summary.
+
+    A setup in several sweeps (sweeps sharing trials) is taken from the last one that has a
+    selected agent for it (the last one when none has)."""
     setups: dict[str, dict[str, Any]] = {}
     notes = []
     for d in dirs:
@@ -81,7 +83,9 @@ def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]
             continue
         s = json.loads(p.read_text())
         for st in s.get("setups", []):
-            setups[st["setup"]] = {**st, "kind": s.get("kind", "deep")}
+            prev = setups.get(st["setup"])
+            if prev is None or st.get("selected") is not None or prev.get("selected") is None:
+                setups[st["setup"]] = {**st, "kind": s.get("kind", "deep")}
         t = s.get("trials", {})
         if t.get("missing"):
             notes.append(f"{d}: {t['missing']} of {t['total']} trials not finished")

@@ -110,6 +110,23 @@ def test_tables_from_a_toy_sweep(tmp_path, capsys):
     assert "## Table 2" in capsys.readouterr().out
 
 
+def test_a_setup_shared_by_two_sweeps_comes_from_the_one_with_data(tmp_path):
+    full = {"kind": "deep", "setups": [setup("Hopper-v5", "ppo", 3167, {"rs": att(794)})]}
+    empty = {"kind": "deep", "setups": [
+        setup("Hopper-v5", "ppo", 0, {}, selected=False, missing=["agent seed 0 not trained"]),
+        setup("Hopper-v5", "wocar-ppo", 3000, {"rs": att(2000)})]}
+    newer = {"kind": "deep", "setups": [setup("Hopper-v5", "ppo", 3500, {"rs": att(900)})]}
+    for name, s in (("a", full), ("b", empty), ("c", newer)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+    got = {s["method"]: s["natural"] for s in tables.load_setups([tmp_path / "a",
+                                                                  tmp_path / "b"])[0]}
+    assert got["ppo"]["mean"] == 3167 and got["wocar-ppo"]["mean"] == 3000
+    got = {s["method"]: s["natural"] for s in tables.load_setups(
+        [tmp_path / d for d in ("a", "b", "c")])[0]}
+    assert got["ppo"]["mean"] == 3500  # of two with data, the later
+
+
 def test_tables_say_when_there_is_no_data(tmp_path, capsys):
     assert tables.main([str(tmp_path / "nothing")]) == 1
     assert "no summary.json" in capsys.readouterr().err
