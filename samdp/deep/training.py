@@ -190,14 +190,24 @@ def _open_logs(out: Path, resume: bool, iteration: int) -> tuple[list[str] | Non
     for p in out.glob("*_log.csv"):
         truncate_csv(p, iteration)
     header = truncate_csv(log_path, iteration)
-    if header is not None and "time_s" in header:
-        import csv
-
-        with open(log_path, newline="") as f:
-            rows = list(csv.DictReader(f))
-        if rows and rows[-1].get("time_s"):
-            t_offset = float(rows[-1]["time_s"])
+    if header is not None:
+        t_offset = logged_training_time(out) or 0.0
     return header, t_offset
+
+
+def logged_training_time(out: str | Path) -> float | None:
+    """Seconds of training of the run in ``out``: the last ``time_s`` of its ``log.csv`` (the
+    clock continues across a resumed run's parts), or None without a log."""
+    import csv
+
+    log_path = Path(out) / "log.csv"
+    if not log_path.exists():
+        return None
+    with open(log_path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows or not rows[-1].get("time_s"):
+        return None
+    return float(rows[-1]["time_s"])
 
 
 @contextlib.contextmanager

@@ -268,6 +268,17 @@ def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None
     return records, failed, executed
 
 
+def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
+    """A training record with ``result["train_time_s"]``: a record written before trials kept
+    it gets it from its run's log (in memory; ``done.json`` is not rewritten)."""
+    if "train_time_s" in rec["result"]:
+        return rec
+    from ..training import logged_training_time
+
+    t = logged_training_time(out / "trials" / rec["id"] / "run")
+    return {**rec, "result": {**rec["result"], "train_time_s": t}}
+
+
 def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str] | None:
     """The setup keys matched by ``only`` (methods, environments or setup keys; see the module
     docstring), or None for every setup.
@@ -392,6 +403,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         failed: list[str] = []
         executed = 0
         train_recs, f, n = _run_selected("train", trains, wanted, out, backend, progress, log)
+        train_recs = {k: _with_train_time(out, r) for k, r in train_recs.items()}
         failed += f
         executed += n
         ready = [t for t in trains if t.id in train_recs]
@@ -459,9 +471,10 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
 
     An attack's entry on an agent is its strongest grid point (lowest mean return), with the
     point's parameters; ``best_attack`` is the strongest over all attacks (paper, Table 2).
-    Run times: ``train_elapsed_s`` per agent (its trial's last attempt; a training resumed from
-    a checkpoint also logs its whole clock in ``log.csv``) and, per attack, ``elapsed_s`` summed
-    over its trials (grid points). ``missing`` lists what is not there yet, in words;
+    Run times: per agent, ``train_time_s`` (the seconds of training in its run's log, all the
+    parts of a resumed or adopted run) and ``train_elapsed_s`` (its trial's last attempt, with
+    the natural evaluation; for an adopted run only the evaluation) and, per attack,
+    ``elapsed_s`` summed over its trials (grid points). ``missing`` lists what is not there yet, in words;
     ``skipped`` the learned attacks not run on the setup's agents, and why
     (:func:`samdp.deep.sweep.plan.skipped_attacks`).
     """
@@ -499,6 +512,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                                f"not finished")
             rows.append({"id": ag.id, "seed": ag.params["seed"],
                          "natural": _stats(rec["result"]["natural"]), "attacks": att,
+                         "train_time_s": rec["result"].get("train_time_s"),
                          "train_elapsed_s": rec.get("elapsed_s"),
                          "obs_dim": rec["result"].get("obs_dim"),
                          "versions": rec["result"].get("versions")})
