@@ -23,8 +23,11 @@ repository, PA-ATLA-PPO and WocaR-PPO) follow in a separate, labelled block (``-
 leaves it out): they were measured on gym ``-v2`` with MuJoCo 1.5 and other attack suites, so
 they are anchors, not rows of the same table.
 
-Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex`` (and ``published.md``) into
-``--out-dir`` and prints the markdown.
+A third table gives the run times beside Table 1 (each agent's training minutes, each attack's
+minutes on the selected agent).
+
+Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex``, ``times.md`` (and
+``published.md``) into ``--out-dir`` and prints the markdown.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from samdp.deep.attacks import REGISTRY, attack_names
 from samdp.deep.table import Table, to_latex, to_markdown
 from samdp.deep.table import cell as _cell
 
-__all__ = ["Table", "load_setups", "table1", "table2", "to_markdown", "to_latex", "main",
+__all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
            "PUBLISHED"]
 
@@ -204,6 +207,34 @@ def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
     return Table(header, tuple(rows), caption, tuple(_missing_notes(rows_in)), "tab:rob_model_res")
 
 
+def _minutes(seconds: float | None) -> str:
+    return "n/a" if seconds is None else f"{seconds / 60:.1f}"
+
+
+def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Table:
+    """Run times beside Table 1: per setup, each agent's training minutes and each attack's
+    minutes on the selected agent."""
+    rows_in = [s for s in setups if methods is None or s["method"] in methods]
+    cols = attack_columns({a for s in rows_in for a in s.get("attacks", {})})
+    header = ("Env.", "Method", "Training, per agent (seed: min)",
+              *[attack_label(a) for a in cols])
+    rows = []
+    for s in rows_in:
+        agents = sorted(s.get("agents", []), key=lambda r: r["seed"])
+        train = ", ".join(f"{r['seed']}: {_minutes(r.get('train_time_s'))}" for r in agents)
+        att = s.get("attacks", {})
+        rows.append((_cell(s["env"]), _cell(method_label(s)), _cell(train or "n/a"),
+                     *[_cell(_minutes(att[a].get("elapsed_s")) if a in att else _absent(s, a))
+                       for a in cols]))
+    caption = (f"{_toy_prefix(rows_in)}Wall-clock minutes of the trials behind Table 1, on the "
+               f"machines that ran them (shared 2-core CPU boxes: compare within a sweep, not "
+               f"across machines). Training: each agent's own training clock (its log.csv; every "
+               f"part of a resumed run). Attacks: on the row's selected agent, summed over the "
+               f"attack's settings and adversary training seeds (a learned attack's minutes "
+               f"include its training).")
+    return Table(header, tuple(rows), caption, (), "tab:run_times")
+
+
 def shipped_sweeps(root: Path = HERE) -> list[Path]:
     """The sweep result directories shipped under ``root`` (those with a ``summary.json``)."""
     return sorted(p.parent for p in root.glob("*/summary.json"))
@@ -290,7 +321,10 @@ def main(argv: list[str] | None = None) -> int:
         (out / f"table{i}.md").write_text(md)
         (out / f"table{i}.tex").write_text(to_latex(t))
         print(f"## Table {i}\n\n{md}")
-    written = "table1.md, table1.tex, table2.md, table2.tex"
+    md = to_markdown(table_times(setups, methods))
+    (out / "times.md").write_text(md)
+    print(f"## Run times\n\n{md}")
+    written = "table1.md, table1.tex, table2.md, table2.tex, times.md"
     if not args.no_published:
         md = "\n\n".join(to_markdown(t) for t in published_tables())
         (out / "published.md").write_text(md)

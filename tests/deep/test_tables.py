@@ -105,7 +105,7 @@ def test_tables_from_a_toy_sweep(tmp_path, capsys):
         most = max(ss, key=lambda s: s["best_attack"]["mean"])
         bold = [r[3]["text"] for r in t2.rows if r[0]["text"] == env and r[5]["bold"]]
         assert bold == [tables.method_label(most)]
-    for f in ("table1.md", "table1.tex", "table2.md", "table2.tex"):
+    for f in ("table1.md", "table1.tex", "table2.md", "table2.tex", "times.md"):
         assert (tmp_path / "t" / f).stat().st_size > 0
     assert "## Table 2" in capsys.readouterr().out
 
@@ -125,6 +125,18 @@ def test_a_setup_shared_by_two_sweeps_comes_from_the_one_with_data(tmp_path):
     got = {s["method"]: s["natural"] for s in tables.load_setups(
         [tmp_path / d for d in ("a", "b", "c")])[0]}
     assert got["ppo"]["mean"] == 3500  # of two with data, the later
+
+
+def test_run_times_table_gives_minutes_per_agent_and_attack():
+    s = setup("Walker2d-v5", "ppo", 4000, {"rs": {**att(800), "elapsed_s": 300.0},
+                                          "optimal": {**att(700), "elapsed_s": 1530.0}})
+    s["agents"] = [{"seed": 1, "train_time_s": 6600.0}, {"seed": 0, "train_time_s": None}]
+    s["skipped"] = {"paad-memory": "equals paad on an agent without memory"}
+    t = tables.table_times([s])
+    assert t.header[:3] == ("Env.", "Method", "Training, per agent (seed: min)")
+    row = {h: c["text"] for h, c in zip(t.header, t.rows[0], strict=True)}
+    assert row["Training, per agent (seed: min)"] == "0: n/a, 1: 110.0"
+    assert row["RS"] == "5.0" and row[tables.attack_label("optimal")] == "25.5"
 
 
 def test_tables_say_when_there_is_no_data(tmp_path, capsys):
