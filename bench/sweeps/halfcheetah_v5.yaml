@@ -6,7 +6,9 @@
 # Long: start the trainings early with `python -m samdp.deep.train` (resumable with --resume) and
 # adopt them when they finish, e.g.
 #   python -m samdp.deep.sweep.adopt bench/sweeps/halfcheetah_v5.yaml --run ppo:0=runs/halfcheetah-ppo-s0
-#   nohup python -m samdp.deep.sweep bench/sweeps/halfcheetah_v5.yaml --workers 2 &
+#   nohup python -m samdp.deep.sweep bench/sweeps/halfcheetah_v5.yaml --only ppo --workers 2 &
+# (--only METHOD takes one method through training, attacks, selection and the learned
+# attacks before the next; bench/campaign/ holds the finished runs to adopt)
 #   python paper_figs/tables.py runs/sweeps/halfcheetah_v5
 name: halfcheetah_v5
 kind: deep

@@ -6,7 +6,9 @@
 # The PPO and ATLA-PPO (LSTM) + SA Reg training and suite trials are those of
 # bench/sweeps/hopper_ppo_vs_atla_2m.yaml (same parameters, same trial ids): copying that sweep's
 # trials/ into this one's folder reuses them.
-#   nohup python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --workers 2 &
+#   nohup python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --only wocar-ppo --workers 2 &
+# (--only METHOD takes one method through training, attacks, selection and the learned
+# attacks before the next; bench/campaign/ holds the finished runs to adopt)
 #   python paper_figs/tables.py runs/sweeps/hopper_v5
 name: hopper_v5
 kind: deep
