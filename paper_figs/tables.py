@@ -59,6 +59,12 @@ METHOD_NAMES = {
     "pa-atla-ppo": "PA-ATLA-PPO",
 }
 _METHOD_RANK = {m: i for i, m in enumerate(METHOD_NAMES)}
+#: Row order of the environments: the paper's.
+_ENV_RANK = {e: i for i, e in enumerate(("Hopper", "Walker2d", "HalfCheetah", "Ant"))}
+
+
+def _env_rank(env: str) -> tuple[int, str]:
+    return _ENV_RANK.get(env.split("-")[0], len(_ENV_RANK)), env
 
 
 def attack_columns(present: set[str]) -> list[str]:
@@ -92,7 +98,8 @@ def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]
         t = s.get("trials", {})
         if t.get("missing"):
             notes.append(f"{d}: {t['missing']} of {t['total']} trials not finished")
-    order = sorted(setups.values(), key=lambda s: (s["env"], _METHOD_RANK.get(s["method"], 99),
+    order = sorted(setups.values(), key=lambda s: (_env_rank(s["env"]),
+                                                    _METHOD_RANK.get(s["method"], 99),
                                                     s["method"], json.dumps(s["grid_point"],
                                                                             sort_keys=True)))
     return order, notes
@@ -111,6 +118,10 @@ def _ms(d: dict[str, Any] | None) -> tuple[float, float] | None:
 def _missing_notes(setups: list[dict[str, Any]]) -> list[str]:
     out = []
     for s in setups:
+        if not s.get("agents"):  # nothing trained yet: one line, not one per seed
+            out.append(f"{s['setup']}: no agent trained yet ({s.get('n_agents', 0)} planned), "
+                       f"the row is empty")
+            continue
         for m in s.get("missing", []):
             out.append(f"{s['setup']}: {m}")
         if s.get("selected") is None:
@@ -257,10 +268,8 @@ def published_tables(path: str | Path = PUBLISHED) -> tuple[Table, Table]:
     rows = doc["rows"]
     legend = " Sources: " + "; ".join(f"{k}: {v}" for k, v in doc["sources"].items()) + "."
     src_rank = {k: i for i, k in enumerate(doc["sources"])}
-    env_rank = {e: i for i, e in enumerate(("Hopper", "Walker2d", "HalfCheetah", "Ant"))}
-
     def order(r: dict[str, Any]) -> tuple:
-        return (env_rank.get(r["env"].split("-")[0], 9), src_rank.get(r["source"], 99),
+        return (_env_rank(r["env"]), src_rank.get(r["source"], 99),
                 _METHOD_RANK.get(r["method"], 99))
 
     with_att = sorted((r for r in rows if "attacks" in r), key=order)

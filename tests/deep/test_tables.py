@@ -127,6 +127,21 @@ def test_a_setup_shared_by_two_sweeps_comes_from_the_one_with_data(tmp_path):
     assert got["ppo"]["mean"] == 3500  # of two with data, the later
 
 
+def test_rows_follow_the_papers_env_order_and_an_untrained_setup_is_one_note(tmp_path):
+    empty = setup("Ant-v5", "wocar-ppo", 0, {}, selected=False,
+                  missing=[f"agent seed {k} not trained" for k in range(3)])
+    empty["agents"] = []
+    s = {"kind": "deep", "setups": [setup(e, "ppo", 1000, {"rs": att(10)}) for e in
+                                    ("HalfCheetah-v5", "Ant-v5", "Walker2d-v5", "Hopper-v5")]
+         + [empty]}
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    setups = tables.load_setups([tmp_path])[0]
+    assert [x["env"] for x in setups] == ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5",
+                                          "Ant-v5", "Ant-v5"]
+    assert tables.table1(setups).notes == (
+        "Ant-v5/wocar-ppo: no agent trained yet (3 planned), the row is empty",)
+
+
 def test_run_times_table_gives_minutes_per_agent_and_attack():
     s = setup("Walker2d-v5", "ppo", 4000, {"rs": {**att(800), "elapsed_s": 300.0},
                                           "optimal": {**att(700), "elapsed_s": 1530.0}})
