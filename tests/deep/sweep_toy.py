@@ -121,5 +121,6 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
 def untimed(x: Any) -> Any:
     """A sweep summary without its run times (they differ between runs of the same trials)."""
     if isinstance(x, dict):
-        return {k: untimed(v) for k, v in x.items() if not k.endswith("elapsed_s")}
+        return {k: untimed(v) for k, v in x.items()
+                if not k.endswith(("elapsed_s", "time_s"))}
     return [untimed(v) for v in x] if isinstance(x, list) else x

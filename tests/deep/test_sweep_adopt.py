@@ -44,12 +44,6 @@ def test_adopted_run_equals_the_trial_the_sweep_would_train(hand_run, tmp_path):
     assert rec["result"]["agent_digest"] == fresh["result"]["agent_digest"]
     assert rec["result"]["natural"] == fresh["result"]["natural"]
     assert rec["result"]["adopted_from"] == str(hand_run.resolve())
-    # the training time is the run's own clock (its log), not the adoption's evaluation
-    last = (hand_run / "log.csv").read_text().splitlines()[-1].split(",")
-    header = (hand_run / "log.csv").read_text().splitlines()[0].split(",")
-    logged = float(last[header.index("time_s")])
-    assert rec["result"]["train_time_s"] == logged > 0
-    assert fresh["result"]["train_time_s"] > 0
 
 
 def test_sweep_after_adoption_trains_only_the_rest(hand_run, tmp_path):
@@ -63,16 +57,12 @@ def test_sweep_after_adoption_trains_only_the_rest(hand_run, tmp_path):
     assert done["attempt"] == 0 and "adopted_from" in done["result"]  # never retrained
     lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
     assert sum(x["stage"] == "attack" for x in lines) == 2  # both agents attacked
+    # training times: each run's own clock (its log), the adopted run's included, not the
+    # adoption's evaluation time
+    log = (hand_run / "log.csv").read_text().splitlines()
+    logged = float(log[-1].split(",")[log[0].split(",").index("time_s")])
     times = {r["id"]: r["train_time_s"] for s in res.summary["setups"] for r in s["agents"]}
-    assert times[ppo.id] == done["result"]["train_time_s"] and all(
-        t > 0 for t in times.values())
-    # a record written before trials kept the time: the summary takes it from the run's log
-    del done["result"]["train_time_s"]
-    (out / "trials" / ppo.id / "done.json").write_text(json.dumps(done))
-    again = run_sweep(spec, out, InlineBackend(), progress=False, log=lambda *_: None)
-    assert again.executed == 0
-    assert {r["id"]: r["train_time_s"] for s in again.summary["setups"]
-            for r in s["agents"]} == times
+    assert times[ppo.id] == logged > 0 and all(t > 0 for t in times.values())
 
 
 def test_a_run_with_another_config_is_refused_naming_the_field(tmp_path):

@@ -122,7 +122,7 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     torch.set_num_threads(1)
     t0 = time.time()
     p = trial.params
-    result = {**train_result(agent, p, dest), "adopted_from": str(run_dir.resolve())}
+    result = {**train_result(agent, p), "adopted_from": str(run_dir.resolve())}
     natural = result["natural"]
     record = {"id": trial.id, "status": "ok", "params": p, "result": result,
               "elapsed_s": round(time.time() - t0, 3), "attempt": 0, "code": code_digest()}

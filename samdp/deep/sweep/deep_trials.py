@@ -76,19 +76,15 @@ def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ..
     return f"equals {same} on an agent without memory"
 
 
-def train_result(agent: Any, params: dict[str, Any], run: Path) -> dict[str, Any]:
-    """A training trial's result: the natural evaluation of ``agent`` (trained in the run
-    directory ``run``), its identity and ``train_time_s``, the seconds of training in the run's
-    log (all its parts, when it was resumed)."""
+def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """A training trial's result: the natural evaluation of ``agent`` and its identity."""
     from ..policy import agent_digest
-    from ..training import logged_training_time
 
     natural = evaluate_natural(agent, params["env"], params["eval_episodes"],
                                params["eval_seed"])
     return {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
             "agent_digest": agent_digest(agent), "agent": "run/agent.pt",
-            "steps_trained": int(agent.meta.get("steps", 0)), "versions": _versions(),
-            "train_time_s": logged_training_time(run)}
+            "steps_trained": int(agent.meta.get("steps", 0)), "versions": _versions()}
 
 
 def keep_between_attempts(params: dict[str, Any]) -> tuple[str, ...]:
@@ -123,12 +119,12 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     if _resumable(run, cfg):
         print(f"resuming {run} from its checkpoint", file=sys.stderr)
         try:
-            return train_result(train_agent(cfg, run, resume=True), params, run)
+            return train_result(train_agent(cfg, run, resume=True), params)
         except DamagedFileError as e:
             print(f"cannot resume ({e}); training again from the start", file=sys.stderr)
     if run.exists():
         shutil.rmtree(run)
-    return train_result(train_agent(cfg, run), params, run)
+    return train_result(train_agent(cfg, run), params)
 
 
 def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:

@@ -269,14 +269,12 @@ def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None
 
 
 def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
-    """A training record with ``result["train_time_s"]``: a record written before trials kept
-    it gets it from its run's log (in memory; ``done.json`` is not rewritten)."""
-    if "train_time_s" in rec["result"]:
-        return rec
+    """A training record with ``train_time_s``, the seconds of training in its run's log (all
+    the parts of a resumed or adopted run; None without a log), kept out of ``result`` so that
+    results stay identical across backends and reruns; in memory only."""
     from ..training import logged_training_time
 
-    t = logged_training_time(out / "trials" / rec["id"] / "run")
-    return {**rec, "result": {**rec["result"], "train_time_s": t}}
+    return {**rec, "train_time_s": logged_training_time(out / "trials" / rec["id"] / "run")}
 
 
 def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str] | None:
@@ -512,7 +510,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                                f"not finished")
             rows.append({"id": ag.id, "seed": ag.params["seed"],
                          "natural": _stats(rec["result"]["natural"]), "attacks": att,
-                         "train_time_s": rec["result"].get("train_time_s"),
+                         "train_time_s": rec.get("train_time_s"),
                          "train_elapsed_s": rec.get("elapsed_s"),
                          "obs_dim": rec["result"].get("obs_dim"),
                          "versions": rec["result"].get("versions")})
