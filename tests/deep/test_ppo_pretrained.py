@@ -33,6 +33,7 @@ def test_pretrained_loads_and_acts(name):
     env = gym.make(env_id)
     assert (agent.obs_dim, agent.act_dim) == (env.observation_space.shape[0],
                                               env.action_space.shape[0])
+    env.close()
     a, state = agent.act(np.zeros(agent.obs_dim), None, deterministic=True)
     assert a.shape == (agent.act_dim,) and np.all(np.abs(a) <= 1.0)
     from samdp.deep.episodes import run_episodes

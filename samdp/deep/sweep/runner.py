@@ -257,8 +257,8 @@ def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None
                   ) -> tuple[dict[str, dict[str, Any]], list[str], int]:
     """:func:`_run_stage` on the trials of the ``wanted`` setups (all when None); the finished
     trials of the other setups are read, not run."""
-    run = trials if wanted is None else [t for t in trials if t.params["setup"] in wanted]
-    records, failed, executed = _run_stage(stage, run, out, backend, progress, log)
+    records, failed, executed = _run_stage(stage, _of_setups(trials, wanted), out, backend,
+                                           progress, log)
     if wanted is not None:
         for t in trials:
             if t.params["setup"] not in wanted:
@@ -266,6 +266,11 @@ def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None
                 if rec is not None:
                     records[t.id] = rec
     return records, failed, executed
+
+
+def _of_setups(trials: list[Trial], wanted: frozenset[str] | None) -> list[Trial]:
+    """The trials of the ``wanted`` setups (all when None)."""
+    return trials if wanted is None else [t for t in trials if t.params["setup"] in wanted]
 
 
 def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
@@ -301,6 +306,11 @@ def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str]
                             f"{', '.join(setups)}){hint}")
         wanted |= hit
     return frozenset(wanted)
+
+
+def _n_planned(spec: SweepSpec, trains: list[Trial], attacks: list[Trial]) -> int:
+    """Trials of ``trains``, their suite ``attacks`` and their learned attacks."""
+    return len(trains) + len(attacks) + _n_learned(spec, trains)
 
 
 def _n_learned(spec: SweepSpec, trains: list[Trial]) -> int:
@@ -427,15 +437,11 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         all_trials = trains + attacks + learned
         records = {**train_recs, **attack_recs, **learned_recs}
         summary = summarize(spec, trains, attacks + learned, records, selection)
-        total = len(trains) + len(attacks) + _n_learned(spec, trains)
-        summary["trials"] = {"total": total, "done": len(records),
-                             "failed": sorted(set(failed)), "missing": total - len(records)}
-        done = len(records)
-        if wanted is not None:
-            mine = [t for t in trains if t.params["setup"] in wanted]
-            total = (len(mine) + sum(1 for a in attacks if a.params["setup"] in wanted)
-                     + _n_learned(spec, mine))
-            done = sum(1 for t in all_trials if t.params["setup"] in wanted and t.id in records)
+        whole = _n_planned(spec, trains, attacks)
+        summary["trials"] = {"total": whole, "done": len(records),
+                             "failed": sorted(set(failed)), "missing": whole - len(records)}
+        total = _n_planned(spec, _of_setups(trains, wanted), _of_setups(attacks, wanted))
+        done = sum(1 for t in _of_setups(all_trials, wanted) if t.id in records)
         codes = sorted({str(r.get("code")) for r in records.values()})
         summary["code_versions"] = codes
         if len(codes) > 1:
@@ -593,10 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -> int:
-    trains, attacks = _plan(spec)
-    if wanted is not None:
-        trains = [t for t in trains if t.params["setup"] in wanted]
-        attacks = [a for a in attacks if a.params["setup"] in wanted]
+    trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
     print(f"sweep {spec.name!r} ({spec.kind}) -> {out}"
           + ("" if wanted is None else f" (only {', '.join(sorted(wanted))})"))
     for stage, trials in (("train", trains), ("attack", attacks)):
