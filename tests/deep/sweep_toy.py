@@ -3,7 +3,8 @@
 Registered as ``kind: toy`` by ``tests/deep/conftest.py`` (and ``bench/sweeps/overhead.py``). Test
 hooks: override ``toy_sleep_s`` makes a training trial sleep (a window to kill the driver in);
 the environment variable ``SAMDP_SWEEP_TEST_FAIL`` makes each trial whose id starts with its
-value fail on its first attempt.
+value fail on its first attempt; ``SAMDP_SWEEP_TEST_SIM`` is the version of a pretend simulator
+(default "1"), which shifts every return by its value (a new simulator, other returns).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from samdp.deep.sweep.trials import attempts, episode_stats
 
 #: Test hook: a trial whose id starts with this value raises on its first attempt.
 FAIL_ENV = "SAMDP_SWEEP_TEST_FAIL"
+#: Test hook: the pretend simulator's version (a number; returns shift by it).
+SIM_ENV = "SAMDP_SWEEP_TEST_SIM"
+RESULT_PACKAGES = ("toysim",)
 PATH = Path(__file__).resolve()
 #: ``[sys.executable, "-c", CLI, SPEC, ...]`` runs the sweep CLI with this kind registered.
 CLI = ("import sys; from samdp.deep.sweep.kinds import register_kind; "
@@ -84,20 +88,39 @@ def _toy_rng(*keys: Any) -> np.random.Generator:
     return np.random.default_rng(int.from_bytes(h[:8], "little"))
 
 
-def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
+def versions() -> dict[str, str]:
+    return {"toysim": os.environ.get(SIM_ENV, "1"), "samdp": "toy"}
+
+
+def _sim_shift() -> float:
+    return float(versions()["toysim"]) - 1.0
+
+
+def _toy_agent(params: dict[str, Any]) -> tuple[float, float, np.ndarray]:
+    """(natural, robustness, natural episode returns) of a toy training trial."""
     rng = _toy_rng("train", params["env"], params["method"], params["seed"], params["overrides"])
     kappa = float(params["overrides"].get("kappa", 0.0))
     natural = (3000.0 + 400.0 * rng.standard_normal()) / (1.0 + kappa)
     robust = min(1.0, TOY_ROBUST.get(params["method"], 0.3) + 0.8 * (1 - np.exp(-3 * kappa))
                  + 0.1 * rng.uniform(-1, 1))
+    returns = natural + 50.0 * rng.standard_normal(params["eval_episodes"]) + _sim_shift()
+    return natural, robust, returns
+
+
+def natural(params: dict[str, Any], d: Path) -> dict[str, Any]:
+    return episode_stats(_toy_agent(params)[2])
+
+
+def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
+    natural, robust, returns = _toy_agent(params)
     _maybe_fail(d)
     sleep = float(params["overrides"].get("toy_sleep_s", 0.0))
     if sleep:  # only for the kill-and-resume tests (a window to kill in)
         time.sleep(sleep)
-    returns = natural + 50.0 * rng.standard_normal(params["eval_episodes"])
     (d / "agent.json").write_text(json.dumps({"natural": natural, "robust": robust}) + "\n")
     return {"natural": episode_stats(returns), "obs_dim": TOY_OBS_DIM.get(
-        params["env"].split("-v")[0], None), "agent_digest": _toy_rng(natural).bytes(8).hex()}
+        params["env"].split("-v")[0], None), "agent_digest": _toy_rng(natural).bytes(8).hex(),
+        "versions": versions()}
 
 
 def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
@@ -112,10 +135,10 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
         strength = TOY_STRENGTH.get(params["attack"], 0.5) * (1 + 0.1 * rng.uniform(-1, 1))
         strength *= float(p.get("strength", 1.0))
         mean = agent["natural"] * (1.0 - strength * (1.0 - agent["robust"]))
-        returns = mean + 80.0 * rng.standard_normal(params["episodes"])
+        returns = mean + 80.0 * rng.standard_normal(params["episodes"]) + _sim_shift()
         if best is None or returns.mean() < best[0].mean():
             best = (returns, p)
-    return {"attack": episode_stats(best[0]), "settings": best[1]}
+    return {"attack": episode_stats(best[0]), "settings": best[1], "versions": versions()}
 
 
 def untimed(x: Any) -> Any:

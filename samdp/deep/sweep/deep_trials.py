@@ -20,9 +20,9 @@ from ..threads import set_threads
 from .spec import GRID_KEY, SpecError
 from .trials import episode_stats
 
-__all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "check_overrides",
-           "paper_eps", "SWEEP_TRAIN_DEFAULTS", "evaluate_natural",
-           "train_result", "trial_config", "redundant_attack"]
+__all__ = ["train", "attack", "natural", "versions", "known_methods", "known_attacks", "check_envs",
+           "check_overrides", "paper_eps", "SWEEP_TRAIN_DEFAULTS", "RESULT_PACKAGES",
+           "evaluate_natural", "train_result", "trial_config", "redundant_attack"]
 
 
 #: Sweep defaults for training (a spec's overrides win): no TensorBoard, a checkpoint every 25
@@ -30,7 +30,15 @@ __all__ = ["train", "attack", "known_methods", "known_attacks", "check_envs", "c
 SWEEP_TRAIN_DEFAULTS = {"tensorboard": False, "checkpoint_every": 25, "threads": 1}
 
 
-def _versions() -> dict[str, str]:
+#: The packages whose versions change what a trial computes (the simulator, its environments,
+#: the network arithmetic): results measured under other versions of these are not comparable
+#: (:mod:`samdp.deep.sweep.remeasure`). ``samdp`` itself is tracked by the code digest.
+RESULT_PACKAGES = ("torch", "gymnasium", "mujoco")
+
+
+def versions() -> dict[str, str]:
+    """The installed versions of ``samdp`` and :data:`RESULT_PACKAGES` (``"absent"`` for a
+    missing one), recorded in every trial's result and in each attempt's start event."""
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
@@ -85,7 +93,7 @@ def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
                                params["eval_seed"])
     return {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
             "agent_digest": agent_digest(agent), "agent": "run/agent.pt",
-            "steps_trained": int(agent.meta.get("steps", 0)), "versions": _versions()}
+            "steps_trained": int(agent.meta.get("steps", 0)), "versions": versions()}
 
 
 def keep_between_attempts(params: dict[str, Any]) -> tuple[str, ...]:
@@ -127,6 +135,16 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     return train_result(train_agent(cfg, run), params)
 
 
+def natural(params: dict[str, Any], d: Path) -> dict[str, Any]:
+    """The natural evaluation of finished training trial ``d`` measured again, exactly as
+    :func:`train_result` measures it (for :mod:`samdp.deep.sweep.remeasure`)."""
+    from ..policy import load_agent
+
+    set_threads(1)
+    agent = load_agent(d / "run" / "agent.pt")
+    return evaluate_natural(agent, params["env"], params["eval_episodes"], params["eval_seed"])
+
+
 def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
     """One attack (one setting, or a whole grid in one trial) on one agent, by
     :func:`samdp.deep.run_attack`; trained pieces are saved in ``attack/``."""
@@ -142,7 +160,7 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
                      seed=params["seed"], steps=params["steps"], grid=grid, overrides=overrides,
                      natural=False, out_dir=d / "attack", log=print)
     out: dict[str, Any] = {"attack": episode_stats(list(res.episodes)),
-                           "settings": _plain(res.settings)}
+                           "settings": _plain(res.settings), "versions": versions()}
     if res.grid:
         out["grid"] = [{"settings": _plain(st), "mean": float(m)} for st, m in res.grid]
     return out

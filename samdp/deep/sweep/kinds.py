@@ -8,6 +8,15 @@ A kind is a module with two trial functions and three spec checks::
     known_attacks() -> tuple[str, ...]
     check_spec(envs, methods, overrides, where) # raise ValueError on a bad env or override
 
+and optionally::
+
+    keep_between_attempts(params) -> tuple[str, ...]  # parts of a trial dir an attempt keeps
+    versions() -> dict[str, str]          # package versions, logged at each attempt's start
+    RESULT_PACKAGES: tuple[str, ...]      # the packages whose versions change results
+    natural(params, trial_dir) -> dict    # a training trial's natural return, measured again
+
+(the last three are what :mod:`samdp.deep.sweep.remeasure` needs).
+
 The package ships one kind, ``deep`` (:mod:`samdp.deep.sweep.deep_trials`: real training and
 attacks). Others are registered with :func:`register_kind` by module name or by the path of a
 ``.py`` file; the path travels with every trial to the workers (local processes or Ray), which

@@ -448,6 +448,12 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
             warnings.warn(f"{out}: trials were run by {len(codes)} different versions of the "
                           f"samdp code ({', '.join(codes)}; 'code' in each done.json): results "
                           f"may not be comparable", stacklevel=2)
+        mixed = [st["setup"] for st in summary["setups"] if st["mixed_versions"]]
+        if mixed:
+            warnings.warn(f"{out}: the results of {', '.join(mixed)} were measured under "
+                          f"different package versions ('mixed_versions' in summary.json): "
+                          f"run python -m samdp.deep.sweep.remeasure {out}, then this sweep "
+                          f"again", stacklevel=2)
         write_json_atomic(out / "summary.json", summary)
         _rewrite_results(out, all_trials, records)
     return SweepResult(out=out, total=total, done=done, executed=executed,
@@ -478,10 +484,16 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
     Run times: per agent, ``train_time_s`` (the seconds of training in its run's log, all the
     parts of a resumed or adopted run) and ``train_elapsed_s`` (its trial's last attempt, with
     the natural evaluation; for an adopted run only the evaluation) and, per attack,
-    ``elapsed_s`` summed over its trials (grid points). ``missing`` lists what is not there yet, in words;
-    ``skipped`` the learned attacks not run on the setup's agents, and why
-    (:func:`samdp.deep.sweep.plan.skipped_attacks`).
+    ``elapsed_s`` summed over its trials (grid points). ``missing`` lists what is not there
+    yet, in words; ``skipped`` the learned attacks not run on the setup's agents, and why
+    (:func:`samdp.deep.sweep.plan.skipped_attacks`); ``mixed_versions`` the distinct versions
+    of the kind's ``RESULT_PACKAGES`` that the setup's results were measured under, when there
+    are several (else empty; :mod:`samdp.deep.sweep.remeasure` puts them right).
     """
+    from .kinds import load_kind
+    from .remeasure import result_versions
+
+    kind = load_kind(spec.kind)
     by_agent: dict[str, list[Trial]] = {}
     for a in attacks:
         by_agent.setdefault(a.params["agent"], []).append(a)
@@ -490,6 +502,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
         p0 = agents[0].params
         missing: list[str] = []
         rows = []
+        measured: list[dict[str, str]] = []  # the versions each of the setup's results records
         for ag in agents:
             rec = records.get(ag.id)
             if rec is None:
@@ -504,6 +517,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                     continue
                 s = r["result"]["attack"]
                 name = a.params["attack"]
+                measured.append(result_versions(kind, r["result"].get("versions")))
                 cur = att.get(name)
                 if cur is None or s["mean"] < cur["mean"]:
                     att[name] = {**_stats(s), "params": a.params["params"], "id": a.id,
@@ -514,6 +528,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
             if n_missing:
                 missing.append(f"agent seed {ag.params['seed']}: {n_missing} attack trial(s) "
                                f"not finished")
+            measured.append(result_versions(kind, rec["result"].get("versions")))
             rows.append({"id": ag.id, "seed": ag.params["seed"],
                          "natural": _stats(rec["result"]["natural"]), "attacks": att,
                          "train_time_s": rec.get("train_time_s"),
@@ -546,10 +561,20 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
             "attacks": {} if chosen is None else chosen["attacks"],
             "best_attack": best, "obs_dim": next((r["obs_dim"] for r in rows), None),
             "versions": next((r["versions"] for r in rows if r["versions"]), None),
+            "mixed_versions": _distinct(v for v in measured if v is not None),
             "skipped": skipped, "missing": missing})
     return {"format": SWEEP_FORMAT, "name": spec.name, "kind": spec.kind,
             "attack_order": list(dict.fromkeys(a.name for a in (*spec.suite, *spec.learned))),
             "setups": setups}
+
+
+def _distinct(versions: Any) -> list[dict[str, str]]:
+    """The distinct version dicts of ``versions`` when there are several, else ``[]``."""
+    out: list[dict[str, str]] = []
+    for v in versions:
+        if v not in out:
+            out.append(v)
+    return out if len(out) > 1 else []
 
 
 def format_table(summary: dict[str, Any]) -> str:

@@ -3,7 +3,8 @@
 :func:`execute_trial` runs one trial in its own directory ``OUT/trials/<id>/``::
 
     spec.json       the resolved parameters (written by the driver before submission)
-    attempts.jsonl  one "start" and (if it got there) one "end" line per execution attempt
+    attempts.jsonl  one "start" and (if it got there) one "end" line per execution attempt; the
+                    start line records the kind's package versions (its ``versions()``)
     log.txt         the trial's stdout/stderr (line-buffered: ``tail -f`` shows a long trial's progress)
     ...             its outputs (a training run in run/, an attack's result files)
     error.json      the traceback of a failed attempt (removed by the next attempt)
@@ -11,6 +12,8 @@
                     LAST step, with the attempt number and a digest of the library code that ran it
     .lock           held (``flock``) by the process running the trial: a trial never runs twice
                     at once; the kernel releases it when that process dies
+    superseded-*/   a result set aside because it was measured under other package versions
+                    (:mod:`samdp.deep.sweep.remeasure`); the trial then runs again
 
 A directory with ``done.json`` is finished and is never executed again; any other directory is
 cleared (except spec.json, attempts.jsonl, set-aside records and the parts its kind keeps
@@ -45,13 +48,14 @@ from ..atomic_io import DamagedFileError, read_json_checked, write_json_atomic
 from .kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
-           "limit_threads", "trial_lock", "TrialBusy"]
+           "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX"]
 
 #: Environment variables that pin BLAS/OpenMP pools to one thread per worker.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 LOCK = ".lock"
 DAMAGED_PREFIX = "done.json.damaged-"
+SUPERSEDED_PREFIX = "superseded-"
 KEEP = ("spec.json", "attempts.jsonl", LOCK)
 #: seconds a trial waits for another process that holds its lock
 LOCK_WAIT_S = 10.0
@@ -189,7 +193,8 @@ def _log_attempt(trial_dir: Path, event: dict[str, Any]) -> None:
 
 def _clear(trial_dir: Path, keep: tuple[str, ...] = ()) -> None:
     for p in trial_dir.iterdir():
-        if p.name in KEEP or p.name in keep or p.name.startswith(DAMAGED_PREFIX):
+        if p.name in KEEP or p.name in keep or p.name.startswith((DAMAGED_PREFIX,
+                                                                   SUPERSEDED_PREFIX)):
             continue
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
@@ -197,16 +202,19 @@ def _clear(trial_dir: Path, keep: tuple[str, ...] = ()) -> None:
             p.unlink()
 
 
-def _kept_parts(payload: dict[str, Any]) -> tuple[str, ...]:
-    """The parts of a trial directory its kind keeps between attempts (none if the kind cannot
-    be loaded: the attempt then fails and records why)."""
+def _kind_hooks(payload: dict[str, Any]) -> tuple[tuple[str, ...], dict[str, Any]]:
+    """The parts of a trial directory its kind keeps between attempts and the start event's
+    package versions (neither if the kind cannot be loaded: the attempt then fails and records
+    why)."""
     params = payload["params"]
     try:
         kind = load_kind(params["kind"], payload.get("kind_module"))
     except Exception:  # noqa: BLE001 - reported by the attempt itself
-        return ()
+        return (), {}
     keep = getattr(kind, "keep_between_attempts", None)
-    return tuple(keep(params)) if keep is not None else ()
+    versions = getattr(kind, "versions", None)
+    return (tuple(keep(params)) if keep is not None else (),
+            {"versions": versions()} if versions is not None else {})
 
 
 def execute_trial(payload: dict[str, Any]) -> dict[str, Any]:
@@ -240,9 +248,10 @@ def _execute_locked(payload: dict[str, Any], d: Path) -> dict[str, Any]:
     if done is not None:
         return done
     n = sum(1 for a in attempts(d) if a["event"] == "start") + 1
-    _log_attempt(d, {"event": "start", "attempt": n})
+    keep, versions = _kind_hooks(payload)
+    _log_attempt(d, {"event": "start", "attempt": n, **versions})
     params = payload["params"]
-    _clear(d, _kept_parts(payload))
+    _clear(d, keep)
     t0 = time.time()
     try:
         with open(d / "log.txt", "w", buffering=1) as log, contextlib.redirect_stdout(log), \

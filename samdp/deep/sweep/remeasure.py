@@ -1,0 +1,229 @@
+"""Measure again the finished trials of a sweep that ran under other package versions.
+
+``python -m samdp.deep.sweep.remeasure OUT [--dry-run]``
+
+A trial's numbers depend on the versions of the packages that simulate and compute them (for the
+``deep`` kind: MuJoCo, Gymnasium, torch; :data:`samdp.deep.sweep.deep_trials.RESULT_PACKAGES`):
+another MuJoCo release simulates other trajectories, so a natural return measured under one
+version and attacked returns measured under another do not belong in one table row. A sweep
+continued on an installation with other versions (a new machine, an upgrade) therefore mixes
+versions; the summary names such setups (``mixed_versions``) and this command puts them right:
+
+- a finished **training** trial measured under other versions than the installed ones keeps its
+  agent (training under other versions gives another agent, not a wrong one) and has its natural
+  return measured again, exactly as the trial measures it; ``done.json`` is rewritten with the
+  new ``natural`` and ``versions``, the earlier ones kept in ``result["superseded"]``, and the
+  versions the agent was trained under (as far as the attempt log tells) in
+  ``result["trained_under"]``;
+- a finished **attack** trial (suite or learned) measured under other versions is set aside: its
+  ``done.json`` and outputs move into ``trials/<id>/superseded-<UTC time>/`` and the next run of
+  the sweep runs it again. An attack result that records no versions (written by an older
+  version of the package) counts as measured under its agent's training versions: it is run
+  again when those differ, even if it was in fact measured under the installed versions (a
+  repeated attack costs minutes; a mixed row is wrong).
+
+Nothing is deleted. The sweep's lock is held meanwhile (no sweep runs in OUT at the same time).
+Afterwards run the sweep again (``python -m samdp.deep.sweep SPEC --out OUT --resume``): it
+re-runs the set-aside trials, the selection and the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..cli_args import plain_text
+from .kinds import load_kind
+from .trials import (
+    DAMAGED_PREFIX,
+    KEEP,
+    SUPERSEDED_PREFIX,
+    attempts,
+    code_digest,
+    read_done,
+    write_json_atomic,
+)
+
+__all__ = ["RemeasureReport", "remeasure_sweep", "result_versions", "main"]
+
+
+@dataclass(frozen=True)
+class RemeasureReport:
+    """What :func:`remeasure_sweep` did (or, with ``dry_run``, would do).
+
+    Attributes
+    ----------
+    installed : dict
+        Kind name -> the installed versions of its result packages.
+    remeasured : list of dict
+        Training trials measured again: ``{"id", "setup", "seed", "was": {"mean", "versions"},
+        "now": {"mean", "versions"}}`` (``now`` is None in a dry run).
+    set_aside : list of dict
+        Attack trials set aside: ``{"id", "setup", "attack", "versions", "into"}``.
+    current : int
+        Finished trials already measured under the installed versions.
+    """
+
+    installed: dict[str, dict[str, str]]
+    remeasured: list[dict[str, Any]] = field(default_factory=list)
+    set_aside: list[dict[str, Any]] = field(default_factory=list)
+    current: int = 0
+
+
+def result_versions(kind: Any, versions: dict[str, str] | None) -> dict[str, str] | None:
+    """The part of ``versions`` that decides a result of ``kind`` (its ``RESULT_PACKAGES``;
+    every package when it declares none), or None when nothing was recorded."""
+    if not versions:
+        return None
+    pkgs = getattr(kind, "RESULT_PACKAGES", None)
+    return dict(versions) if pkgs is None else {k: versions.get(k, "absent") for k in pkgs}
+
+
+def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
+    """The versions of the attempts that trained the agent, as far as the attempt log tells: the
+    logged versions of each attempt, and the result's for attempts that logged none (the
+    evaluation ran in the last attempt); None for an adopted run (trained elsewhere)."""
+    res = rec["result"]
+    if "trained_under" in res:
+        return res["trained_under"]
+    if "adopted_from" in res:
+        return None
+    out: list[dict[str, str]] = []
+    for ev in attempts(d):
+        v = ev.get("versions") if ev["event"] == "start" else None
+        if ev["event"] == "start" and v is None:
+            v = res.get("versions")
+        if v and v not in out:
+            out.append(v)
+    return out or ([res["versions"]] if res.get("versions") else None)
+
+
+def _set_aside(d: Path) -> Path:
+    """Move ``done.json`` and the outputs of trial ``d`` into ``d/superseded-<UTC time>/``."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    dest, k = d / f"{SUPERSEDED_PREFIX}{stamp}", 1
+    while dest.exists():
+        k += 1
+        dest = d / f"{SUPERSEDED_PREFIX}{stamp}-{k}"
+    dest.mkdir()
+    for p in sorted(d.iterdir(), key=lambda p: p.name == "done.json"):  # done.json last
+        if p == dest or p.name in KEEP or p.name.startswith((DAMAGED_PREFIX, SUPERSEDED_PREFIX)):
+            continue
+        shutil.move(str(p), str(dest / p.name))
+    return dest
+
+
+def remeasure_sweep(out: str | Path, dry_run: bool = False,
+                    log: Callable[[str], Any] = print) -> RemeasureReport:
+    """Measure again the finished trials of sweep directory ``out`` that ran under other
+    versions of their kind's result packages than the installed ones (see the module
+    docstring).
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``out`` has no ``trials/`` directory.
+    RuntimeError
+        When a sweep is running in ``out`` (its lock is held).
+    ValueError
+        When a training trial's kind cannot measure its natural return again (no ``natural``).
+    """
+    from .runner import _Lock
+
+    out = Path(out)
+    if not (out / "trials").is_dir():
+        raise FileNotFoundError(f"{out} is not a sweep directory (no trials/ in it)")
+    with _Lock(out):
+        recs = {d.name: (d, r) for d in sorted((out / "trials").iterdir())
+                if d.is_dir() and (r := read_done(d)) is not None}
+        kinds: dict[str, Any] = {}
+        installed: dict[str, dict[str, str]] = {}
+        for _, r in recs.values():
+            name = r["params"]["kind"]
+            if name not in kinds:
+                kinds[name] = load_kind(name)
+                vfn = getattr(kinds[name], "versions", None)
+                installed[name] = result_versions(kinds[name], vfn()) if vfn else None
+        trains, attacks_, current = [], [], 0
+        for tid, (d, r) in recs.items():
+            kind, p = kinds[r["params"]["kind"]], r["params"]
+            now = installed[p["kind"]]
+            if now is None:
+                continue  # a kind without versions(): nothing to compare
+            was = result_versions(kind, r["result"].get("versions"))
+            if was is None and p["type"] != "train" and p.get("agent") in recs:
+                was = result_versions(kind, recs[p["agent"]][1]["result"].get("versions"))
+            if was == now:
+                current += 1
+                continue
+            (trains if p["type"] == "train" else attacks_).append((tid, d, r, kind, was))
+        report = RemeasureReport(installed=installed, current=current)
+        for tid, d, r, kind, was in trains:
+            p = r["params"]
+            entry = {"id": tid, "setup": p["setup"], "seed": p["seed"],
+                     "was": {"mean": r["result"]["natural"]["mean"], "versions": was},
+                     "now": None}
+            report.remeasured.append(entry)
+            if dry_run:
+                log(f"would measure again: {tid} ({p['setup']} seed {p['seed']}), measured "
+                    f"under {was}")
+                continue
+            if getattr(kind, "natural", None) is None:
+                raise ValueError(f"trial kind {p['kind']!r} cannot measure a natural return "
+                                 f"again (it has no natural(params, trial_dir))")
+            t0 = time.time()
+            natural = kind.natural(p, d)
+            res = dict(r["result"])
+            res["trained_under"] = _trained_under(d, r)
+            res["superseded"] = [*res.get("superseded", []), {
+                "natural": res["natural"], "versions": res.get("versions"),
+                "replaced_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "replaced_by_code": code_digest(), "remeasure_s": round(time.time() - t0, 3)}]
+            res["natural"], res["versions"] = natural, kind.versions()
+            write_json_atomic(d / "done.json", {**r, "result": res}, fsync=True)
+            entry["now"] = {"mean": natural["mean"], "versions": installed[p["kind"]]}
+            log(f"measured again: {tid} ({p['setup']} seed {p['seed']}): natural "
+                f"{entry['was']['mean']:.1f} -> {natural['mean']:.1f} "
+                f"({time.time() - t0:.0f} s)")
+        for tid, d, r, _kind, was in attacks_:
+            p = r["params"]
+            entry = {"id": tid, "setup": p["setup"], "attack": p["attack"], "versions": was,
+                     "into": None}
+            report.set_aside.append(entry)
+            if dry_run:
+                log(f"would set aside: {tid} ({p['setup']} {p['attack']}), measured under {was}")
+                continue
+            entry["into"] = str(_set_aside(d))
+            log(f"set aside: {tid} ({p['setup']} {p['attack']}) into {entry['into']}")
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.remeasure",
+                                description=plain_text(__doc__),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", help="the sweep's output directory")
+    p.add_argument("--dry-run", action="store_true", help="say what would be done, change nothing")
+    args = p.parse_args(argv)
+    try:
+        rep = remeasure_sweep(args.out, dry_run=args.dry_run)
+    except (FileNotFoundError, RuntimeError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps({"installed": rep.installed, "current": rep.current,
+                      "remeasured": len(rep.remeasured), "set_aside": len(rep.set_aside)}))
+    if (rep.remeasured or rep.set_aside) and not args.dry_run:
+        print(f"now run the sweep again to re-run the {len(rep.set_aside)} set-aside trial(s): "
+              f"python -m samdp.deep.sweep SPEC --out {args.out} --resume")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
