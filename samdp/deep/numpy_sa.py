@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .attacks.projection import clamp_box, linf_bounds
 from .numpy_ppo import layers_backward, layers_forward
 
 __all__ = ["sgld_regularizer"]
@@ -81,7 +82,7 @@ def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: 
     e = torch.tensor(eps, dtype=torch.float32)
     step_t = e / int(steps)
     step, e_np = f32(step_t.item()), f32(e.item())
-    lo, hi = x - e_np, x + e_np
+    lo, hi = linf_bounds(x, e_np)
     inv_sigma = np.exp(-log_std.astype(np.float32))
     inv_sigma2 = f32(2.0) * inv_sigma
 
@@ -91,7 +92,7 @@ def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: 
     n = (torch.sqrt(2 * step_t * noise)
          / torch.arange(2, int(steps) + 2, dtype=torch.float32)).numpy()  # n_i, i = 0..steps-1
     u = draw(torch.rand)
-    x_adv = np.minimum(np.maximum(x + (f32(2.0) * u - f32(1.0)) * step, lo), hi)
+    x_adv = clamp_box(x + (f32(2.0) * u - f32(1.0)) * step, lo, hi)
     best_x, best_v = x_adv, None
     for i in range(int(steps)):
         acts = layers_forward(layers, x_adv)
@@ -105,7 +106,7 @@ def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: 
             best_v = np.where(better, v, best_v)
         g = _input_grad(layers, acts, z * inv_sigma2)
         xi = draw(torch.randn)
-        x_adv = np.minimum(np.maximum(x_adv + np.sign(g + n[i] * xi) * step, lo), hi)
+        x_adv = clamp_box(x_adv + np.sign(g + n[i] * xi) * step, lo, hi)
     acts = layers_forward(layers, x_adv)
     z = (acts[-1] - mu0) * inv_sigma
     v = np.add.reduce(z * z, axis=1)

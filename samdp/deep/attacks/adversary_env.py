@@ -72,6 +72,7 @@ import numpy as np
 import torch
 
 from .base import memory_size, memory_view, numpy_victim
+from .projection import clamp_box, linf_bounds
 
 __all__ = ["AdversaryEnv", "adversary_env_fn", "observation_projector", "env_label", "MODES"]
 
@@ -250,10 +251,7 @@ class AdversaryEnv(gym.Env):
             obj = "projection" if self.actor_objective == "memory" else self.actor_objective
             x = paad_actor(mean_fn, s[None], a[None], self.eps, self.actor_steps,
                            self._gen, obj)[0]
-        # project_linf's clamp, eps checked in __init__ (one call per environment step)
-        s_a, e = np.asarray(s), np.float32(self.eps)
-        x = np.minimum(np.maximum(np.asarray(x, np.float32), s_a - e),
-                       s_a + e).astype(np.float32, copy=False)
+        x = clamp_box(np.asarray(x, np.float32), *linf_bounds(s, self.eps))
         if self._project is not None:
             x = np.asarray(self._project(x[None], s[None], self.victim.normalize)[0], np.float32)
         return x

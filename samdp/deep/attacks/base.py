@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from ..networks import LSTMState, _sigmoid, lstm_numpy_weights
-from .projection import project_linf
+from .projection import clamp_box, linf_bounds, project_linf
 
 __all__ = [
     "Attack",
@@ -710,19 +710,17 @@ def pgd_linf_np(grad_fn, x: np.ndarray, eps: float, steps: int, step_size: float
                 x_init: np.ndarray, ascent: bool = True, noise=None) -> np.ndarray:
     """Numpy twin of :func:`pgd_linf`: ``grad_fn(x_adv (B, D)) -> gradient (B, D)``.
 
-    Each step's projection is :func:`~.projection.project_linf`'s clamp with the box's bounds
-    computed (and ``eps`` checked) once: the same values, without its per-call checks (a PA-AD
-    actor runs ten steps per environment step at batch 1).
+    The box's bounds are computed (and ``eps`` checked) once, each step clamps onto them
+    (:func:`~.projection.clamp_box`: :func:`~.projection.project_linf` without its per-call
+    checks; a PA-AD actor runs ten steps per environment step at batch 1).
     """
-    x_adv = project_linf(np.asarray(x_init, np.float32), x, eps)
-    x_a = np.asarray(x)
-    e = np.asarray(eps, dtype=np.float32)
-    lo, hi = x_a - e, x_a + e
+    lo, hi = linf_bounds(x, eps)
+    x_adv = clamp_box(np.asarray(x_init, np.float32), lo, hi)
     sgn = 1.0 if ascent else -1.0
     for i in range(int(steps)):
         g = grad_fn(x_adv)
         if noise is not None:
             g = g + noise(i)
         x_hat = (x_adv + sgn * step_size * np.sign(g)).astype(np.float32)
-        x_adv = np.minimum(np.maximum(x_hat, lo), hi).astype(np.float32, copy=False)
+        x_adv = clamp_box(x_hat, lo, hi)
     return x_adv

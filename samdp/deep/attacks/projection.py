@@ -5,12 +5,12 @@ Perturbations act on NORMALISED observations; ``eps`` is in normalised units.
 
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
 
-__all__ = ["project_linf"]
+__all__ = ["project_linf", "linf_bounds", "clamp_box"]
 
 ArrayT = TypeVar("ArrayT")
 
@@ -49,10 +49,30 @@ def project_linf(x_hat: ArrayT, x: ArrayT, eps: float | ArrayT) -> ArrayT:
         x = torch.as_tensor(x, dtype=x_hat.dtype, device=x_hat.device)
         return torch.minimum(torch.maximum(x_hat, x - e), x + e)
     x_hat_a = np.asarray(x_hat)
-    x_a = np.asarray(x)
     dtype = x_hat_a.dtype if np.issubdtype(x_hat_a.dtype, np.floating) else np.float64
+    lo, hi = linf_bounds(x, eps, dtype)
+    return clamp_box(x_hat_a, lo, hi, x_hat_a.dtype)
+
+
+def linf_bounds(x: np.ndarray, eps: float | np.ndarray, dtype: Any = np.float32
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(x - eps, x + eps)`` of the l_inf box around ``x`` (numpy, ``eps`` cast to
+    ``dtype``), for projecting many times onto one box with :func:`clamp_box` (PGD steps):
+    :func:`project_linf` is ``clamp_box(x_hat, *linf_bounds(x, eps))``.
+
+    Raises
+    ------
+    ValueError
+        If ``eps`` is negative or NaN.
+    """
     e = np.asarray(eps, dtype=dtype)
     if np.isnan(e).any() or (e < 0).any():
         raise ValueError(f"eps must be non-negative, got {eps}")
-    out = np.minimum(np.maximum(x_hat_a, x_a - e), x_a + e)
-    return out.astype(x_hat_a.dtype, copy=False)
+    x_a = np.asarray(x)
+    return x_a - e, x_a + e
+
+
+def clamp_box(x_hat: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: Any = np.float32
+              ) -> np.ndarray:
+    """``x_hat`` clamped into ``[lo, hi]`` (bounds from :func:`linf_bounds`), as ``dtype``."""
+    return np.minimum(np.maximum(x_hat, lo), hi).astype(dtype, copy=False)
