@@ -1,0 +1,101 @@
+"""Run the four-environment benchmark's sweeps one after another, in lanes (one per core).
+
+    python bench/campaign/lanes.py LANE [--live DIR] [--dry-run]
+
+Each lane is an ordered list of (sweep spec, setups, output folder) items, defined in
+:data:`LANES` and nowhere else. The lane runs its items in order, each as
+``python -m samdp.deep.sweep SPEC --only SETUP ... --workers 1 --out bench/campaign/live/OUT``
+would (:func:`samdp.deep.sweep.runner.run_sweep` on the local backend, one worker), and moves
+to the next item when one is complete; an item with failed trials is reported and left for the
+next start of the lane (its failed trials are retried then). Stopping a lane loses at most the
+work since each unfinished training's last checkpoint; starting it again skips every finished
+trial, so the same command continues the campaign on any machine with this checkout.
+
+Two lanes fill a 2-core machine. Two lanes never share an output folder (a sweep folder is
+locked by the sweep running in it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from samdp.deep.sweep.backends import make_backend
+from samdp.deep.sweep.runner import run_sweep, select_setups
+from samdp.deep.sweep.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+SPECS = ROOT / "bench" / "sweeps"
+LIVE = ROOT / "bench" / "campaign" / "live"
+#: the methods trained once per environment (the others three times: see the specs' seeds)
+SINGLES = ("sa-ppo", "atla-ppo", "ppo-lstm")
+
+#: lane -> items (spec name in bench/sweeps/, setups run together, output folder in live/)
+LANES: dict[str, list[tuple[str, tuple[str, ...], str]]] = {
+    "a": [
+        ("hopper_v5", ("wocar-ppo",), "hopper_v5"),
+        ("walker2d_v5", ("wocar-ppo",), "walker2d_v5-wocar-ppo"),
+        ("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
+        ("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
+        ("ant_v5", SINGLES, "ant_v5-singles"),
+        ("walker2d_v5", SINGLES, "walker2d_v5-singles"),
+    ],
+    "b": [
+        ("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5"),
+        ("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
+        ("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
+        ("hopper_v5", SINGLES, "hopper_v5-singles"),
+        ("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
+    ],
+}
+
+
+def check_lanes() -> None:
+    """Every spec exists, every setup matches, no output folder is used twice."""
+    outs = [out for items in LANES.values() for _, _, out in items]
+    twice = sorted({o for o in outs if outs.count(o) > 1})
+    if twice:
+        raise ValueError(f"output folders in several items: {', '.join(twice)}")
+    for items in LANES.values():
+        for spec_name, only, _ in items:
+            select_setups(load_spec(SPECS / f"{spec_name}.yaml"), list(only))
+
+
+def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
+    """Run the items of ``lane`` in order, into folders of ``live``; returns the number of items
+    left incomplete."""
+    check_lanes()
+    left = 0
+    for spec_name, only, out_name in LANES[lane]:
+        spec, out = load_spec(SPECS / f"{spec_name}.yaml"), Path(live) / out_name
+        what = f"{spec_name} --only {' --only '.join(only)} -> {out}"
+        if dry_run:
+            print(what)
+            continue
+        print(f"{time.strftime('%H:%M:%S')} start {what}", flush=True)
+        backend = make_backend("local", 1)
+        try:
+            res = run_sweep(spec, out, backend, progress=False, only=list(only))
+        finally:
+            backend.close()
+        print(f"{time.strftime('%H:%M:%S')} {res.done}/{res.total} trials done, "
+              f"{res.executed} run now, {len(res.failed)} failed: {what}", flush=True)
+        left += not res.complete
+    return left
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("lane", choices=sorted(LANES))
+    p.add_argument("--live", type=Path, default=LIVE,
+                   help="where the output folders are (default: bench/campaign/live)")
+    p.add_argument("--dry-run", action="store_true", help="list the lane's items and stop")
+    args = p.parse_args(argv)
+    return 1 if run_lane(args.lane, args.live, args.dry_run) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
