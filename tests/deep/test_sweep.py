@@ -213,6 +213,29 @@ def test_sweep_selects_the_median_and_attacks_only_it(tmp_path):
         assert setup["missing"] == []
 
 
+def test_summary_holds_the_suite_while_the_learned_attacks_run(tmp_path):
+    seen = []
+
+    class Peek(InlineBackend):
+        def run(self, payloads):
+            for p in payloads:
+                stage = json.loads((Path(p["dir"]) / "spec.json").read_text())["stage"]
+                if stage == "learned" and not seen:
+                    seen.append(json.loads((tmp_path / "summary.json").read_text()))
+                yield from super().run([p])
+
+    spec = parse_spec(toy_spec())
+    res = run_sweep(spec, tmp_path, Peek(), progress=False)
+    assert res.complete and len(seen) == 1
+    during = seen[0]
+    for mid, end in zip(during["setups"], res.summary["setups"], strict=True):
+        assert mid["selected"] == end["selected"] and mid["natural"] == end["natural"]
+        assert "optimal" not in mid["attacks"] and "optimal" in end["attacks"]
+        assert mid["attacks"] == {k: v for k, v in end["attacks"].items() if k != "optimal"}
+        assert any("optimal" in m for m in mid["missing"]) and end["missing"] == []
+    assert during["trials"]["done"] == res.summary["trials"]["done"] - 4  # 2 learned x 2 setups
+
+
 def test_only_runs_one_setup_to_the_end_and_the_rest_later(tmp_path, capsys):
     spec = parse_spec(toy_spec())
     part = run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["ppo"])

@@ -24,7 +24,9 @@ Outputs in DIR: ``trials/<id>/`` (one self-contained directory per trial, see
 :mod:`samdp.deep.sweep.trials`), ``sweep.json`` (the resolved spec), ``selection.json``,
 ``results.jsonl`` (one line per finished trial; appended as trials finish, rewritten in a fixed
 order at the end) and ``summary.json`` (per setup: every agent's natural return and attack
-results, the selected agent, its strongest attack). ``paper_figs/tables.py`` reads the summary.
+results, the selected agent, its strongest attack; written before the learned attacks start, so
+that the suite's results can be read while they run, and again at the end).
+``paper_figs/tables.py`` reads the summary.
 
 Resuming: trials are content-addressed (:func:`samdp.deep.sweep.plan.trial_id`) and a trial is
 finished exactly when its ``done.json`` exists, so re-running the same command (or with
@@ -428,6 +430,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
                 t for t in ready
                 if (selection[setup_key(t.params)]["selected"] or {}).get("id") == t.id]
             learned = [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
+            # the suite's results in the summary while the (long) learned attacks run
+            write_json_atomic(out / "summary.json", _summary(
+                spec, trains, attacks, learned, {**train_recs, **attack_recs,
+                                                 **_finished(out, learned)}, selection, failed))
             learned_recs, f, n = _run_selected("learned", learned, wanted, out, backend,
                                                progress, log)
             failed += f
@@ -436,14 +442,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
             learned_recs = {}
         all_trials = trains + attacks + learned
         records = {**train_recs, **attack_recs, **learned_recs}
-        summary = summarize(spec, trains, attacks + learned, records, selection)
-        whole = _n_planned(spec, trains, attacks)
-        summary["trials"] = {"total": whole, "done": len(records),
-                             "failed": sorted(set(failed)), "missing": whole - len(records)}
+        summary = _summary(spec, trains, attacks, learned, records, selection, failed)
         total = _n_planned(spec, _of_setups(trains, wanted), _of_setups(attacks, wanted))
         done = sum(1 for t in _of_setups(all_trials, wanted) if t.id in records)
-        codes = sorted({str(r.get("code")) for r in records.values()})
-        summary["code_versions"] = codes
+        codes = summary["code_versions"]
         if len(codes) > 1:
             warnings.warn(f"{out}: trials were run by {len(codes)} different versions of the "
                           f"samdp code ({', '.join(codes)}; 'code' in each done.json): results "
@@ -458,6 +460,23 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         _rewrite_results(out, all_trials, records)
     return SweepResult(out=out, total=total, done=done, executed=executed,
                        failed=tuple(failed), summary=summary)
+
+
+def _finished(out: Path, trials: list[Trial]) -> dict[str, dict[str, Any]]:
+    """The ``done.json`` records of the finished ones of ``trials``."""
+    return {t.id: r for t in trials if (r := read_done(out / "trials" / t.id)) is not None}
+
+
+def _summary(spec: SweepSpec, trains: list[Trial], attacks: list[Trial], learned: list[Trial],
+             records: dict[str, dict[str, Any]], selection: dict[str, Any],
+             failed: list[str]) -> dict[str, Any]:
+    """:func:`summarize` with the sweep's trial counts and the code digests of its records."""
+    summary = summarize(spec, trains, attacks + learned, records, selection)
+    whole = _n_planned(spec, trains, attacks)
+    summary["trials"] = {"total": whole, "done": len(records),
+                         "failed": sorted(set(failed)), "missing": whole - len(records)}
+    summary["code_versions"] = sorted({str(r.get("code")) for r in records.values()})
+    return summary
 
 
 def _rewrite_results(out: Path, trials: list[Trial], records: dict[str, Any]) -> None:
