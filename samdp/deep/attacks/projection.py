@@ -65,9 +65,14 @@ def linf_bounds(x: np.ndarray, eps: float | np.ndarray, dtype: Any = np.float32
     ValueError
         If ``eps`` is negative or NaN.
     """
-    e = np.asarray(eps, dtype=dtype)
-    if np.isnan(e).any() or (e < 0).any():
-        raise ValueError(f"eps must be non-negative, got {eps}")
+    if isinstance(eps, float | int | np.floating | np.integer):  # one radius: checked in Python
+        if not eps >= 0:
+            raise ValueError(f"eps must be non-negative, got {eps}")
+        e = np.dtype(dtype).type(eps)
+    else:
+        e = np.asarray(eps, dtype=dtype)
+        if np.isnan(e).any() or (e < 0).any():
+            raise ValueError(f"eps must be non-negative, got {eps}")
     x_a = np.asarray(x)
     return x_a - e, x_a + e
 
