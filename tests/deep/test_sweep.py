@@ -402,6 +402,33 @@ def test_example_specs_parse():
     assert parsed >= 3  # tiny, toy, toy_kappa at least
 
 
+def test_a_spec_extends_its_base(tmp_path):
+    base = toy_spec()
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump({**base, "out": "runs/base"}))
+    child = {"extends": "base.yaml", "train": {"methods": ["ppo"], "seeds": [4],
+                                                "grid": {"kappa": [0.1]}},
+             "attacks": {"suite": ["random"]}}
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "child.yaml").write_text(yaml.safe_dump({**child,
+                                                                 "extends": "../base.yaml"}))
+    spec = load_spec(tmp_path / "sub" / "child.yaml")
+    # the same as the merged mapping written out by hand
+    by_hand = {**base, "name": "child",
+               "train": {**base["train"], "methods": ["ppo"], "seeds": [4],
+                         "grid": {"kappa": [0.1]}},
+               "attacks": {**base["attacks"], "suite": ["random"]}}
+    assert spec == parse_spec(by_hand, source=str(tmp_path / "sub" / "child.yaml"))
+    assert spec.name == "child" and spec.out is None  # the base's own name and out stay its own
+    assert [t.params["setup"] for t in train_trials(spec)] == ["Hopper-v5/ppo[kappa=0.1]"]
+    (tmp_path / "a.yaml").write_text(yaml.safe_dump({"extends": "b.yaml"}))
+    (tmp_path / "b.yaml").write_text(yaml.safe_dump({"extends": "a.yaml"}))
+    with pytest.raises(SpecError, match="cycle"):
+        load_spec(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump({"extends": "nope.yaml"}))
+    with pytest.raises(SpecError, match="nope.yaml does not exist.*extended by"):
+        load_spec(tmp_path / "c.yaml")
+
+
 def test_ray_backend_without_ray_says_which_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(ImportError, match=r"samdp\[ray\]"):

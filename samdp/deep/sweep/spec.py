@@ -8,6 +8,9 @@ to compare its config overrides with the trainers' config classes (:mod:`samdp.d
 
 Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
 
+    extends: hopper_v5.yaml       # optional: a base spec (path relative to this file) whose
+                                  # keys this one's override (mappings merged key by key, lists
+                                  # and values replaced; the base's name and out not inherited)
     name: tiny                    # used for the default output dir runs/sweeps/<name>
     kind: deep                    # "deep" (the library's training and attacks) or a registered kind
     train:
@@ -503,10 +506,37 @@ def load_spec(path: str | Path) -> SweepSpec:
     Numbers like ``1e-4`` are read as numbers (:func:`samdp.deep.cli_args.load_yaml`).
     """
     p = Path(path)
+    return parse_spec(_load_mapping(p, ()), source=str(p))
+
+
+def _load_mapping(p: Path, chain: tuple[Path, ...]) -> Any:
+    """The spec in ``p`` with its ``extends`` base (recursively) merged under it."""
     if not p.exists():
-        raise SpecError(f"sweep spec {p} does not exist")
+        raise SpecError(f"sweep spec {p} does not exist"
+                        + (f" (extended by {chain[-1]})" if chain else ""))
     try:
         d = load_yaml(p.read_text())
     except ValueError as e:
         raise SpecError(f"{p}: {e}") from None
-    return parse_spec(d, source=str(p))
+    if not isinstance(d, dict) or "extends" not in d:
+        return d
+    base_file = d.pop("extends")
+    if not isinstance(base_file, str) or not base_file:
+        raise SpecError(f"{p}: extends must name a spec file, got {base_file!r}")
+    base_path = (p.parent / base_file).resolve()
+    if base_path in chain or base_path == p.resolve():
+        raise SpecError(f"{p}: extends {base_file!r} makes a cycle")
+    base = _load_mapping(base_path, (*chain, p.resolve()))
+    if not isinstance(base, dict):
+        raise SpecError(f"{base_path} (extended by {p}): not a mapping")
+    base = {k: v for k, v in base.items() if k not in ("name", "out")}  # the base's own
+    return _merged(base, d)
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = (_merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict)
+                  else v)
+    return out
