@@ -126,6 +126,10 @@ def _missing_notes(setups: list[dict[str, Any]]) -> list[str]:
             out.append(f"{s['setup']}: {m}")
         if s.get("selected") is None:
             out.append(f"{s['setup']}: no selected agent, the row is empty")
+        if s.get("mixed_versions"):
+            vs = "; ".join(", ".join(f"{k} {v[k]}" for k in sorted(v)) for v in s["mixed_versions"])
+            out.append(f"{s['setup']}: results measured under different package versions ({vs}): "
+                       f"not comparable within the row (python -m samdp.deep.sweep.remeasure)")
     return out
 
 

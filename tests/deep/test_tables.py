@@ -155,6 +155,16 @@ def test_rows_follow_the_papers_env_order_and_an_untrained_setup_is_one_note(tmp
         "Ant-v5/wocar-ppo: no agent trained yet (3 planned), the row is empty",)
 
 
+def test_a_row_measured_under_two_simulators_is_named_in_the_notes():
+    mixed = setup("Hopper-v5", "ppo", 3000, {"rs": att(900)})
+    mixed["mixed_versions"] = [{"mujoco": "4.2.0"}, {"mujoco": "4.0.1"}]
+    clean = {**setup("Hopper-v5", "sa-ppo", 3000, {"rs": att(900)}), "mixed_versions": []}
+    notes = tables.table1([mixed, clean]).notes
+    assert notes == ("Hopper-v5/ppo: results measured under different package versions "
+                     "(mujoco 4.2.0; mujoco 4.0.1): not comparable within the row "
+                     "(python -m samdp.deep.sweep.remeasure)",)
+
+
 def test_run_times_table_gives_minutes_per_agent_and_attack():
     s = setup("Walker2d-v5", "ppo", 4000, {"rs": {**att(800), "elapsed_s": 300.0},
                                           "optimal": {**att(700), "elapsed_s": 1530.0}})
