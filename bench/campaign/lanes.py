@@ -1,6 +1,7 @@
 """Run the four-environment benchmark's sweeps one after another, in lanes (one per core).
 
     python bench/campaign/lanes.py LANE [--live DIR] [--dry-run]
+    python bench/campaign/lanes.py --status     # every item's finished trials per stage
 
 Each lane is an ordered list of (sweep spec, setups, output folder) items, defined in
 :data:`LANES` and nowhere else. The lane runs its items in order, each as
@@ -23,7 +24,7 @@ import time
 from pathlib import Path
 
 from samdp.deep.sweep.backends import make_backend
-from samdp.deep.sweep.runner import run_sweep, select_setups
+from samdp.deep.sweep.runner import run_sweep, select_setups, sweep_progress
 from samdp.deep.sweep.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -87,14 +88,30 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
     return left
 
 
+def print_status(live: Path = LIVE) -> None:
+    """Per lane and item: finished / planned trials of each stage (read from ``live``)."""
+    for lane, items in LANES.items():
+        for spec_name, only, out_name in items:
+            prog = sweep_progress(load_spec(SPECS / f"{spec_name}.yaml"), Path(live) / out_name,
+                                  list(only))
+            cells = "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
+            print(f"{lane}  {out_name:<34} {cells}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("lane", choices=sorted(LANES))
+    p.add_argument("lane", nargs="?", choices=sorted(LANES))
+    p.add_argument("--status", action="store_true", help="print every item's progress and stop")
     p.add_argument("--live", type=Path, default=LIVE,
                    help="where the output folders are (default: bench/campaign/live)")
     p.add_argument("--dry-run", action="store_true", help="list the lane's items and stop")
     args = p.parse_args(argv)
+    if args.status:
+        print_status(args.live)
+        return 0
+    if args.lane is None:
+        p.error("give a lane (or --status)")
     return 1 if run_lane(args.lane, args.live, args.dry_run) else 0
 
 

@@ -17,7 +17,7 @@ import yaml
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
 from samdp.deep.sweep.plan import Trial, train_trials
-from samdp.deep.sweep.runner import main, run_sweep
+from samdp.deep.sweep.runner import main, run_sweep, sweep_progress
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
 from samdp.deep.sweep.trials import attempts
@@ -352,6 +352,21 @@ def test_dry_run_plans_without_running(tmp_path, capsys):
     assert "train: 6 trials, 0 finished, 6 to run" in text
     assert "attack: 24 trials" in text and "learned: 4 trials (optimal on the median" in text
     assert not (tmp_path / "o").exists()
+
+
+def test_progress_counts_the_finished_trials_of_each_stage(tmp_path):
+    spec = parse_spec(toy_spec())
+    assert sweep_progress(spec, tmp_path) == {"train": (6, 0), "attack": (24, 0),
+                                              "learned": (4, 0)}
+    run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["ppo"])
+    assert sweep_progress(spec, tmp_path, ["ppo"]) == {"train": (3, 3), "attack": (12, 12),
+                                                       "learned": (2, 2)}
+    assert sweep_progress(spec, tmp_path) == {"train": (6, 3), "attack": (24, 12),
+                                              "learned": (4, 2)}
+    learned = next(d for d in (tmp_path / "trials").iterdir()
+                   if json.loads((d / "spec.json").read_text())["stage"] == "learned")
+    (learned / "done.json").unlink()
+    assert sweep_progress(spec, tmp_path, ["ppo"])["learned"] == (2, 1)
 
 
 def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, capsys):

@@ -73,8 +73,8 @@ from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
-__all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "main", "build_parser",
-           "default_out"]
+__all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "sweep_progress", "main",
+           "build_parser", "default_out"]
 
 STAGES = ("train", "attack", "learned")
 
@@ -642,18 +642,36 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -> int:
+def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
+                   ) -> dict[str, tuple[int, int]]:
+    """``{stage: (planned, finished)}`` of the sweep in ``out`` (of the setups matched by
+    ``only``, :func:`select_setups`), read from the trial directories without running
+    anything. ``learned`` counts the trials planned on the selected agents and the learned-attack
+    trials finished on any agent."""
+    out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
+
+    def n_done(trials: list[Trial]) -> int:
+        return sum(1 for t in trials if (out / "trials" / t.id / "done.json").exists())
+
+    learned = [a for t in trains for a in attack_trials(spec, t, spec.learned, "learned")]
+    return {"train": (len(trains), n_done(trains)), "attack": (len(attacks), n_done(attacks)),
+            "learned": (_n_learned(spec, trains), n_done(learned))}
+
+
+def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -> int:
+    trains, _ = (_of_setups(x, wanted) for x in _plan(spec))
     print(f"sweep {spec.name!r} ({spec.kind}) -> {out}"
           + ("" if wanted is None else f" (only {', '.join(sorted(wanted))})"))
-    for stage, trials in (("train", trains), ("attack", attacks)):
-        done = sum(1 for t in trials if (out / "trials" / t.id / "done.json").exists())
-        print(f"  {stage:>7}: {len(trials)} trials, {done} finished, {len(trials) - done} to run")
-    n_l = _n_learned(spec, trains)
+    prog = sweep_progress(spec, out, None if wanted is None else sorted(wanted))
+    for stage in ("train", "attack"):
+        n, done = prog[stage]
+        print(f"  {stage:>7}: {n} trials, {done} finished, {n - done} to run")
+    n_l = prog["learned"][0]
     if spec.learned:
         on = "the median agent of each setup" if spec.learned_on == "median" else "every agent"
         print(f"  learned: {n_l} trials ({', '.join(a.name for a in spec.learned)} on {on}), "
-              f"run after selection")
+              f"{prog['learned'][1]} finished, run after selection")
     else:
         print("  learned: none (no attacks.learned)")
     for key, agents in _group(trains).items():
