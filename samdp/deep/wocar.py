@@ -53,7 +53,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from .attacks.base import pgd_linf
+from .attacks.base import NumpyMLP, pgd_linf, pgd_linf_np
 from .bounds import BOUND_METHODS, Bounds, Method, compute_bounds
 from .networks import MLPValueNet
 from .ppo import PPOTrainer
@@ -185,13 +185,17 @@ def action_box(policy_net: nn.Module, obs: Tensor, eps: float,
     return Bounds(b.lower.detach(), b.upper.detach())
 
 
-def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50) -> Tensor:
+def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50,
+                 numpy: bool | None = None) -> Tensor:
     """Approximate ``argmin_{a in box} q_fn(obs, a)`` by signed-gradient PGD.
 
     ``steps`` steps of length ``(upper - lower) / steps`` per action dimension from the box centre
     (:func:`samdp.deep.attacks.base.pgd_linf` in descent mode, the box being the l_inf ball of
     per-dimension radius ``(upper - lower) / 2`` around its centre); returns the last iterate or
-    the centre, whichever has the lower ``q_fn``.
+    the centre, whichever has the lower ``q_fn``. On a :class:`WorstCaseQNet` the steps run in
+    float32 numpy on a copy of its weights (:func:`samdp.deep.attacks.base.pgd_linf_np`, the
+    observations' part of the first layer computed once): the same algorithm, about 1.5x faster
+    at a batch of 2048 (``numpy=False`` forces autograd, ``True`` requires the numpy path).
 
     Parameters
     ----------
@@ -212,15 +216,46 @@ def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50) -> Tensor
     """
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
+    if numpy is None:
+        numpy = isinstance(q_fn, WorstCaseQNet)
+    elif numpy and not isinstance(q_fn, WorstCaseQNet):
+        raise TypeError(f"the numpy path needs a WorstCaseQNet, got {type(q_fn).__name__}")
     obs = obs.detach()
     centre, radius = box.center.detach(), (0.5 * box.width).detach()
-    a = pgd_linf(lambda act: q_fn(obs, act), centre, radius, steps, 2.0 * radius / steps,
-                 centre, ascent=False)
+    if numpy:
+        grad = _action_grad_np(q_fn, obs.numpy())  # type: ignore[arg-type]
+        c, rad = centre.numpy(), radius.numpy()
+        a = torch.from_numpy(pgd_linf_np(grad, c, rad, steps, 2.0 * rad / steps, c,
+                                         ascent=False))
+    else:
+        a = pgd_linf(lambda act: q_fn(obs, act), centre, radius, steps, 2.0 * radius / steps,
+                     centre, ascent=False)
     lo, hi = box.lower.detach(), box.upper.detach()
     a = torch.minimum(torch.maximum(a, lo), hi)  # centre +- radius may round outside the box
     with torch.no_grad():
         better = q_fn(obs, a) <= q_fn(obs, centre)
     return torch.where(better[:, None], a, centre)
+
+
+def _action_grad_np(q_net: WorstCaseQNet, obs: np.ndarray
+                    ) -> Callable[[np.ndarray], np.ndarray]:
+    """``act (B, A) -> d sum_b Q_w(obs_b, act_b) / d act`` in float32 numpy (a weight copy)."""
+    layers = NumpyMLP(q_net.body.net).layers
+    (w1, b1), hidden, w_out = layers[0], layers[1:-1], layers[-1][0][:, 0]
+    d = q_net.obs_dim
+    pre_obs = np.asarray(obs, np.float32) @ w1[:d] + b1  # the first layer's fixed part
+    w1_act = w1[d:]
+
+    def grad(act: np.ndarray) -> np.ndarray:
+        hs = [np.tanh(pre_obs + act @ w1_act)]
+        for w, b in hidden:
+            hs.append(np.tanh(hs[-1] @ w + b))
+        g = w_out  # d q / d (last hidden), every row
+        for (w, _), h in zip(reversed(hidden), reversed(hs[1:]), strict=True):
+            g = (g * (1.0 - h * h)) @ w.T
+        return (g * (1.0 - hs[0] * hs[0])) @ w1_act.T
+
+    return grad
 
 
 def worst_case_td_target(q_net: QFn, q_target: QFn, next_obs: Tensor, r: Tensor,

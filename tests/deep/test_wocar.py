@@ -92,6 +92,29 @@ def test_worst_action_stays_in_the_box_and_beats_centre_and_random_points():
         assert bool((qa <= q_rand.min(0).values + 1e-5).all())
 
 
+@pytest.mark.parametrize("hidden", [(16, 16), (8,), (12, 10, 6)])
+def test_worst_action_numpy_path_takes_the_autograd_steps(hidden):
+    torch.manual_seed(2)
+    q = WorstCaseQNet(5, 3, hidden=hidden)
+    g = torch.Generator().manual_seed(4)
+    obs = torch.randn(64, 5, generator=g)
+    c = torch.randn(64, 3, generator=g) * 0.5
+    w = torch.rand(64, 3, generator=g) * 0.6
+    box = Bounds(c - w / 2, c + w / 2)
+    a_np = worst_action(q, obs, box, steps=30)  # a WorstCaseQNet: numpy by default
+    a_t = worst_action(q, obs, box, steps=30, numpy=False)
+    assert a_np.dtype == torch.float32 and bool(box.contains(a_np).all())
+    # the same signed steps: float32 rounding of another kernel may flip a sign where the
+    # gradient is ~0, so almost every coordinate equals the autograd path's
+    same = (a_np - a_t).abs() <= 1e-6
+    assert float(same.float().mean()) > 0.98
+    with torch.no_grad():
+        torch.testing.assert_close(q(obs, a_np), q(obs, a_t), rtol=1e-3, atol=1e-3)
+        assert bool((q(obs, a_np) <= q(obs, box.center)).all())
+    with pytest.raises(TypeError, match="WorstCaseQNet"):
+        worst_action(lambda s, a: a.sum(-1), obs, box, steps=3, numpy=True)
+
+
 def test_td_target_is_the_target_critic_at_the_minimising_vertex():
     """Linear policy (exact box W s' + b +- |W| eps) and linear critics: the min over the box is at
     a vertex, found here by enumerating all 2^A vertices; the target critic is evaluated there."""
