@@ -444,6 +444,23 @@ def test_a_spec_extends_its_base(tmp_path):
         load_spec(tmp_path / "c.yaml")
 
 
+def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(tmp_path, capsys):
+    import importlib.util
+
+    path = REPO / "bench" / "campaign" / "lanes.py"
+    mod_spec = importlib.util.spec_from_file_location("campaign_lanes", path)
+    lanes = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(lanes)
+    lanes.check_lanes()  # raises on a missing spec, an unmatched setup, a folder used twice
+    assert lanes.main(["--status", "--live", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == sum(len(v) for v in lanes.LANES.values())
+    assert all(" 0/" in line for line in out)  # nothing finished in an empty folder
+    lanes.LANES["c"] = [lanes.LANES["a"][0]]  # this module copy only
+    with pytest.raises(ValueError, match="several items"):
+        lanes.check_lanes()
+
+
 def test_ray_backend_without_ray_says_which_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(ImportError, match=r"samdp\[ray\]"):
