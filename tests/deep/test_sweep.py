@@ -17,7 +17,7 @@ import yaml
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
 from samdp.deep.sweep.plan import Trial, train_trials
-from samdp.deep.sweep.runner import main, run_sweep, sweep_progress
+from samdp.deep.sweep.runner import main, run_sweep, summary_from_results, sweep_progress
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
 from samdp.deep.sweep.trials import attempts
@@ -459,6 +459,27 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     lanes.LANES["c"] = [lanes.LANES["a"][0]]  # this module copy only
     with pytest.raises(ValueError, match="several items"):
         lanes.check_lanes()
+
+
+def test_summary_rebuilt_from_the_results_alone_equals_the_sweeps(tmp_path, capsys):
+    import shutil
+
+    spec = parse_spec(toy_spec())
+    res = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    selection = json.loads((tmp_path / "selection.json").read_text())
+    shutil.rmtree(tmp_path / "trials")  # what a shipped sweep folder keeps
+    assert summary_from_results(spec, tmp_path) == res.summary
+    (tmp_path / "spec.yaml").write_text(yaml.safe_dump(toy_spec()))
+    (tmp_path / "summary.json").write_text(json.dumps({"setups": []}))
+    (tmp_path / "selection.json").unlink()
+    assert main([str(tmp_path / "spec.yaml"), "--out", str(tmp_path), "--summarize"]) == 0
+    got = json.loads((tmp_path / "summary.json").read_text())
+    assert got == {**res.summary, "code_versions": []}  # the code digests are not in the results
+    assert json.loads((tmp_path / "selection.json").read_text()) == selection
+    assert "optimal" in capsys.readouterr().out
+    other = parse_spec(toy_spec(seeds=[7]))
+    with pytest.raises(SpecError, match="not trials of sweep"):
+        summary_from_results(other, tmp_path)
 
 
 def test_ray_backend_without_ray_says_which_extra(monkeypatch):

@@ -1,7 +1,7 @@
 """Sweeps: train envs x methods x seeds, attack every agent, pick median agents, attack those.
 
 ``python -m samdp.deep.sweep SPEC.yaml [--out DIR] [--backend local|ray] [--address ADDR]
-[--resume] [--workers N] [--only SETUP ...] [--dry-run]``
+[--resume] [--workers N] [--only SETUP ...] [--dry-run] [--summarize]``
 
 The spec format is documented in :mod:`samdp.deep.sweep.spec`; examples are in ``bench/sweeps/``.
 A sweep runs in four stages, each waiting for the one before:
@@ -26,7 +26,9 @@ Outputs in DIR: ``trials/<id>/`` (one self-contained directory per trial, see
 order at the end) and ``summary.json`` (per setup: every agent's natural return and attack
 results, the selected agent, its strongest attack; written before the learned attacks start, so
 that the suite's results can be read while they run, and again at the end).
-``paper_figs/tables.py`` reads the summary.
+``paper_figs/tables.py`` reads the summary. ``--summarize`` writes the summary and the selection
+again from ``results.jsonl`` alone, running nothing (:func:`summary_from_results`: a shipped
+sweep folder keeps its results, not its trial directories).
 
 Resuming: trials are content-addressed (:func:`samdp.deep.sweep.plan.trial_id`) and a trial is
 finished exactly when its ``done.json`` exists, so re-running the same command (or with
@@ -73,8 +75,8 @@ from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
-__all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "sweep_progress", "main",
-           "build_parser", "default_out"]
+__all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "summary_from_results",
+           "sweep_progress", "main", "build_parser", "default_out"]
 
 STAGES = ("train", "attack", "learned")
 
@@ -424,12 +426,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         executed += n
         selection = _select(spec, trains, train_recs, attack_now, attack_recs)
         write_json_atomic(out / "selection.json", selection)
-        learned: list[Trial] = []
-        if spec.learned:
-            chosen = ready if spec.learned_on == "all" else [
-                t for t in ready
-                if (selection[setup_key(t.params)]["selected"] or {}).get("id") == t.id]
-            learned = [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
+        learned = _learned_trials(spec, ready, selection)
+        if learned:
             # the suite's results in the summary while the (long) learned attacks run
             write_json_atomic(out / "summary.json", _summary(
                 spec, trains, attacks, learned, {**train_recs, **attack_recs,
@@ -460,6 +458,62 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         _rewrite_results(out, all_trials, records)
     return SweepResult(out=out, total=total, done=done, executed=executed,
                        failed=tuple(failed), summary=summary)
+
+
+def _learned_trials(spec: SweepSpec, ready: list[Trial], selection: dict[str, Any]
+                    ) -> list[Trial]:
+    """The learned-attack trials on the trained agents ``ready``: on every one, or on each
+    setup's selected agent (``selection``)."""
+    if not spec.learned:
+        return []
+    chosen = ready if spec.learned_on == "all" else [
+        t for t in ready if (selection[setup_key(t.params)]["selected"] or {}).get("id") == t.id]
+    return [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
+
+
+def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
+    """The summary of the sweep of ``spec`` in ``out`` rebuilt from its ``results.jsonl`` alone
+    (a shipped sweep folder keeps its results, not its trial directories), with the selection
+    computed again: what :func:`run_sweep` would write, by the current code. Two things are not
+    in the results and are kept from the folder's earlier ``summary.json`` where it has them:
+    each agent's ``train_time_s`` (read from training logs) and ``code_versions``.
+
+    Raises
+    ------
+    FileNotFoundError
+        Without ``results.jsonl``.
+    SpecError
+        When a result is not a trial of ``spec`` (the folder holds another sweep).
+    """
+    out = Path(out)
+    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()
+             if x.strip()]
+    records = {x["id"]: {"id": x["id"], "status": "ok", "params": x["params"],
+                         "result": x["result"], "elapsed_s": x.get("elapsed_s")} for x in lines}
+    old: dict[str, Any] = {}
+    if (out / "summary.json").exists():
+        old = read_json_checked(out / "summary.json", what="sweep summary", remedy="")
+    times = {a["id"]: a.get("train_time_s") for st in old.get("setups", []) for a in
+             st.get("agents", [])}
+    trains, attacks = _plan(spec)
+    train_recs = {t.id: {**records[t.id], "train_time_s": times.get(t.id)} for t in trains
+                  if t.id in records}
+    attack_now = [a for a in attacks if a.params["agent"] in train_recs]
+    attack_recs = {a.id: records[a.id] for a in attack_now if a.id in records}
+    selection = _select(spec, trains, train_recs, attack_now, attack_recs)
+    learned = _learned_trials(spec, [t for t in trains if t.id in train_recs], selection)
+    used = {**train_recs, **attack_recs, **{a.id: records[a.id] for a in learned
+                                            if a.id in records}}
+    possible = {t.id for t in trains + attacks} | {
+        a.id for t in trains for a in attack_trials(spec, t, spec.learned, "learned")}
+    stray = sorted(set(records) - possible)
+    if stray:
+        raise SpecError(f"{out}/results.jsonl holds {len(stray)} result(s) that are not trials "
+                        f"of sweep {spec.name!r} (e.g. {stray[0]}): the folder holds another "
+                        f"sweep, or the spec changed")
+    summary = _summary(spec, trains, attacks, learned, used, selection, [])
+    summary["code_versions"] = old.get("code_versions", [])
+    return summary
 
 
 def _finished(out: Path, trials: list[Trial]) -> dict[str, dict[str, Any]]:
@@ -638,6 +692,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run only the setups of this method, environment or setup key "
                         "(ENV/METHOD); repeatable; the summary still covers every setup")
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
+    p.add_argument("--summarize", action="store_true",
+                   help="rewrite summary.json and selection.json from results.jsonl, running "
+                        "nothing (a shipped sweep folder without its trial directories)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p
 
@@ -699,6 +756,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     if args.dry_run:
         return _dry_run(spec, out, wanted)
+    if args.summarize:
+        try:
+            summary = summary_from_results(spec, out)
+        except (FileNotFoundError, SpecError, DamagedFileError) as e:
+            parser.exit(1, f"{parser.prog}: error: {e}\n")
+        write_json_atomic(out / "selection.json", {st["setup"]: st["selection"]
+                                                   for st in summary["setups"]})
+        write_json_atomic(out / "summary.json", summary)
+        print(format_table(summary))
+        return 0
     try:
         backend = make_backend(args.backend, workers, args.address)
     except ImportError as e:
