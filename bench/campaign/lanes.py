@@ -46,9 +46,9 @@ LANES: dict[str, list[tuple[str, tuple[str, ...], str]]] = {
     ],
     "b": [
         ("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5"),
+        ("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
         ("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
         ("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
-        ("hopper_v5", SINGLES, "hopper_v5-singles"),
         ("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
     ],
 }
