@@ -8,9 +8,10 @@ Each lane is an ordered list of (sweep spec, setups, output folder) items, defin
 ``python -m samdp.deep.sweep SPEC --only SETUP ... --workers 1 --out bench/campaign/live/OUT``
 would (:func:`samdp.deep.sweep.runner.run_sweep` on the local backend, one worker), and moves
 to the next item when one is complete; an item with failed trials is reported and left for the
-next start of the lane (its failed trials are retried then). Stopping a lane loses at most the
-work since each unfinished training's last checkpoint; starting it again skips every finished
-trial, so the same command continues the campaign on any machine with this checkout.
+next start of the lane (its failed trials are retried then). ``kill -INT`` stops a lane at once
+(its running trial killed); that loses at most the work since the unfinished training's last
+checkpoint, and starting the lane again skips every finished trial, so the same command continues
+the campaign on any machine with this checkout.
 
 Two lanes fill a 2-core machine. Two lanes never share an output folder (a sweep folder is
 locked by the sweep running in it).
@@ -24,7 +25,7 @@ import time
 from pathlib import Path
 
 from samdp.deep.sweep.backends import make_backend
-from samdp.deep.sweep.runner import run_sweep, select_setups, sweep_progress
+from samdp.deep.sweep.runner import run_sweep, select_setups, stop_on_sigint, sweep_progress
 from samdp.deep.sweep.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -80,8 +81,11 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
         backend = make_backend("local", 1)
         try:
             res = run_sweep(spec, out, backend, progress=False, only=list(only))
-        finally:
-            backend.close()
+        except KeyboardInterrupt:  # kill -INT: stop the lane now, the running trial killed
+            backend.close(wait=False)
+            print(f"{time.strftime('%H:%M:%S')} interrupted: {what}", flush=True)
+            return left + 1
+        backend.close()
         print(f"{time.strftime('%H:%M:%S')} {res.done}/{res.total} trials done, "
               f"{res.executed} run now, {len(res.failed)} failed: {what}", flush=True)
         left += not res.complete
@@ -107,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="where the output folders are (default: bench/campaign/live)")
     p.add_argument("--dry-run", action="store_true", help="list the lane's items and stop")
     args = p.parse_args(argv)
+    stop_on_sigint()
     if args.status:
         print_status(args.live)
         return 0

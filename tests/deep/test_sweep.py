@@ -161,6 +161,45 @@ def test_killed_sweep_resumes_each_trial_exactly_once(tmp_path):
     assert len(results(out)) == len(dirs)
 
 
+def test_sigint_stops_a_background_sweep_at_once_and_it_resumes(tmp_path):
+    """A sweep started with SIGINT ignored (as a background job of a script) stops on kill -INT
+    without waiting for its running trial (here a 60 s sleep), exit status 130."""
+    import yaml as _yaml
+
+    d = toy_spec(seeds=[0, 1], overrides={"toy_sleep_s": 60.0}, methods=["ppo"])
+    (tmp_path / "spec.yaml").write_text(_yaml.safe_dump(d))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", sweep_toy.CLI, str(tmp_path / "spec.yaml"), "--out", str(out),
+           "--workers", "1", "--no-progress"]
+    p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        t0 = time.time()
+        while not any(starts(t) for t in out.glob("trials/*")):  # a trial is running
+            assert p.poll() is None and time.time() - t0 < 60
+            time.sleep(0.05)
+        time.sleep(0.5)
+        t_int = time.time()
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=30) == 130
+        assert time.time() - t_int < 20  # not the 60 s of the running trial
+        assert "interrupted" in p.stderr.read().decode()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert not list(out.glob("trials/*/done.json")) and not (out / "sweep.lock").exists()
+    t0 = time.time()
+    while True:  # the worker went with the driver: nothing left in the sweep's process group
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.time() - t0 < 10, "a worker outlived the interrupted sweep"
+        time.sleep(0.1)
+
+
 # -- selection ----------------------------------------------------------------------------------
 
 

@@ -44,8 +44,10 @@ class Backend:
     def run(self, payloads: Iterable[dict[str, Any]]) -> Iterator[dict[str, Any]]:
         raise NotImplementedError
 
-    def close(self) -> None:
-        """Release workers (a no-op where there are none)."""
+    def close(self, wait: bool = True) -> None:
+        """Release workers (a no-op where there are none); ``wait=False`` stops the running
+        trials instead of waiting for them (an interrupted sweep: a stopped trial runs again,
+        a training from its last checkpoint)."""
 
 
 class InlineBackend(Backend):
@@ -122,10 +124,16 @@ class LocalBackend(Backend):
         if self._pool is not None and getattr(self._pool, "_broken", False):
             self.close()  # a broken pool cannot take the next stage; start a fresh one
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            pool, self._pool = self._pool, None
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=wait, cancel_futures=True)
+            if not wait:
+                for proc in procs:  # the running trials: killed, as a crash would
+                    proc.kill()
+                for proc in procs:
+                    proc.join()
 
 
 def _import_ray() -> Any:
@@ -191,7 +199,7 @@ class RayBackend(Backend):
                     yield {"id": refs[r]["id"], "status": "error",
                            "error": f"ray task failed: {type(e).__name__}: {e}"}
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         if self._started and self.ray.is_initialized():
             self.ray.shutdown()
         self._started = False

@@ -59,6 +59,7 @@ import contextlib
 import difflib
 import json
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
@@ -76,7 +77,7 @@ from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
 __all__ = ["SweepResult", "run_sweep", "select_setups", "summarize", "summary_from_results",
-           "sweep_progress", "main", "build_parser", "default_out"]
+           "sweep_progress", "stop_on_sigint", "main", "build_parser", "default_out"]
 
 STAGES = ("train", "attack", "learned")
 
@@ -716,6 +717,14 @@ def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None 
             "learned": (_n_learned(spec, trains), n_done(learned))}
 
 
+def stop_on_sigint() -> None:
+    """Make SIGINT raise KeyboardInterrupt even where it was ignored at start (a job started in
+    the background by a non-interactive shell inherits SIGINT ignored): ``kill -INT`` then stops a
+    sweep at once, its running trials killed, instead of not at all."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -> int:
     trains, _ = (_of_setups(x, wanted) for x in _plan(spec))
     print(f"sweep {spec.name!r} ({spec.kind}) -> {out}"
@@ -738,6 +747,7 @@ def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -
 
 
 def main(argv: list[str] | None = None) -> int:
+    stop_on_sigint()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -770,10 +780,18 @@ def main(argv: list[str] | None = None) -> int:
         backend = make_backend(args.backend, workers, args.address)
     except ImportError as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
+    interrupted = False
     try:
         res = run_sweep(spec, out, backend, progress=not args.no_progress, only=args.only)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
-        backend.close()
+        backend.close(wait=not interrupted)
+    if interrupted:
+        print(f"{parser.prog}: interrupted; finished trials are kept and a stopped training "
+              f"continues from its last checkpoint: run the same command again to go on",
+              file=sys.stderr)
+        return 130
     print(format_table(res.summary))
     print(f"\n{res.done}/{res.total} trials finished ({res.executed} run now) in {res.out}; "
           f"summary in {res.out / 'summary.json'}")
