@@ -29,7 +29,7 @@ from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
 from .table import Table, cell, to_text
 from .threads import set_threads
 
-__all__ = ["format_table", "main", "run_episodes"]
+__all__ = ["format_table", "main", "run_episodes", "natural_evaluation"]
 
 
 def format_table(rows: list[tuple[str, EpisodeBatch]]) -> str:
@@ -38,6 +38,34 @@ def format_table(rows: list[tuple[str, EpisodeBatch]]) -> str:
     body = tuple((cell(name), cell(r.attack), cell(str(r.episodes)),
                   *[cell(f"{v:.1f}") for v in (r.mean, r.std, r.min, r.max)]) for name, r in rows)
     return to_text(Table(head, body))
+
+
+def natural_evaluation(agent: str, episodes: int = 50, seed: int = EVAL_SEED,
+                       env: str | None = None, max_steps: int | None = None,
+                       deterministic: bool = True, progress: bool = False
+                       ) -> tuple[EpisodeBatch, dict]:
+    """Episodes of ``agent`` without attack and the record a shipped ``eval.json`` holds.
+
+    ``agent`` is anything :func:`samdp.deep.agents.load_victim` loads (a run dir, an
+    ``agent.pt``, ``pretrained:NAME``, an outside policy with ``env``); episode ``k`` starts from
+    ``reset(seed=seed + k)``. The record is the batch's :meth:`EpisodeBatch.to_dict` (returns,
+    lengths, statistics, in true reward units) plus ``agent`` (as given), ``agent_steps``,
+    ``method`` and ``wall_s`` (seconds). Raises ValueError when the agent names no environment
+    and ``env`` is None.
+    """
+    from .agents import load_victim
+
+    victim = load_victim(agent, env)
+    env_id = env or victim.meta.get("env_id")
+    if not env_id:
+        raise ValueError("the agent file names no environment; pass --env")
+    t0 = time.time()
+    res = run_episodes(victim, None, episodes, seed, env_id=env_id, max_steps=max_steps,
+                       deterministic=deterministic, progress=progress)
+    d = res.to_dict()
+    d.update(agent=str(agent), agent_steps=victim.meta.get("steps"),
+             method=victim.meta.get("method"), wall_s=round(time.time() - t0, 2))
+    return res, d
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,23 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.set:
         p.exit(2, f"{p.prog}: error: --set sets attack settings: it needs --attacks\n")
     try:
-
         set_threads(args.threads)
-        from .agents import load_victim
-
-        agent = load_victim(args.agent, args.env)
-        env_id = args.env or agent.meta.get("env_id")
-        if not env_id:
-            raise ValueError("the agent file names no environment; pass --env")
-        t0 = time.time()
-        res = run_episodes(agent, None, args.episodes, args.seed, env_id=env_id,
-                           max_steps=args.max_steps, deterministic=not args.stochastic,
-                           progress=args.progress)
+        res, d = natural_evaluation(args.agent, args.episodes, args.seed, args.env,
+                                    args.max_steps, not args.stochastic, args.progress)
     except (ValueError, FileNotFoundError) as e:
         p.exit(2, f"{p.prog}: error: {e}\n")
-    d = res.to_dict()
-    d.update(agent=str(args.agent), agent_steps=agent.meta.get("steps"),
-             method=agent.meta.get("method"), wall_s=round(time.time() - t0, 2))
     print(format_table([(str(args.agent), res)]))
     out = args.out
     if out is None and Path(args.agent).is_dir():

@@ -1,0 +1,79 @@
+"""Ship a sweep setup's selected agent as ``pretrained:NAME`` (``samdp/deep/pretrained/NAME/``).
+
+    python bench/campaign/ship_agent.py SWEEP_DIR SETUP NAME [--force]
+    python bench/campaign/ship_agent.py bench/campaign/live/halfcheetah_v5 \\
+        HalfCheetah-v5/atla-ppo-lstm-sa halfcheetah-atla-ppo-lstm-sa
+
+Copies the run files of the agent the sweep selected for SETUP (its ``summary.json``; the trial
+directory must still be there) — ``agent.pt``, ``config.json``, ``log.csv`` and, for an ATLA
+agent, its co-trained ``adversary.pt`` — and writes ``eval.json``: 50 deterministic episodes
+with seeds 10000.. (:func:`samdp.deep.evaluate.natural_evaluation`, the protocol of every
+shipped agent).
+Prints the row to add to ``samdp/deep/pretrained/README.md``; the README's robustness table is
+written by hand from the sweep's results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
+#: run files a shipped agent keeps (the ones present are copied)
+FILES = ("agent.pt", "config.json", "log.csv", "adversary.pt")
+EVAL_EPISODES, EVAL_SEED = 50, 10_000
+
+
+def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
+    """Copy the selected agent of ``setup`` into ``pretrained/name`` and evaluate it there."""
+    from samdp.deep.atomic_io import write_text_atomic
+    from samdp.deep.evaluate import natural_evaluation
+    from samdp.deep.threads import set_threads
+
+    summary = json.loads((Path(sweep_dir) / "summary.json").read_text())
+    st = next((s for s in summary["setups"] if s["setup"] == setup), None)
+    if st is None:
+        raise ValueError(f"{sweep_dir} has no setup {setup!r}; it has "
+                         f"{', '.join(s['setup'] for s in summary['setups'])}")
+    if st["selected"] is None:
+        raise ValueError(f"{setup}: no agent selected yet in {sweep_dir}")
+    run = Path(sweep_dir) / "trials" / st["selected"]["id"] / "run"
+    dest = PRETRAINED / name
+    if dest.exists() and not force:
+        raise FileExistsError(f"{dest} exists (--force replaces it)")
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in FILES:
+        if (run / f).exists():
+            shutil.copy2(run / f, dest / f)
+    set_threads(1)
+    _, record = natural_evaluation(str(dest), EVAL_EPISODES, EVAL_SEED)
+    record["agent"] = str(dest.relative_to(ROOT))  # as the other shipped eval.json files say
+    write_text_atomic(dest / "eval.json", json.dumps(record, indent=2) + "\n")
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("sweep_dir", type=Path)
+    p.add_argument("setup", help="ENV/METHOD, as in the sweep's summary")
+    p.add_argument("name", help="the pretrained name, e.g. halfcheetah-atla-ppo-lstm-sa")
+    p.add_argument("--force", action="store_true", help="replace an existing folder")
+    args = p.parse_args(argv)
+    try:
+        dest = ship(args.sweep_dir, args.setup, args.name, args.force)
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    ev = json.loads((dest / "eval.json").read_text())
+    print(f"{dest}: natural {ev['mean']:.0f} +- {ev['std']:.0f} over {ev['episodes']} episodes "
+          f"(seeds {EVAL_SEED}..)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
