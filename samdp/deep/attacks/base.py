@@ -619,11 +619,12 @@ class NumpyLSTMStep:
                                                h, c)
         return h_new @ self.w_o + self.b_o, h_new, c_new, cache
 
-    def _cell_state(self, xw: np.ndarray, h: np.ndarray, c: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, tuple]:
-        """The new state from the input's projection ``xw = x @ w_x + b_x`` ``(B, 4H)``."""
+    def _cell_state(self, xw: np.ndarray, h: np.ndarray, c: np.ndarray,
+                    hw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, tuple]:
+        """The new state from the input's projection ``xw = x @ w_x + b_x`` ``(B, 4H)``
+        (``hw``: ``h @ w_hh`` when already computed, the same value)."""
         H = self.H
-        g = xw + h @ self.w_hh
+        g = xw + (h @ self.w_hh if hw is None else hw)
         i_f = _sigmoid(g[:, :2 * H])  # elementwise: the same values as two calls
         i, f = i_f[:, :H], i_f[:, H:]
         gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
@@ -672,22 +673,27 @@ class NumpyLSTMStep:
             caches.append(cache)
         return np.stack(mus, axis=1), caches
 
-    def fixed_rollout_vjp(self, x_next: np.ndarray, horizon: int, g_mu: np.ndarray):
+    def fixed_rollout_vjp(self, x_next: np.ndarray | None, horizon: int, g_mu: np.ndarray):
         """``x -> rollout_vjp(rollout(x, x_next, horizon)[1], g_mus)`` with the same ``g_mu``
         ``(B, A)`` at every step (``g_mus = broadcast(g_mu[:, None])``), for PGD on a fixed linear
         objective of the actions (the PA-AD actor's memory objective): the same values, with the
         later steps' input projection and the head's gradient computed once, and the actions
-        themselves (not needed for the gradient) not computed. Uses the bound state."""
-        xw_next = np.asarray(x_next, np.float32) @ self.w_x + self.b_x
-        dh_head = np.asarray(g_mu, np.float32) @ self.w_o.T
+        themselves (not needed for the gradient) not computed. Uses the bound state;
+        ``horizon = 0`` is the projection objective's gradient (``x_next`` unused)."""
         n = 1 + int(horizon)
+        xw_next = np.asarray(x_next, np.float32) @ self.w_x + self.b_x if n > 1 else None
+        dh_head = np.asarray(g_mu, np.float32) @ self.w_o.T
+        hw0 = self.h @ self.w_hh  # the bound state's part of the first step, once
 
         def grad(x: np.ndarray) -> np.ndarray:
             caches = []
             h, c = self.h, self.c
             for k in range(n):
-                xw = np.asarray(x, np.float32) @ self.w_x + self.b_x if k == 0 else xw_next
-                h, c, cache = self._cell_state(xw, h, c)
+                if k == 0:
+                    h, c, cache = self._cell_state(
+                        np.asarray(x, np.float32) @ self.w_x + self.b_x, h, c, hw0)
+                else:
+                    h, c, cache = self._cell_state(xw_next, h, c)
                 caches.append(cache)
             g_h = g_c = None
             for k in range(n - 1, 0, -1):

@@ -208,12 +208,7 @@ def _objective_grad_fn(np_mean: NumpyMLP | NumpyLSTMStep, mu0: np.ndarray,
         unit = (d / dn).astype(np.float32)
         if isinstance(np_mean, NumpyMLP):
             return np_mean.fixed_vjp(unit)
-
-        def projection_grad(x_adv: np.ndarray) -> np.ndarray:
-            mu, hs = np_mean.forward(x_adv)
-            return np_mean.vjp(hs, np.broadcast_to(unit, mu.shape))
-
-        return projection_grad
+        return np_mean.fixed_rollout_vjp(None, 0, unit)  # one step from the bound state
 
     def cos_norm_grad(x_adv: np.ndarray) -> np.ndarray:
         mu, hs = np_mean.forward(x_adv)
