@@ -239,23 +239,14 @@ def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50,
 
 def _action_grad_np(q_net: WorstCaseQNet, obs: np.ndarray
                     ) -> Callable[[np.ndarray], np.ndarray]:
-    """``act (B, A) -> d sum_b Q_w(obs_b, act_b) / d act`` in float32 numpy (a weight copy)."""
-    layers = NumpyMLP(q_net.body.net).layers
-    (w1, b1), hidden, w_out = layers[0], layers[1:-1], layers[-1][0][:, 0]
+    """``act (B, A) -> d sum_b Q_w(obs_b, act_b) / d act`` in float32 numpy (a weight copy):
+    :meth:`NumpyMLP.fixed_vjp` of the critic with its first layer cut to the action's rows and
+    the observations' part ``obs @ W_obs + b`` computed once, as a per-row bias."""
+    mlp = NumpyMLP(q_net.body.net)
+    w1, b1 = mlp.layers[0]
     d = q_net.obs_dim
-    pre_obs = np.asarray(obs, np.float32) @ w1[:d] + b1  # the first layer's fixed part
-    w1_act = w1[d:]
-
-    def grad(act: np.ndarray) -> np.ndarray:
-        hs = [np.tanh(pre_obs + act @ w1_act)]
-        for w, b in hidden:
-            hs.append(np.tanh(hs[-1] @ w + b))
-        g = w_out  # d q / d (last hidden), every row
-        for (w, _), h in zip(reversed(hidden), reversed(hs[1:]), strict=True):
-            g = (g * (1.0 - h * h)) @ w.T
-        return (g * (1.0 - hs[0] * hs[0])) @ w1_act.T
-
-    return grad
+    mlp.layers[0] = (w1[d:], np.asarray(obs, np.float32) @ w1[:d] + b1)
+    return mlp.fixed_vjp(np.ones((len(obs), 1), np.float32))
 
 
 def worst_case_td_target(q_net: QFn, q_target: QFn, next_obs: Tensor, r: Tensor,

@@ -42,9 +42,8 @@ from typing import Any
 from ..cli_args import plain_text
 from .kinds import load_kind
 from .trials import (
-    DAMAGED_PREFIX,
-    KEEP,
     SUPERSEDED_PREFIX,
+    attempt_outputs,
     attempts,
     code_digest,
     read_done,
@@ -97,9 +96,7 @@ def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
         return None
     out: list[dict[str, str]] = []
     for ev in attempts(d):
-        v = ev.get("versions") if ev["event"] == "start" else None
-        if ev["event"] == "start" and v is None:
-            v = res.get("versions")
+        v = (ev.get("versions") or res.get("versions")) if ev["event"] == "start" else None
         if v and v not in out:
             out.append(v)
     return out or ([res["versions"]] if res.get("versions") else None)
@@ -112,10 +109,9 @@ def _set_aside(d: Path) -> Path:
     while dest.exists():
         k += 1
         dest = d / f"{SUPERSEDED_PREFIX}{stamp}-{k}"
+    outputs = sorted(attempt_outputs(d), key=lambda p: p.name == "done.json")  # done.json last
     dest.mkdir()
-    for p in sorted(d.iterdir(), key=lambda p: p.name == "done.json"):  # done.json last
-        if p == dest or p.name in KEEP or p.name.startswith((DAMAGED_PREFIX, SUPERSEDED_PREFIX)):
-            continue
+    for p in outputs:
         shutil.move(str(p), str(dest / p.name))
     return dest
 

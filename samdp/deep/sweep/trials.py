@@ -48,7 +48,7 @@ from ..atomic_io import DamagedFileError, read_json_checked, write_json_atomic
 from .kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
-           "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX"]
+           "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs"]
 
 #: Environment variables that pin BLAS/OpenMP pools to one thread per worker.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -191,11 +191,16 @@ def _log_attempt(trial_dir: Path, event: dict[str, Any]) -> None:
         os.close(fd)
 
 
+def attempt_outputs(trial_dir: Path, keep: tuple[str, ...] = ()) -> list[Path]:
+    """What an attempt of the trial in ``trial_dir`` wrote: every entry but spec.json, the
+    attempt log, the lock, set-aside records and the kind's ``keep`` parts."""
+    return [p for p in Path(trial_dir).iterdir()
+            if not (p.name in KEEP or p.name in keep
+                    or p.name.startswith((DAMAGED_PREFIX, SUPERSEDED_PREFIX)))]
+
+
 def _clear(trial_dir: Path, keep: tuple[str, ...] = ()) -> None:
-    for p in trial_dir.iterdir():
-        if p.name in KEEP or p.name in keep or p.name.startswith((DAMAGED_PREFIX,
-                                                                   SUPERSEDED_PREFIX)):
-            continue
+    for p in attempt_outputs(trial_dir, keep):
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
         else:
