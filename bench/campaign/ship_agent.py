@@ -30,8 +30,7 @@ EVAL_EPISODES, EVAL_SEED = 50, 10_000
 
 def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     """Copy the selected agent of ``setup`` into ``pretrained/name`` and evaluate it there."""
-    from samdp.deep.atomic_io import write_text_atomic
-    from samdp.deep.evaluate import natural_evaluation
+    from samdp.deep.evaluate import natural_evaluation, write_evaluation
     from samdp.deep.threads import set_threads
 
     summary = json.loads((Path(sweep_dir) / "summary.json").read_text())
@@ -52,7 +51,7 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     set_threads(1)
     _, record = natural_evaluation(str(dest), EVAL_EPISODES, EVAL_SEED)
     record["agent"] = str(dest.relative_to(ROOT))  # as the other shipped eval.json files say
-    write_text_atomic(dest / "eval.json", json.dumps(record, indent=2) + "\n")
+    write_evaluation(dest / "eval.json", record)
     return dest
 
 

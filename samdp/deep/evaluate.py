@@ -29,7 +29,7 @@ from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
 from .table import Table, cell, to_text
 from .threads import set_threads
 
-__all__ = ["format_table", "main", "run_episodes", "natural_evaluation"]
+__all__ = ["format_table", "main", "run_episodes", "natural_evaluation", "write_evaluation"]
 
 
 def format_table(rows: list[tuple[str, EpisodeBatch]]) -> str:
@@ -66,6 +66,12 @@ def natural_evaluation(agent: str, episodes: int = 50, seed: int = EVAL_SEED,
     d.update(agent=str(agent), agent_steps=victim.meta.get("steps"),
              method=victim.meta.get("method"), wall_s=round(time.time() - t0, 2))
     return res, d
+
+
+def write_evaluation(path: str | Path, record: dict) -> None:
+    """Write a :func:`natural_evaluation` record as ``eval.json`` is written (atomically,
+    indented JSON)."""
+    write_text_atomic(path, json.dumps(record, indent=2) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     if out is None and Path(args.agent).is_dir():
         out = str(Path(args.agent) / "eval.json")
     if out:
-        write_text_atomic(out, json.dumps(d, indent=2) + "\n")
+        write_evaluation(out, d)
         print(f"wrote {out}", file=sys.stderr)
     else:
         print(json.dumps({k: d[k] for k in ("mean", "std", "min", "max", "episodes")}))
