@@ -44,7 +44,7 @@ from samdp.deep.table import cell as _cell
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
-           "PUBLISHED"]
+           "PUBLISHED", "write_tables", "NoData"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -314,6 +314,38 @@ def published_tables(path: str | Path = PUBLISHED) -> tuple[Table, Table]:
     return t1, t2
 
 
+class NoData(ValueError):
+    """The sweep directories hold no setup to tabulate."""
+
+
+def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str] | None = None,
+                 published: bool = True) -> str:
+    """Write ``table1.md/.tex``, ``table2.md/.tex``, ``times.md`` (and, with ``published``,
+    ``published.md``) of the sweeps in ``dirs`` into ``out_dir``; returns the markdown of all of
+    them, headed. Raises :class:`NoData` when the directories hold no setup."""
+    setups, notes = load_setups(list(dirs))
+    if not setups:
+        raise NoData("; ".join(notes) or "the sweeps hold no setups")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for i, t in ((1, table1(setups, methods)), (2, table2(setups, methods))):
+        if notes:
+            t = Table(t.header, t.rows, t.caption, (*notes, *t.notes), t.label)
+        md = to_markdown(t)
+        (out / f"table{i}.md").write_text(md)
+        (out / f"table{i}.tex").write_text(to_latex(t))
+        parts.append(f"## Table {i}\n\n{md}")
+    md = to_markdown(table_times(setups, methods))
+    (out / "times.md").write_text(md)
+    parts.append(f"## Run times\n\n{md}")
+    if published:
+        md = "\n\n".join(to_markdown(t) for t in published_tables())
+        (out / "published.md").write_text(md)
+        parts.append(f"## Published numbers (other simulator versions, other attack suites)\n\n{md}")
+    return "\n\n".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python paper_figs/tables.py", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -324,30 +356,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-published", action="store_true",
                    help="leave out the block of published numbers")
     args = p.parse_args(argv)
-    setups, notes = load_setups(args.sweeps or shipped_sweeps())
-    if not setups:
-        print("no data: " + ("; ".join(notes) or "the sweeps hold no setups"), file=sys.stderr)
-        return 1
     methods = args.methods.split(",") if args.methods else None
-    out = Path(args.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for i, t in ((1, table1(setups, methods)), (2, table2(setups, methods))):
-        if notes:
-            t = Table(t.header, t.rows, t.caption, (*notes, *t.notes), t.label)
-        md = to_markdown(t)
-        (out / f"table{i}.md").write_text(md)
-        (out / f"table{i}.tex").write_text(to_latex(t))
-        print(f"## Table {i}\n\n{md}")
-    md = to_markdown(table_times(setups, methods))
-    (out / "times.md").write_text(md)
-    print(f"## Run times\n\n{md}")
-    written = "table1.md, table1.tex, table2.md, table2.tex, times.md"
-    if not args.no_published:
-        md = "\n\n".join(to_markdown(t) for t in published_tables())
-        (out / "published.md").write_text(md)
-        print(f"## Published numbers (other simulator versions, other attack suites)\n\n{md}")
-        written += ", published.md"
-    print(f"wrote {out}/{written}", file=sys.stderr)
+    try:
+        md = write_tables(args.sweeps or shipped_sweeps(), args.out_dir, methods,
+                          published=not args.no_published)
+    except NoData as e:
+        print(f"no data: {e}", file=sys.stderr)
+        return 1
+    print(md)
+    print(f"wrote the tables into {args.out_dir}", file=sys.stderr)
     return 0
 
 

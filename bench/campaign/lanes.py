@@ -2,6 +2,7 @@
 
     python bench/campaign/lanes.py LANE [--live DIR] [--dry-run]
     python bench/campaign/lanes.py --status     # every item's finished trials per stage, trainings under way
+    python bench/campaign/lanes.py --publish    # complete items' results into paper_figs/
 
 Each lane is an ordered list of (sweep spec, setups, output folder) items, defined in
 :data:`LANES` and nowhere else. The lane runs its items in order, each as
@@ -20,10 +21,13 @@ locked by the sweep running in it).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.runner import run_sweep, select_setups, stop_on_sigint, sweep_progress
@@ -32,26 +36,45 @@ from samdp.deep.sweep.spec import load_spec
 ROOT = Path(__file__).resolve().parents[2]
 SPECS = ROOT / "bench" / "sweeps"
 LIVE = ROOT / "bench" / "campaign" / "live"
+PAPER_FIGS = ROOT / "paper_figs"
+#: the files of a sweep folder that a published copy in paper_figs/ keeps (not its trials)
+PUBLISHED_FILES = ("summary.json", "results.jsonl", "selection.json", "sweep.json")
 #: the methods trained once per environment (the others three times: see the specs' seeds)
 SINGLES = ("sa-ppo", "atla-ppo", "ppo-lstm")
 
-#: lane -> items (spec name in bench/sweeps/, setups run together, output folder in live/)
-LANES: dict[str, list[tuple[str, tuple[str, ...], str]]] = {
+
+
+class Item(NamedTuple):
+    """One sweep item of a lane."""
+
+    spec: str  #: spec name in bench/sweeps/
+    only: tuple[str, ...]  #: the setups run together
+    out: str  #: output folder in live/
+    publish: str = ""  #: folder of its results in paper_figs/ when complete (default: ``out``)
+
+    @property
+    def published_as(self) -> str:
+        return self.publish or self.out
+
+
+#: lane -> items, in the order they run
+LANES: dict[str, list[Item]] = {
     "a": [
-        ("hopper_v5", ("wocar-ppo",), "hopper_v5"),
-        ("hopper_v5_wocar_crown", ("wocar-ppo",), "hopper_v5_wocar_crown"),  # the paper's box
-        ("ant_v5", SINGLES, "ant_v5-singles"),
-        ("walker2d_v5", ("wocar-ppo",), "walker2d_v5-wocar-ppo"),
-        ("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
-        ("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
+        Item("hopper_v5", ("wocar-ppo",), "hopper_v5", "hopper_v5-wocar-ppo"),
+        Item("hopper_v5_wocar_crown", ("wocar-ppo",), "hopper_v5_wocar_crown"),  # the paper's box
+        Item("ant_v5", SINGLES, "ant_v5-singles"),
+        Item("walker2d_v5", ("wocar-ppo",), "walker2d_v5-wocar-ppo"),
+        Item("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
+        Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
     ],
     "b": [  # the robust methods of every environment first, then the single-seed methods
-        ("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5"),
-        ("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
-        ("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
-        ("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
-        ("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
-        ("walker2d_v5", SINGLES, "walker2d_v5-singles"),
+        Item("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5",
+             "halfcheetah_v5-atla-ppo-lstm-sa"),
+        Item("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
+        Item("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
+        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
+        Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
+        Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
     ],
 }
 
@@ -63,13 +86,14 @@ def item_spec(spec_name: str):
 
 def check_lanes() -> None:
     """Every spec exists, every setup matches, no output folder is used twice."""
-    outs = [out for items in LANES.values() for _, _, out in items]
-    twice = sorted({o for o in outs if outs.count(o) > 1})
-    if twice:
-        raise ValueError(f"output folders in several items: {', '.join(twice)}")
-    for items in LANES.values():
-        for spec_name, only, _ in items:
-            select_setups(item_spec(spec_name), list(only))
+    items = [it for its in LANES.values() for it in its]
+    for what, names in (("output", [it.out for it in items]),
+                        ("paper_figs", [it.published_as for it in items])):
+        twice = sorted({o for o in names if names.count(o) > 1})
+        if twice:
+            raise ValueError(f"{what} folders in several items: {', '.join(twice)}")
+    for it in items:
+        select_setups(item_spec(it.spec), list(it.only))
 
 
 def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
@@ -77,7 +101,7 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
     left incomplete."""
     check_lanes()
     left = 0
-    for spec_name, only, out_name in LANES[lane]:
+    for spec_name, only, out_name, _ in LANES[lane]:
         spec, out = item_spec(spec_name), Path(live) / out_name
         what = f"{spec_name} --only {' --only '.join(only)} -> {out}"
         if dry_run:
@@ -101,7 +125,7 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
 def print_status(live: Path = LIVE) -> None:
     """Per lane and item: finished / planned trials of each stage (read from ``live``)."""
     for lane, items in LANES.items():
-        for spec_name, only, out_name in items:
+        for spec_name, only, out_name, _ in items:
             prog = sweep_progress(item_spec(spec_name), Path(live) / out_name, list(only))
             cells = "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
             print(f"{lane}  {out_name:<34} {cells}{training_progress(Path(live) / out_name)}")
@@ -124,6 +148,55 @@ def training_progress(out: Path) -> str:
     return f"  (training: {'; '.join(parts)})" if parts else ""
 
 
+def item_state(item: Item, live: Path = LIVE) -> str:
+    """``"complete"`` when every planned trial of ``item`` is finished in ``live`` and its
+    ``summary.json`` counts them all, else a few words on what is left."""
+    out = Path(live) / item.out
+    prog = sweep_progress(item_spec(item.spec), out, list(item.only))
+    left = {k: n - d for k, (n, d) in prog.items() if d < n}
+    if left:
+        return "trials left: " + ", ".join(f"{k} {v}" for k, v in left.items())
+    if not (out / "summary.json").exists():
+        return "no summary.json yet"
+    counts = json.loads((out / "summary.json").read_text())["trials"]
+    if counts["failed"] or counts["done"] != sum(n for n, _ in prog.values()):
+        return (f"summary.json counts {counts['done']} finished trials and "
+                f"{len(counts['failed'])} failed (run the item again to rewrite it)")
+    return "complete"
+
+
+def _tables_module():
+    spec = importlib.util.spec_from_file_location("paper_figs_tables", PAPER_FIGS / "tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
+    """Copy the results of every complete item (:data:`PUBLISHED_FILES`) into
+    ``paper_figs/<item.published_as>/`` and render that folder's tables there
+    (``paper_figs/tables.py``, without the published block); an item whose copy is already the
+    same is left alone. Returns one line per item saying what was done."""
+    tables = _tables_module()
+    lines = []
+    for item in (it for its in LANES.values() for it in its):
+        src, dest = Path(live) / item.out, Path(paper_figs) / item.published_as
+        state = item_state(item, live)
+        if state != "complete":
+            lines.append(f"{item.out}: not published ({state})")
+            continue
+        if all((dest / f).is_file() and (dest / f).read_bytes() == (src / f).read_bytes()
+               for f in PUBLISHED_FILES):
+            lines.append(f"{item.out}: up to date in {dest}")
+            continue
+        dest.mkdir(parents=True, exist_ok=True)
+        for f in PUBLISHED_FILES:
+            shutil.copy2(src / f, dest / f)
+        tables.write_tables([dest], dest, published=False)
+        lines.append(f"{item.out}: published to {dest}")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -132,10 +205,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", type=Path, default=LIVE,
                    help="where the output folders are (default: bench/campaign/live)")
     p.add_argument("--dry-run", action="store_true", help="list the lane's items and stop")
+    p.add_argument("--publish", action="store_true",
+                   help="copy the results of every complete item into paper_figs/ (and render "
+                        "its tables there), then stop")
     args = p.parse_args(argv)
     stop_on_sigint()
     if args.status:
         print_status(args.live)
+        return 0
+    if args.publish:
+        print("\n".join(publish(args.live)))
         return 0
     if args.lane is None:
         p.error("give a lane (or --status)")

@@ -511,6 +511,46 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
         lanes.check_lanes()
 
 
+def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tmp_path,
+                                                                            monkeypatch):
+    import importlib.util
+
+    from samdp.deep.sweep.backends import InlineBackend
+
+    path = REPO / "bench" / "campaign" / "lanes.py"
+    mod_spec = importlib.util.spec_from_file_location("campaign_lanes_publish", path)
+    lanes = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(lanes)
+    monkeypatch.setattr(lanes, "SPECS", REPO / "tests" / "deep" / "specs")
+    live, figs = tmp_path / "live", tmp_path / "figs"
+    monkeypatch.setattr(lanes, "LANES", {"t": [
+        lanes.Item("toy", ("Hopper-v5/ppo",), "done", "done-ppo"),
+        lanes.Item("toy", ("Hopper-v5/sa-ppo",), "untouched")]})
+    lanes.check_lanes()
+    res = run_sweep(lanes.item_spec("toy"), live / "done", InlineBackend(), progress=False,
+                    only=["Hopper-v5/ppo"])
+    assert res.complete
+    lines = lanes.publish(live, figs)
+    assert lines[0] == f"done: published to {figs / 'done-ppo'}"
+    assert lines[1].startswith("untouched: not published (trials left: train 5")
+    assert not (figs / "untouched").exists()
+    for f in lanes.PUBLISHED_FILES:
+        assert (figs / "done-ppo" / f).read_bytes() == (live / "done" / f).read_bytes()
+    assert not (figs / "done-ppo" / "trials").exists()
+    assert "PPO (vanilla)" in (figs / "done-ppo" / "table1.md").read_text()
+    assert "PUBLISHED" not in (figs / "done-ppo" / "table2.md").read_text()
+    assert lanes.publish(live, figs)[0].startswith("done: up to date")
+    # a summary that does not count every finished trial (a run stopped before writing it) is
+    # not published
+    summary = json.loads((live / "done" / "summary.json").read_text())
+    summary["trials"]["done"] -= 1
+    (live / "done" / "summary.json").write_text(json.dumps(summary))
+    assert "summary.json counts" in lanes.item_state(lanes.LANES["t"][0], live)
+    lanes.LANES["t"].append(lanes.Item("toy", ("Walker2d-v5/ppo",), "other", "done-ppo"))
+    with pytest.raises(ValueError, match="paper_figs folders in several items"):
+        lanes.check_lanes()
+
+
 def test_summary_rebuilt_from_the_results_alone_equals_the_sweeps(tmp_path, capsys):
     import shutil
 
