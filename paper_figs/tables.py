@@ -82,7 +82,9 @@ def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]
     """The setups of every sweep's ``summary.json``, and notes on directories without a summary.
 
     A setup in several sweeps (sweeps sharing trials) is taken from the last one that has a
-    selected agent for it (the last one when none has)."""
+    selected agent for it (the last one when none has). What is unfinished is noted per setup
+    (its ``missing`` list, under the tables), not per directory: a directory's other setups may
+    be taken from another one."""
     setups: dict[str, dict[str, Any]] = {}
     notes = []
     for d in dirs:
@@ -95,9 +97,6 @@ def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]
             prev = setups.get(st["setup"])
             if prev is None or st.get("selected") is not None or prev.get("selected") is None:
                 setups[st["setup"]] = {**st, "kind": s.get("kind", "deep")}
-        t = s.get("trials", {})
-        if t.get("missing"):
-            notes.append(f"{d}: {t['missing']} of {t['total']} trials not finished")
     order = sorted(setups.values(), key=lambda s: (_env_rank(s["env"]),
                                                     _METHOD_RANK.get(s["method"], 99),
                                                     s["method"], json.dumps(s["grid_point"],
@@ -153,9 +152,9 @@ def _toy_prefix(setups: list[dict[str, Any]]) -> str:
 
 def _agents_caption(setups: list[dict[str, Any]]) -> str:
     ns = sorted({s["n_agents"] for s in setups})
-    n = "/".join(str(x) for x in ns) or "0"
+    n = " or ".join(str(x) for x in ns) or "0"
     return (f"Each row is the median-robustness agent (ranked by its worst return under "
-            f"random/critic/MAD/RS) of {n} trained agent(s) per setup")
+            f"random/critic/MAD/RS) of the {n} agent(s) trained per setup")
 
 
 def _absent(setup: dict[str, Any], attack: str) -> str:

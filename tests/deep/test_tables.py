@@ -60,7 +60,10 @@ def test_table1_bolds_the_lowest_attack_of_each_row(hand_made):
     assert "gymnasium 1.4.0" in t.caption and "-v2" in t.caption
     tex = tables.to_latex(t)
     assert r"\textbf{636$\pm$9}" in tex and tex.count(r"\textbf") == 2
-    assert notes == [f"{hand_made}: 2 of 10 trials not finished"]
+    assert notes == []  # unfinished work is noted per setup (above), not per directory
+    assert "of the 3 agent(s) trained per setup" in t.caption
+    one = {**setups[0], "n_agents": 1}
+    assert "of the 1 or 3 agent(s) trained per setup" in tables.table1([one, *setups]).caption
 
 
 def test_skipped_memory_attack_cell_names_its_equivalent():
