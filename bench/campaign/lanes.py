@@ -165,8 +165,11 @@ def item_state(item: Item, live: Path = LIVE) -> str:
     return "complete"
 
 
-def _tables_module():
-    spec = importlib.util.spec_from_file_location("paper_figs_tables", PAPER_FIGS / "tables.py")
+def _paper_figs_module(name: str):
+    """``paper_figs/<name>.py`` as a module (paper_figs/ is a folder of scripts)."""
+    if str(PAPER_FIGS) not in sys.path:
+        sys.path.insert(0, str(PAPER_FIGS))  # worst_case.py imports tables
+    spec = importlib.util.spec_from_file_location(f"paper_figs_{name}", PAPER_FIGS / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -176,9 +179,10 @@ def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
     """Copy the results of every complete item (:data:`PUBLISHED_FILES`) into
     ``paper_figs/<item.published_as>/`` and render that folder's tables there
     (``paper_figs/tables.py``, without the published block); an item whose copy is already the
-    same is left alone. Returns one line per item saying what was done."""
-    tables = _tables_module()
-    lines = []
+    same is left alone. When anything was published, ``paper_figs/worst_case.png`` is drawn
+    again from every folder of ``paper_figs``. Returns one line per item saying what was done."""
+    tables = _paper_figs_module("tables")
+    lines, changed = [], False
     for item in (it for its in LANES.values() for it in its):
         src, dest = Path(live) / item.out, Path(paper_figs) / item.published_as
         state = item_state(item, live)
@@ -194,6 +198,11 @@ def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
             shutil.copy2(src / f, dest / f)
         tables.write_tables([dest], dest, published=False)
         lines.append(f"{item.out}: published to {dest}")
+        changed = True
+    if changed:
+        png = _paper_figs_module("worst_case").write_figure(tables.shipped_sweeps(Path(paper_figs)),
+                                                            Path(paper_figs) / "worst_case.png")
+        lines.append(f"drew {png}")
     return lines
 
 

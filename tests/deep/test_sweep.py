@@ -539,7 +539,10 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
     assert not (figs / "done-ppo" / "trials").exists()
     assert "PPO (vanilla)" in (figs / "done-ppo" / "table1.md").read_text()
     assert "PUBLISHED" not in (figs / "done-ppo" / "table2.md").read_text()
-    assert lanes.publish(live, figs)[0].startswith("done: up to date")
+    assert lines[-1] == f"drew {figs / 'worst_case.png'}"
+    assert "Hopper-v5" in json.loads((figs / "worst_case.json").read_text())
+    again = lanes.publish(live, figs)
+    assert again[0].startswith("done: up to date") and len(again) == 2  # nothing drawn again
     # a summary that does not count every finished trial (a run stopped before writing it) is
     # not published
     summary = json.loads((live / "done" / "summary.json").read_text())

@@ -257,3 +257,27 @@ def test_published_block_is_separate_and_sourced(tmp_path, capsys):
     assert "WocaR-PPO" in (tmp_path / "published.md").read_text()
     assert tables.main(["--out-dir", str(tmp_path / "n"), "--no-published"]) == 0
     assert not (tmp_path / "n" / "published.md").exists()
+
+
+def test_worst_case_figure_data_pairs_each_measured_setup_with_its_published_worst_cases(
+        hand_made, tmp_path):
+    import worst_case
+
+    setups, _ = tables.load_setups([hand_made])
+    wocar = setup("Hopper-v5", "wocar-ppo", 3600, {"paad": att(500, 6)})
+    data = worst_case.worst_case_data([*setups, wocar])
+    assert list(data) == ["Hopper-v5"]
+    bars = {b["method"]: b for b in data["Hopper-v5"]}
+    assert set(bars) == {"ppo", "sa-ppo", "wocar-ppo"}  # the unselected setup has no bar
+    assert bars["ppo"]["worst"] == [636.0, 9.0] and bars["ppo"]["attack"] == "optimal"
+    assert bars["ppo"]["natural"] == [3167.0, 1.0]
+    pub = {p["source"]: p["mean"] for p in bars["ppo"]["published"]}
+    assert pub["ATLA Tab. 2"] == 636  # Hopper-v2 rows sit beside Hopper-v5
+    assert bars["wocar-ppo"]["published"] == [{"source": "WocaR Tab. 1", "mean": 2500.0}]  # range
+    png = worst_case.plot_worst_case(data, tmp_path / "f" / "w.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="nothing to plot"):
+        worst_case.plot_worst_case({}, tmp_path / "x.png")
+    assert worst_case.main([str(tmp_path / "nothing"), "--out", str(tmp_path / "n.png")]) == 1
+    assert worst_case.main([str(hand_made), "--out", str(tmp_path / "m.png")]) == 0
+    assert json.loads((tmp_path / "m.json").read_text()).keys() == {"Hopper-v5"}
