@@ -8,9 +8,11 @@ Copies the run files of the agent the sweep selected for SETUP (its ``summary.js
 directory must still be there) — ``agent.pt``, ``config.json``, ``log.csv`` and, for an ATLA
 agent, its co-trained ``adversary.pt`` — and writes ``eval.json``: 50 deterministic episodes
 with seeds 10000.. (:func:`samdp.deep.evaluate.natural_evaluation`, the protocol of every
-shipped agent).
-Prints the row to add to ``samdp/deep/pretrained/README.md``; the README's robustness table is
-written by hand from the sweep's results.
+shipped agent), and ``source.json`` (the setup and trial id: ``bench/campaign/robustness_table.py`` finds the
+agent's row in the shipped sweep results by it). Add the agent's row to the first table of
+``samdp/deep/pretrained/README.md`` by hand; its robustness row is written by
+``python bench/campaign/robustness_table.py --write`` once the sweep's results are in
+``paper_figs/`` (``python bench/campaign/lanes.py --publish``).
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     for f in FILES:
         if (run / f).exists():
             shutil.copy2(run / f, dest / f)
+    (dest / "source.json").write_text(json.dumps({"setup": setup, "trial": st["selected"]["id"]},
+                                                  indent=1) + "\n")
     set_threads(1)
     _, record = natural_evaluation(str(dest), EVAL_EPISODES, EVAL_SEED)
     record["agent"] = str(dest.relative_to(ROOT))  # as the other shipped eval.json files say

@@ -20,7 +20,7 @@ from samdp.deep.sweep.plan import Trial, train_trials
 from samdp.deep.sweep.runner import main, run_sweep, summary_from_results, sweep_progress
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
-from samdp.deep.sweep.trials import attempts
+from samdp.deep.sweep.trials import attempts, cpu_description
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -57,6 +57,8 @@ def test_toy_sweep_stages_and_rerun_is_a_no_op(tmp_path):
         assert (d / "done.json").exists() and (d / "spec.json").exists()
         assert starts(d) == 1 and ok_ends(d) == 1
         assert not list(d.glob(".*.tmp"))  # atomic writes leave no temporaries
+        start = next(a for a in attempts(d) if a["event"] == "start")
+        assert start["cpu"] == cpu_description() != ""  # results are bit-identical per CPU model
     for row in (r for st in res.summary["setups"] for r in st["agents"]):
         assert row["train_elapsed_s"] >= 0  # run times beside the results
         assert all(a["elapsed_s"] >= 0 for a in row["attacks"].values())

@@ -4,7 +4,8 @@
 
     spec.json       the resolved parameters (written by the driver before submission)
     attempts.jsonl  one "start" and (if it got there) one "end" line per execution attempt; the
-                    start line records the kind's package versions (its ``versions()``)
+                    start line records the kind's package versions (its ``versions()``) and the
+                    CPU (:func:`cpu_description`)
     log.txt         the trial's stdout/stderr (line-buffered: ``tail -f`` shows a long trial's progress)
     ...             its outputs (a training run in run/, an attack's result files)
     error.json      the traceback of a failed attempt (removed by the next attempt)
@@ -22,7 +23,9 @@ its result does not depend on where it was killed. A kind may keep a part that c
 exactly where it stopped (``keep_between_attempts(params)``: the ``deep`` kind keeps a training
 trial's ``run/``, whose checkpoint resumes bit-identically). A damaged ``done.json`` is named
 in a warning, set aside as ``done.json.damaged-<UTC time>`` and the trial run again. Local
-processes and Ray workers run this same function, so both give identical results.
+processes and Ray workers run this same function, so both give identical results on the same
+CPU model; on another CPU, vector kernels may round differently in the last bit, and chaotic
+MuJoCo episodes then diverge (the statistics of 50 episodes agree, single episodes do not).
 
 What a trial computes is its kind's business (:mod:`samdp.deep.sweep.kinds`; the package's
 ``deep`` kind trains and attacks with the library, :mod:`samdp.deep.sweep.deep_trials`).
@@ -31,6 +34,7 @@ What a trial computes is its kind's business (:mod:`samdp.deep.sweep.kinds`; the
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -181,6 +185,28 @@ def trial_lock(trial_dir: Path, wait_s: float | None = None):
         os.close(fd)  # releases the lock
 
 
+@functools.cache
+def cpu_description() -> str:
+    """The CPU's model name and its widest vector extensions, e.g. ``"AMD EPYC; avx2 fma"``
+    (from ``/proc/cpuinfo`` where there is one, else :func:`platform.processor`). Results are
+    bit-identical only between machines with the same description."""
+    model, flags = "", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and not model:
+                model = value.strip()
+            elif key.strip() == "flags" and not flags:
+                flags = set(value.split())
+            if model and flags:
+                break
+    except OSError:
+        pass
+    model = model or platform.processor() or platform.machine() or "unknown"
+    ext = [f for f in ("avx512f", "avx2", "fma") if f in flags]
+    return f"{model}; {' '.join(ext)}" if ext else model
+
+
 def _log_attempt(trial_dir: Path, event: dict[str, Any]) -> None:
     line = json.dumps({**event, "pid": os.getpid(), "host": platform.node(),
                        "time": time.time()}) + "\n"
@@ -254,7 +280,7 @@ def _execute_locked(payload: dict[str, Any], d: Path) -> dict[str, Any]:
         return done
     n = sum(1 for a in attempts(d) if a["event"] == "start") + 1
     keep, versions = _kind_hooks(payload)
-    _log_attempt(d, {"event": "start", "attempt": n, **versions})
+    _log_attempt(d, {"event": "start", "attempt": n, **versions, "cpu": cpu_description()})
     params = payload["params"]
     _clear(d, keep)
     t0 = time.time()

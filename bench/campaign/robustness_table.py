@@ -1,0 +1,162 @@
+"""The robustness table of the shipped agents that come from a benchmark sweep, from its results.
+
+    python bench/campaign/robustness_table.py            # print the table
+    python bench/campaign/robustness_table.py --write    # put it into samdp/deep/pretrained/README.md
+    python bench/campaign/robustness_table.py --check    # exit 1 when the README's copy differs
+
+A shipped agent made by ``bench/campaign/ship_agent.py`` names the sweep setup and trial it is
+(``source.json``: ``{"setup": ENV/METHOD, "trial": ID}``). Its row is read from the shipped sweep
+folder of ``paper_figs/`` whose ``summary.json`` selected that trial for that setup: the natural
+return and each attack at its strongest setting (the summary's numbers: 50 deterministic episodes,
+seeds 0..49), each learned attack with the return of every adversary training seed in brackets
+(``results.jsonl``), the strongest attack in bold and the worst case last. Each shipped agent is
+checked to be that trial's agent (the weights' digest it recorded). The README holds the table
+between two marker lines and nowhere else, so its numbers are those of the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
+PAPER_FIGS = ROOT / "paper_figs"
+BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
+         "from the shipped sweep results; not edited by hand -->")
+END = "<!-- end of the robustness table -->"
+
+
+def _tables():
+    if str(PAPER_FIGS) not in sys.path:
+        sys.path.insert(0, str(PAPER_FIGS))
+    spec = importlib.util.spec_from_file_location("paper_figs_tables", PAPER_FIGS / "tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def shipped_sources(pretrained: Path = PRETRAINED) -> dict[str, dict[str, str]]:
+    """``{name: {"setup", "trial"}}`` of the shipped agents with a ``source.json``, by name."""
+    return {p.parent.name: json.loads(p.read_text())
+            for p in sorted(Path(pretrained).glob("*/source.json"))}
+
+
+def find_setup(source: dict[str, str], sweeps: list[Path]) -> tuple[dict[str, Any], Path]:
+    """The summary setup (and its folder) that selected ``source["trial"]`` for
+    ``source["setup"]``; ValueError when no shipped sweep did."""
+    for d in sweeps:
+        for st in json.loads((d / "summary.json").read_text()).get("setups", []):
+            if st["setup"] == source["setup"] and (st.get("selected") or {}).get("id") == \
+                    source["trial"]:
+                return st, d
+    raise ValueError(f"no shipped sweep selected trial {source['trial']} for {source['setup']} "
+                     f"(searched {', '.join(str(d) for d in sweeps) or 'nothing'})")
+
+
+def seed_returns(sweep_dir: Path, agent_id: str) -> dict[str, dict[int, float]]:
+    """``{attack: {adversary train_seed: mean return}}`` of the learned-attack trials on the agent
+    (the lowest over any other parameter of the same seed)."""
+    out: dict[str, dict[int, float]] = {}
+    for line in (sweep_dir / "results.jsonl").read_text().splitlines():
+        r = json.loads(line)
+        p = r.get("params", {})
+        if r.get("stage") != "learned" or p.get("agent") != agent_id:
+            continue
+        seed = int(p.get("params", {}).get("train_seed", 0))
+        mean = float(r["result"]["attack"]["mean"])
+        d = out.setdefault(p["attack"], {})
+        d[seed] = min(mean, d.get(seed, mean))
+    return out
+
+
+def check_identity(agent_dir: Path, sweep_dir: Path, trial: str) -> None:
+    """ValueError unless the agent in ``agent_dir`` is the one training trial ``trial`` of
+    ``sweep_dir`` recorded (its ``agent_digest``, a hash of the weights and normaliser)."""
+    from samdp.deep.policy import agent_digest, load_agent
+
+    rec = next((json.loads(x) for x in (sweep_dir / "results.jsonl").read_text().splitlines()
+                if json.loads(x).get("id") == trial), None)
+    want = None if rec is None else rec["result"].get("agent_digest")
+    have = agent_digest(load_agent(Path(agent_dir) / "agent.pt"))
+    if want != have:
+        raise ValueError(f"{agent_dir} is not the agent of trial {trial} in {sweep_dir} (agent "
+                         f"digest {have}, the trial recorded {want})")
+
+
+def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIGS) -> str:
+    """The markdown table (header, rows) of every shipped agent with a ``source.json``; each
+    agent is checked to be its trial's (:func:`check_identity`)."""
+    tables = _tables()
+    sweeps = tables.shipped_sweeps(Path(paper_figs))
+    rows = []
+    for name, source in shipped_sources(pretrained).items():
+        st, d = find_setup(source, sweeps)
+        check_identity(Path(pretrained) / name, d, source["trial"])
+        rows.append((name, st, seed_returns(d, st["selected"]["id"])))
+    if not rows:
+        raise ValueError(f"no shipped agent in {pretrained} has a source.json")
+    rows.sort(key=lambda r: (tables.setup_order(r[1]), r[0]))
+    cols = tables.attack_columns({a for _, st, _ in rows for a in st["attacks"]})
+    head = ["name", "env (eps)", "natural", *[tables.attack_label(a) for a in cols], "worst"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for name, st, seeds in rows:
+        best = st["best_attack"]
+        cells = [f"`{name}`", f"{st['env']} ({st['eps']:g})",
+                 f"{st['natural']['mean']:.0f} ± {st['natural']['std']:.0f}"]
+        for a in cols:
+            att = st["attacks"].get(a)
+            if att is None:
+                cells.append(tables.absent_cell(st, a))
+                continue
+            is_best = best is not None and a == best["attack"]
+            v = f"**{att['mean']:.0f} ± {att['std']:.0f}**" if is_best else f"{att['mean']:.0f}"
+            if a in seeds and len(seeds[a]) > 1:
+                v += " (" + " / ".join(f"{seeds[a][k]:.0f}" for k in sorted(seeds[a])) + ")"
+            cells.append(v)
+        cells.append("n/a" if best is None else
+                     f"{best['mean']:.0f} ({tables.attack_label(best['attack'])})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def readme_with_table(readme: str, table: str) -> str:
+    """``readme`` with the text between the marker lines replaced by ``table``."""
+    if readme.count(BEGIN) != 1 or readme.count(END) != 1 or readme.index(BEGIN) > readme.index(END):
+        raise ValueError("the README needs exactly one pair of robustness-table marker lines")
+    head, rest = readme.split(BEGIN)
+    _, tail = rest.split(END)
+    return f"{head}{BEGIN}\n{table}\n{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--write", action="store_true", help="write the table into the README")
+    g.add_argument("--check", action="store_true", help="exit 1 when the README's table differs")
+    args = p.parse_args(argv)
+    table = robustness_table()
+    if not (args.write or args.check):
+        print(table)
+        return 0
+    readme_path = PRETRAINED / "README.md"
+    readme = readme_path.read_text()
+    new = readme_with_table(readme, table)
+    if args.write:
+        readme_path.write_text(new)
+        print(f"wrote the table into {readme_path}", file=sys.stderr)
+    elif args.check:
+        if new != readme:
+            print(f"{readme_path}: the robustness table differs from the shipped results "
+                  f"(python bench/campaign/robustness_table.py --write)", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

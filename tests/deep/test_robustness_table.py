@@ -1,0 +1,61 @@
+"""bench/campaign/robustness_table.py: the pretrained README's robustness table is the shipped
+sweep results' (checked against the repository's own README and agents)."""
+
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def rt():
+    spec = importlib.util.spec_from_file_location(
+        "robustness_table", REPO / "bench" / "campaign" / "robustness_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_shipped_readme_table_is_the_shipped_results(rt):
+    assert rt.main(["--check"]) == 0
+    table = rt.robustness_table()
+    sources = rt.shipped_sources()
+    assert len(table.splitlines()) == 2 + len(sources) and len(sources) >= 1
+    # every row's worst case is its sweep setup's best attack
+    sweeps = rt._tables().shipped_sweeps(rt.PAPER_FIGS)
+    for name, source in sources.items():
+        st, _ = rt.find_setup(source, sweeps)
+        row = next(r for r in table.splitlines() if r.startswith(f"| `{name}` |"))
+        assert row.endswith(f"| {st['best_attack']['mean']:.0f} "
+                            f"({rt._tables().attack_label(st['best_attack']['attack'])}) |")
+
+
+def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
+    readme = (rt.PRETRAINED / "README.md").read_text()
+    table = rt.robustness_table()
+    assert rt.readme_with_table(readme, table) == readme
+    edited = readme.replace(table.splitlines()[2], table.splitlines()[2].replace("|", "| 1", 1))
+    assert edited != readme and rt.readme_with_table(edited, table) == readme  # --write mends it
+    with pytest.raises(ValueError, match="exactly one pair"):
+        rt.readme_with_table(readme.replace(rt.END, ""), table)
+    sources = rt.shipped_sources()
+    name, source = next(iter(sources.items()))
+    sweeps = rt._tables().shipped_sweeps(rt.PAPER_FIGS)
+    with pytest.raises(ValueError, match="no shipped sweep selected trial"):
+        rt.find_setup({**source, "trial": "0" * 16}, sweeps)
+    _, d = rt.find_setup(source, sweeps)
+    rt.check_identity(rt.PRETRAINED / name, d, source["trial"])  # the right agent passes
+    other = next(n for n in sources if n != name)
+    with pytest.raises(ValueError, match="is not the agent of trial"):
+        rt.check_identity(rt.PRETRAINED / other, d, source["trial"])
+    # an agent without source.json has no row; a source naming a missing trial is an error
+    fake = tmp_path / "pretrained"
+    shutil.copytree(rt.PRETRAINED / name, fake / name)
+    assert rt.robustness_table(fake).count("\n") == 2
+    (fake / name / "source.json").write_text(json.dumps({**source, "trial": "1" * 16}))
+    with pytest.raises(ValueError, match="no shipped sweep selected trial"):
+        rt.robustness_table(fake)
