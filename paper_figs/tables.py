@@ -44,7 +44,7 @@ from samdp.deep.table import cell as _cell
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
-           "PUBLISHED", "write_tables", "NoData"]
+           "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -97,11 +97,14 @@ def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]
             prev = setups.get(st["setup"])
             if prev is None or st.get("selected") is not None or prev.get("selected") is None:
                 setups[st["setup"]] = {**st, "kind": s.get("kind", "deep")}
-    order = sorted(setups.values(), key=lambda s: (_env_rank(s["env"]),
-                                                    _METHOD_RANK.get(s["method"], 99),
-                                                    s["method"], json.dumps(s["grid_point"],
-                                                                            sort_keys=True)))
-    return order, notes
+    return sorted(setups.values(), key=setup_order), notes
+
+
+def setup_order(s: dict[str, Any]) -> tuple:
+    """Sort key of a summary setup: the paper's environment order, then method order, then grid
+    point."""
+    return (_env_rank(s["env"]), _METHOD_RANK.get(s["method"], 99), s["method"],
+            json.dumps(s.get("grid_point") or {}, sort_keys=True))
 
 
 def method_label(s: dict[str, Any]) -> str:
@@ -157,7 +160,7 @@ def _agents_caption(setups: list[dict[str, Any]]) -> str:
             f"random/critic/MAD/RS) of the {n} agent(s) trained per setup")
 
 
-def _absent(setup: dict[str, Any], attack: str) -> str:
+def absent_cell(setup: dict[str, Any], attack: str) -> str:
     """The text of a cell without a result: "= PA-AD" where the sweep skipped a memory-aware
     attack on an agent without memory (it equals that attack there), else "n/a"."""
     if attack not in setup.get("skipped", {}):
@@ -180,7 +183,7 @@ def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
         cells = [_cell(s["env"]), _cell("n/a" if s.get("eps") is None else f"{s['eps']:g}"),
                  _cell(method_label(s)), _cell("n/a", _ms(s.get("natural")))]
         for a in cols:
-            cells.append(_cell(_absent(s, a), _ms(att.get(a)),
+            cells.append(_cell(absent_cell(s, a), _ms(att.get(a)),
                                bold=a in means and means[a] == lowest))
         rows.append(tuple(cells))
     eps_txt = ", ".join(sorted({f"{s['env']} {s['eps']:g}" for s in rows_in
@@ -242,7 +245,7 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
         train = ", ".join(f"{r['seed']}: {_minutes(r.get('train_time_s'))}" for r in agents)
         att = s.get("attacks", {})
         rows.append((_cell(s["env"]), _cell(method_label(s)), _cell(train or "n/a"),
-                     *[_cell(_minutes(att[a].get("elapsed_s")) if a in att else _absent(s, a))
+                     *[_cell(_minutes(att[a].get("elapsed_s")) if a in att else absent_cell(s, a))
                        for a in cols]))
     caption = (f"{_toy_prefix(rows_in)}Wall-clock minutes of the trials behind Table 1, on the "
                f"machines that ran them (shared 2-core CPU boxes: compare within a sweep, not "
