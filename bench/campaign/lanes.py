@@ -43,7 +43,6 @@ PUBLISHED_FILES = ("summary.json", "results.jsonl", "selection.json", "sweep.jso
 SINGLES = ("sa-ppo", "atla-ppo", "ppo-lstm")
 
 
-
 class Item(NamedTuple):
     """One sweep item of a lane."""
 
@@ -85,7 +84,7 @@ def item_spec(spec_name: str):
 
 
 def check_lanes() -> None:
-    """Every spec exists, every setup matches, no output folder is used twice."""
+    """Every spec exists, every setup matches, no output or paper_figs folder is used twice."""
     items = [it for its in LANES.values() for it in its]
     for what, names in (("output", [it.out for it in items]),
                         ("paper_figs", [it.published_as for it in items])):
