@@ -253,7 +253,11 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
                f"part of a resumed run). Attacks: on the row's selected agent, summed over the "
                f"attack's settings and adversary training seeds (a learned attack's minutes "
                f"include its training).")
-    return Table(header, tuple(rows), caption, (), "tab:run_times")
+    untimed = [f"{s['setup']} seed {r['seed']}" for s in rows_in for r in s.get("agents", [])
+               if r.get("train_time_s") is None]
+    notes = (f"training time n/a: {', '.join(untimed)} (no training log was there when the sweep's "
+             f"results were summarised)",) if untimed else ()
+    return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
 def shipped_sweeps(root: Path = HERE) -> list[Path]:

@@ -62,6 +62,11 @@ def test_table1_bolds_the_lowest_attack_of_each_row(hand_made):
     assert r"\textbf{636$\pm$9}" in tex and tex.count(r"\textbf") == 2
     assert notes == []  # unfinished work is noted per setup (above), not per directory
     assert "of the 3 agent(s) trained per setup" in t.caption
+    timed = {**setups[0], "agents": [{"seed": 0, "train_time_s": 60.0}, {"seed": 1}]}
+    times = tables.table_times([timed])
+    assert times.rows[0][2]["text"] == "0: 1.0, 1: n/a"
+    assert times.notes == (f"training time n/a: {timed['setup']} seed 1 (no training log was "
+                           f"there when the sweep's results were summarised)",)
     one = {**setups[0], "n_agents": 1}
     assert "of the 1 or 3 agent(s) trained per setup" in tables.table1([one, *setups]).caption
 
