@@ -21,7 +21,9 @@ missing (untrained agents, unfinished attacks, no selected agent yet).
 Published numbers (``paper_figs/published.json``: the ATLA paper's Tables 1 and 2, its authors'
 repository, PA-ATLA-PPO and WocaR-PPO) follow in a separate, labelled block (``--no-published``
 leaves it out): they were measured on gym ``-v2`` with MuJoCo 1.5 and other attack suites, so
-they are anchors, not rows of the same table.
+they are anchors, not rows of the same table. The block ends with a comparison per environment:
+PPO's natural and worst-case return beside the paper's, and our most robust method's worst case
+beside the best published one.
 
 A third table gives the run times beside Table 1 (each agent's training minutes, each attack's
 minutes on the selected agent).
@@ -44,11 +46,13 @@ from samdp.deep.table import cell as _cell
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
-           "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order"]
+           "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
 PUBLISHED = HERE / "published.json"
+#: the source of the paper's worst cases (its Table 2) in ``published.json``
+PAPER_TABLE2 = "ATLA Tab. 2"
 
 #: Row labels of the paper's tables (unknown methods are shown by their registry name).
 METHOD_NAMES = {
@@ -346,10 +350,52 @@ def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str]
     (out / "times.md").write_text(md)
     parts.append(f"## Run times\n\n{md}")
     if published:
-        md = "\n\n".join(to_markdown(t) for t in published_tables())
+        md = "\n\n".join(to_markdown(t) for t in (*published_tables(),
+                                                   comparison_table(setups)))
         (out / "published.md").write_text(md)
         parts.append(f"## Published numbers (other simulator versions, other attack suites)\n\n{md}")
     return "\n\n".join(parts)
+
+
+def comparison_table(setups: list[dict[str, Any]], path: str | Path = PUBLISHED) -> Table:
+    """Per environment: PPO's natural and worst-case return beside the paper's, and the most
+    robust measured method's worst case beside the best published worst case of any method
+    (a published range counts by its lower end)."""
+    rows_pub = [r for r in json.loads(Path(path).read_text())["rows"] if "best_attack" in r]
+
+    def low(d: dict[str, Any]) -> float:
+        return float(d["range"][0]) if "range" in d else float(d["mean"])
+
+    envs = sorted({s["env"] for s in setups}, key=_env_rank)
+    rows = []
+    for env in envs:
+        fam = env.split("-")[0]
+        mine = [s for s in setups if s["env"] == env and s.get("best_attack") is not None]
+        ppo = next((s for s in mine if s["method"] == "ppo"), None)
+        pub = [r for r in rows_pub if r["env"].split("-")[0] == fam]
+        pub_ppo = next((r for r in sorted(pub, key=lambda r: r["source"] != PAPER_TABLE2)
+                        if r["method"] == "ppo"), None)
+        best = max(mine, key=lambda s: s["best_attack"]["mean"], default=None)
+        best_pub = max(pub, key=lambda r: low(r["best_attack"]), default=None)
+        rows.append((
+            _cell(env),
+            _cell("n/a", _ms(ppo["natural"]) if ppo else None),
+            _cell("n/a" if pub_ppo is None else f"{pub_ppo['natural']['mean']:g}"),
+            _cell("n/a", _ms(ppo["best_attack"]) if ppo else None),
+            _cell("n/a" if pub_ppo is None else f"{low(pub_ppo['best_attack']):g}"),
+            _cell("n/a" if best is None else method_label(best)),
+            _cell("n/a", _ms(best["best_attack"]) if best else None),
+            _cell("n/a" if best_pub is None else
+                  f"{low(best_pub['best_attack']):g} "
+                  f"({METHOD_NAMES.get(best_pub['method'], best_pub['method'])}, "
+                  f"{best_pub['source']})")))
+    header = ("Env.", "PPO natural", "paper", "PPO worst case", "paper", "most robust (ours)",
+              "its worst case", "best published worst case")
+    caption = ("Our numbers (Gymnasium -v5, the full attack suite) beside the published ones (gym "
+               "-v2 on MuJoCo 1.5, each source's own attack suite; the paper's PPO row is ATLA "
+               "Table 2's, a range counts by its lower end): not the same measurement, an "
+               "anchor. Most robust: the measured method with the highest worst case.")
+    return Table(header, tuple(rows), caption, (), "tab:against_published")
 
 
 def main(argv: list[str] | None = None) -> int:

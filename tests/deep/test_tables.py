@@ -286,3 +286,15 @@ def test_worst_case_figure_data_pairs_each_measured_setup_with_its_published_wor
     assert worst_case.main([str(tmp_path / "nothing"), "--out", str(tmp_path / "n.png")]) == 1
     assert worst_case.main([str(hand_made), "--out", str(tmp_path / "m.png")]) == 0
     assert json.loads((tmp_path / "m.json").read_text()).keys() == {"Hopper-v5"}
+
+
+def test_comparison_table_sets_ours_beside_the_paper_and_the_best_published(hand_made):
+    setups, _ = tables.load_setups([hand_made])
+    t = tables.comparison_table(setups)
+    (row,) = t.rows
+    text = [c["text"] for c in row]
+    assert text[0] == "Hopper-v5"
+    assert row[1]["value"] == (3167.0, 1.0) and text[2] == "3167"  # ATLA Tab. 2's PPO
+    assert row[3]["value"] == (636.0, 9.0) and text[4] == "636"
+    assert text[5] == "SA-PPO" and row[6]["value"] == (1076.0, 791.0)  # the higher worst case
+    assert text[7] == "2400 (WocaR-PPO, WocaR Tab. 1)"  # WocaR's 2400-2600, by its lower end
