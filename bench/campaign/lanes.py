@@ -131,8 +131,9 @@ def print_status(live: Path = LIVE) -> None:
 
 
 def training_progress(out: Path) -> str:
-    """``"  (training: Hopper-v5/sa-ppo seed 0 at 1.3M / 2M steps)"`` for each unfinished
-    training trial of the sweep folder ``out`` that has logged an iteration, else ``""``."""
+    """``"  (training: Hopper-v5/sa-ppo seed 0 at 1.3M / 2M steps, about 20 min left)"`` for each
+    unfinished training trial of the sweep folder ``out`` that has logged an iteration (the time
+    left at the run's average pace so far), else ``""``."""
     from samdp.deep.training import last_logged_row
 
     parts = []
@@ -142,8 +143,12 @@ def training_progress(out: Path) -> str:
             continue
         steps = float(row["steps"])
         c = json.loads((d / "config.json").read_text())
+        eta = ""
+        if row.get("time_s") and steps > 0:  # at the run's average pace so far
+            left_min = (c["total_steps"] - steps) * float(row["time_s"]) / steps / 60
+            eta = f", about {left_min:.0f} min left"
         parts.append(f"{c['env_id']}/{c['method']} seed {c['seed']} at {steps / 1e6:.1f}M / "
-                     f"{c['total_steps'] / 1e6:g}M steps")
+                     f"{c['total_steps'] / 1e6:g}M steps{eta}")
     return f"  (training: {'; '.join(parts)})" if parts else ""
 
 
