@@ -17,7 +17,6 @@ between two marker lines and nowhere else, so its numbers are those of the resul
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -26,18 +25,12 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
 PAPER_FIGS = ROOT / "paper_figs"
+sys.path.insert(0, str(PAPER_FIGS))
+import tables  # noqa: E402  (paper_figs/tables.py: a folder of scripts, not a package)
+
 BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
          "from the shipped sweep results; not edited by hand -->")
 END = "<!-- end of the robustness table -->"
-
-
-def _tables():
-    if str(PAPER_FIGS) not in sys.path:
-        sys.path.insert(0, str(PAPER_FIGS))
-    spec = importlib.util.spec_from_file_location("paper_figs_tables", PAPER_FIGS / "tables.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def shipped_sources(pretrained: Path = PRETRAINED) -> dict[str, dict[str, str]]:
@@ -91,7 +84,6 @@ def check_identity(agent_dir: Path, sweep_dir: Path, trial: str) -> None:
 def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIGS) -> str:
     """The markdown table (header, rows) of every shipped agent with a ``source.json``; each
     agent is checked to be its trial's (:func:`check_identity`)."""
-    tables = _tables()
     sweeps = tables.shipped_sweeps(Path(paper_figs))
     rows = []
     for name, source in shipped_sources(pretrained).items():

@@ -26,12 +26,12 @@ def test_the_shipped_readme_table_is_the_shipped_results(rt):
     sources = rt.shipped_sources()
     assert len(table.splitlines()) == 2 + len(sources) and len(sources) >= 1
     # every row's worst case is its sweep setup's best attack
-    sweeps = rt._tables().shipped_sweeps(rt.PAPER_FIGS)
+    sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
     for name, source in sources.items():
         st, _ = rt.find_setup(source, sweeps)
         row = next(r for r in table.splitlines() if r.startswith(f"| `{name}` |"))
         assert row.endswith(f"| {st['best_attack']['mean']:.0f} "
-                            f"({rt._tables().attack_label(st['best_attack']['attack'])}) |")
+                            f"({rt.tables.attack_label(st['best_attack']['attack'])}) |")
 
 
 def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
@@ -44,7 +44,7 @@ def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
         rt.readme_with_table(readme.replace(rt.END, ""), table)
     sources = rt.shipped_sources()
     name, source = next(iter(sources.items()))
-    sweeps = rt._tables().shipped_sweeps(rt.PAPER_FIGS)
+    sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
     with pytest.raises(ValueError, match="no shipped sweep selected trial"):
         rt.find_setup({**source, "trial": "0" * 16}, sweeps)
     _, d = rt.find_setup(source, sweeps)
