@@ -255,7 +255,8 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         Continue the run in ``out`` from its ``checkpoint.pt``. The checkpoint holds the full
         state, the environments mid-episode included (simulator, time-limit counters, random
         generators, episode statistics in progress), so the resumed run is bit-identical to an
-        uninterrupted one (agent files and every log column but the timings); ``log.csv`` is
+        uninterrupted one on the same CPU model (agent files and every log column but the
+        timings); ``log.csv`` is
         cut back to the checkpoint's iteration first. Environments in subprocesses
         (``vectorization="async"``) are not captured: they restart at a fresh episode.
     progress : bool

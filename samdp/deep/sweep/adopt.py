@@ -5,9 +5,9 @@
 
 A training run made by ``python -m samdp.deep.train`` with the same environment, method, seed,
 budget and overrides as a sweep's training trial computes the same agent as that trial would
-(training is a deterministic function of its resolved config). Adopting it lets the sweep's later
-stages (attack suite, median selection, learned attacks) run on agents trained beforehand,
-without training them again:
+(training is a deterministic function of its resolved config, bit for bit on one CPU model).
+Adopting it lets the sweep's later stages (attack suite, median selection, learned attacks) run
+on agents trained beforehand, without training them again:
 
     python -m samdp.deep.sweep.adopt bench/sweeps/hopper_ppo_vs_atla_2m.yaml \\
         --run ppo:0=runs/hopper-ppo --run atla-ppo-lstm-sa:0=runs/hopper-atla-lstm-sa

@@ -42,7 +42,9 @@ Backends (:mod:`samdp.deep.sweep.backends`): ``local`` (a spawned process pool, 
 processes, default the CPU count; ``--workers 0`` runs in this process) and ``ray`` (Ray core
 tasks, one CPU each; the ``[ray]`` extra). With ``--address`` the sweep joins an existing Ray
 cluster: every node needs the same ``samdp`` installed, and DIR must be on a file system all
-nodes see (each trial writes its own directory). Both give bit-identical results for a spec.
+nodes see (each trial writes its own directory). Both give bit-identical results for a spec
+on machines of one CPU model; on a Ray cluster of mixed CPUs, trials on different models agree in
+distribution, not bit for bit (each trial's attempt log records its CPU).
 
 Examples
 --------
