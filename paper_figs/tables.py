@@ -350,8 +350,9 @@ def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str]
     (out / "times.md").write_text(md)
     parts.append(f"## Run times\n\n{md}")
     if published:
+        chosen = [s for s in setups if methods is None or s["method"] in methods]
         md = "\n\n".join(to_markdown(t) for t in (*published_tables(),
-                                                   comparison_table(setups)))
+                                                   comparison_table(chosen)))
         (out / "published.md").write_text(md)
         parts.append(f"## Published numbers (other simulator versions, other attack suites)\n\n{md}")
     return "\n\n".join(parts)
