@@ -21,7 +21,7 @@ locked by the sweep running in it).
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import json
 import shutil
 import sys
@@ -170,13 +170,11 @@ def item_state(item: Item, live: Path = LIVE) -> str:
 
 
 def _paper_figs_module(name: str):
-    """``paper_figs/<name>.py`` as a module (paper_figs/ is a folder of scripts)."""
+    """``paper_figs/<name>.py`` as a module (paper_figs/ is a folder of scripts), imported by its
+    plain name as worst_case.py and robustness_table.py import ``tables``: one copy of each."""
     if str(PAPER_FIGS) not in sys.path:
-        sys.path.insert(0, str(PAPER_FIGS))  # worst_case.py imports tables
-    spec = importlib.util.spec_from_file_location(f"paper_figs_{name}", PAPER_FIGS / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+        sys.path.insert(0, str(PAPER_FIGS))
+    return importlib.import_module(name)
 
 
 def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
