@@ -61,10 +61,11 @@ LANES: dict[str, list[Item]] = {
     "a": [
         Item("hopper_v5", ("wocar-ppo",), "hopper_v5", "hopper_v5-wocar-ppo"),
         Item("hopper_v5_wocar_crown", ("wocar-ppo",), "hopper_v5_wocar_crown"),  # the paper's box
-        Item("ant_v5", SINGLES, "ant_v5-singles"),
         Item("walker2d_v5", ("wocar-ppo",), "walker2d_v5-wocar-ppo"),
         Item("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
         Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
+        # trained and under the cheap suite already; its 16 learned attacks after the robust methods
+        Item("ant_v5", SINGLES, "ant_v5-singles"),
     ],
     "b": [  # the robust methods of every environment first, then the single-seed methods
         Item("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5",
