@@ -41,6 +41,8 @@ from pathlib import Path
 from typing import Any
 
 from samdp.deep.attacks import REGISTRY, attack_names
+from samdp.deep.methods import get_method
+from samdp.deep.settings_doc import field_docs
 from samdp.deep.table import Table, to_latex, to_markdown
 from samdp.deep.table import cell as _cell
 
@@ -121,6 +123,31 @@ def _ms(d: dict[str, Any] | None) -> tuple[float, float] | None:
     return None if d is None else (float(d["mean"]), float(d["std"]))
 
 
+def grid_notes(setups: list[dict[str, Any]]) -> list[str]:
+    """What each training-grid setting named in a method label ("[key=value]") means: one note
+    per (method, key), from the method's config documentation (:mod:`samdp.deep.settings_doc`);
+    a method that is not registered (a toy sweep's) gets none."""
+    out, seen = [], set()
+    for s in setups:
+        for key in sorted(s.get("grid_point") or {}):
+            if (s["method"], key) in seen:
+                continue
+            seen.add((s["method"], key))
+            try:
+                docs = field_docs(get_method(s["method"]).load_trainer().config_cls)
+            except ValueError:
+                continue
+            if docs.get(key):
+                out.append(f"{key} ({METHOD_NAMES.get(s['method'], s['method'])}): {docs[key]}")
+    return out
+
+
+def _grid_caption(setups: list[dict[str, Any]]) -> str:
+    notes = grid_notes(setups)
+    return (" Settings in brackets (a training-grid point): " + " ".join(
+        n if n.endswith(".") else n + "." for n in notes)) if notes else ""
+
+
 def _missing_notes(setups: list[dict[str, Any]]) -> list[str]:
     out = []
     for s in setups:
@@ -198,7 +225,8 @@ def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
                f"(l_inf budget eps in normalised units: {eps_txt or 'n/a'}). In each row the "
                f"strongest (lowest) attack is bold. {_agents_caption(rows_in)}. "
                f"{_versions_caption(rows_in)}")
-    return Table(header, tuple(rows), caption, tuple(_missing_notes(rows_in)), "tab:opt_attack")
+    return Table(header, tuple(rows), caption + _grid_caption(rows_in),
+                 tuple(_missing_notes(rows_in)), "tab:opt_attack")
 
 
 def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Table:
@@ -229,7 +257,8 @@ def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
                f"(highest best-attack return) is bold, where two or more methods are measured. "
                f"{_agents_caption(rows_in)}. "
                f"{_versions_caption(rows_in)}")
-    return Table(header, tuple(rows), caption, tuple(_missing_notes(rows_in)), "tab:rob_model_res")
+    return Table(header, tuple(rows), caption + _grid_caption(rows_in),
+                 tuple(_missing_notes(rows_in)), "tab:rob_model_res")
 
 
 def _minutes(seconds: float | None) -> str:

@@ -14,6 +14,7 @@ Examples::
     python -m samdp.deep.attack --agent runs/hopper-ppo --attack optimal --steps 1000000 --out o
     python -m samdp.deep.attack --agent runs/hopper-ppo --attack rs --grid --out runs/atk/rs
     python -m samdp.deep.attack --agent A --attack critic --set steps=20 --out D
+    python -m samdp.deep.attack --attack paad --list-settings   # every setting and its meaning
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from .atomic_io import write_text_atomic
 from .cli_args import add_set_argument, coerce_fields, split_assignments
 from .threads import set_threads
 
-__all__ = ["main", "parse_overrides", "check_overrides"]
+__all__ = ["main", "parse_overrides", "check_overrides", "list_settings"]
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -66,8 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m samdp.deep.attack",
                                 description="Attack one agent's observations and evaluate it "
                                             "(ATLA paper protocol).")
-    p.add_argument("--agent", required=True,
-                   help="run directory, path to agent.pt, or pretrained:NAME")
+    p.add_argument("--agent", help="run directory, path to agent.pt, or pretrained:NAME "
+                                   "(required unless --list-settings)")
     p.add_argument("--attack", required=True, choices=attack_names())
     p.add_argument("--eps", type=float, default=None,
                    help="l_inf radius in normalised units (default: the env's, e.g. Hopper 0.075)")
@@ -89,18 +90,44 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the natural episodes (natural_mean is then null)")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of torch and of numpy's BLAS (default 1)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", help="output directory (required unless --list-settings)")
     p.add_argument("--resume", action="store_true",
                    help="reuse the points already finished in --out with the same request "
                         "(agent, attack settings, eps, episodes, seed) instead of running them "
                         "again")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar while a learned attack (optimal, paad) trains")
+    p.add_argument("--list-settings", action="store_true",
+                   help="print the attack's settings (defaults, --set applied) and what each "
+                        "means, then exit")
     return p
 
 
+def list_settings(attack: str, overrides: dict[str, Any] | None = None) -> str:
+    """The settings of ``attack`` (its defaults, ``overrides`` applied) with what each means, as
+    text (:func:`samdp.deep.settings_doc.format_settings`); ``ValueError`` for a bad override."""
+    from .attacks import get_attack
+    from .settings_doc import describe_settings, format_settings
+
+    cls = get_attack(attack).settings
+    if cls is None:
+        return f"attack {attack!r} takes no settings"
+    return format_settings(describe_settings(cls(**check_overrides(attack, overrides or {}))))
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.list_settings:
+        try:
+            print(list_settings(args.attack, parse_overrides(args.set)))
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        return 0
+    missing = [f"--{k}" for k in ("agent", "out") if getattr(args, k) is None]
+    if missing:
+        parser.error(f"the following arguments are required: {', '.join(missing)}")
 
     from .attack_run import check_attack, run_attack
     from .attacks import get_attack

@@ -27,8 +27,10 @@ Examples:
     python -m samdp.deep.train --env Hopper-v5 --method ppo --steps 2000000 --seed 0 --out runs/hp
     python -m samdp.deep.train --env Hopper-v5 --method ppo-lstm --set policy_lr=1e-3 --out runs/x
     python -m samdp.deep.train --resume runs/hp
+    python -m samdp.deep.train --env Walker2d-v5 --method wocar-ppo --list-settings
 
-The library calls behind it: samdp.deep.resolve_config and samdp.deep.train_agent.
+The library calls behind it: samdp.deep.resolve_config and samdp.deep.train_agent
+(--list-settings: samdp.deep.settings_doc.describe_settings of the resolved config).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from pathlib import Path
 from .atomic_io import DamagedFileError
 from .cli_args import add_set_argument, plain_text, split_assignments
 from .methods import method_names
+from .settings_doc import describe_settings, format_settings
 from .training import resolve_config, resume_config, train_agent
 
 __all__ = ["main", "build_parser", "config_from_args"]
@@ -58,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, help="threads of torch and of numpy's BLAS (default 1)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+    p.add_argument("--list-settings", action="store_true",
+                   help="print every config key with its resolved value (--env, --method, "
+                        "preset, --config and --set applied) and what it means, then exit")
     return p
 
 
@@ -72,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.list_settings:
+            print(format_settings(describe_settings(config_from_args(args))))
+            return 0
         if args.resume:
             out = Path(args.resume)
             cfg = resume_config(out, steps=args.steps, threads=args.threads)

@@ -298,3 +298,18 @@ def test_comparison_table_sets_ours_beside_the_paper_and_the_best_published(hand
     assert row[3]["value"] == (636.0, 9.0) and text[4] == "636"
     assert text[5] == "SA-PPO" and row[6]["value"] == (1076.0, 791.0)  # the higher worst case
     assert text[7] == "2400 (WocaR-PPO, WocaR Tab. 1)"  # WocaR's 2400-2600, by its lower end
+
+
+def test_a_training_grid_setting_in_a_method_label_is_explained_in_the_caption():
+    plain = setup("Hopper-v5", "wocar-ppo", 3600, {"rs": att(1400)})
+    boxed = {**setup("Hopper-v5", "wocar-ppo", 1500, {"rs": att(900)}),
+             "grid_point": {"wocar_eps": -1.0}, "setup": "Hopper-v5/wocar-ppo[wocar_eps=-1.0]"}
+    for make in (tables.table1, tables.table2):
+        t = make([plain, boxed])
+        labels = [c["text"] for row in t.rows for c in row]
+        assert "WocaR-PPO [wocar_eps=-1.0]" in labels
+        assert t.caption.count("wocar_eps (WocaR-PPO): l_inf radius") == 1
+        assert "Negative: attack_eps" in t.caption
+        assert "Settings in brackets" not in make([plain]).caption
+    toy = {**setup("Hopper-v5", "toy-method", 1, {"rs": att(1)}), "grid_point": {"k": 1}}
+    assert tables.grid_notes([toy]) == []  # an unregistered method: nothing to explain

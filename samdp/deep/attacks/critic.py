@@ -22,8 +22,15 @@ __all__ = ["CriticSettings", "CriticAttack"]
 
 @dataclass(frozen=True)
 class CriticSettings:
-    """Attributes: ``steps`` signed-gradient steps; ``step_eps`` step size in normalised units
-    (None: ``eps / steps``)."""
+    """Settings of the critic attack.
+
+    Attributes
+    ----------
+    steps : int
+        Signed-gradient steps down ``V(s_hat)`` (reference: 10).
+    step_eps : float or None
+        Step size in normalised units; None: ``eps / steps``.
+    """
 
     steps: int = 10
     step_eps: float | None = None

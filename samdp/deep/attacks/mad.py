@@ -30,8 +30,18 @@ __all__ = ["MADSettings", "MADAttack", "mad_objective"]
 
 @dataclass(frozen=True)
 class MADSettings:
-    """Attributes: ``steps`` signed steps; ``step_eps`` step size (None: ``eps / steps``);
-    ``noise`` SGLD noise on the gradient before the sign (reference: on)."""
+    """Settings of MAD.
+
+    Attributes
+    ----------
+    steps : int
+        Signed steps up the action-difference objective (reference: 10).
+    step_eps : float or None
+        Step size in normalised units; None: ``eps / steps``.
+    noise : bool
+        SGLD noise on the gradient before the sign, decaying over the steps (reference: on);
+        False: plain PGD from the same start.
+    """
 
     steps: int = 10
     step_eps: float | None = None

@@ -118,6 +118,8 @@ class AdversarySettings:
         ``select_seed + i``, kept apart from evaluation seeds) and return the strongest snapshot
         (selection over training time, a cheap stand-in for the paper's best-of-grid).
     select_episodes, select_seed : int
+        Held-out episodes per snapshot score, and the seed of the first (episode i resets with
+        ``select_seed + i``).
     train_seed : int or None
         Seed of the adversary's PPO (network init, exploration, environment resets); None: the
         seed passed to :func:`train_adversary` (the attack's). Independent adversaries of one

@@ -28,9 +28,19 @@ __all__ = ["SnoopingSettings", "record_episodes", "fit_imitator", "SnoopingAttac
 
 @dataclass(frozen=True)
 class SnoopingSettings:
-    """Attributes: ``episodes`` recorded victim episodes (the reference code: 50; the paper's appendix
-    says 100); ``epochs``, ``lr``, ``batch_size`` of the imitator regression (Adam, MSE);
-    ``mad`` the MAD settings run on the imitator."""
+    """Settings of the Snooping attack.
+
+    Attributes
+    ----------
+    episodes : int
+        Recorded natural episodes of the victim (the reference code: 50; the paper's appendix
+        says 100).
+    epochs, lr, batch_size : int, float, int
+        Epochs, Adam learning rate and batch size of the imitator's regression (MSE on the
+        victim's mean actions).
+    mad : MADSettings
+        The MAD settings run on the imitator.
+    """
 
     episodes: int = 50
     epochs: int = 30
