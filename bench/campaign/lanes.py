@@ -1,7 +1,7 @@
 """Run the four-environment benchmark's sweeps one after another, in lanes (one per core).
 
     python bench/campaign/lanes.py LANE [--live DIR] [--dry-run]
-    python bench/campaign/lanes.py --status     # every item's finished trials per stage, trainings under way
+    python bench/campaign/lanes.py --status     # every item's finished trials per stage, trainings under way or stopped
     python bench/campaign/lanes.py --publish    # complete items' results into paper_figs/
 
 Each lane is an ordered list of (sweep spec, setups, output folder) items, defined in
@@ -134,10 +134,12 @@ def print_status(live: Path = LIVE) -> None:
 def training_progress(out: Path) -> str:
     """``"  (training: Hopper-v5/sa-ppo seed 0 at 1.3M / 2M steps, about 20 min left)"`` for each
     unfinished training trial of the sweep folder ``out`` that has logged an iteration (the time
-    left at the run's average pace so far), else ``""``."""
+    left at the run's average pace so far), else ``""``; "stopped" instead of "training" for one
+    that no process runs now (it continues from its checkpoint when its lane reaches it)."""
+    from samdp.deep.sweep.trials import trial_running
     from samdp.deep.training import last_logged_row
 
-    parts = []
+    parts: dict[str, list[str]] = {"training": [], "stopped": []}
     for d in sorted((out / "trials").glob("*/run")):
         row = last_logged_row(d)
         if (d.parent / "done.json").exists() or row is None or not (d / "config.json").exists():
@@ -148,9 +150,10 @@ def training_progress(out: Path) -> str:
         if row.get("time_s") and steps > 0:  # at the run's average pace so far
             left_min = (c["total_steps"] - steps) * float(row["time_s"]) / steps / 60
             eta = f", about {left_min:.0f} min left"
-        parts.append(f"{c['env_id']}/{c['method']} seed {c['seed']} at {steps / 1e6:.1f}M / "
-                     f"{c['total_steps'] / 1e6:g}M steps{eta}")
-    return f"  (training: {'; '.join(parts)})" if parts else ""
+        state = "training" if trial_running(d.parent) else "stopped"
+        parts[state].append(f"{c['env_id']}/{c['method']} seed {c['seed']} at "
+                            f"{steps / 1e6:.1f}M / {c['total_steps'] / 1e6:g}M steps{eta}")
+    return "".join(f"  ({state}: {'; '.join(p)})" for state, p in parts.items() if p)
 
 
 def item_state(item: Item, live: Path = LIVE) -> str:

@@ -504,8 +504,16 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     (run / "config.json").write_text(json.dumps({"env_id": "Ant-v5", "method": "sa-ppo",
                                                  "seed": 0, "total_steps": 3_000_000}))
     (run / "log.csv").write_text("iteration,steps,time_s\n1,2048,1.0\n600,1228800,900.0\n")
-    assert lanes.training_progress(tmp_path / "x") == (
-        "  (training: Ant-v5/sa-ppo seed 0 at 1.2M / 3M steps, about 22 min left)")
+    from samdp.deep.sweep.trials import trial_lock, trial_running
+
+    assert not trial_running(run.parent)
+    assert lanes.training_progress(tmp_path / "x") == (  # no process holds its lock
+        "  (stopped: Ant-v5/sa-ppo seed 0 at 1.2M / 3M steps, about 22 min left)")
+    with trial_lock(run.parent):
+        assert trial_running(run.parent)
+        assert lanes.training_progress(tmp_path / "x") == (
+            "  (training: Ant-v5/sa-ppo seed 0 at 1.2M / 3M steps, about 22 min left)")
+    assert not trial_running(run.parent)  # released with its holder
     (run.parent / "done.json").write_text("{}")
     assert lanes.training_progress(tmp_path / "x") == ""
     lanes.LANES["c"] = [lanes.LANES["a"][0]]  # this module copy only

@@ -185,6 +185,26 @@ def trial_lock(trial_dir: Path, wait_s: float | None = None):
         os.close(fd)  # releases the lock
 
 
+def trial_running(trial_dir: Path) -> bool:
+    """Whether a live process holds ``trial_dir``'s :func:`trial_lock` now (False where
+    ``fcntl`` is missing). Takes no lock itself beyond an instant's shared test."""
+    try:
+        import fcntl
+    except ImportError:
+        return False
+    path = Path(trial_dir) / LOCK
+    if not path.exists():
+        return False
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # releases the test's shared lock
+    return False
+
+
 @functools.cache
 def cpu_description() -> str:
     """The CPU's model name and its widest vector extensions, e.g. ``"AMD EPYC; avx2 fma"``
