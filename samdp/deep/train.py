@@ -43,7 +43,7 @@ from .atomic_io import DamagedFileError
 from .cli_args import add_set_argument, plain_text, split_assignments
 from .methods import method_names
 from .settings_doc import describe_settings, format_settings
-from .training import resolve_config, resume_config, train_agent
+from .training import resolve_config, resume_config, run_config, train_agent
 
 __all__ = ["main", "build_parser", "config_from_args"]
 
@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     p.add_argument("--list-settings", action="store_true",
                    help="print every config key with its resolved value (--env, --method, "
-                        "preset, --config and --set applied) and what it means, then exit")
+                        "preset, --config and --set applied; with --resume DIR, that run's, "
+                        "finished or not) "
+                        "and what it means, then exit")
     return p
 
 
@@ -79,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.list_settings:
-            print(format_settings(describe_settings(config_from_args(args))))
+            cfg = (run_config(args.resume, steps=args.steps, threads=args.threads)
+                   if args.resume else config_from_args(args))
+            print(format_settings(describe_settings(cfg)))
             return 0
         if args.resume:
             out = Path(args.resume)

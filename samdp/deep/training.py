@@ -44,7 +44,7 @@ from .cli_args import coerce_fields
 from .config import config_from_dict, load_config_file, preset_path
 from .methods import get_method
 
-__all__ = ["resolve_config", "resume_config", "train_agent", "load_checkpoint", "CSV_FIELDS"]
+__all__ = ["resolve_config", "resume_config", "run_config", "train_agent", "load_checkpoint", "CSV_FIELDS"]
 
 CSV_FIELDS = ["iteration", "steps", "time_s", "fps", "ep_return", "ep_return_100", "ep_length",
               "episodes", "pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac", "std",
@@ -112,20 +112,19 @@ def resolve_config(env: str | None = None, method: str | None = None, *, steps: 
     return config_from_dict(cfg_cls, d, where="the merged configuration")
 
 
-def resume_config(out: str | Path, *, steps: int | None = None,
-                  threads: int | None = None) -> Any:
-    """The config of the run in ``out`` (its ``config.json``), with a new ``steps`` budget or
-    ``threads`` count; for :func:`train_agent` with ``resume=True``.
+def run_config(out: str | Path, *, steps: int | None = None, threads: int | None = None) -> Any:
+    """The config of the run in ``out`` (its ``config.json``, finished or not), with a new
+    ``steps`` budget or ``threads`` count.
 
     Raises
     ------
     ValueError
-        No run to resume there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
-        ``config.json``.
+        No ``config.json`` there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
+        one.
     """
     out = Path(out)
-    if not (out / "checkpoint.pt").exists() or not (out / "config.json").exists():
-        raise ValueError(f"{out}: no checkpoint.pt/config.json there, nothing to resume")
+    if not (out / "config.json").exists():
+        raise ValueError(f"{out}: no config.json there, not a run directory")
     d = read_json_checked(out / "config.json", what="run's config file",
                           remedy="Restore it from the sweep's spec (or re-create it with the "
                                  "run's settings) and resume again, or start a new run.")
@@ -138,6 +137,23 @@ def resume_config(out: str | Path, *, steps: int | None = None,
         d["threads"] = threads
     spec = get_method(d.get("method", "ppo"))
     return config_from_dict(spec.load_trainer().config_cls, d, where=str(out / "config.json"))
+
+
+def resume_config(out: str | Path, *, steps: int | None = None,
+                  threads: int | None = None) -> Any:
+    """The config of the unfinished run in ``out`` (:func:`run_config`), for
+    :func:`train_agent` with ``resume=True``.
+
+    Raises
+    ------
+    ValueError
+        No run to resume there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
+        ``config.json``.
+    """
+    out = Path(out)
+    if not (out / "checkpoint.pt").exists() or not (out / "config.json").exists():
+        raise ValueError(f"{out}: no checkpoint.pt/config.json there, nothing to resume")
+    return run_config(out, steps=steps, threads=threads)
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -111,3 +111,19 @@ def test_attack_list_settings_needs_no_agent(capsys):
         attack_cli.main(["--attack", "mad"])
     assert e.value.code == 2
     assert "required: --agent, --out" in capsys.readouterr().err
+
+
+def test_train_list_settings_of_a_run_directory_reads_its_config(tmp_path, capsys):
+    import json
+
+    from samdp.deep.training import resolve_config, run_config
+
+    cfg = resolve_config("Hopper-v5", "sa-ppo", steps=8192, seed=7)
+    (tmp_path / "config.json").write_text(json.dumps(dataclasses.asdict(cfg)))
+    assert run_config(tmp_path) == cfg  # a finished run (no checkpoint.pt) has its settings too
+    assert train_cli.main(["--resume", str(tmp_path), "--list-settings", "--steps", "4096"]) == 0
+    out = capsys.readouterr().out
+    assert "seed = 7  (int)" in out and "total_steps = 4096  (int)" in out
+    assert "method = 'sa-ppo'" in out
+    with pytest.raises(ValueError, match="no config.json there"):
+        run_config(tmp_path / "nothing")
