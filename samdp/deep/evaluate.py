@@ -102,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--steps", type=int, help="training budget of the learned attacks")
     a.add_argument("--grid", action="store_true", help="scan attack hyperparameters")
     add_set_argument(a, "ATTACK.KEY=VALUE: a setting of one attack of --attacks (e.g. "
-                        "mad.steps=20 rs.iterations=5), checked before any episode runs")
+                        "mad.steps=20 rs.iterations=5), checked before any episode runs; "
+                        "python -m samdp.deep.attack --attack NAME --list-settings lists them")
     args = p.parse_args(argv)
     if args.attacks:
         return _attack_main(p, args)
