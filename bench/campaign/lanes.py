@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from samdp.deep.sweep.backends import make_backend
-from samdp.deep.sweep.runner import run_sweep, select_setups, stop_on_sigint, sweep_progress
+from samdp.deep.sweep.runner import (remaining_trials, run_sweep, select_setups, stop_on_sigint,
+                                     sweep_progress)
 from samdp.deep.sweep.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,13 +67,15 @@ LANES: dict[str, list[Item]] = {
         Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
         # trained and under the cheap suite already; its 16 learned attacks after the robust methods
         Item("ant_v5", SINGLES, "ant_v5-singles"),
+        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
     ],
-    "b": [  # the robust methods of every environment first, then the single-seed methods
+    # the robust methods of every environment first, then the single-seed methods; the lanes'
+    # totals (--status) about equal
+    "b": [
         Item("halfcheetah_v5", ("atla-ppo-lstm-sa",), "halfcheetah_v5",
              "halfcheetah_v5-atla-ppo-lstm-sa"),
         Item("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
         Item("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
-        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
         Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
         Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
     ],
@@ -123,12 +126,81 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
 
 
 def print_status(live: Path = LIVE) -> None:
-    """Per lane and item: finished / planned trials of each stage (read from ``live``)."""
+    """Per lane and item: finished / planned trials of each stage (read from ``live``), the
+    hours of work left (:func:`hours_left`); then each lane's total."""
+    measured = measured_minutes(live)
+    totals = {}
     for lane, items in LANES.items():
-        for spec_name, only, out_name, _ in items:
-            prog = sweep_progress(item_spec(spec_name), Path(live) / out_name, list(only))
+        total, unknown = 0.0, 0
+        for item in items:
+            out = Path(live) / item.out
+            prog = sweep_progress(item_spec(item.spec), out, list(item.only))
             cells = "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
-            print(f"{lane}  {out_name:<34} {cells}{training_progress(Path(live) / out_name)}")
+            hours, n_unknown = hours_left(item, live, measured)
+            total, unknown = total + hours, unknown + n_unknown
+            left = (f"  ~{hours:.1f} h" if hours else "") + (
+                f" + {n_unknown} unmeasured" if n_unknown else "")
+            print(f"{lane}  {item.out:<34} {cells}{left}{training_progress(out)}")
+        totals[lane] = (total, unknown)
+    for lane, (total, unknown) in totals.items():
+        extra = f" (+ {unknown} trials without a measured peer)" if unknown else ""
+        print(f"lane {lane}: about {total:.1f} h of work left{extra}, estimated from the times "
+              f"of the finished trials")
+
+
+def _trial_key(params: dict) -> tuple[str, str, str, str]:
+    """(type, env, method, attack) of a trial's parameters."""
+    method = params.get("method") or params["setup"].split("/", 1)[1].split("[", 1)[0]
+    return params["type"], params["env"], method, str(params.get("attack", ""))
+
+
+def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
+    """Minutes of every finished trial in every folder of ``live``, by (type, env, method,
+    attack) and by its coarser keys (type, env, attack) and (type, attack): a training's from its
+    log (every part of a resumed run), an attack's from its record."""
+    from samdp.deep.training import logged_training_time
+
+    out: dict[tuple[str, ...], list[float]] = {}
+    for done in sorted(Path(live).glob("*/trials/*/done.json")):
+        try:
+            rec = json.loads(done.read_text())
+            kind, env, method, attack = _trial_key(rec["params"])
+        except (ValueError, KeyError, IndexError):
+            continue
+        s = logged_training_time(done.parent / "run") if kind == "train" else None
+        s = s if s is not None else rec.get("elapsed_s")
+        if s is None:
+            continue
+        for key in ((kind, env, method, attack), (kind, env, attack), (kind, attack)):
+            out.setdefault(key, []).append(float(s) / 60)
+    return out
+
+
+def hours_left(item: Item, live: Path = LIVE,
+               measured: dict[tuple[str, ...], list[float]] | None = None) -> tuple[float, int]:
+    """Estimated hours of work left in ``item`` and the number of its unfinished trials with
+    no finished trial to go by: each unfinished trial costs the median minutes of the finished
+    trials of its kind (same environment, method and attack; else same environment and attack;
+    else same attack), a training under way the time left at its own pace."""
+    from samdp.deep.training import last_logged_row
+
+    measured = measured_minutes(live) if measured is None else measured
+    out = Path(live) / item.out
+    minutes, unknown = 0.0, 0
+    for t in remaining_trials(item_spec(item.spec), out, list(item.only)):
+        kind, env, method, attack = _trial_key(t.params)
+        row = last_logged_row(out / "trials" / t.id / "run") if kind == "train" else None
+        if row and float(row["steps"]) > 0 and row.get("time_s"):
+            steps = float(row["steps"])
+            minutes += (t.params["steps"] - steps) * float(row["time_s"]) / steps / 60
+            continue
+        keys = ((kind, env, method, attack), (kind, env, attack), (kind, attack))
+        peers = next((measured[k] for k in keys if measured.get(k)), None)
+        if peers is None:
+            unknown += 1
+        else:
+            minutes += sorted(peers)[len(peers) // 2]
+    return minutes / 60, unknown
 
 
 def training_progress(out: Path) -> str:

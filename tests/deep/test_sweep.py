@@ -410,6 +410,28 @@ def test_progress_counts_the_finished_trials_of_each_stage(tmp_path):
     assert sweep_progress(spec, tmp_path, ["ppo"])["learned"] == (2, 1)
 
 
+def test_remaining_trials_are_the_unfinished_ones_of_each_stage(tmp_path):
+    from collections import Counter
+
+    from samdp.deep.sweep.runner import remaining_trials
+
+    spec = parse_spec(toy_spec())
+
+    def left(only=None):
+        return Counter(t.stage for t in remaining_trials(spec, tmp_path, only))
+
+    assert left() == {"train": 6, "attack": 24, "learned": 4}  # learned: on a stand-in agent
+    run_sweep(spec, tmp_path, InlineBackend(), progress=False, only=["ppo"])
+    assert left(["ppo"]) == {} and left() == {"train": 3, "attack": 12, "learned": 2}
+    learned = next(d for d in (tmp_path / "trials").iterdir()
+                   if json.loads((d / "spec.json").read_text())["stage"] == "learned")
+    (learned / "done.json").unlink()
+    (gone,) = remaining_trials(spec, tmp_path, ["ppo"])
+    assert gone.stage == "learned"
+    assert gone.params["attack"] == json.loads((learned / "spec.json").read_text())["params"][
+        "attack"]
+
+
 def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, capsys):
     """optimal-memory / paad-memory beside optimal / paad: planned on an LSTM agent only (on an
     MLP agent they equal the memoryless attacks), and counted and reported as such."""
@@ -495,9 +517,13 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     lanes.check_lanes()  # raises on a missing spec, an unmatched setup, a folder used twice
     assert lanes.main(["--status", "--live", str(tmp_path)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert len(out) == sum(len(v) for v in lanes.LANES.values())
-    assert all(" 0/" in line for line in out)  # nothing finished in an empty folder
+    items, totals = out[:-len(lanes.LANES)], out[-len(lanes.LANES):]
+    assert len(items) == sum(len(v) for v in lanes.LANES.values())
+    assert all(" 0/" in line for line in items)  # nothing finished in an empty folder
+    assert all(line.endswith(" unmeasured") for line in items)  # nothing measured to go by
     assert not any("training:" in line for line in out)
+    assert [t.split(":")[0] for t in totals] == [f"lane {k}" for k in lanes.LANES]
+    assert all("about 0.0 h of work left (+ " in t for t in totals)
     # an unfinished training trial that has logged: its steps; a finished one: nothing
     run = tmp_path / "x" / "trials" / "t1" / "run"
     run.mkdir(parents=True)
@@ -516,6 +542,26 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     assert not trial_running(run.parent)  # released with its holder
     (run.parent / "done.json").write_text("{}")
     assert lanes.training_progress(tmp_path / "x") == ""
+    # the work left: a finished peer's minutes for each unfinished trial of its kind, a
+    # training under way at its own pace
+    item = lanes.Item("walker2d_v5", ("wocar-ppo",), "w")
+    assert lanes.hours_left(item, tmp_path) == (0.0, 3 + 15 + 4)
+    peer = tmp_path / "other" / "trials" / "p"
+    (peer / "run").mkdir(parents=True)
+    (peer / "done.json").write_text(json.dumps({"params": {
+        "type": "train", "env": "Walker2d-v5", "method": "wocar-ppo",
+        "setup": "Walker2d-v5/wocar-ppo"}, "elapsed_s": 60.0}))
+    (peer / "run" / "log.csv").write_text("iteration,steps,time_s\n1,2048,3000.0\n")
+    assert lanes.measured_minutes(tmp_path)[("train", "Walker2d-v5", "wocar-ppo", "")] == [50.0]
+    hours, unknown = lanes.hours_left(item, tmp_path)
+    assert unknown == 15 + 4 and hours == pytest.approx(3 * 50 / 60)
+    first = next(t for t in lanes.remaining_trials(lanes.item_spec("walker2d_v5"),
+                                                   tmp_path / "w", ["wocar-ppo"]))
+    run_dir = tmp_path / "w" / "trials" / first.id / "run"
+    run_dir.mkdir(parents=True)
+    (run_dir / "log.csv").write_text("iteration,steps,time_s\n1,500000,600.0\n")  # 1/4 in 10 min
+    hours, _ = lanes.hours_left(item, tmp_path)
+    assert hours == pytest.approx((2 * 50 + 30) / 60)
     lanes.LANES["c"] = [lanes.LANES["a"][0]]  # this module copy only
     with pytest.raises(ValueError, match="several items"):
         lanes.check_lanes()

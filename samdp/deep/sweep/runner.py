@@ -726,6 +726,39 @@ def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None 
             "learned": (_n_learned(spec, trains), n_done(learned))}
 
 
+def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
+                     ) -> list[Trial]:
+    """The trials of the sweep in ``out`` (setups matched by ``only``) that have no
+    ``done.json`` yet, read without running anything: training, suite and learned-attack trials
+    (for estimating the work left).
+
+    The learned attacks run on the agent a setup's selection picks, known only once its suite
+    is done: they are returned as stand-ins planned on the setup's first agent (same
+    environment, method, attacks and parameters; another trial id where another agent is
+    picked), less as many of each attack and parameters as are finished on any of its agents.
+    """
+    out, wanted = Path(out), select_setups(spec, only)
+    trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
+
+    def done(t: Trial) -> bool:
+        return (out / "trials" / t.id / "done.json").exists()
+
+    left = [t for t in (*trains, *attacks) if not done(t)]
+    on = trains if spec.learned_on == "all" else [g[0] for g in _group(trains).values()]
+    for agent in on:
+        same = [a for t in trains if t.params["setup"] == agent.params["setup"]
+                for a in attack_trials(spec, t, spec.learned, "learned") if done(a)]
+        finished = [json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
+                    for a in same]
+        for a in attack_trials(spec, agent, spec.learned, "learned"):
+            key = json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
+            if key in finished:
+                finished.remove(key)
+            else:
+                left.append(a)
+    return left
+
+
 def stop_on_sigint() -> None:
     """Make SIGINT raise KeyboardInterrupt even where it was ignored at start (a job started in
     the background by a non-interactive shell inherits SIGINT ignored): ``kill -INT`` then stops a
