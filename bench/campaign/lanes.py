@@ -1,7 +1,7 @@
 """Run the four-environment benchmark's sweeps one after another, in lanes (one per core).
 
     python bench/campaign/lanes.py LANE [--live DIR] [--dry-run]
-    python bench/campaign/lanes.py --status     # every item's finished trials per stage, trainings under way or stopped
+    python bench/campaign/lanes.py --status     # trials done per stage, trainings, hours of work left
     python bench/campaign/lanes.py --publish    # complete items' results into paper_figs/
 
 Each lane is an ordered list of (sweep spec, setups, output folder) items, defined in
@@ -30,8 +30,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from samdp.deep.sweep.backends import make_backend
-from samdp.deep.sweep.runner import (remaining_trials, run_sweep, select_setups, stop_on_sigint,
-                                     sweep_progress)
+from samdp.deep.sweep.runner import remaining_trials, run_sweep, select_setups, stop_on_sigint, sweep_progress
 from samdp.deep.sweep.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
