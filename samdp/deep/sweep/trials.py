@@ -186,8 +186,9 @@ def trial_lock(trial_dir: Path, wait_s: float | None = None):
 
 
 def trial_running(trial_dir: Path) -> bool:
-    """Whether a live process holds ``trial_dir``'s :func:`trial_lock` now (False where
-    ``fcntl`` is missing). Takes no lock itself beyond an instant's shared test."""
+    """Whether a live process holds ``trial_dir``'s :func:`trial_lock` now (a process of this
+    machine, or of another one sharing the folder where the file system passes ``flock`` on;
+    False where ``fcntl`` is missing). Takes no lock itself beyond an instant's shared test."""
     try:
         import fcntl
     except ImportError:
