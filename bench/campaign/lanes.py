@@ -189,9 +189,9 @@ def hours_left(item: Item, live: Path = LIVE,
     for t in remaining_trials(item_spec(item.spec), out, list(item.only)):
         kind, env, method, attack = _trial_key(t.params)
         row = last_logged_row(out / "trials" / t.id / "run") if kind == "train" else None
-        if row and float(row["steps"]) > 0 and row.get("time_s"):
-            steps = float(row["steps"])
-            minutes += (t.params["steps"] - steps) * float(row["time_s"]) / steps / 60
+        at_pace = _minutes_left_at_pace(row, t.params["steps"]) if row else None
+        if at_pace is not None:
+            minutes += at_pace
             continue
         keys = ((kind, env, method, attack), (kind, env, attack), (kind, attack))
         peers = next((measured[k] for k in keys if measured.get(k)), None)
@@ -200,6 +200,15 @@ def hours_left(item: Item, live: Path = LIVE,
         else:
             minutes += sorted(peers)[len(peers) // 2]
     return minutes / 60, unknown
+
+
+def _minutes_left_at_pace(row: dict[str, str], total_steps: int) -> float | None:
+    """Minutes a training needs to reach ``total_steps`` at its average pace so far (``row``:
+    its last log row), or None when the row has no steps or time to go by."""
+    steps = float(row["steps"])
+    if not row.get("time_s") or steps <= 0:
+        return None
+    return (total_steps - steps) * float(row["time_s"]) / steps / 60
 
 
 def training_progress(out: Path) -> str:
@@ -217,10 +226,8 @@ def training_progress(out: Path) -> str:
             continue
         steps = float(row["steps"])
         c = json.loads((d / "config.json").read_text())
-        eta = ""
-        if row.get("time_s") and steps > 0:  # at the run's average pace so far
-            left_min = (c["total_steps"] - steps) * float(row["time_s"]) / steps / 60
-            eta = f", about {left_min:.0f} min left"
+        left_min = _minutes_left_at_pace(row, c["total_steps"])
+        eta = "" if left_min is None else f", about {left_min:.0f} min left"
         state = "training" if trial_running(d.parent) else "stopped"
         parts[state].append(f"{c['env_id']}/{c['method']} seed {c['seed']} at "
                             f"{steps / 1e6:.1f}M / {c['total_steps'] / 1e6:g}M steps{eta}")

@@ -709,6 +709,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _has_done(out: Path, t: Trial) -> bool:
+    """Whether trial ``t`` of the sweep in ``out`` has finished (its ``done.json`` is there)."""
+    return (out / "trials" / t.id / "done.json").exists()
+
+
 def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
                    ) -> dict[str, tuple[int, int]]:
     """``{stage: (planned, finished)}`` of the sweep in ``out`` (of the setups matched by
@@ -719,7 +724,7 @@ def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None 
     trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
 
     def n_done(trials: list[Trial]) -> int:
-        return sum(1 for t in trials if (out / "trials" / t.id / "done.json").exists())
+        return sum(1 for t in trials if _has_done(out, t))
 
     learned = [a for t in trains for a in attack_trials(spec, t, spec.learned, "learned")]
     return {"train": (len(trains), n_done(trains)), "attack": (len(attacks), n_done(attacks)),
@@ -740,18 +745,16 @@ def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | Non
     out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
 
-    def done(t: Trial) -> bool:
-        return (out / "trials" / t.id / "done.json").exists()
+    def what(a: Trial) -> str:  # a learned trial less its agent
+        return json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
 
-    left = [t for t in (*trains, *attacks) if not done(t)]
+    left = [t for t in (*trains, *attacks) if not _has_done(out, t)]
     on = trains if spec.learned_on == "all" else [g[0] for g in _group(trains).values()]
     for agent in on:
-        same = [a for t in trains if t.params["setup"] == agent.params["setup"]
-                for a in attack_trials(spec, t, spec.learned, "learned") if done(a)]
-        finished = [json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
-                    for a in same]
+        finished = [what(a) for t in trains if t.params["setup"] == agent.params["setup"]
+                    for a in attack_trials(spec, t, spec.learned, "learned") if _has_done(out, a)]
         for a in attack_trials(spec, agent, spec.learned, "learned"):
-            key = json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
+            key = what(a)
             if key in finished:
                 finished.remove(key)
             else:
