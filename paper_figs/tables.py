@@ -26,10 +26,12 @@ PPO's natural and worst-case return beside the paper's, and our most robust meth
 beside the best published one.
 
 A third table gives the run times beside Table 1 (each agent's training minutes, each attack's
-minutes on the selected agent).
+minutes on the selected agent), a fourth every trial of the attacks run as several trials on the
+selected agent (the learned attacks' adversary seeds; read from ``results.jsonl``): Table 1 keeps
+the strongest, this one shows how far apart they are.
 
-Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex``, ``times.md`` (and
-``published.md``) into ``--out-dir`` and prints the markdown.
+Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex``, ``times.md``, ``runs.md``
+(and ``published.md``) into ``--out-dir`` and prints the markdown.
 """
 
 from __future__ import annotations
@@ -43,12 +45,14 @@ from typing import Any
 from samdp.deep.attacks import REGISTRY, attack_names
 from samdp.deep.methods import get_method
 from samdp.deep.settings_doc import field_docs
+from samdp.deep.sweep.runner import read_results
 from samdp.deep.table import Table, to_latex, to_markdown
 from samdp.deep.table import cell as _cell
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
-           "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table"]
+           "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table",
+           "attack_runs", "table_runs"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -293,6 +297,69 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
+def attack_runs(dirs: list[str | Path], setups: list[dict[str, Any]]
+                ) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """Every trial of every attack on each setup's selected agent, read from the sweeps'
+    ``results.jsonl`` (:func:`samdp.deep.sweep.runner.read_results`; trial ids are
+    content-addressed, so the sweeps' results merge): ``{setup: {attack: [{"params", "mean",
+    "std", "elapsed_s"}, ...]}}`` in results order. A directory without ``results.jsonl`` adds
+    nothing."""
+    records: dict[str, dict[str, Any]] = {}
+    for d in dirs:
+        if (Path(d) / "results.jsonl").exists():
+            records.update(read_results(d))
+    out: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for s in setups:
+        sel = (s.get("selected") or {}).get("id")
+        for r in records.values():
+            p = r["params"]
+            if sel is None or p.get("type") != "attack" or p.get("agent") != sel:
+                continue
+            a = r["result"]["attack"]
+            out.setdefault(s["setup"], {}).setdefault(p["attack"], []).append(
+                {"params": p.get("params") or {}, "mean": float(a["mean"]),
+                 "std": float(a["std"]), "elapsed_s": r.get("elapsed_s")})
+    return out
+
+
+def _run_label(params: dict[str, Any], varying: list[str]) -> str:
+    if varying == ["train_seed"]:
+        return f"seed {params['train_seed']}"
+    return ", ".join(f"{k}={params.get(k)}" for k in varying) or "run"
+
+
+def table_runs(setups: list[dict[str, Any]], runs: dict[str, dict[str, list[dict[str, Any]]]],
+               methods: list[str] | None = None) -> Table:
+    """Each attack that ran as several trials on a row's selected agent (a learned attack's
+    adversary training seeds): every trial's return, the strongest (what Table 1 reports, bold)
+    and the gap between the weakest and the strongest trial."""
+    rows = []
+    for s in setups:
+        if methods is not None and s["method"] not in methods:
+            continue
+        by_attack = runs.get(s["setup"], {})
+        for name in attack_columns(set(by_attack)):
+            rs = by_attack[name]
+            if len(rs) < 2:
+                continue
+            keys = sorted({k for r in rs for k in r["params"]})
+            varying = [k for k in keys if len({json.dumps(r["params"].get(k), sort_keys=True)
+                                               for r in rs}) > 1]
+            low = min(rs, key=lambda r: r["mean"])
+            text = "; ".join(f"{_run_label(r['params'], varying)}: {r['mean']:.0f} +- "
+                             f"{r['std']:.0f}" for r in rs)
+            rows.append((_cell(s["env"]), _cell(method_label(s)), _cell(attack_label(name)),
+                         _cell(text), _cell("n/a", (low["mean"], low["std"])),
+                         _cell(f"{max(r['mean'] for r in rs) - low['mean']:.0f}")))
+    caption = ("Attacks run as several trials on a row's selected agent (a learned attack: one "
+               "adversary per training seed): every trial's mean +- std return over the "
+               "evaluation episodes, the strongest (lowest: the one Tables 1 and 2 report) and "
+               "the gap between the weakest and the strongest trial's mean, how far one "
+               "adversary's figure can be from the strongest one found.")
+    return Table(("Env.", "Method", "Attack", "Trials", "Strongest", "Gap"), tuple(rows),
+                 caption, (), "tab:attack_runs")
+
+
 def shipped_sweeps(root: Path = HERE) -> list[Path]:
     """The sweep result directories shipped under ``root`` (those with a ``summary.json``)."""
     return sorted(p.parent for p in root.glob("*/summary.json"))
@@ -359,9 +426,9 @@ class NoData(ValueError):
 
 def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str] | None = None,
                  published: bool = True) -> str:
-    """Write ``table1.md/.tex``, ``table2.md/.tex``, ``times.md`` (and, with ``published``,
-    ``published.md``) of the sweeps in ``dirs`` into ``out_dir``; returns the markdown of all of
-    them, headed. Raises :class:`NoData` when the directories hold no setup."""
+    """Write ``table1.md/.tex``, ``table2.md/.tex``, ``times.md``, ``runs.md`` (and, with
+    ``published``, ``published.md``) of the sweeps in ``dirs`` into ``out_dir``; returns the
+    markdown of all of them, headed. Raises :class:`NoData` when the directories hold no setup."""
     setups, notes = load_setups(list(dirs))
     if not setups:
         raise NoData("; ".join(notes) or "the sweeps hold no setups")
@@ -378,6 +445,9 @@ def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str]
     md = to_markdown(table_times(setups, methods))
     (out / "times.md").write_text(md)
     parts.append(f"## Run times\n\n{md}")
+    md = to_markdown(table_runs(setups, attack_runs(list(dirs), setups), methods))
+    (out / "runs.md").write_text(md)
+    parts.append(f"## Every adversary of the learned attacks\n\n{md}")
     if published:
         chosen = [s for s in setups if methods is None or s["method"] in methods]
         md = "\n\n".join(to_markdown(t) for t in (*published_tables(),

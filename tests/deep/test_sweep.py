@@ -17,7 +17,7 @@ import yaml
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
 from samdp.deep.sweep.plan import Trial, train_trials
-from samdp.deep.sweep.runner import main, run_sweep, summary_from_results, sweep_progress
+from samdp.deep.sweep.runner import main, read_results, run_sweep, summary_from_results, sweep_progress
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
 from samdp.deep.sweep.trials import attempts, cpu_description
@@ -629,6 +629,11 @@ def test_summary_rebuilt_from_the_results_alone_equals_the_sweeps(tmp_path, caps
     other = parse_spec(toy_spec(seeds=[7]))
     with pytest.raises(SpecError, match="not trials of sweep"):
         summary_from_results(other, tmp_path)
+    with (tmp_path / "results.jsonl").open("a") as f:
+        f.write('{"id": "torn", "params": {}\n')  # a line cut short
+    n = len((tmp_path / "results.jsonl").read_text().splitlines())
+    with pytest.raises(ValueError, match=rf"results.jsonl:{n}: not a trial result"):
+        read_results(tmp_path)
 
 
 def test_ray_backend_without_ray_says_which_extra(monkeypatch):

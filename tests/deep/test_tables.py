@@ -137,9 +137,34 @@ def test_tables_from_a_toy_sweep(tmp_path, capsys):
         most = max(ss, key=lambda s: s["best_attack"]["mean"])
         bold = [r[3]["text"] for r in t2.rows if r[0]["text"] == env and r[5]["bold"]]
         assert bold == [tables.method_label(most)]
-    for f in ("table1.md", "table1.tex", "table2.md", "table2.tex", "times.md"):
+    for f in ("table1.md", "table1.tex", "table2.md", "table2.tex", "times.md", "runs.md"):
         assert (tmp_path / "t" / f).stat().st_size > 0
     assert "## Table 2" in capsys.readouterr().out
+
+
+def test_runs_table_lists_every_trial_of_an_attack_on_the_selected_agent(tmp_path):
+    out = tmp_path / "sweep"
+    assert run_sweep(load_spec(REPO / "tests" / "deep" / "specs" / "toy.yaml"), out,
+                     InlineBackend(), progress=False).complete
+    setups = tables.load_setups([out])[0]
+    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    t = tables.table_runs(setups, tables.attack_runs([out], setups))
+    assert t.header == ("Env.", "Method", "Attack", "Trials", "Strongest", "Gap")
+    rows = {(r[0]["text"], r[1]["text"], r[2]["text"]): r for r in t.rows}
+    for s in setups:
+        sel = s["selected"]["id"]
+        for name, n_trials in (("rs", 4), ("optimal", 2)):  # the toy spec's grids
+            means = [x["result"]["attack"]["mean"] for x in lines
+                     if x["params"]["type"] == "attack" and x["params"]["agent"] == sel
+                     and x["params"]["attack"] == name]
+            assert len(means) == n_trials
+            r = rows[(s["env"], tables.method_label(s), tables.attack_label(name))]
+            assert r[3]["text"].count(";") == n_trials - 1
+            assert r[4]["value"][0] == min(means) == s["attacks"][name]["mean"]
+            assert r[5]["text"] == f"{max(means) - min(means):.0f}"
+        opt = rows[(s["env"], tables.method_label(s), tables.attack_label("optimal"))]
+        assert opt[3]["text"].startswith("policy_lr=0.0001: ")
+    assert len(t.rows) == 2 * len(setups)  # single-trial attacks (random, paad, ...) have no row
 
 
 def test_a_setup_shared_by_two_sweeps_comes_from_the_one_with_data(tmp_path):

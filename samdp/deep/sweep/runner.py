@@ -79,8 +79,8 @@ from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
 __all__ = ["SweepResult", "SweepLock", "run_sweep", "select_setups", "summarize",
-           "summary_from_results", "sweep_progress", "stop_on_sigint", "main", "build_parser",
-           "default_out"]
+           "summary_from_results", "read_results", "sweep_progress", "stop_on_sigint", "main",
+           "build_parser", "default_out"]
 
 STAGES = ("train", "attack", "learned")
 
@@ -481,6 +481,33 @@ def _learned_trials(spec: SweepSpec, ready: list[Trial], selection: dict[str, An
     return [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
 
 
+def read_results(out: str | Path) -> dict[str, dict[str, Any]]:
+    """The finished trials recorded in ``out/results.jsonl``, by trial id: each a record
+    ``{"id", "status": "ok", "params", "result", "elapsed_s"}`` as a trial's ``done.json``
+    holds it (``elapsed_s``: the trial's wall-clock seconds, None where not recorded).
+
+    Raises
+    ------
+    FileNotFoundError
+        Without ``results.jsonl``.
+    ValueError
+        On a line that is not a JSON object with ``id``, ``params`` and ``result``.
+    """
+    path = Path(out) / "results.jsonl"
+    records = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            x = json.loads(line)
+            rec = {"id": x["id"], "status": "ok", "params": x["params"], "result": x["result"],
+                   "elapsed_s": x.get("elapsed_s")}
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise ValueError(f"{path}:{n}: not a trial result ({e})") from e
+        records[rec["id"]] = rec
+    return records
+
+
 def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
     """The summary of the sweep of ``spec`` in ``out`` rebuilt from its ``results.jsonl`` alone
     (a shipped sweep folder keeps its results, not its trial directories), with the selection
@@ -496,10 +523,7 @@ def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
         When a result is not a trial of ``spec`` (the folder holds another sweep).
     """
     out = Path(out)
-    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()
-             if x.strip()]
-    records = {x["id"]: {"id": x["id"], "status": "ok", "params": x["params"],
-                         "result": x["result"], "elapsed_s": x.get("elapsed_s")} for x in lines}
+    records = read_results(out)
     old: dict[str, Any] = {}
     if (out / "summary.json").exists():
         old = read_json_checked(out / "summary.json", what="sweep summary", remedy="")
