@@ -28,6 +28,8 @@ PAPER_FIGS = ROOT / "paper_figs"
 sys.path.insert(0, str(PAPER_FIGS))
 import tables  # noqa: E402  (paper_figs/tables.py: a folder of scripts, not a package)
 
+from samdp.deep.sweep.runner import read_results  # noqa: E402
+
 BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
          "from the shipped sweep results; not edited by hand -->")
 END = "<!-- end of the robustness table -->"
@@ -51,19 +53,16 @@ def find_setup(source: dict[str, str], sweeps: list[Path]) -> tuple[dict[str, An
                      f"(searched {', '.join(str(d) for d in sweeps) or 'nothing'})")
 
 
-def seed_returns(sweep_dir: Path, agent_id: str) -> dict[str, dict[int, float]]:
-    """``{attack: {adversary train_seed: mean return}}`` of the learned-attack trials on the agent
-    (the lowest over any other parameter of the same seed)."""
+def seed_returns(sweep_dir: Path, setup: dict[str, Any]) -> dict[str, dict[int, float]]:
+    """``{attack: {adversary train_seed: mean return}}`` of the attack trials on the setup's
+    selected agent (:func:`tables.attack_runs`; the lowest over any other parameter of the same
+    seed, seed 0 for a trial without one)."""
     out: dict[str, dict[int, float]] = {}
-    for line in (sweep_dir / "results.jsonl").read_text().splitlines():
-        r = json.loads(line)
-        p = r.get("params", {})
-        if r.get("stage") != "learned" or p.get("agent") != agent_id:
-            continue
-        seed = int(p.get("params", {}).get("train_seed", 0))
-        mean = float(r["result"]["attack"]["mean"])
-        d = out.setdefault(p["attack"], {})
-        d[seed] = min(mean, d.get(seed, mean))
+    for attack, runs in tables.attack_runs([sweep_dir], [setup]).get(setup["setup"], {}).items():
+        d = out.setdefault(attack, {})
+        for r in runs:
+            seed = int(r["params"].get("train_seed", 0))
+            d[seed] = min(r["mean"], d.get(seed, r["mean"]))
     return out
 
 
@@ -72,8 +71,7 @@ def check_identity(agent_dir: Path, sweep_dir: Path, trial: str) -> None:
     ``sweep_dir`` recorded (its ``agent_digest``, a hash of the weights and normaliser)."""
     from samdp.deep.policy import agent_digest, load_agent
 
-    rec = next((json.loads(x) for x in (sweep_dir / "results.jsonl").read_text().splitlines()
-                if json.loads(x).get("id") == trial), None)
+    rec = read_results(sweep_dir).get(trial)
     want = None if rec is None else rec["result"].get("agent_digest")
     have = agent_digest(load_agent(Path(agent_dir) / "agent.pt"))
     if want != have:
@@ -89,7 +87,7 @@ def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIG
     for name, source in shipped_sources(pretrained).items():
         st, d = find_setup(source, sweeps)
         check_identity(Path(pretrained) / name, d, source["trial"])
-        rows.append((name, st, seed_returns(d, st["selected"]["id"])))
+        rows.append((name, st, seed_returns(d, st)))
     if not rows:
         raise ValueError(f"no shipped agent in {pretrained} has a source.json")
     rows.sort(key=lambda r: (tables.setup_order(r[1]), r[0]))

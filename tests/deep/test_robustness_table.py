@@ -32,6 +32,17 @@ def test_the_shipped_readme_table_is_the_shipped_results(rt):
         row = next(r for r in table.splitlines() if r.startswith(f"| `{name}` |"))
         assert row.endswith(f"| {st['best_attack']['mean']:.0f} "
                             f"({rt.tables.attack_label(st['best_attack']['attack'])}) |")
+        # each learned attack's bracket: the returns of its trials on the selected agent, by seed
+        _, d = rt.find_setup(source, sweeps)
+        lines = [json.loads(x) for x in (d / "results.jsonl").read_text().splitlines()]
+        for attack in st["attacks"]:
+            means = {x["params"]["params"]["train_seed"]: x["result"]["attack"]["mean"]
+                     for x in lines if x["stage"] == "learned" and x["params"]["attack"] == attack
+                     and x["params"]["agent"] == st["selected"]["id"]
+                     and "train_seed" in x["params"]["params"]}
+            if len(means) > 1:
+                want = "(" + " / ".join(f"{means[k]:.0f}" for k in sorted(means)) + ")"
+                assert want in row, (name, attack, want)
 
 
 def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
