@@ -11,14 +11,13 @@ resume cost). Prints wall times and whether every backend produced identical res
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.kinds import register_kind
-from samdp.deep.sweep.runner import run_sweep
+from samdp.deep.sweep.runner import read_results, run_sweep
 from samdp.deep.sweep.spec import load_spec
 
 REPO = Path(__file__).resolve().parents[2]
@@ -27,8 +26,8 @@ register_kind("toy", TESTS / "sweep_toy.py")  # the toy kind of the test suite
 
 
 def results(out: Path) -> list:
-    return [(r["id"], r["result"]) for r in
-            map(json.loads, (out / "results.jsonl").read_text().splitlines())]
+    """(trial id, result) of every line of the sweep's results.jsonl, in file order."""
+    return [(i, r["result"]) for i, r in read_results(out).items()]
 
 
 def main() -> None:
