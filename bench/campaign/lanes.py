@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from samdp.deep.sweep.backends import make_backend
+from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import remaining_trials, run_sweep, select_setups, stop_on_sigint, sweep_progress
 from samdp.deep.sweep.spec import load_spec
 
@@ -251,6 +252,14 @@ def item_state(item: Item, live: Path = LIVE) -> str:
     return "complete"
 
 
+def item_methods(item: Item) -> list[str]:
+    """The methods of the setups ``item`` runs (its ``only``): what its folder's tables show."""
+    spec = item_spec(item.spec)
+    wanted = select_setups(spec, list(item.only))
+    return sorted({t.params["method"] for t in train_trials(spec)
+                   if wanted is None or t.params["setup"] in wanted})
+
+
 def _paper_figs_module(name: str):
     """``paper_figs/<name>.py`` as a module (paper_figs/ is a folder of scripts), imported by its
     plain name as worst_case.py and robustness_table.py import ``tables``: one copy of each."""
@@ -261,9 +270,9 @@ def _paper_figs_module(name: str):
 
 def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
     """Copy the results of every complete item (:data:`PUBLISHED_FILES`) into
-    ``paper_figs/<item.published_as>/`` and render that folder's tables there
-    (``paper_figs/tables.py``, without the published block); an item whose copy is already the
-    same is left alone. When anything was published, ``paper_figs/worst_case.png`` is drawn
+    ``paper_figs/<item.published_as>/`` and render that folder's tables there, of the item's own
+    methods (``paper_figs/tables.py``, without the published block); an item whose copy is
+    already the same is left alone. When anything was published, ``paper_figs/worst_case.png`` is drawn
     again from every folder of ``paper_figs``. Returns one line per item saying what was done."""
     tables = _paper_figs_module("tables")
     lines, changed = [], False
@@ -280,7 +289,7 @@ def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
         dest.mkdir(parents=True, exist_ok=True)
         for f in PUBLISHED_FILES:
             shutil.copy2(src / f, dest / f)
-        tables.write_tables([dest], dest, published=False)
+        tables.write_tables([dest], dest, methods=item_methods(item), published=False)
         lines.append(f"{item.out}: published to {dest}")
         changed = True
     if changed:

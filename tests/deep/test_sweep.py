@@ -593,7 +593,11 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
     for f in lanes.PUBLISHED_FILES:
         assert (figs / "done-ppo" / f).read_bytes() == (live / "done" / f).read_bytes()
     assert not (figs / "done-ppo" / "trials").exists()
-    assert "PPO (vanilla)" in (figs / "done-ppo" / "table1.md").read_text()
+    table1 = (figs / "done-ppo" / "table1.md").read_text()
+    assert "PPO (vanilla)" in table1
+    # the item's own setups only: the spec's other methods (run by other items) are not "missing"
+    assert lanes.item_methods(lanes.LANES["t"][0]) == ["ppo"]
+    assert "SA-PPO" not in table1 and "sa-ppo" not in table1
     assert "PUBLISHED" not in (figs / "done-ppo" / "table2.md").read_text()
     assert lines[-1] == f"drew {figs / 'worst_case.png'}"
     assert "Hopper-v5" in json.loads((figs / "worst_case.json").read_text())
