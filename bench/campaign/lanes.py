@@ -65,9 +65,7 @@ LANES: dict[str, list[Item]] = {
         Item("walker2d_v5", ("wocar-ppo",), "walker2d_v5-wocar-ppo"),
         Item("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
         Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
-        # trained and under the cheap suite already; its 16 learned attacks after the robust methods
-        Item("ant_v5", SINGLES, "ant_v5-singles"),
-        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
+        Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -77,7 +75,9 @@ LANES: dict[str, list[Item]] = {
         Item("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
         Item("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
         Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
-        Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
+        # trained and under the cheap suite already; its 16 learned attacks after the robust methods
+        Item("ant_v5", SINGLES, "ant_v5-singles"),
+        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
     ],
 }
 
