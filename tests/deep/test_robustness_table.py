@@ -29,9 +29,15 @@ def test_the_shipped_readme_table_is_the_shipped_results(rt):
     sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
     for name, source in sources.items():
         st, _ = rt.find_setup(source, sweeps)
-        row = next(r for r in table.splitlines() if r.startswith(f"| `{name}` |"))
+        row = next(r for r in table.splitlines()
+                   if r.startswith((f"| `{name}` |", f"| **`{name}`** |")))
         assert row.endswith(f"| {st['best_attack']['mean']:.0f} "
                             f"({rt.tables.attack_label(st['best_attack']['attack'])}) |")
+        # the name is bold exactly when no other shipped agent of its env has a higher worst case
+        rivals = [rt.find_setup(o, sweeps)[0] for n, o in sources.items() if n != name]
+        rivals = [r for r in rivals if r["env"] == st["env"]]
+        top = all(r["best_attack"]["mean"] < st["best_attack"]["mean"] for r in rivals)
+        assert row.startswith(f"| **`{name}`** |") == (top and bool(rivals)), name
         # each learned attack's bracket: the returns of its trials on the selected agent, by seed
         _, d = rt.find_setup(source, sweeps)
         lines = [json.loads(x) for x in (d / "results.jsonl").read_text().splitlines()]
