@@ -331,8 +331,8 @@ def _run_label(params: dict[str, Any], varying: list[str]) -> str:
 def table_runs(setups: list[dict[str, Any]], runs: dict[str, dict[str, list[dict[str, Any]]]],
                methods: list[str] | None = None) -> Table:
     """Each attack that ran as several trials on a row's selected agent (a learned attack's
-    adversary training seeds): every trial's return, the strongest (what Table 1 reports, bold)
-    and the gap between the weakest and the strongest trial."""
+    adversary training seeds): every trial's return, the strongest (what Table 1 reports) and
+    the gap between the weakest and the strongest trial's mean."""
     rows = []
     for s in setups:
         if methods is not None and s["method"] not in methods:
