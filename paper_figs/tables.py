@@ -52,7 +52,7 @@ from samdp.deep.table import cell as _cell
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
            "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table",
-           "attack_runs", "table_runs"]
+           "attack_runs", "table_runs", "most_robust_returns"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -233,17 +233,23 @@ def table1(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Ta
                  tuple(_missing_notes(rows_in)), "tab:opt_attack")
 
 
+def most_robust_returns(setups: list[dict[str, Any]]) -> dict[str, float]:
+    """``{env: highest best-attack return}`` over ``setups`` (summary setups), for each
+    environment where two or more of them are measured: "most robust" compares, so an
+    environment with one measured setup has none."""
+    measured: dict[str, list[float]] = {}
+    for s in setups:
+        b = s.get("best_attack")
+        if b is not None:
+            measured.setdefault(s["env"], []).append(b["mean"])
+    return {env: max(v) for env, v in measured.items() if len(v) > 1}
+
+
 def table2(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Table:
     """Natural and best-attack return per setup; per env the most robust setup in bold."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
     header = ("Env.", "State dim.", "eps", "Method", "Natural", "Best attack", "Attack")
-    measured: dict[str, list[float]] = {}
-    for s in rows_in:
-        b = s.get("best_attack")
-        if b is not None:
-            measured.setdefault(s["env"], []).append(b["mean"])
-    # "most robust" compares methods: an environment with one measured method has no bold row
-    best_by_env = {env: max(v) for env, v in measured.items() if len(v) > 1}
+    best_by_env = most_robust_returns(rows_in)
     obs_dim = {s["env"]: s["obs_dim"] for s in rows_in if s.get("obs_dim")}  # an env's, any row
     rows = []
     for s in rows_in:
@@ -308,14 +314,15 @@ def attack_runs(dirs: list[str | Path], setups: list[dict[str, Any]]
     for d in dirs:
         if (Path(d) / "results.jsonl").exists():
             records.update(read_results(d))
+    on_agent: dict[str, list[dict[str, Any]]] = {}
+    for r in records.values():
+        if r["params"].get("type") == "attack":
+            on_agent.setdefault(r["params"].get("agent"), []).append(r)
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for s in setups:
         sel = (s.get("selected") or {}).get("id")
-        for r in records.values():
-            p = r["params"]
-            if sel is None or p.get("type") != "attack" or p.get("agent") != sel:
-                continue
-            a = r["result"]["attack"]
+        for r in on_agent.get(sel, []) if sel is not None else []:
+            p, a = r["params"], r["result"]["attack"]
             out.setdefault(s["setup"], {}).setdefault(p["attack"], []).append(
                 {"params": p.get("params") or {}, "mean": float(a["mean"]),
                  "std": float(a["std"]), "elapsed_s": r.get("elapsed_s")})

@@ -272,8 +272,8 @@ def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
     """Copy the results of every complete item (:data:`PUBLISHED_FILES`) into
     ``paper_figs/<item.published_as>/`` and render that folder's tables there, of the item's own
     methods (``paper_figs/tables.py``, without the published block); an item whose copy is
-    already the same is left alone. When anything was published, ``paper_figs/worst_case.png`` is drawn
-    again from every folder of ``paper_figs``. Returns one line per item saying what was done."""
+    already the same is left alone. When anything was published, ``paper_figs/worst_case.png``
+    is drawn again from every folder of ``paper_figs``. Returns one line per item saying what was done."""
     tables = _paper_figs_module("tables")
     lines, changed = [], False
     for item in (it for its in LANES.values() for it in its):

@@ -10,9 +10,10 @@ folder of ``paper_figs/`` whose ``summary.json`` selected that trial for that se
 return and each attack at its strongest setting (the summary's numbers: 50 deterministic episodes,
 seeds 0..49), each learned attack with the return of every adversary training seed in brackets
 (``results.jsonl``), the strongest attack in bold and the worst case last; in each environment
-the name of the agent with the highest worst case is bold (:func:`most_robust`). Each shipped agent is
-checked to be that trial's agent (the weights' digest it recorded). The README holds the table
-between two marker lines and nowhere else, so its numbers are those of the results.
+the name of the agent with the highest worst case is bold (``tables.most_robust_returns``, as
+Table 2 bolds the most robust method). Each shipped agent is checked to be that trial's agent
+(the weights' digest it recorded). The README holds the table between two marker lines and
+nowhere else, so its numbers are those of the results.
 """
 
 from __future__ import annotations
@@ -80,16 +81,6 @@ def check_identity(agent_dir: Path, sweep_dir: Path, trial: str) -> None:
                          f"digest {have}, the trial recorded {want})")
 
 
-def most_robust(setups: dict[str, dict[str, Any]]) -> dict[str, str]:
-    """``{env: name}``: per environment with two or more measured agents among ``setups``
-    (``{name: summary setup}``), the agent with the highest worst case (``best_attack``)."""
-    by_env: dict[str, list[tuple[float, str]]] = {}
-    for name, st in setups.items():
-        if st.get("best_attack") is not None:
-            by_env.setdefault(st["env"], []).append((st["best_attack"]["mean"], name))
-    return {env: max(v)[1] for env, v in by_env.items() if len(v) > 1}
-
-
 def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIGS) -> str:
     """The markdown table (header, rows) of every shipped agent with a ``source.json``; each
     agent is checked to be its trial's (:func:`check_identity`)."""
@@ -102,13 +93,14 @@ def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIG
     if not rows:
         raise ValueError(f"no shipped agent in {pretrained} has a source.json")
     rows.sort(key=lambda r: (tables.setup_order(r[1]), r[0]))
-    most = most_robust({name: st for name, st, _ in rows})
+    most = tables.most_robust_returns([st for _, st, _ in rows])
     cols = tables.attack_columns({a for _, st, _ in rows for a in st["attacks"]})
     head = ["name", "env (eps)", "natural", *[tables.attack_label(a) for a in cols], "worst"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for name, st, seeds in rows:
         best = st["best_attack"]
-        cells = [f"**`{name}`**" if name in most.values() else f"`{name}`",
+        top = st["best_attack"] is not None and st["best_attack"]["mean"] == most.get(st["env"])
+        cells = [f"**`{name}`**" if top else f"`{name}`",
                  f"{st['env']} ({st['eps']:g})",
                  f"{st['natural']['mean']:.0f} ± {st['natural']['std']:.0f}"]
         for a in cols:
