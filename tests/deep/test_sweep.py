@@ -465,19 +465,26 @@ def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, caps
 
 
 def test_example_specs_parse():
-    from samdp.deep.methods import method_names
+    files = sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
+                    *(REPO / "tests" / "deep" / "specs").glob("*.yaml")])
+    for p in files:
+        assert train_trials(load_spec(p)), p
+    assert len(files) >= 3  # tiny, toy, toy_kappa at least
 
-    parsed = 0
-    for p in sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
-                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")]):
-        methods = yaml.safe_load(p.read_text())["train"]["methods"]
-        if yaml.safe_load(p.read_text()).get("kind") == "deep" and \
-                not set(methods) <= set(method_names()):
-            continue  # a spec for training methods not registered yet (ATLA, SA-PPO)
-        spec = load_spec(p)
-        assert train_trials(spec), p
-        parsed += 1
-    assert parsed >= 3  # tiny, toy, toy_kappa at least
+
+def test_environment_specs_share_the_protocol_of_their_base():
+    """Every MuJoCo environment's spec is mujoco_v5.yaml's protocol (methods, seeds, suite,
+    learned attacks with their more_seeds rule, selection) on its own environment."""
+    base = load_spec(REPO / "bench" / "sweeps" / "mujoco_v5.yaml")
+    for name in ("hopper_v5", "walker2d_v5", "halfcheetah_v5", "ant_v5"):
+        spec = load_spec(REPO / "bench" / "sweeps" / f"{name}.yaml")
+        (env,) = spec.train.envs
+        assert env in base.train.envs and spec.eps_for(env) == base.eps_for(env)
+        assert (spec.suite, spec.learned, spec.select_by) == (base.suite, base.learned,
+                                                              base.select_by)
+        assert spec.train.methods == base.train.methods
+        assert spec.train.seeds == base.train.seeds
+        assert all(a.more_seeds is not None for a in spec.learned)
 
 
 def test_a_spec_extends_its_base(tmp_path):

@@ -49,7 +49,7 @@ from ..atomic_io import DamagedFileError, read_json_checked
 from ..cli_args import plain_text
 from ..threads import set_threads
 from .deep_trials import train_result, trial_config
-from .plan import Trial, attack_trials, train_trials, trial_id
+from .plan import Trial, attack_trials, learned_trials, train_trials, trial_id
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import LOCK, code_digest, read_done, write_json_atomic
 
@@ -232,7 +232,7 @@ def adopt_sweep(spec: SweepSpec, out: Path, source: Path, dry_run: bool = False,
         agents = {t.id: t for t in trains if t.id in mapping.values()}
         planned = {t.id: t for a in agents.values()
                    for t in (attack_trials(spec, a, spec.suite, "attack")
-                             + attack_trials(spec, a, spec.learned, "learned"))}
+                             + learned_trials(spec, a, None, every_extra=True))}
         for old_id, rec in done.items():
             p = rec["params"]
             if p.get("type") != "attack" or p.get("agent") not in mapping:

@@ -16,7 +16,7 @@ from .kinds import load_kind
 from .spec import GRID_KEY, AttackSpec, SweepSpec, product
 
 __all__ = ["SWEEP_FORMAT", "Trial", "canonical_json", "trial_id", "setup_key", "train_trials",
-           "attack_trials", "skipped_attacks"]
+           "attack_trials", "learned_trials", "more_seed_values", "skipped_attacks"]
 
 #: Version of the trial parameter layout; part of every trial id (bump on a layout change).
 SWEEP_FORMAT = "samdp-sweep-1"
@@ -84,16 +84,17 @@ def train_trials(spec: SweepSpec) -> list[Trial]:
 
 
 def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],
-                  stage: str) -> list[Trial]:
+                  stage: str, extra: dict[str, tuple[Any, ...]] | None = None) -> list[Trial]:
     """The trials of ``attacks`` on the trained ``agent`` (one per grid point), less those
-    :func:`skipped_attacks` names."""
+    :func:`skipped_attacks` names; ``extra``: ``{attack name: values}`` of its ``more_seeds``
+    rule to run beside its grid's."""
     env = agent.params["env"]
     skip = skipped_attacks(spec, agent, attacks)
     out = []
     for a in attacks:
         if a.name in skip:
             continue
-        points = a.points() if a.split or not a.grid else [
+        points = a.points((extra or {}).get(a.name, ())) if a.split or not a.grid else [
             {**a.params, GRID_KEY: product(a.grid)}]
         for point in points:
             params = {"format": SWEEP_FORMAT, "type": "attack", "kind": spec.kind,
@@ -103,6 +104,66 @@ def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...]
                       "steps": a.steps, "seed": spec.attack_seed}
             out.append(Trial(trial_id(params), stage, params, deps=(agent.id,)))
     return out
+
+
+def more_seed_values(attack: AttackSpec, means: dict[str, float], natural: float | None,
+                     trials_of: Any) -> tuple[Any, ...]:
+    """The values of ``attack.more_seeds`` that its rule calls for, given the finished trials.
+
+    Values are added one at a time: the next one once every trial planned so far has finished
+    and, of the per-value results (each value's lowest mean return over the attack's other grid
+    keys), fewer than two are there or the two lowest differ by more than ``gap * |natural|``.
+
+    Parameters
+    ----------
+    attack : AttackSpec
+    means : dict of str -> float
+        Mean return of each finished trial, by trial id.
+    natural : float or None
+        The attacked agent's natural mean return; None (not measured yet): no extra values.
+    trials_of : callable
+        ``trials_of(extra) -> list[Trial]``: the attack's trials with the extra values
+        ``extra`` (a tuple) beside its grid's.
+    """
+    rule = attack.more_seeds
+    if rule is None or natural is None:
+        return ()
+    chosen: tuple[Any, ...] = ()
+    for value in rule.values:
+        trials = trials_of(chosen)
+        if any(t.id not in means for t in trials):
+            break
+        per_value: dict[str, float] = {}
+        for t in trials:
+            k = canonical_json(t.params["params"][rule.key])
+            per_value[k] = min(means[t.id], per_value.get(k, means[t.id]))
+        low = sorted(per_value.values())
+        if len(low) >= 2 and low[1] - low[0] <= rule.gap * abs(natural):
+            break
+        chosen = (*chosen, value)
+    return chosen
+
+
+def learned_trials(spec: SweepSpec, agent: Trial, records: dict[str, dict[str, Any]] | None,
+                   every_extra: bool = False) -> list[Trial]:
+    """The learned-attack trials on ``agent``: each attack's grid, plus the values of its
+    ``more_seeds`` rule that :func:`more_seed_values` calls for given ``records`` (finished
+    trials by id, as ``done.json`` holds them; None: none finished), or all of them with
+    ``every_extra`` (every trial the spec could run on ``agent``)."""
+    records = records or {}
+    means = {k: float(r["result"]["attack"]["mean"]) for k, r in records.items()
+             if r.get("params", {}).get("type") == "attack"}
+    nat = records.get(agent.id)
+    natural = None if nat is None else float(nat["result"]["natural"]["mean"])
+    extra: dict[str, tuple[Any, ...]] = {}
+    skip = skipped_attacks(spec, agent, spec.learned)
+    for a in spec.learned:
+        if a.more_seeds is None or a.name in skip:
+            continue
+        extra[a.name] = a.more_seeds.values if every_extra else more_seed_values(
+            a, means, natural, lambda ex, a=a: attack_trials(spec, agent, (a,), "learned",
+                                                              {a.name: ex}))
+    return attack_trials(spec, agent, spec.learned, "learned", extra)
 
 
 def skipped_attacks(spec: SweepSpec, agent: Trial,

@@ -73,7 +73,15 @@ from ..atomic_io import DamagedFileError, read_json_checked, write_text_atomic
 from ..cli_args import plain_text
 from .backends import BACKENDS, Backend, make_backend
 from .kinds import KIND_MODULES
-from .plan import SWEEP_FORMAT, Trial, attack_trials, setup_key, skipped_attacks, train_trials
+from .plan import (
+    SWEEP_FORMAT,
+    Trial,
+    attack_trials,
+    learned_trials,
+    setup_key,
+    skipped_attacks,
+    train_trials,
+)
 from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
@@ -322,14 +330,24 @@ def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str]
     return frozenset(wanted)
 
 
-def _n_planned(spec: SweepSpec, trains: list[Trial], attacks: list[Trial]) -> int:
-    """Trials of ``trains``, their suite ``attacks`` and their learned attacks."""
-    return len(trains) + len(attacks) + _n_learned(spec, trains)
+def _n_planned(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
+               learned: list[Trial]) -> int:
+    """Trials of ``trains``, their suite ``attacks`` and their learned attacks (with the
+    ``more_seeds`` values among ``learned``, the learned trials called for so far)."""
+    return len(trains) + len(attacks) + _n_learned(spec, trains) + sum(
+        1 for t in learned if _is_extra(spec, t))
+
+
+def _is_extra(spec: SweepSpec, t: Trial) -> bool:
+    """Whether learned trial ``t`` runs a value of its attack's ``more_seeds`` rule."""
+    rule = next((a.more_seeds for a in spec.learned if a.name == t.params["attack"]), None)
+    return rule is not None and t.params["params"].get(rule.key) in rule.values
 
 
 def _n_learned(spec: SweepSpec, trains: list[Trial]) -> int:
     """Learned-attack trials the sweep will run: per setup's selected agent (or every agent);
-    the attacks skipped on an agent depend on its setup only."""
+    the attacks skipped on an agent depend on its setup only. The values of a ``more_seeds``
+    rule are not counted: whether they run depends on results."""
     on = trains if spec.learned_on == "all" else [g[0] for g in _group(trains).values()]
     return sum(len(attack_trials(spec, t, spec.learned, "learned")) for t in on)
 
@@ -436,22 +454,30 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         executed += n
         selection = _select(spec, trains, train_recs, attack_now, attack_recs)
         write_json_atomic(out / "selection.json", selection)
-        learned = _learned_trials(spec, ready, selection)
-        if learned:
-            # the suite's results in the summary while the (long) learned attacks run
+        learned: list[Trial] = []
+        learned_recs: dict[str, dict[str, Any]] = {}
+        while True:  # again while a more_seeds rule calls for more trials
+            before = {t.id for t in learned}
+            learned = _learned_trials(spec, ready, selection, {
+                **train_recs, **attack_recs, **_finished(out, _possible_learned(spec, ready)),
+                **learned_recs})
+            if not learned or {t.id for t in learned} <= before:
+                break
+            # the results so far in the summary while the (long) learned attacks run
             write_json_atomic(out / "summary.json", _summary(
                 spec, trains, attacks, learned, {**train_recs, **attack_recs,
                                                  **_finished(out, learned)}, selection, failed))
-            learned_recs, f, n = _run_selected("learned", learned, wanted, out, backend,
-                                               progress, log)
+            recs, f, n = _run_selected("learned", learned, wanted, out, backend, progress, log)
+            learned_recs.update(recs)
             failed += f
             executed += n
-        else:
-            learned_recs = {}
+            if f:
+                break
         all_trials = trains + attacks + learned
         records = {**train_recs, **attack_recs, **learned_recs}
         summary = _summary(spec, trains, attacks, learned, records, selection, failed)
-        total = _n_planned(spec, _of_setups(trains, wanted), _of_setups(attacks, wanted))
+        total = _n_planned(spec, _of_setups(trains, wanted), _of_setups(attacks, wanted),
+                           _of_setups(learned, wanted))
         done = sum(1 for t in _of_setups(all_trials, wanted) if t.id in records)
         codes = summary["code_versions"]
         if len(codes) > 1:
@@ -470,15 +496,21 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
                        failed=tuple(failed), summary=summary)
 
 
-def _learned_trials(spec: SweepSpec, ready: list[Trial], selection: dict[str, Any]
-                    ) -> list[Trial]:
+def _learned_trials(spec: SweepSpec, ready: list[Trial], selection: dict[str, Any],
+                    records: dict[str, dict[str, Any]]) -> list[Trial]:
     """The learned-attack trials on the trained agents ``ready``: on every one, or on each
-    setup's selected agent (``selection``)."""
+    setup's selected agent (``selection``), with the extra values of the ``more_seeds`` rules
+    that the finished ``records`` call for (:func:`samdp.deep.sweep.plan.learned_trials`)."""
     if not spec.learned:
         return []
     chosen = ready if spec.learned_on == "all" else [
         t for t in ready if (selection[setup_key(t.params)]["selected"] or {}).get("id") == t.id]
-    return [a for t in chosen for a in attack_trials(spec, t, spec.learned, "learned")]
+    return [a for t in chosen for a in learned_trials(spec, t, records)]
+
+
+def _possible_learned(spec: SweepSpec, agents: list[Trial]) -> list[Trial]:
+    """Every learned-attack trial the spec could run on ``agents`` (all ``more_seeds`` values)."""
+    return [a for t in agents for a in learned_trials(spec, t, None, every_extra=True)]
 
 
 def read_results(out: str | Path) -> dict[str, dict[str, Any]]:
@@ -535,11 +567,11 @@ def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
     attack_now = [a for a in attacks if a.params["agent"] in train_recs]
     attack_recs = {a.id: records[a.id] for a in attack_now if a.id in records}
     selection = _select(spec, trains, train_recs, attack_now, attack_recs)
-    learned = _learned_trials(spec, [t for t in trains if t.id in train_recs], selection)
+    learned = _learned_trials(spec, [t for t in trains if t.id in train_recs], selection,
+                              records)
     used = {**train_recs, **attack_recs, **{a.id: records[a.id] for a in learned
                                             if a.id in records}}
-    possible = {t.id for t in trains + attacks} | {
-        a.id for t in trains for a in attack_trials(spec, t, spec.learned, "learned")}
+    possible = {t.id for t in trains + attacks + _possible_learned(spec, trains)}
     stray = sorted(set(records) - possible)
     if stray:
         raise SpecError(f"{out}/results.jsonl holds {len(stray)} result(s) that are not trials "
@@ -560,7 +592,7 @@ def _summary(spec: SweepSpec, trains: list[Trial], attacks: list[Trial], learned
              failed: list[str]) -> dict[str, Any]:
     """:func:`summarize` with the sweep's trial counts and the code digests of its records."""
     summary = summarize(spec, trains, attacks + learned, records, selection)
-    whole = _n_planned(spec, trains, attacks)
+    whole = _n_planned(spec, trains, attacks, learned)
     summary["trials"] = {"total": whole, "done": len(records),
                          "failed": sorted(set(failed)), "missing": whole - len(records)}
     summary["code_versions"] = sorted({str(r.get("code")) for r in records.values()})
@@ -750,9 +782,20 @@ def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None 
     def n_done(trials: list[Trial]) -> int:
         return sum(1 for t in trials if _has_done(out, t))
 
-    learned = [a for t in trains for a in attack_trials(spec, t, spec.learned, "learned")]
     return {"train": (len(trains), n_done(trains)), "attack": (len(attacks), n_done(attacks)),
-            "learned": (_n_learned(spec, trains), n_done(learned))}
+            "learned": (_n_learned(spec, trains) + len(_called_extras(spec, out, trains)),
+                        n_done(_possible_learned(spec, trains)))}
+
+
+def _called_extras(spec: SweepSpec, out: Path, agents: list[Trial]) -> list[Trial]:
+    """The trials of the ``more_seeds`` values that the finished trials in ``out`` call for on
+    ``agents`` (finished or not), read without running anything."""
+    extras = []
+    for t in agents:
+        base = {a.id for a in attack_trials(spec, t, spec.learned, "learned")}
+        recs = _finished(out, [t, *learned_trials(spec, t, None, every_extra=True)])
+        extras += [a for a in learned_trials(spec, t, recs) if a.id not in base]
+    return extras
 
 
 def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
@@ -764,7 +807,8 @@ def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | Non
     The learned attacks run on the agent a setup's selection picks, known only once its suite
     is done: they are returned as stand-ins planned on the setup's first agent (same
     environment, method, attacks and parameters; another trial id where another agent is
-    picked), less as many of each attack and parameters as are finished on any of its agents.
+    picked), less as many of each attack and parameters as are finished on any of its agents;
+    the values of a ``more_seeds`` rule once the finished trials call for them.
     """
     out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
@@ -783,6 +827,7 @@ def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | Non
                 finished.remove(key)
             else:
                 left.append(a)
+    left += [a for a in _called_extras(spec, out, trains) if not _has_done(out, a)]
     return left
 
 

@@ -35,6 +35,10 @@ Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
         - {name: rs, split: false, grid: {reg: [0.1, 1]}}   # whole grid in one trial
       learned:                    # run only on the selected (median) agent of each setup
         - {name: optimal, steps: 1000000, grid: {policy_lr: [1.0e-4, 3.0e-4]}}
+        - {name: paad, steps: 300000, grid: {train_seed: [1, 2]},
+           more_seeds: {train_seed: [3, 4], gap: 0.1}}   # seed 3, then 4, each only while
+                                  # the two strongest seeds so far differ by more than
+                                  # 0.1 x the agent's natural return (MoreSeeds)
     selection:
       by: [random, critic, mad, rs]   # worst mean over these ranks the agents
       learned_on: median              # or "all"
@@ -60,6 +64,7 @@ __all__ = [
     "SweepSpec",
     "TrainSpec",
     "AttackSpec",
+    "MoreSeeds",
     "load_spec",
     "parse_spec",
 ]
@@ -74,6 +79,29 @@ class SpecError(ValueError):
 
 # ---------------------------------------------------------------------------------------------
 # spec dataclasses
+
+
+@dataclass(frozen=True)
+class MoreSeeds:
+    """Extra values of a seed-like grid key of an attack, run one at a time while the attack's
+    results disagree: the learned attacks' return varies a lot with the adversary's training
+    seed, so the best of two seeds is a loose bound where the two differ.
+
+    Attributes
+    ----------
+    key : str
+        The attack's grid key the values extend (``train_seed``: the adversary's training seed).
+    values : tuple
+        The extra values, in the order they are added.
+    gap : float
+        Add the next value while the two lowest per-value mean returns so far (each the lowest
+        over the attack's other grid keys) differ by more than ``gap`` times the absolute
+        natural mean return of the attacked agent; stop once they agree, or at the last value.
+    """
+
+    key: str
+    values: tuple[Any, ...]
+    gap: float
 
 
 @dataclass(frozen=True)
@@ -98,6 +126,9 @@ class AttackSpec:
     split : bool
         One trial per grid point (default: parallel, resumable point by point), or the whole grid
         in one trial (``split: false``; lets Robust Sarsa collect its data once for all points).
+    more_seeds : MoreSeeds or None
+        Values of a grid key added only while the results of the values run so far disagree
+        (:func:`samdp.deep.sweep.plan.more_seed_values`).
     """
 
     name: str
@@ -107,10 +138,22 @@ class AttackSpec:
     steps: int | None = None
     learned: bool = False
     split: bool = True
+    more_seeds: MoreSeeds | None = None
 
-    def points(self) -> list[dict[str, Any]]:
-        """The grid's points, each merged over ``params`` (sorted keys, deterministic order)."""
-        return [{**self.params, **p} for p in product(self.grid)]
+    def points(self, extra: tuple[Any, ...] = ()) -> list[dict[str, Any]]:
+        """The grid's points, each merged over ``params`` (sorted keys, deterministic order);
+        with ``extra`` values of ``more_seeds.key`` appended to the grid's."""
+        return [{**self.params, **p} for p in product(self.grid_with(extra))]
+
+    def grid_with(self, extra: tuple[Any, ...] = ()) -> dict[str, list[Any]]:
+        """The grid, with ``extra`` values of ``more_seeds.key`` appended."""
+        if not extra:
+            return self.grid
+        if self.more_seeds is None or not set(extra) <= set(self.more_seeds.values):
+            raise ValueError(f"attack {self.name}: {list(extra)} are not values of its "
+                             f"more_seeds rule")
+        k = self.more_seeds.key
+        return {**self.grid, k: [*self.grid[k], *extra]}
 
 
 @dataclass(frozen=True)
@@ -347,22 +390,51 @@ def _attack(entry: Any, where: str, known: tuple[str, ...], default_episodes: in
         entry = {"name": entry}
     if not isinstance(entry, dict):
         raise SpecError(f"{where} must be an attack name or a mapping with 'name', got {entry!r}")
-    _check_keys(entry, ["name", "params", "grid", "episodes", "steps", "split"], where)
+    _check_keys(entry, ["name", "params", "grid", "episodes", "steps", "split", "more_seeds"],
+                where)
     split = entry.get("split", True)
     if not isinstance(split, bool):
         raise SpecError(f"{where}.split must be true or false, got {split!r}")
+    grid = _grid(entry.get("grid"), f"{where}.grid")
     name = entry.get("name")
     if name not in known:
         close = difflib.get_close_matches(str(name), list(known), n=2)
         hint = f"; did you mean {' or '.join(close)}?" if close else ""
         raise SpecError(f"{where}: unknown attack {name!r}{hint} (known: {', '.join(known)})")
     steps = entry.get("steps")
+    more = entry.get("more_seeds")
     return AttackSpec(name=name, params=_mapping(entry.get("params"), f"{where}.params"),
-                      grid=_grid(entry.get("grid"), f"{where}.grid"),
+                      grid=grid,
                       episodes=_pos_int(entry.get("episodes", default_episodes),
                                         f"{where}.episodes"),
                       steps=None if steps is None else _pos_int(steps, f"{where}.steps"),
-                      learned=learned, split=split)
+                      learned=learned, split=split,
+                      more_seeds=None if more is None else _more_seeds(
+                          more, grid, split, f"{where}.more_seeds"))
+
+
+def _more_seeds(v: Any, grid: dict[str, list[Any]], split: bool, where: str) -> MoreSeeds:
+    """``more_seeds: {KEY: [values], gap: G}``: KEY one of the attack's grid keys."""
+    m = _mapping(v, where)
+    keys = [k for k in m if k != "gap"]
+    if len(keys) != 1 or "gap" not in m:
+        raise SpecError(f"{where} must be {{KEY: [values], gap: G}} with KEY one of the "
+                        f"attack's grid keys {sorted(grid)}, got {v!r}")
+    key = keys[0]
+    if key not in grid:
+        raise SpecError(f"{where}: {key!r} is not a key of the attack's grid {sorted(grid)}")
+    if not split:
+        raise SpecError(f"{where}: needs one trial per grid point (split: true)")
+    values = _grid({key: m[key]}, where)[key]
+    if len(set(map(repr, values))) != len(values) or set(map(repr, values)) & set(
+            map(repr, grid[key])):
+        raise SpecError(f"{where}.{key}: {values} repeats a value (the grid has {grid[key]})")
+    gap = m["gap"]
+    if isinstance(gap, bool) or not isinstance(gap, int | float) or not math.isfinite(gap) \
+            or gap <= 0:
+        raise SpecError(f"{where}.gap must be a positive number (a fraction of the natural "
+                        f"return), got {gap!r}")
+    return MoreSeeds(key=key, values=tuple(values), gap=float(gap))
 
 
 def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
