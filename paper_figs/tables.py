@@ -303,17 +303,20 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
-def attack_runs(dirs: list[str | Path], setups: list[dict[str, Any]]
+def attack_runs(dirs: list[str | Path], setups: list[dict[str, Any]],
+                records: dict[str, dict[str, Any]] | None = None
                 ) -> dict[str, dict[str, list[dict[str, Any]]]]:
     """Every trial of every attack on each setup's selected agent, read from the sweeps'
     ``results.jsonl`` (:func:`samdp.deep.sweep.runner.read_results`; trial ids are
-    content-addressed, so the sweeps' results merge): ``{setup: {attack: [{"params", "mean",
+    content-addressed, so the sweeps' results merge), or taken from ``records`` (results
+    already read, by trial id; ``dirs`` then unused): ``{setup: {attack: [{"params", "mean",
     "std", "elapsed_s"}, ...]}}`` in results order. A directory without ``results.jsonl`` adds
     nothing."""
-    records: dict[str, dict[str, Any]] = {}
-    for d in dirs:
-        if (Path(d) / "results.jsonl").exists():
-            records.update(read_results(d))
+    if records is None:
+        records = {}
+        for d in dirs:
+            if (Path(d) / "results.jsonl").exists():
+                records.update(read_results(d))
     on_agent: dict[str, list[dict[str, Any]]] = {}
     for r in records.values():
         if r["params"].get("type") == "attack":

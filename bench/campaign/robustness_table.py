@@ -55,12 +55,16 @@ def find_setup(source: dict[str, str], sweeps: list[Path]) -> tuple[dict[str, An
                      f"(searched {', '.join(str(d) for d in sweeps) or 'nothing'})")
 
 
-def seed_returns(sweep_dir: Path, setup: dict[str, Any]) -> dict[str, dict[int, float]]:
+def seed_returns(sweep_dir: Path, setup: dict[str, Any],
+                 records: dict[str, dict[str, Any]] | None = None
+                 ) -> dict[str, dict[int, float]]:
     """``{attack: {adversary train_seed: mean return}}`` of the attack trials on the setup's
     selected agent (:func:`tables.attack_runs`; the lowest over any other parameter of the same
-    seed, seed 0 for a trial without one)."""
+    seed, seed 0 for a trial without one), from ``records`` (the sweep's results, by trial id)
+    where given, else read from ``sweep_dir``."""
     out: dict[str, dict[int, float]] = {}
-    for attack, runs in tables.attack_runs([sweep_dir], [setup]).get(setup["setup"], {}).items():
+    runs_of = tables.attack_runs([sweep_dir], [setup], records)
+    for attack, runs in runs_of.get(setup["setup"], {}).items():
         d = out.setdefault(attack, {})
         for r in runs:
             seed = int(r["params"].get("train_seed", 0))
@@ -68,12 +72,14 @@ def seed_returns(sweep_dir: Path, setup: dict[str, Any]) -> dict[str, dict[int, 
     return out
 
 
-def check_identity(agent_dir: Path, sweep_dir: Path, trial: str) -> None:
+def check_identity(agent_dir: Path, sweep_dir: Path, trial: str,
+                   records: dict[str, dict[str, Any]] | None = None) -> None:
     """ValueError unless the agent in ``agent_dir`` is the one training trial ``trial`` of
-    ``sweep_dir`` recorded (its ``agent_digest``, a hash of the weights and normaliser)."""
+    ``sweep_dir`` recorded (its ``agent_digest``, a hash of the weights and normaliser); the
+    sweep's results from ``records`` where given, else read from ``sweep_dir``."""
     from samdp.deep.policy import agent_digest, load_agent
 
-    rec = read_results(sweep_dir).get(trial)
+    rec = (read_results(sweep_dir) if records is None else records).get(trial)
     want = None if rec is None else rec["result"].get("agent_digest")
     have = agent_digest(load_agent(Path(agent_dir) / "agent.pt"))
     if want != have:
@@ -88,8 +94,9 @@ def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIG
     rows = []
     for name, source in shipped_sources(pretrained).items():
         st, d = find_setup(source, sweeps)
-        check_identity(Path(pretrained) / name, d, source["trial"])
-        rows.append((name, st, seed_returns(d, st)))
+        records = read_results(d)
+        check_identity(Path(pretrained) / name, d, source["trial"], records)
+        rows.append((name, st, seed_returns(d, st, records)))
     if not rows:
         raise ValueError(f"no shipped agent in {pretrained} has a source.json")
     rows.sort(key=lambda r: (tables.setup_order(r[1]), r[0]))
