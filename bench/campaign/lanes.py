@@ -74,9 +74,10 @@ LANES: dict[str, list[Item]] = {
              "halfcheetah_v5-atla-ppo-lstm-sa"),
         Item("walker2d_v5", ("atla-ppo-lstm-sa",), "walker2d_v5-atla-ppo-lstm-sa"),
         Item("ant_v5", ("atla-ppo-lstm-sa",), "ant_v5-atla-ppo-lstm-sa"),
-        Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
-        # trained and under the cheap suite already; its 16 learned attacks after the robust methods
+        # trained and under the cheap suite already: its 16 learned attacks complete Ant-v5's
+        # methods (with lane a's WocaR-PPO), so that its most robust agent can be shipped
         Item("ant_v5", SINGLES, "ant_v5-singles"),
+        Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
         Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
     ],
 }
