@@ -14,6 +14,7 @@ from test_sweep import toy_spec
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import Trial, more_seed_values
 from samdp.deep.sweep.runner import (
+    main,
     remaining_trials,
     run_sweep,
     summary_from_results,
@@ -161,3 +162,14 @@ def test_toy_kind_seeds_differ(tmp_path: Path):
     got = {s: sweep_toy.attack({**p, "params": {"train_seed": s}}, tmp_path,
                                {"a": str(tmp_path)})["attack"]["mean"] for s in (1, 2)}
     assert got[1] != got[2]
+
+
+def test_dry_run_names_the_rule(tmp_path, capsys):
+    import yaml
+
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(seeded_spec(0.25)))
+    assert main([str(tmp_path / "s.yaml"), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "learned: 12 trials" in out
+    assert "paad: then train_seed 3, 4, 5, one at a time" in out and "0.25 x the natural" in out
+    assert not (tmp_path / "o" / "trials").exists()

@@ -852,6 +852,11 @@ def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -
         on = "the median agent of each setup" if spec.learned_on == "median" else "every agent"
         print(f"  learned: {n_l} trials ({', '.join(a.name for a in spec.learned)} on {on}), "
               f"{prog['learned'][1]} finished, run after selection")
+        for a in (a for a in spec.learned if a.more_seeds is not None):
+            r = a.more_seeds
+            print(f"    {a.name}: then {r.key} {', '.join(map(str, r.values))}, one at a time, "
+                  f"while its two lowest returns so far differ by more than {r.gap:g} x the "
+                  f"natural return")
     else:
         print("  learned: none (no attacks.learned)")
     for key, agents in _group(trains).items():
