@@ -12,7 +12,9 @@ A sweep runs in four stages, each waiting for the one before:
    under the selection attacks (paper: random, critic, MAD, RS; each at its strongest grid point)
    and take the median (:func:`samdp.deep.sweep.selection.select_median`), as in the paper's
    protocol (21 agents per setup);
-4. ``learned``: the learned attacks (``optimal``, ``paad``) on the selected agents.
+4. ``learned``: the learned attacks (``optimal``, ``paad``) on the selected agents; an attack
+   with a ``more_seeds`` rule then runs its extra seeds one at a time, for as long as the
+   finished results call for them (:func:`samdp.deep.sweep.plan.more_seed_values`).
 
 ``--only SETUP`` (repeatable: a method such as ``ppo``, an environment such as ``Walker2d-v5``,
 or a setup key such as ``Walker2d-v5/ppo``) runs the four stages for the matching setups only,
