@@ -106,7 +106,7 @@ def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIG
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for name, st, seeds in rows:
         best = st["best_attack"]
-        top = st["best_attack"] is not None and st["best_attack"]["mean"] == most.get(st["env"])
+        top = best is not None and best["mean"] == most.get(st["env"])
         cells = [f"**`{name}`**" if top else f"`{name}`",
                  f"{st['env']} ({st['eps']:g})",
                  f"{st['natural']['mean']:.0f} ± {st['natural']['std']:.0f}"]

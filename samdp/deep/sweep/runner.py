@@ -457,12 +457,11 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         selection = _select(spec, trains, train_recs, attack_now, attack_recs)
         write_json_atomic(out / "selection.json", selection)
         learned: list[Trial] = []
-        learned_recs: dict[str, dict[str, Any]] = {}
+        learned_recs = _finished(out, _possible_learned(spec, ready))  # from earlier runs
         while True:  # again while a more_seeds rule calls for more trials
             before = {t.id for t in learned}
-            learned = _learned_trials(spec, ready, selection, {
-                **train_recs, **attack_recs, **_finished(out, _possible_learned(spec, ready)),
-                **learned_recs})
+            learned = _learned_trials(spec, ready, selection,
+                                      {**train_recs, **attack_recs, **learned_recs})
             if not learned or {t.id for t in learned} <= before:
                 break
             # the results so far in the summary while the (long) learned attacks run
@@ -475,6 +474,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
             executed += n
             if f:
                 break
+        learned_recs = {t.id: learned_recs[t.id] for t in learned if t.id in learned_recs}
         all_trials = trains + attacks + learned
         records = {**train_recs, **attack_recs, **learned_recs}
         summary = _summary(spec, trains, attacks, learned, records, selection, failed)
@@ -794,9 +794,8 @@ def _called_extras(spec: SweepSpec, out: Path, agents: list[Trial]) -> list[Tria
     ``agents`` (finished or not), read without running anything."""
     extras = []
     for t in agents:
-        base = {a.id for a in attack_trials(spec, t, spec.learned, "learned")}
         recs = _finished(out, [t, *learned_trials(spec, t, None, every_extra=True)])
-        extras += [a for a in learned_trials(spec, t, recs) if a.id not in base]
+        extras += [a for a in learned_trials(spec, t, recs) if _is_extra(spec, a)]
     return extras
 
 
