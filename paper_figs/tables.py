@@ -303,20 +303,23 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
-def attack_runs(dirs: list[str | Path], setups: list[dict[str, Any]],
-                records: dict[str, dict[str, Any]] | None = None
-                ) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """Every trial of every attack on each setup's selected agent, read from the sweeps'
+def sweep_records(dirs: list[str | Path]) -> dict[str, dict[str, Any]]:
+    """Every trial record of the sweeps in ``dirs``, by trial id, read from their
     ``results.jsonl`` (:func:`samdp.deep.sweep.runner.read_results`; trial ids are
-    content-addressed, so the sweeps' results merge), or taken from ``records`` (results
-    already read, by trial id; ``dirs`` then unused): ``{setup: {attack: [{"params", "mean",
-    "std", "elapsed_s"}, ...]}}`` in results order. A directory without ``results.jsonl`` adds
-    nothing."""
-    if records is None:
-        records = {}
-        for d in dirs:
-            if (Path(d) / "results.jsonl").exists():
-                records.update(read_results(d))
+    content-addressed, so the sweeps' results merge). A directory without ``results.jsonl``
+    adds nothing."""
+    records: dict[str, dict[str, Any]] = {}
+    for d in dirs:
+        if (Path(d) / "results.jsonl").exists():
+            records.update(read_results(d))
+    return records
+
+
+def attack_runs(records: dict[str, dict[str, Any]], setups: list[dict[str, Any]]
+                ) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """Every trial of every attack on each setup's selected agent, from ``records`` (trial
+    records by id, :func:`sweep_records`): ``{setup: {attack: [{"params", "mean", "std",
+    "elapsed_s"}, ...]}}`` in records order."""
     on_agent: dict[str, list[dict[str, Any]]] = {}
     for r in records.values():
         if r["params"].get("type") == "attack":
@@ -455,7 +458,7 @@ def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str]
     md = to_markdown(table_times(setups, methods))
     (out / "times.md").write_text(md)
     parts.append(f"## Run times\n\n{md}")
-    md = to_markdown(table_runs(setups, attack_runs(list(dirs), setups), methods))
+    md = to_markdown(table_runs(setups, attack_runs(sweep_records(list(dirs)), setups), methods))
     (out / "runs.md").write_text(md)
     parts.append(f"## Every adversary of the learned attacks\n\n{md}")
     if published:

@@ -63,7 +63,8 @@ def seed_returns(sweep_dir: Path, setup: dict[str, Any],
     seed, seed 0 for a trial without one), from ``records`` (the sweep's results, by trial id)
     where given, else read from ``sweep_dir``."""
     out: dict[str, dict[int, float]] = {}
-    runs_of = tables.attack_runs([sweep_dir], [setup], records)
+    runs_of = tables.attack_runs(read_results(sweep_dir) if records is None else records,
+                                 [setup])
     for attack, runs in runs_of.get(setup["setup"], {}).items():
         d = out.setdefault(attack, {})
         for r in runs:

@@ -148,7 +148,7 @@ def test_runs_table_lists_every_trial_of_an_attack_on_the_selected_agent(tmp_pat
                      InlineBackend(), progress=False).complete
     setups = tables.load_setups([out])[0]
     lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
-    t = tables.table_runs(setups, tables.attack_runs([out], setups))
+    t = tables.table_runs(setups, tables.attack_runs(tables.sweep_records([out]), setups))
     assert t.header == ("Env.", "Method", "Attack", "Trials", "Strongest", "Gap")
     rows = {(r[0]["text"], r[1]["text"], r[2]["text"]): r for r in t.rows}
     for s in setups:
