@@ -32,7 +32,7 @@ from typing import NamedTuple
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import remaining_trials, run_sweep, select_setups, stop_on_sigint, sweep_progress
-from samdp.deep.sweep.spec import load_spec
+from samdp.deep.sweep.spec import SpecError, load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 SPECS = ROOT / "bench" / "sweeps"
@@ -51,6 +51,11 @@ class Item(NamedTuple):
     only: tuple[str, ...]  #: the setups run together
     out: str  #: output folder in live/
     publish: str = ""  #: folder of its results in paper_figs/ when complete (default: ``out``)
+    #: a paper_figs/ folder whose recorded trials are adopted before the item runs
+    #: (``samdp.deep.sweep.adopt.adopt_results``): it runs only what the records lack
+    adopt_results: str = ""
+    #: the recorded agents' training runs in bench/campaign/, a pattern with ``{seed}``
+    adopt_runs: str = ""
 
     @property
     def published_as(self) -> str:
@@ -58,6 +63,13 @@ class Item(NamedTuple):
 
 
 #: lane -> items, in the order they run
+#: PPO of the three environments whose sweep folders were not kept (only their published results
+#: and the training runs): the agents and recorded trials adopted, then only the extra adversary
+#: seeds the learned attacks' ``more_seeds`` rule calls for run
+PPO_AGAIN = [Item(f"{env}_v5", ("ppo",), f"{env}_v5-ppo", f"{env}_v5",
+                  adopt_results=f"{env}_v5", adopt_runs=f"{env}-ppo-s{{seed}}")
+             for env in ("walker2d", "halfcheetah", "ant")]
+
 LANES: dict[str, list[Item]] = {
     "a": [
         Item("hopper_v5", ("wocar-ppo",), "hopper_v5", "hopper_v5-wocar-ppo"),
@@ -66,6 +78,7 @@ LANES: dict[str, list[Item]] = {
         Item("halfcheetah_v5", ("wocar-ppo",), "halfcheetah_v5-wocar-ppo"),
         Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
         Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
+        *PPO_AGAIN[:2],
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -79,6 +92,7 @@ LANES: dict[str, list[Item]] = {
         Item("ant_v5", SINGLES, "ant_v5-singles"),
         Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
         Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
+        *PPO_AGAIN[2:],
     ],
 }
 
@@ -105,16 +119,24 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
     left incomplete."""
     check_lanes()
     left = 0
-    for spec_name, only, out_name, _ in LANES[lane]:
-        spec, out = item_spec(spec_name), Path(live) / out_name
-        what = f"{spec_name} --only {' --only '.join(only)} -> {out}"
+    for item in LANES[lane]:
+        spec, out = item_spec(item.spec), Path(live) / item.out
+        what = f"{item.spec} --only {' --only '.join(item.only)} -> {out}"
         if dry_run:
             print(what)
             continue
         print(f"{time.strftime('%H:%M:%S')} start {what}", flush=True)
         backend = make_backend("local", 1)
         try:
-            res = run_sweep(spec, out, backend, progress=False, only=list(only))
+            try:
+                adopt_into(item, out)
+            except (ValueError, FileNotFoundError, SpecError) as e:
+                backend.close()
+                print(f"{time.strftime('%H:%M:%S')} not run, its adoption failed: {what}: {e}",
+                      flush=True)
+                left += 1
+                continue
+            res = run_sweep(spec, out, backend, progress=False, only=list(item.only))
         except KeyboardInterrupt:  # kill -INT: stop the lane now, the running trial killed
             backend.close(wait=False)
             print(f"{time.strftime('%H:%M:%S')} interrupted: {what}", flush=True)
@@ -124,6 +146,44 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
               f"{res.executed} run now, {len(res.failed)} failed: {what}", flush=True)
         left += not res.complete
     return left
+
+
+def _item_trains(item: Item) -> list:
+    spec = item_spec(item.spec)
+    wanted = select_setups(spec, list(item.only))
+    return [t for t in train_trials(spec) if wanted is None or t.params["setup"] in wanted]
+
+
+def adopt_into(item: Item, out: Path) -> None:
+    """Adopt the trials recorded in ``item``'s ``adopt_results`` folder, its training trials
+    from its ``adopt_runs`` (:func:`samdp.deep.sweep.adopt.adopt_results`), into its folder
+    ``out``; nothing where it names none. Finished trials are left alone: cheap once done."""
+    from samdp.deep.sweep.adopt import adopt_results
+
+    if not item.adopt_results:
+        return
+    runs = {(t.params["method"], int(t.params["seed"])):
+            ROOT / "bench" / "campaign" / item.adopt_runs.format(seed=t.params["seed"])
+            for t in _item_trains(item)} if item.adopt_runs else {}
+    n = len(adopt_results(item_spec(item.spec), out, PAPER_FIGS / item.adopt_results, runs,
+                          log=lambda _: None))
+    print(f"{time.strftime('%H:%M:%S')} {n} recorded trials of paper_figs/{item.adopt_results} "
+          f"adopted in {out}", flush=True)
+
+
+def _to_be_adopted(item: Item) -> set[str]:
+    """Ids of the trials ``item`` adopts rather than runs: its training trials whose run folder
+    is there and the trials recorded in its ``adopt_results`` folder."""
+    from samdp.deep.sweep.runner import read_results
+
+    ids = set()
+    if item.adopt_runs:
+        ids |= {t.id for t in _item_trains(item) if (ROOT / "bench" / "campaign" / item.adopt_runs
+                                                     .format(seed=t.params["seed"])).is_dir()}
+    res = PAPER_FIGS / item.adopt_results
+    if item.adopt_results and (res / "results.jsonl").exists():
+        ids |= set(read_results(res))
+    return ids
 
 
 def print_status(live: Path = LIVE) -> None:
@@ -182,13 +242,17 @@ def hours_left(item: Item, live: Path = LIVE,
     """Estimated hours of work left in ``item`` and the number of its unfinished trials with
     no finished trial to go by: each unfinished trial costs the median minutes of the finished
     trials of its kind (same environment, method and attack; else same environment and attack;
-    else same attack), a training under way the time left at its own pace."""
+    else same attack), a training under way the time left at its own pace; a trial the item
+    adopts (:func:`_to_be_adopted`) nothing."""
     from samdp.deep.training import last_logged_row
 
     measured = measured_minutes(live) if measured is None else measured
     out = Path(live) / item.out
     minutes, unknown = 0.0, 0
+    adopted = _to_be_adopted(item)
     for t in remaining_trials(item_spec(item.spec), out, list(item.only)):
+        if t.id in adopted:
+            continue
         kind, env, method, attack = _trial_key(t.params)
         row = last_logged_row(out / "trials" / t.id / "run") if kind == "train" else None
         at_pace = _minutes_left_at_pace(row, t.params["steps"]) if row else None

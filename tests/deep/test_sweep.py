@@ -527,7 +527,17 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     items, totals = out[:-len(lanes.LANES)], out[-len(lanes.LANES):]
     assert len(items) == sum(len(v) for v in lanes.LANES.values())
     assert all(" 0/" in line for line in items)  # nothing finished in an empty folder
-    assert all(line.endswith(" unmeasured") for line in items)  # nothing measured to go by
+    adopting = {it.out for its in lanes.LANES.values() for it in its if it.adopt_results}
+    for line in items:  # nothing measured to go by, except for the trials an item adopts
+        name = line.split()[1]
+        assert line.endswith(" unmeasured") or name in adopting, line
+    # an item adopting recorded trials counts no time for them: its unrecorded trials only
+    recorded = lanes._to_be_adopted(lanes.PPO_AGAIN[0])
+    assert recorded
+    unrecorded = [t for t in lanes.remaining_trials(lanes.item_spec(lanes.PPO_AGAIN[0].spec),
+                                                    tmp_path / "none", ["ppo"])
+                  if t.id not in recorded]
+    assert lanes.hours_left(lanes.PPO_AGAIN[0], tmp_path) == (0.0, len(unrecorded))
     assert not any("training:" in line for line in out)
     assert [t.split(":")[0] for t in totals] == [f"lane {k}" for k in lanes.LANES]
     assert all("about 0.0 h of work left (+ " in t for t in totals)

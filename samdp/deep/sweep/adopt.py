@@ -32,6 +32,21 @@ rule above) and env, method, seed, budget and natural-return episodes agree; an 
 (suite or learned) when its agent was adopted and its parameters are a trial of SPEC on that
 agent. The trial directory is copied whole under its new id, its records naming the new
 parameters and ``adopted_from`` (the source directory and id); the source is only read.
+
+``python -m samdp.deep.sweep.adopt SPEC.yaml --from-results DIR [--run METHOD:SEED=RUN_DIR ...]
+[--out DIR] [--dry-run]``
+
+adopts, instead, the trials recorded in another sweep's ``results.jsonl`` (a folder of published
+results whose trial directories were not kept; :func:`adopt_results`). A recorded training trial
+needs its agent: the sweep in ``--out`` has it finished already (trained, or adopted before), with
+the recorded agent file and natural return, or ``--run`` names the finished run whose
+``agent.pt`` is the recorded one (the same ``agent_digest``; its config checked as above). Its
+record is kept as it is, natural return included: a return measured again on another CPU model
+can differ in its last digits, and the recorded attacks were measured beside the recorded one.
+An attack record is adopted when its agent was, and its parameters are a trial of SPEC on that
+agent; only its ``done.json`` is written (the attack's own files, a learned adversary, are not in
+the results). A sweep run afterwards runs only what the results lack (the extra adversary seeds a
+``more_seeds`` rule calls for, say). Every adopted record names its origin in ``adopted_from``.
 """
 
 from __future__ import annotations
@@ -53,7 +68,8 @@ from .plan import Trial, attack_trials, learned_trials, train_trials, trial_id
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import LOCK, code_digest, read_done, write_json_atomic
 
-__all__ = ["adopt_run", "adopt_sweep", "expected_config", "LOGGING_FIELDS", "RUN_FILES", "main"]
+__all__ = ["adopt_run", "adopt_sweep", "adopt_results", "expected_config", "LOGGING_FIELDS",
+           "RUN_FILES", "main"]
 
 #: Config fields that do not change the trained agent (what is logged and how often it is saved).
 LOGGING_FIELDS = ("tensorboard", "checkpoint_every")
@@ -132,13 +148,7 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
                          f"{trial.params['steps']}: finish the run first (--resume)")
     out.mkdir(parents=True, exist_ok=True)
     _prepare(out, trial)
-    dest = tdir / "run"
-    if dest.exists():
-        shutil.rmtree(dest)
-    dest.mkdir()
-    for name in RUN_FILES:
-        if (run_dir / name).exists():
-            shutil.copy2(run_dir / name, dest / name)
+    _copy_run(run_dir, tdir)
     set_threads(1)
     t0 = time.time()
     p = trial.params
@@ -245,6 +255,148 @@ def adopt_sweep(spec: SweepSpec, out: Path, source: Path, dry_run: bool = False,
     return mapping
 
 
+#: Fields of a training trial's result that tell its agent: the same agent file and natural return.
+_SAME_AGENT = ("agent_digest", "natural")
+
+
+def adopt_results(spec: SweepSpec, out: Path, source: Path,
+                  runs: dict[tuple[str, int], Path] | None = None, dry_run: bool = False,
+                  log: Any = print) -> dict[str, str]:
+    """Adopt the trials recorded in ``source``'s ``results.jsonl`` into the sweep directory
+    ``out`` (module docstring, ``--from-results``).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep that adopts (its training, suite and learned trials are planned from it).
+    out : Path
+        Its directory (created if absent). A trial already finished there is left alone; a
+        finished training trial must hold the recorded agent and natural return.
+    source : Path
+        A directory with ``results.jsonl`` (only read).
+    runs : dict of (method, seed) -> Path, optional
+        The finished run of each recorded training trial not finished in ``out``: its
+        ``agent.pt`` must be the recorded agent (``agent_digest``), its config the trial's.
+    dry_run : bool
+        Report what would be adopted, write nothing.
+    log : callable
+        Receives one line per record adopted (or already finished) and one per recorded
+        training trial that is not (with the reason: its attacks are not adopted either).
+
+    Returns
+    -------
+    dict
+        ``{trial id: trial id}`` of the adopted trials (also those already there); ids are
+        content-addressed, so each maps to itself.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``source`` has no ``results.jsonl``.
+    ValueError
+        If an agent in ``out`` or in a run of ``runs`` is not the one recorded, a run's config
+        is not the trial's, or on a malformed record.
+    RuntimeError
+        If a sweep is running in ``out``.
+    """
+    from .runner import SweepLock, read_results
+
+    out, source = Path(out), Path(source)
+    records = read_results(source)
+    origin = str((source / "results.jsonl").resolve())
+    with contextlib.ExitStack() as locks:
+        if not dry_run:
+            out.mkdir(parents=True, exist_ok=True)
+            locks.enter_context(SweepLock(out))
+        agents = _recorded_agents(spec, out, records, runs or {}, origin, dry_run, log)
+        adopted = {t.id: t.id for t in agents}
+        planned = {t.id: t for a in agents
+                   for t in (attack_trials(spec, a, spec.suite, "attack")
+                             + learned_trials(spec, a, None, every_extra=True))}
+        for rid, rec in records.items():
+            new = planned.get(rid)
+            if new is None or rec["params"] != new.params:
+                continue
+            adopted[rid] = rid
+            what = f"{rid} ({new.stage} {new.params['setup']} {new.params['attack']})"
+            _write_record(out, new, rec, origin, what, dry_run, log)
+    return adopted
+
+
+def _recorded_agents(spec: SweepSpec, out: Path, records: dict[str, Any],
+                     runs: dict[tuple[str, int], Path], origin: str, dry_run: bool,
+                     log: Any) -> list[Trial]:
+    """The training trials of ``spec`` recorded in ``records`` whose agents ``out`` holds
+    (checked) or a run of ``runs`` gives (adopted with their records)."""
+    from ..policy import agent_digest, load_agent
+
+    trains = {t.id: t for t in train_trials(spec)}
+    agents = []
+    for rid, rec in records.items():
+        p = rec["params"]
+        if p.get("type") != "train":
+            continue
+        t = trains.get(rid)
+        what = f"{rid} ({p.get('setup')} seed {p.get('seed')})"
+        run = runs.get((p.get("method"), int(p.get("seed", -1))))
+        done = read_done(out / "trials" / rid) if t is not None else None
+        if t is None or (done is None and run is None):
+            log(f"not adopted: {what} and the attacks on it: " + (
+                "no training trial of the spec has its parameters" if t is None else
+                f"its agent is neither finished in {out} nor given as a run"))
+            continue
+        if done is not None:
+            differ = [k for k in _SAME_AGENT if done["result"].get(k) != rec["result"].get(k)]
+            if differ:
+                raise ValueError(f"{out}/trials/{rid} holds another agent or evaluation than "
+                                 f"the one {origin} was measured on ({', '.join(differ)} differ)")
+        else:
+            run = Path(run)
+            _check_config(run, t)
+            digest = agent_digest(load_agent(run / "agent.pt"))
+            if digest != rec["result"].get("agent_digest"):
+                raise ValueError(f"{run}/agent.pt is not the agent {origin} records for {what} "
+                                 f"(agent_digest {digest}, recorded "
+                                 f"{rec['result'].get('agent_digest')})")
+            if not dry_run:
+                _copy_run(run, out / "trials" / rid)
+        _write_record(out, t, rec, origin, what, dry_run, log,
+                      **({"run": str(run.resolve())} if done is None else {}))
+        agents.append(t)
+    return agents
+
+
+def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, what: str,
+                  dry_run: bool, log: Any, **more_origin: str) -> None:
+    """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
+    its ``adopted_from`` naming the results file, the record's id and ``more_origin``."""
+    from .runner import _prepare
+
+    dest = out / "trials" / trial.id
+    if read_done(dest) is not None:
+        log(f"already finished: {what}")
+        return
+    log(("would adopt: " if dry_run else "adopted: ") + what)
+    if dry_run:
+        return
+    if dest.exists() and trial.params.get("type") == "attack":  # an unfinished attempt
+        shutil.rmtree(dest)
+    _prepare(out, trial)
+    write_json_atomic(dest / "done.json", {**rec, "adopted_from": {
+        "results": origin, "id": rec["id"], **more_origin}}, fsync=True)
+
+
+def _copy_run(run_dir: Path, trial_dir: Path) -> None:
+    """Copy the files of a finished run (:data:`RUN_FILES`) into ``trial_dir/run/``, replacing
+    whatever an unfinished attempt left there."""
+    dest = trial_dir / "run"
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    for name in RUN_FILES:
+        if (run_dir / name).exists():
+            shutil.copy2(run_dir / name, dest / name)
+
 def _finished(trial_dir: Path) -> dict[str, Any] | None:
     """The finished-trial record of ``trial_dir``, or None (also for a damaged record, which is
     left where it is: the source directory is not written)."""
@@ -296,14 +448,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.adopt", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="sweep spec (YAML)")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--run", action="append", type=_parse_run,
-                     metavar="METHOD:SEED=RUN_DIR", help="a finished run to adopt (repeatable)")
+    src = p.add_mutually_exclusive_group()
     src.add_argument("--from-sweep", type=Path, metavar="OLD_DIR",
                      help="adopt every finished trial of this sweep directory that computes what "
                           "a trial of SPEC computes")
+    src.add_argument("--from-results", type=Path, metavar="DIR",
+                     help="adopt the trials recorded in DIR/results.jsonl (with --run: the "
+                          "recorded agents' runs)")
+    p.add_argument("--run", action="append", type=_parse_run, default=[],
+                   metavar="METHOD:SEED=RUN_DIR", help="a finished run to adopt (repeatable)")
     p.add_argument("--dry-run", action="store_true",
-                   help="with --from-sweep: list what would be adopted, write nothing")
+                   help="with --from-sweep or --from-results: list what would be adopted, "
+                        "write nothing")
     p.add_argument("--out", help="sweep directory (default: the spec's out or runs/sweeps/NAME)")
     p.add_argument("--env", help="environment of the runs (needed when the sweep has several)")
     args = p.parse_args(argv)
@@ -312,6 +468,8 @@ def main(argv: list[str] | None = None) -> int:
     except (SpecError, OSError) as e:
         p.exit(2, f"error: {e}\n")
     out = Path(args.out) if args.out else default_out(spec)
+    if args.from_sweep is not None and args.run:
+        p.error("--run goes without --from-sweep")
     if args.from_sweep is not None:
         try:
             mapping = adopt_sweep(spec, out, args.from_sweep, dry_run=args.dry_run)
@@ -321,8 +479,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(mapping)} trial(s) of {args.from_sweep} "
               + ("would be adopted into " if args.dry_run else "adopted into ") + str(out))
         return 0
+    if args.from_results is not None:
+        runs = {(method, seed): run_dir for method, seed, run_dir in args.run}
+        try:
+            adopted = adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run)
+        except (ValueError, FileNotFoundError, RuntimeError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 1
+        print(f"{len(adopted)} trial(s) of {args.from_results / 'results.jsonl'} "
+              + ("would be adopted into " if args.dry_run else "adopted into ") + str(out))
+        return 0
     if args.dry_run:
-        p.error("--dry-run goes with --from-sweep")
+        p.error("--dry-run goes with --from-sweep or --from-results")
+    if not args.run:
+        p.error("give --run, --from-sweep or --from-results")
     status = 0
     for method, seed, run_dir in args.run:
         try:
