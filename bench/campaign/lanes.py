@@ -62,7 +62,6 @@ class Item(NamedTuple):
         return self.publish or self.out
 
 
-#: lane -> items, in the order they run
 #: PPO of the three environments whose sweep folders were not kept (only their published results
 #: and the training runs): the agents and recorded trials adopted, then only the extra adversary
 #: seeds the learned attacks' ``more_seeds`` rule calls for run
@@ -70,6 +69,7 @@ PPO_AGAIN = [Item(f"{env}_v5", ("ppo",), f"{env}_v5-ppo", f"{env}_v5",
                   adopt_results=f"{env}_v5", adopt_runs=f"{env}-ppo-s{{seed}}")
              for env in ("walker2d", "halfcheetah", "ant")]
 
+#: lane -> items, in the order they run
 LANES: dict[str, list[Item]] = {
     "a": [
         Item("hopper_v5", ("wocar-ppo",), "hopper_v5", "hopper_v5-wocar-ppo"),
