@@ -366,6 +366,16 @@ def _recorded_agents(spec: SweepSpec, out: Path, records: dict[str, Any],
     return agents
 
 
+def _to_write(dest: Path, what: str, dry_run: bool, log: Any) -> bool:
+    """Whether an adopted record goes into the trial directory ``dest``: not when the trial is
+    finished there or on a dry run (each logged)."""
+    if read_done(dest) is not None:
+        log(f"already finished: {what}")
+        return False
+    log(("would adopt: " if dry_run else "adopted: ") + what)
+    return not dry_run
+
+
 def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, what: str,
                   dry_run: bool, log: Any, **more_origin: str) -> None:
     """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
@@ -373,11 +383,7 @@ def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, wha
     from .runner import _prepare
 
     dest = out / "trials" / trial.id
-    if read_done(dest) is not None:
-        log(f"already finished: {what}")
-        return
-    log(("would adopt: " if dry_run else "adopted: ") + what)
-    if dry_run:
+    if not _to_write(dest, what, dry_run, log):
         return
     if dest.exists() and trial.params.get("type") == "attack":  # an unfinished attempt
         shutil.rmtree(dest)
@@ -416,11 +422,7 @@ def _adopt_trial(source: Path, out: Path, old_id: str, rec: dict[str, Any], new:
         f" {new.params['attack']})" if new.params.get("type") == "attack" else
         f" seed {new.params['seed']})")
     dest = out / "trials" / new.id
-    if read_done(dest) is not None:
-        log(f"already finished: {what}")
-        return
-    log(("would adopt: " if dry_run else "adopted: ") + what)
-    if dry_run:
+    if not _to_write(dest, what, dry_run, log):
         return
     if dest.exists():  # an unfinished attempt of the new trial: the finished one replaces it
         shutil.rmtree(dest)
@@ -470,23 +472,19 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else default_out(spec)
     if args.from_sweep is not None and args.run:
         p.error("--run goes without --from-sweep")
-    if args.from_sweep is not None:
-        try:
-            mapping = adopt_sweep(spec, out, args.from_sweep, dry_run=args.dry_run)
-        except (ValueError, FileNotFoundError, RuntimeError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 1
-        print(f"{len(mapping)} trial(s) of {args.from_sweep} "
-              + ("would be adopted into " if args.dry_run else "adopted into ") + str(out))
-        return 0
-    if args.from_results is not None:
+    if args.from_sweep is not None or args.from_results is not None:
         runs = {(method, seed): run_dir for method, seed, run_dir in args.run}
         try:
-            adopted = adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run)
+            if args.from_sweep is not None:
+                what = str(args.from_sweep)
+                n = len(adopt_sweep(spec, out, args.from_sweep, dry_run=args.dry_run))
+            else:
+                what = str(args.from_results / "results.jsonl")
+                n = len(adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run))
         except (ValueError, FileNotFoundError, RuntimeError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 1
-        print(f"{len(adopted)} trial(s) of {args.from_results / 'results.jsonl'} "
+        print(f"{n} trial(s) of {what} "
               + ("would be adopted into " if args.dry_run else "adopted into ") + str(out))
         return 0
     if args.dry_run:
