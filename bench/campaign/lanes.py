@@ -149,9 +149,15 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
 
 
 def _item_trains(item: Item) -> list:
+    """The training trials of the setups ``item`` runs (its ``only``)."""
     spec = item_spec(item.spec)
     wanted = select_setups(spec, list(item.only))
     return [t for t in train_trials(spec) if wanted is None or t.params["setup"] in wanted]
+
+
+def _run_dir(item: Item, seed: int) -> Path:
+    """The training run of seed ``seed`` that ``item`` adopts (its ``adopt_runs`` pattern)."""
+    return ROOT / "bench" / "campaign" / item.adopt_runs.format(seed=seed)
 
 
 def adopt_into(item: Item, out: Path) -> None:
@@ -162,8 +168,7 @@ def adopt_into(item: Item, out: Path) -> None:
 
     if not item.adopt_results:
         return
-    runs = {(t.params["method"], int(t.params["seed"])):
-            ROOT / "bench" / "campaign" / item.adopt_runs.format(seed=t.params["seed"])
+    runs = {(t.params["method"], int(t.params["seed"])): _run_dir(item, t.params["seed"])
             for t in _item_trains(item)} if item.adopt_runs else {}
     n = len(adopt_results(item_spec(item.spec), out, PAPER_FIGS / item.adopt_results, runs,
                           log=lambda _: None))
@@ -178,8 +183,7 @@ def _to_be_adopted(item: Item) -> set[str]:
 
     ids = set()
     if item.adopt_runs:
-        ids |= {t.id for t in _item_trains(item) if (ROOT / "bench" / "campaign" / item.adopt_runs
-                                                     .format(seed=t.params["seed"])).is_dir()}
+        ids |= {t.id for t in _item_trains(item) if _run_dir(item, t.params["seed"]).is_dir()}
     res = PAPER_FIGS / item.adopt_results
     if item.adopt_results and (res / "results.jsonl").exists():
         ids |= set(read_results(res))
@@ -319,10 +323,7 @@ def item_state(item: Item, live: Path = LIVE) -> str:
 
 def item_methods(item: Item) -> list[str]:
     """The methods of the setups ``item`` runs (its ``only``): what its folder's tables show."""
-    spec = item_spec(item.spec)
-    wanted = select_setups(spec, list(item.only))
-    return sorted({t.params["method"] for t in train_trials(spec)
-                   if wanted is None or t.params["setup"] in wanted})
+    return sorted({t.params["method"] for t in _item_trains(item)})
 
 
 def _paper_figs_module(name: str):
