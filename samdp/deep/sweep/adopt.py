@@ -473,13 +473,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.from_sweep is not None and args.run:
         p.error("--run goes without --from-sweep")
     if args.from_sweep is not None or args.from_results is not None:
-        runs = {(method, seed): run_dir for method, seed, run_dir in args.run}
         try:
             if args.from_sweep is not None:
                 what = str(args.from_sweep)
                 n = len(adopt_sweep(spec, out, args.from_sweep, dry_run=args.dry_run))
             else:
                 what = str(args.from_results / "results.jsonl")
+                runs = {(method, seed): run_dir for method, seed, run_dir in args.run}
                 n = len(adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run))
         except (ValueError, FileNotFoundError, RuntimeError) as e:
             print(f"error: {e}", file=sys.stderr)
