@@ -1,10 +1,11 @@
 """Learning curves of the shipped Hopper-v5 agents (PPO MLP and PPO-LSTM).
 
 Reads the training logs (``log.csv``: one row per 2048-step iteration) of every seed's run
-directory (``runs/<name>`` for seed 0, ``runs/<name>-s<k>`` for seed k) if present, else the copy
-shipped in ``samdp/deep/pretrained/<name>/log.csv``, and writes ``paper_figs/hopper_ppo_curve.png``
-(mean stochastic-policy training return over the last 100 episodes against environment steps,
-the shipped seed drawn bold) plus the shipped agent's deterministic evaluation as a marker.
+directory (``runs/<name>`` for seed 0, ``runs/<name>-s<k>`` for seed k) if present, else the
+gzipped copy shipped in ``samdp/deep/pretrained/<name>/log.csv.gz``, and writes
+``paper_figs/hopper_ppo_curve.png`` (mean stochastic-policy training return over the last 100
+episodes against environment steps, the shipped seed drawn bold) plus the shipped agent's
+deterministic evaluation as a marker.
 
     python paper_figs/hopper_curves.py [--runs runs]
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import json
 from pathlib import Path
 
@@ -27,7 +29,8 @@ NAMES = {"hopper-ppo": "PPO (MLP)", "hopper-ppo-lstm": "PPO (LSTM)"}
 
 def read_log(path: Path) -> tuple[list[float], list[float]]:
     steps, ret = [], []
-    with open(path) as f:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt") as f:
         for row in csv.DictReader(f):
             if row.get("ep_return_100"):
                 steps.append(float(row["steps"]))
@@ -55,7 +58,7 @@ def main() -> None:
     for (name, label), color in zip(NAMES.items(), ("C0", "C1"), strict=True):
         shipped = ROOT / "samdp" / "deep" / "pretrained" / name
         dirs = run_dirs(Path(args.runs), name)
-        if not dirs and (shipped / "log.csv").exists():
+        if not dirs and (shipped / "log.csv.gz").exists():
             dirs = [(int(json.loads((shipped / "config.json").read_text())["seed"]), shipped)]
         if not dirs:
             print(f"no log for {name}; skipped")
@@ -63,7 +66,8 @@ def main() -> None:
         ship_seed = (int(json.loads((shipped / "config.json").read_text())["seed"])
                      if (shipped / "config.json").exists() else None)
         for seed, d in dirs:
-            steps, ret = read_log(d / "log.csv")
+            log = d / "log.csv"
+            steps, ret = read_log(log if log.exists() else d / "log.csv.gz")
             main_line = seed == ship_seed
             ax.plot(steps, ret, color=color, lw=1.6 if main_line else 0.8,
                     alpha=1.0 if main_line else 0.45,

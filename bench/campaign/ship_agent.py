@@ -5,8 +5,9 @@
         HalfCheetah-v5/atla-ppo-lstm-sa halfcheetah-atla-ppo-lstm-sa
 
 Copies the run files of the agent the sweep selected for SETUP (its ``summary.json``; the trial
-directory must still be there) — ``agent.pt``, ``config.json``, ``log.csv`` and, for an ATLA
-agent, its co-trained ``adversary.pt`` — and writes ``eval.json``: 50 deterministic episodes
+directory must still be there) — ``agent.pt``, ``config.json``, ``log.csv`` (shipped gzipped, as
+``log.csv.gz``: the logs are most of a shipped folder's size) and, for an ATLA agent, its co-trained
+``adversary.pt`` — and writes ``eval.json``: 50 deterministic episodes
 with seeds 10000.. (:func:`samdp.deep.evaluate.natural_evaluation`, the protocol of every
 shipped agent), and ``source.json`` (the setup and trial id: ``bench/campaign/robustness_table.py`` finds the
 agent's row in the shipped sweep results by it). Add the agent's row to the first table of
@@ -18,6 +19,7 @@ agent's row in the shipped sweep results by it). Add the agent's row to the firs
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import shutil
 import sys
@@ -25,9 +27,18 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
-#: run files a shipped agent keeps (the ones present are copied)
-FILES = ("agent.pt", "config.json", "log.csv", "adversary.pt")
+#: run files a shipped agent keeps as they are (the ones present are copied)
+FILES = ("agent.pt", "config.json", "adversary.pt")
+#: run files a shipped agent keeps gzipped, as ``<name>.gz``
+GZIPPED = ("log.csv",)
 EVAL_EPISODES, EVAL_SEED = 50, 10_000
+
+
+def write_gzipped(src: Path, dest: Path) -> None:
+    """Write ``src`` gzipped to ``dest``, byte-identical for identical input (no name, mtime 0)."""
+    with open(dest, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0,
+                                                 compresslevel=9) as gz:
+        gz.write(src.read_bytes())
 
 
 def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
@@ -50,6 +61,9 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     for f in FILES:
         if (run / f).exists():
             shutil.copy2(run / f, dest / f)
+    for f in GZIPPED:
+        if (run / f).exists():
+            write_gzipped(run / f, dest / f"{f}.gz")
     (dest / "source.json").write_text(json.dumps({"setup": setup, "trial": st["selected"]["id"]},
                                                   indent=1) + "\n")
     set_threads(1)

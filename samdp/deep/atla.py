@@ -354,7 +354,7 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
                 stats[f"adv_{k}"] = adv_stats[k]
         r = adv_stats.get("ep_return", math.nan)
         stats["adv_victim_return"] = -r if not math.isnan(r) else math.nan
-        stats["adv_steps"] = float(self.adv.steps)
+        stats["adv_steps"] = int(self.adv.steps)
         stats["round_s"] = time.perf_counter() - t0
         self._log_rows.append({k: stats.get(k, math.nan) for k in ATLA_LOG_FIELDS})
         return stats

@@ -682,7 +682,7 @@ class PPOTrainer:
         t2 = time.perf_counter()
         self.iteration += 1
         stats.update(info)
-        stats.update(iteration=float(self.iteration), steps=float(self.steps),
+        stats.update(iteration=int(self.iteration), steps=int(self.steps),
                      policy_lr=lrs[0], value_lr=lrs[1],
                      std=float(torch.exp(self.policy_net.log_std.detach()).mean()),
                      rollout_s=t1 - t0, update_s=t2 - t1,

@@ -177,6 +177,26 @@ def test_same_seed_same_parameters_after_two_iterations(network):
     assert not torch.equal(runs[0], runs[2])
 
 
+def test_logged_step_and_iteration_counts_are_exact_past_a_million(tmp_path):
+    """The counters leave iterate() as integers, so log.csv keeps them to the step (a float
+    column is written with 6 significant digits: 2000896 would read back as 2000900)."""
+    import csv
+
+    from samdp.deep.atomic_io import CsvLog
+
+    tr = PPOTrainer(tiny_config())
+    tr.steps, tr.iteration = 1_999_999, 1_234_567
+    stats = tr.iterate()
+    tr.close()
+    log = CsvLog(tmp_path / "log.csv", ["iteration", "steps"])
+    log.write(stats)
+    log.close()
+    with open(tmp_path / "log.csv", newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert (row["iteration"], row["steps"]) == (str(tr.iteration), str(tr.steps))
+    assert tr.steps > 2_000_000 and tr.steps % 100  # 6 significant digits would round it
+
+
 @pytest.mark.parametrize("network", ["mlp", "lstm"])
 def test_save_load_identical_actions(tmp_path, network):
     tr = PPOTrainer(tiny_config(network=network))

@@ -1,0 +1,48 @@
+"""Shipped agents keep their training log gzipped (``log.csv.gz``); bench/campaign/ship_agent.py
+writes it reproducibly, and every shipped log reads back to the agent's training steps."""
+
+import csv
+import gzip
+import importlib.util
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+PRETRAINED = REPO / "samdp" / "deep" / "pretrained"
+
+
+@pytest.fixture(scope="module")
+def ship_agent():
+    spec = importlib.util.spec_from_file_location(
+        "ship_agent", REPO / "bench" / "campaign" / "ship_agent.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_write_gzipped_round_trips_and_is_byte_stable(ship_agent, tmp_path):
+    src = tmp_path / "log.csv"
+    src.write_text("iteration,steps\n" + "".join(f"{i},{2048 * i}\n" for i in range(1, 300)))
+    a, b = tmp_path / "a.gz", tmp_path / "b.gz"
+    ship_agent.write_gzipped(src, a)
+    src.touch()  # a later mtime must not change the bytes
+    ship_agent.write_gzipped(src, b)
+    assert gzip.decompress(a.read_bytes()) == src.read_bytes()
+    assert a.read_bytes() == b.read_bytes()
+    assert a.stat().st_size < src.stat().st_size
+
+
+@pytest.mark.parametrize("folder", sorted(p.parent.name for p in PRETRAINED.glob("*/agent.pt")))
+def test_every_shipped_agent_has_a_readable_log_up_to_its_steps(folder):
+    d = PRETRAINED / folder
+    assert not (d / "log.csv").exists(), "shipped logs are gzipped"
+    with gzip.open(d / "log.csv.gz", "rt") as f:
+        rows = list(csv.DictReader(io.StringIO(f.read())))
+    iterations = [int(r["iteration"]) for r in rows]
+    assert iterations == list(range(iterations[0], iterations[0] + len(iterations)))
+    steps = json.loads((d / "eval.json").read_text())["agent_steps"]
+    # logs of older versions kept the counter to 6 significant digits
+    assert float(rows[-1]["steps"]) in (steps, float(f"{steps:.6g}"))
