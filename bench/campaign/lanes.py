@@ -176,18 +176,21 @@ def adopt_into(item: Item, out: Path) -> None:
           f"adopted in {out}", flush=True)
 
 
-def _to_be_adopted(item: Item) -> set[str]:
-    """Ids of the trials ``item`` adopts rather than runs: its training trials whose run folder
-    is there and the trials recorded in its ``adopt_results`` folder."""
+def _to_be_adopted(item: Item) -> dict[str, dict]:
+    """The records (trial id -> record) of the trials ``item`` adopts rather than runs: those
+    recorded in its ``adopt_results`` folder, less the training trials whose run folder is not
+    there (:func:`adopt_into` cannot adopt those)."""
     from samdp.deep.sweep.runner import read_results
 
-    ids = set()
-    if item.adopt_runs:
-        ids |= {t.id for t in _item_trains(item) if _run_dir(item, t.params["seed"]).is_dir()}
     res = PAPER_FIGS / item.adopt_results
-    if item.adopt_results and (res / "results.jsonl").exists():
-        ids |= set(read_results(res))
-    return ids
+    if not item.adopt_results or not (res / "results.jsonl").exists():
+        return {}
+    records = read_results(res)
+    if item.adopt_runs:
+        for t in _item_trains(item):
+            if not _run_dir(item, t.params["seed"]).is_dir():
+                records.pop(t.id, None)
+    return records
 
 
 def print_status(live: Path = LIVE) -> None:
@@ -205,6 +208,8 @@ def print_status(live: Path = LIVE) -> None:
             total, unknown = total + hours, unknown + n_unknown
             left = (f"  ~{hours:.1f} h" if hours else "") + (
                 f" + {n_unknown} unmeasured" if n_unknown else "")
+            if item.adopt_results and not any(d for _, d in prog.values()):
+                left += f"  ({len(_to_be_adopted(item))} recorded trials to adopt first)"
             print(f"{lane}  {item.out:<34} {cells}{left}{training_progress(out)}")
         totals[lane] = (total, unknown)
     for lane, (total, unknown) in totals.items():
@@ -247,16 +252,14 @@ def hours_left(item: Item, live: Path = LIVE,
     no finished trial to go by: each unfinished trial costs the median minutes of the finished
     trials of its kind (same environment, method and attack; else same environment and attack;
     else same attack), a training under way the time left at its own pace; a trial the item
-    adopts (:func:`_to_be_adopted`) nothing."""
+    adopts (:func:`_to_be_adopted`) nothing, and the extra adversary seeds its recorded trials
+    call for count before they are adopted."""
     from samdp.deep.training import last_logged_row
 
     measured = measured_minutes(live) if measured is None else measured
     out = Path(live) / item.out
     minutes, unknown = 0.0, 0
-    adopted = _to_be_adopted(item)
-    for t in remaining_trials(item_spec(item.spec), out, list(item.only)):
-        if t.id in adopted:
-            continue
+    for t in remaining_trials(item_spec(item.spec), out, list(item.only), _to_be_adopted(item)):
         kind, env, method, attack = _trial_key(t.params)
         row = last_logged_row(out / "trials" / t.id / "run") if kind == "train" else None
         at_pace = _minutes_left_at_pace(row, t.params["steps"]) if row else None

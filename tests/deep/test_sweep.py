@@ -531,13 +531,18 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     for line in items:  # nothing measured to go by, except for the trials an item adopts
         name = line.split()[1]
         assert line.endswith(" unmeasured") or name in adopting, line
-    # an item adopting recorded trials counts no time for them: its unrecorded trials only
-    recorded = lanes._to_be_adopted(lanes.PPO_AGAIN[0])
+    # an item adopting recorded trials counts no time for them, only for what they lack: the
+    # extra adversary seeds its recorded learned attacks call for (more_seeds)
+    item = lanes.PPO_AGAIN[0]
+    recorded = lanes._to_be_adopted(item)
     assert recorded
-    unrecorded = [t for t in lanes.remaining_trials(lanes.item_spec(lanes.PPO_AGAIN[0].spec),
-                                                    tmp_path / "none", ["ppo"])
-                  if t.id not in recorded]
-    assert lanes.hours_left(lanes.PPO_AGAIN[0], tmp_path) == (0.0, len(unrecorded))
+    spec = lanes.item_spec(item.spec)
+    unrecorded = lanes.remaining_trials(spec, tmp_path / "none", ["ppo"], recorded)
+    assert unrecorded and all(t.id not in recorded for t in unrecorded)
+    assert all(t.stage == "learned" and t.params["params"]["train_seed"] > 2 for t in unrecorded)
+    everything = lanes.remaining_trials(spec, tmp_path / "none", ["ppo"])
+    assert len(everything) > len(unrecorded)
+    assert lanes.hours_left(item, tmp_path) == (0.0, len(unrecorded))
     assert not any("training:" in line for line in out)
     assert [t.split(":")[0] for t in totals] == [f"lane {k}" for k in lanes.LANES]
     assert all("about 0.0 h of work left (+ " in t for t in totals)

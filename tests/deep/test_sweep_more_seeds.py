@@ -115,6 +115,26 @@ def test_progress_counts_extra_seeds_once_called_for_and_resumes_them(tmp_path):
     assert res.executed == 6 and res.done == res.total
 
 
+def test_remaining_trials_counts_records_from_elsewhere_as_finished(tmp_path):
+    """Records to be adopted (a results.jsonl) count as finished in an empty folder, and the
+    extra seeds they call for are planned from them: the work left before adopting them."""
+    from samdp.deep.sweep.runner import read_results
+
+    spec = parse_spec(seeded_spec(1e-9))
+    run_sweep(spec, tmp_path / "ran", InlineBackend(), progress=False)
+    records = read_results(tmp_path / "ran")
+    empty = tmp_path / "empty"
+    assert remaining_trials(spec, empty, recorded=records) == []
+    last = {i for i, r in records.items() if r["params"].get("params", {}).get("train_seed") == 5}
+    assert len(last) == 6  # 2 setups x 3 learned attacks, each with its last extra seed
+    fewer = {i: r for i, r in records.items() if i not in last}
+    assert {t.id for t in remaining_trials(spec, empty, recorded=fewer)} == last
+    without_extras = {i: r for i, r in records.items()
+                      if r["params"].get("params", {}).get("train_seed") not in EXTRA}
+    left = remaining_trials(spec, empty, recorded=without_extras)
+    assert Counter(t.params["params"]["train_seed"] for t in left) == {3: 6}  # one at a time
+
+
 def test_more_seed_values_on_hand_made_results():
     rule = MoreSeeds(key="train_seed", values=(3, 4), gap=0.1)
     attack = AttackSpec(name="paad", grid={"train_seed": [1, 2]}, learned=True, more_seeds=rule)

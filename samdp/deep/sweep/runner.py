@@ -66,7 +66,7 @@ import os
 import signal
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -789,21 +789,27 @@ def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None 
                         n_done(_possible_learned(spec, trains)))}
 
 
-def _called_extras(spec: SweepSpec, out: Path, agents: list[Trial]) -> list[Trial]:
-    """The trials of the ``more_seeds`` values that the finished trials in ``out`` call for on
-    ``agents`` (finished or not), read without running anything."""
+def _called_extras(spec: SweepSpec, out: Path, agents: list[Trial],
+                   recorded: Mapping[str, dict[str, Any]] | None = None) -> list[Trial]:
+    """The trials of the ``more_seeds`` values that the finished trials in ``out`` (and those
+    in ``recorded``, by id) call for on ``agents`` (finished or not), read without running
+    anything."""
     extras = []
     for t in agents:
-        recs = _finished(out, [t, *learned_trials(spec, t, None, every_extra=True)])
+        of_t = [t, *learned_trials(spec, t, None, every_extra=True)]
+        recs = {**{x.id: recorded[x.id] for x in of_t if x.id in (recorded or {})},
+                **_finished(out, of_t)}
         extras += [a for a in learned_trials(spec, t, recs) if _is_extra(spec, a)]
     return extras
 
 
-def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
-                     ) -> list[Trial]:
+def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None,
+                     recorded: Mapping[str, dict[str, Any]] | None = None) -> list[Trial]:
     """The trials of the sweep in ``out`` (setups matched by ``only``) that have no
     ``done.json`` yet, read without running anything: training, suite and learned-attack trials
-    (for estimating the work left).
+    (for estimating the work left). ``recorded`` (trial id -> record, as :func:`read_results`
+    returns them): trials finished elsewhere that count as finished here, e.g. the records a
+    sweep is about to adopt (:mod:`samdp.deep.sweep.adopt`).
 
     The learned attacks run on the agent a setup's selection picks, known only once its suite
     is done: they are returned as stand-ins planned on the setup's first agent (same
@@ -813,22 +819,26 @@ def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | Non
     """
     out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (_of_setups(x, wanted) for x in _plan(spec))
+    recorded = recorded or {}
+
+    def done(t: Trial) -> bool:
+        return t.id in recorded or _has_done(out, t)
 
     def what(a: Trial) -> str:  # a learned trial less its agent
         return json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
 
-    left = [t for t in (*trains, *attacks) if not _has_done(out, t)]
+    left = [t for t in (*trains, *attacks) if not done(t)]
     on = trains if spec.learned_on == "all" else [g[0] for g in _group(trains).values()]
     for agent in on:
         finished = [what(a) for t in trains if t.params["setup"] == agent.params["setup"]
-                    for a in attack_trials(spec, t, spec.learned, "learned") if _has_done(out, a)]
+                    for a in attack_trials(spec, t, spec.learned, "learned") if done(a)]
         for a in attack_trials(spec, agent, spec.learned, "learned"):
             key = what(a)
             if key in finished:
                 finished.remove(key)
             else:
                 left.append(a)
-    left += [a for a in _called_extras(spec, out, trains) if not _has_done(out, a)]
+    left += [a for a in _called_extras(spec, out, trains, recorded) if not done(a)]
     return left
 
 
