@@ -79,6 +79,7 @@ LANES: dict[str, list[Item]] = {
         Item("ant_v5", ("wocar-ppo",), "ant_v5-wocar-ppo"),
         Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
         *PPO_AGAIN[:2],
+        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -91,7 +92,6 @@ LANES: dict[str, list[Item]] = {
         # methods (with lane a's WocaR-PPO), so that its most robust agent can be shipped
         Item("ant_v5", SINGLES, "ant_v5-singles"),
         Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
-        Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
         *PPO_AGAIN[2:],
     ],
 }
