@@ -532,17 +532,24 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
         name = line.split()[1]
         assert line.endswith(" unmeasured") or name in adopting, line
     # an item adopting recorded trials counts no time for them, only for what they lack: the
-    # extra adversary seeds its recorded learned attacks call for (more_seeds)
+    # extra adversary seeds its recorded learned attacks call for (more_seeds). The published
+    # Walker2d-v5 PPO records hold "optimal" seeds 3 and 4, called for by seeds 1 / 2
     item = lanes.PPO_AGAIN[0]
     recorded = lanes._to_be_adopted(item)
-    assert recorded
     spec = lanes.item_spec(item.spec)
-    unrecorded = lanes.remaining_trials(spec, tmp_path / "none", ["ppo"], recorded)
-    assert unrecorded and all(t.id not in recorded for t in unrecorded)
-    assert all(t.stage == "learned" and t.params["params"]["train_seed"] > 2 for t in unrecorded)
-    everything = lanes.remaining_trials(spec, tmp_path / "none", ["ppo"])
-    assert len(everything) > len(unrecorded)
-    assert lanes.hours_left(item, tmp_path) == (0.0, len(unrecorded))
+
+    def seed(r):
+        return r["params"].get("params", {}).get("train_seed", 0)
+
+    none = tmp_path / "none"
+    left = lanes.remaining_trials(spec, none, ["ppo"], recorded)
+    assert all(t.id not in recorded for t in left)
+    assert lanes.hours_left(item, tmp_path) == (0.0, len(left))
+    base = {i: r for i, r in recorded.items() if seed(r) <= 2}
+    third = {i for i, r in recorded.items() if seed(r) == 3}
+    assert third
+    assert {t.id for t in lanes.remaining_trials(spec, none, ["ppo"], base)} == third
+    assert len(lanes.remaining_trials(spec, none, ["ppo"])) > len(third)  # nothing recorded
     assert not any("training:" in line for line in out)
     assert [t.split(":")[0] for t in totals] == [f"lane {k}" for k in lanes.LANES]
     assert all("about 0.0 h of work left (+ " in t for t in totals)
