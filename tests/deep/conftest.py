@@ -1,5 +1,8 @@
 """Shared fixtures for the deep (torch/gymnasium) tests; the whole folder skips without them."""
 
+import importlib.util
+from pathlib import Path
+
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -46,3 +49,12 @@ def _register_toy_kind():
 
 
 _register_toy_kind()
+
+
+def load_script(relpath: str, name: str):
+    """The repository's script ``relpath`` (e.g. ``bench/campaign/lanes.py``; bench/ and
+    paper_figs/ are folders of scripts, not packages) as a fresh module named ``name``."""
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[2] / relpath)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -1,23 +1,19 @@
 """bench/campaign/robustness_table.py: the pretrained README's robustness table is the shipped
 sweep results' (checked against the repository's own README and agents)."""
 
-import importlib.util
 import json
 import shutil
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def rt():
-    spec = importlib.util.spec_from_file_location(
-        "robustness_table", REPO / "bench" / "campaign" / "robustness_table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/campaign/robustness_table.py", "robustness_table")
 
 
 def test_the_shipped_readme_table_is_the_shipped_results(rt):

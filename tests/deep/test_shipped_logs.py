@@ -3,12 +3,12 @@ writes it reproducibly, and every shipped log reads back to the agent's training
 
 import csv
 import gzip
-import importlib.util
 import io
 import json
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[2]
 PRETRAINED = REPO / "samdp" / "deep" / "pretrained"
@@ -16,11 +16,7 @@ PRETRAINED = REPO / "samdp" / "deep" / "pretrained"
 
 @pytest.fixture(scope="module")
 def ship_agent():
-    spec = importlib.util.spec_from_file_location(
-        "ship_agent", REPO / "bench" / "campaign" / "ship_agent.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/campaign/ship_agent.py", "ship_agent")
 
 
 def test_write_gzipped_round_trips_and_is_byte_stable(ship_agent, tmp_path):

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import sweep_toy
 import yaml
+from conftest import load_script
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
 from samdp.deep.sweep.plan import Trial, train_trials
@@ -515,12 +516,7 @@ def test_a_spec_extends_its_base(tmp_path):
 
 
 def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(tmp_path, capsys):
-    import importlib.util
-
-    path = REPO / "bench" / "campaign" / "lanes.py"
-    mod_spec = importlib.util.spec_from_file_location("campaign_lanes", path)
-    lanes = importlib.util.module_from_spec(mod_spec)
-    mod_spec.loader.exec_module(lanes)
+    lanes = load_script("bench/campaign/lanes.py", "campaign_lanes")
     lanes.check_lanes()  # raises on a missing spec, an unmatched setup, a folder used twice
     assert lanes.main(["--status", "--live", str(tmp_path)]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -598,14 +594,9 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
 
 def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tmp_path,
                                                                             monkeypatch):
-    import importlib.util
-
     from samdp.deep.sweep.backends import InlineBackend
 
-    path = REPO / "bench" / "campaign" / "lanes.py"
-    mod_spec = importlib.util.spec_from_file_location("campaign_lanes_publish", path)
-    lanes = importlib.util.module_from_spec(mod_spec)
-    mod_spec.loader.exec_module(lanes)
+    lanes = load_script("bench/campaign/lanes.py", "campaign_lanes_publish")
     monkeypatch.setattr(lanes, "SPECS", REPO / "tests" / "deep" / "specs")
     live, figs = tmp_path / "live", tmp_path / "figs"
     monkeypatch.setattr(lanes, "LANES", {"t": [
