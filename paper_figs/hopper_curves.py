@@ -13,8 +13,6 @@ deterministic evaluation as a marker.
 from __future__ import annotations
 
 import argparse
-import csv
-import gzip
 import json
 from pathlib import Path
 
@@ -23,19 +21,16 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from samdp.deep.training import read_run_log  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = {"hopper-ppo": "PPO (MLP)", "hopper-ppo-lstm": "PPO (LSTM)"}
 
 
-def read_log(path: Path) -> tuple[list[float], list[float]]:
-    steps, ret = [], []
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt") as f:
-        for row in csv.DictReader(f):
-            if row.get("ep_return_100"):
-                steps.append(float(row["steps"]))
-                ret.append(float(row["ep_return_100"]))
-    return steps, ret
+def read_log(run: Path) -> tuple[list[float], list[float]]:
+    """Steps and 100-episode mean return of each logged iteration of the run in ``run``."""
+    rows = [r for r in read_run_log(run) if r.get("ep_return_100")]
+    return [float(r["steps"]) for r in rows], [float(r["ep_return_100"]) for r in rows]
 
 
 def run_dirs(runs: Path, name: str, needs: str = "log.csv") -> list[tuple[int, Path]]:
@@ -66,8 +61,7 @@ def main() -> None:
         ship_seed = (int(json.loads((shipped / "config.json").read_text())["seed"])
                      if (shipped / "config.json").exists() else None)
         for seed, d in dirs:
-            log = d / "log.csv"
-            steps, ret = read_log(log if log.exists() else d / "log.csv.gz")
+            steps, ret = read_log(d)
             main_line = seed == ship_seed
             ax.plot(steps, ret, color=color, lw=1.6 if main_line else 0.8,
                     alpha=1.0 if main_line else 0.45,

@@ -44,15 +44,17 @@ from typing import Any
 
 from samdp.deep.attacks import REGISTRY, attack_names
 from samdp.deep.methods import get_method
+from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources
 from samdp.deep.settings_doc import field_docs
 from samdp.deep.sweep.runner import read_results
 from samdp.deep.table import Table, to_latex, to_markdown
 from samdp.deep.table import cell as _cell
+from samdp.deep.training import logged_training_time
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
            "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table",
-           "attack_runs", "table_runs", "most_robust_returns"]
+           "attack_runs", "table_runs", "most_robust_returns", "shipped_training_times"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -275,10 +277,28 @@ def _minutes(seconds: float | None) -> str:
     return "n/a" if seconds is None else f"{seconds / 60:.1f}"
 
 
-def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) -> Table:
+def shipped_training_times(pretrained: str | Path = PRETRAINED_DIR
+                           ) -> dict[str, tuple[float, str]]:
+    """``{trial id: (seconds, name)}``: the training time in the log of each shipped agent that
+    comes from a sweep trial (its ``source.json``), for trainings whose run folder is gone."""
+    out = {}
+    for name, source in pretrained_sources(pretrained).items():
+        seconds = logged_training_time(Path(pretrained) / name)
+        if seconds is not None:
+            out[source["trial"]] = (seconds, name)
+    return out
+
+
+def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
+                shipped: dict[str, tuple[float, str]] | None = None) -> Table:
     """Run times beside Table 1: per setup, each agent's training minutes and each attack's
-    minutes on the selected agent."""
+    minutes on the selected agent. A training the summary has no time for takes it from
+    ``shipped`` (:func:`shipped_training_times`) where its agent is shipped, with a note."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
+    from_shipped = []
+    if shipped:
+        rows_in = [{**s, "agents": [_shipped_time(s, r, shipped, from_shipped)
+                                    for r in s.get("agents", [])]} for s in rows_in]
     cols = attack_columns({a for s in rows_in for a in s.get("attacks", {})})
     header = ("Env.", "Method", "Training, per agent (seed: min)",
               *[attack_label(a) for a in cols])
@@ -298,9 +318,23 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None) 
                f"include its training).")
     untimed = [f"{s['setup']} seed {r['seed']}" for s in rows_in for r in s.get("agents", [])
                if r.get("train_time_s") is None]
-    notes = (f"training time n/a: {', '.join(untimed)} (no training log was there when the sweep's "
-             f"results were summarised)",) if untimed else ()
+    notes = tuple(from_shipped)
+    if untimed:
+        notes += (f"training time n/a: {', '.join(untimed)} (no training log was there when the "
+                  f"sweep's results were summarised)",)
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
+
+
+def _shipped_time(setup: dict[str, Any], agent: dict[str, Any],
+                  shipped: dict[str, tuple[float, str]], notes: list[str]) -> dict[str, Any]:
+    """``agent`` with the training time of its shipped copy when it has none (noting where
+    that time comes from)."""
+    if agent.get("train_time_s") is not None or agent.get("id") not in shipped:
+        return agent
+    seconds, name = shipped[agent["id"]]
+    notes.append(f"training time of {setup['setup']} seed {agent['seed']}: from the log of the "
+                 f"shipped agent `pretrained:{name}` (samdp/deep/pretrained/{name}/log.csv.gz)")
+    return {**agent, "train_time_s": seconds}
 
 
 def sweep_records(dirs: list[str | Path]) -> dict[str, dict[str, Any]]:
@@ -455,7 +489,7 @@ def write_tables(dirs: list[str | Path], out_dir: str | Path, methods: list[str]
         (out / f"table{i}.md").write_text(md)
         (out / f"table{i}.tex").write_text(to_latex(t))
         parts.append(f"## Table {i}\n\n{md}")
-    md = to_markdown(table_times(setups, methods))
+    md = to_markdown(table_times(setups, methods, shipped_training_times()))
     (out / "times.md").write_text(md)
     parts.append(f"## Run times\n\n{md}")
     md = to_markdown(table_runs(setups, attack_runs(sweep_records(list(dirs)), setups), methods))

@@ -25,22 +25,16 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
-PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
 PAPER_FIGS = ROOT / "paper_figs"
 sys.path.insert(0, str(PAPER_FIGS))
 import tables  # noqa: E402  (paper_figs/tables.py: a folder of scripts, not a package)
 
+from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources  # noqa: E402
 from samdp.deep.sweep.runner import read_results  # noqa: E402
 
 BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
          "from the shipped sweep results; not edited by hand -->")
 END = "<!-- end of the robustness table -->"
-
-
-def shipped_sources(pretrained: Path = PRETRAINED) -> dict[str, dict[str, str]]:
-    """``{name: {"setup", "trial"}}`` of the shipped agents with a ``source.json``, by name."""
-    return {p.parent.name: json.loads(p.read_text())
-            for p in sorted(Path(pretrained).glob("*/source.json"))}
 
 
 def find_setup(source: dict[str, str], sweeps: list[Path]) -> tuple[dict[str, Any], Path]:
@@ -88,12 +82,12 @@ def check_identity(agent_dir: Path, sweep_dir: Path, trial: str,
                          f"digest {have}, the trial recorded {want})")
 
 
-def robustness_table(pretrained: Path = PRETRAINED, paper_figs: Path = PAPER_FIGS) -> str:
+def robustness_table(pretrained: Path = PRETRAINED_DIR, paper_figs: Path = PAPER_FIGS) -> str:
     """The markdown table (header, rows) of every shipped agent with a ``source.json``; each
     agent is checked to be its trial's (:func:`check_identity`)."""
     sweeps = tables.shipped_sweeps(Path(paper_figs))
     rows = []
-    for name, source in shipped_sources(pretrained).items():
+    for name, source in pretrained_sources(pretrained).items():
         st, d = find_setup(source, sweeps)
         records = read_results(d)
         check_identity(Path(pretrained) / name, d, source["trial"], records)
@@ -147,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.write or args.check):
         print(table)
         return 0
-    readme_path = PRETRAINED / "README.md"
+    readme_path = PRETRAINED_DIR / "README.md"
     readme = readme_path.read_text()
     new = readme_with_table(readme, table)
     if args.write:

@@ -26,7 +26,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-PRETRAINED = ROOT / "samdp" / "deep" / "pretrained"
 #: run files a shipped agent keeps as they are (the ones present are copied)
 FILES = ("agent.pt", "config.json", "adversary.pt")
 #: run files a shipped agent keeps gzipped, as ``<name>.gz``
@@ -44,6 +43,7 @@ def write_gzipped(src: Path, dest: Path) -> None:
 def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     """Copy the selected agent of ``setup`` into ``pretrained/name`` and evaluate it there."""
     from samdp.deep.evaluate import natural_evaluation, write_evaluation
+    from samdp.deep.policy import PRETRAINED_DIR
     from samdp.deep.threads import set_threads
 
     summary = json.loads((Path(sweep_dir) / "summary.json").read_text())
@@ -54,7 +54,7 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     if st["selected"] is None:
         raise ValueError(f"{setup}: no agent selected yet in {sweep_dir}")
     run = Path(sweep_dir) / "trials" / st["selected"]["id"] / "run"
-    dest = PRETRAINED / name
+    dest = PRETRAINED_DIR / name
     if dest.exists() and not force:
         raise FileExistsError(f"{dest} exists (--force replaces it)")
     dest.mkdir(parents=True, exist_ok=True)

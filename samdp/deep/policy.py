@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import json
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -27,13 +28,21 @@ from .networks import LSTMState, make_networks
 from .normalize import ObsNormalizer
 
 __all__ = ["Policy", "Agent", "save_agent", "load_agent", "agent_digest", "AGENT_FORMAT",
-           "PRETRAINED"]
+           "PRETRAINED", "PRETRAINED_DIR", "pretrained_sources"]
 
 AGENT_FORMAT = "samdp.deep.agent/1"
-_PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: The folder of the shipped agents, one sub-folder per agent.
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Names of the shipped agents (``pretrained:NAME``): the folders of ``samdp/deep/pretrained/``
 #: holding an ``agent.pt``, so that shipping an agent is adding its folder.
-PRETRAINED = tuple(sorted(p.parent.name for p in _PRETRAINED_DIR.glob("*/agent.pt")))
+PRETRAINED = tuple(sorted(p.parent.name for p in PRETRAINED_DIR.glob("*/agent.pt")))
+
+
+def pretrained_sources(root: str | Path = PRETRAINED_DIR) -> dict[str, dict[str, str]]:
+    """``{name: {"setup": ENV/METHOD, "trial": ID}}``: the benchmark-sweep trial each shipped
+    agent of ``root`` is (its ``source.json``), for the agents that come from a sweep."""
+    return {p.parent.name: json.loads(p.read_text())
+            for p in sorted(Path(root).glob("*/source.json"))}
 
 
 @runtime_checkable
@@ -208,7 +217,7 @@ def _resolve(path: str | Path) -> Path:
         name = s.split(":", 1)[1]
         if name not in PRETRAINED:
             raise ValueError(f"unknown pretrained agent {name!r}; available: {', '.join(PRETRAINED)}")
-        return _PRETRAINED_DIR / name / "agent.pt"
+        return PRETRAINED_DIR / name / "agent.pt"
     p = Path(path)
     if p.is_dir():
         p = p / "agent.pt"

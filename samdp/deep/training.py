@@ -211,16 +211,27 @@ def _open_logs(out: Path, resume: bool, iteration: int) -> tuple[list[str] | Non
     return header, t_offset
 
 
-def last_logged_row(out: str | Path) -> dict[str, str] | None:
-    """The last row of the ``log.csv`` of the run in ``out`` (column -> text), or None without
-    a log or a logged iteration."""
+def read_run_log(out: str | Path) -> list[dict[str, str]]:
+    """The rows of the ``log.csv`` of the run in ``out`` (column -> text, one per iteration),
+    or ``[]`` without a log. A shipped agent's folder keeps its log gzipped (``log.csv.gz``),
+    read where there is no ``log.csv``."""
     import csv
+    import gzip
 
     log_path = Path(out) / "log.csv"
+    opener: Any = open
     if not log_path.exists():
-        return None
-    with open(log_path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        log_path, opener = log_path.with_suffix(".csv.gz"), gzip.open
+        if not log_path.exists():
+            return []
+    with opener(log_path, "rt", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def last_logged_row(out: str | Path) -> dict[str, str] | None:
+    """The last row of the run log in ``out`` (:func:`read_run_log`), or None without a log or
+    a logged iteration."""
+    rows = read_run_log(out)
     return rows[-1] if rows else None
 
 

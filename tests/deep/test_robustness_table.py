@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from conftest import load_script
 
+from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -19,7 +21,7 @@ def rt():
 def test_the_shipped_readme_table_is_the_shipped_results(rt):
     assert rt.main(["--check"]) == 0
     table = rt.robustness_table()
-    sources = rt.shipped_sources()
+    sources = pretrained_sources()
     assert len(table.splitlines()) == 2 + len(sources) and len(sources) >= 1
     # every row's worst case is its sweep setup's best attack
     sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
@@ -48,26 +50,26 @@ def test_the_shipped_readme_table_is_the_shipped_results(rt):
 
 
 def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
-    readme = (rt.PRETRAINED / "README.md").read_text()
+    readme = (PRETRAINED_DIR / "README.md").read_text()
     table = rt.robustness_table()
     assert rt.readme_with_table(readme, table) == readme
     edited = readme.replace(table.splitlines()[2], table.splitlines()[2].replace("|", "| 1", 1))
     assert edited != readme and rt.readme_with_table(edited, table) == readme  # --write mends it
     with pytest.raises(ValueError, match="exactly one pair"):
         rt.readme_with_table(readme.replace(rt.END, ""), table)
-    sources = rt.shipped_sources()
+    sources = pretrained_sources()
     name, source = next(iter(sources.items()))
     sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
     with pytest.raises(ValueError, match="no shipped sweep selected trial"):
         rt.find_setup({**source, "trial": "0" * 16}, sweeps)
     _, d = rt.find_setup(source, sweeps)
-    rt.check_identity(rt.PRETRAINED / name, d, source["trial"])  # the right agent passes
+    rt.check_identity(PRETRAINED_DIR / name, d, source["trial"])  # the right agent passes
     other = next(n for n in sources if n != name)
     with pytest.raises(ValueError, match="is not the agent of trial"):
-        rt.check_identity(rt.PRETRAINED / other, d, source["trial"])
+        rt.check_identity(PRETRAINED_DIR / other, d, source["trial"])
     # an agent without source.json has no row; a source naming a missing trial is an error
     fake = tmp_path / "pretrained"
-    shutil.copytree(rt.PRETRAINED / name, fake / name)
+    shutil.copytree(PRETRAINED_DIR / name, fake / name)
     assert rt.robustness_table(fake).count("\n") == 2
     (fake / name / "source.json").write_text(json.dumps({**source, "trial": "1" * 16}))
     with pytest.raises(ValueError, match="no shipped sweep selected trial"):

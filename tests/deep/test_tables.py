@@ -221,6 +221,29 @@ def test_run_times_table_gives_minutes_per_agent_and_attack():
     assert row["RS"] == "5.0" and row[tables.attack_label("optimal")] == "25.5"
 
 
+def test_a_missing_training_time_is_taken_from_the_shipped_agents_log(tmp_path):
+    shipped = tmp_path / "pretrained" / "walker2d-ppo"
+    shipped.mkdir(parents=True)
+    (shipped / "source.json").write_text(json.dumps({"setup": "Walker2d-v5/ppo", "trial": "t0"}))
+    (shipped / "log.csv").write_text("iteration,steps,time_s\n1,2048,30.0\n2,4096,240.0\n")
+    (tmp_path / "pretrained" / "unlogged").mkdir()  # a shipped agent without a log adds nothing
+    (tmp_path / "pretrained" / "unlogged" / "source.json").write_text(
+        json.dumps({"setup": "Walker2d-v5/ppo", "trial": "t9"}))
+    times = tables.shipped_training_times(tmp_path / "pretrained")
+    assert times == {"t0": (240.0, "walker2d-ppo")}
+    s = setup("Walker2d-v5", "ppo", 4000, {"rs": att(800)})
+    s["agents"] = [{"id": "t0", "seed": 0}, {"id": "t1", "seed": 1, "train_time_s": 600.0},
+                   {"id": "t2", "seed": 2}]
+    t = tables.table_times([s], shipped=times)
+    assert t.rows[0][2]["text"] == "0: 4.0, 1: 10.0, 2: n/a"
+    assert t.notes[0].startswith("training time of Walker2d-v5/ppo seed 0: from the log of the "
+                                 "shipped agent `pretrained:walker2d-ppo`")
+    assert t.notes[1].startswith("training time n/a: Walker2d-v5/ppo seed 2 ")
+    # a time the summary has is kept, even where the agent is shipped
+    s["agents"][0]["train_time_s"] = 120.0
+    assert tables.table_times([s], shipped=times).rows[0][2]["text"].startswith("0: 2.0")
+
+
 def test_tables_say_when_there_is_no_data(tmp_path, capsys):
     assert tables.main([str(tmp_path / "nothing")]) == 1
     assert "no summary.json" in capsys.readouterr().err
