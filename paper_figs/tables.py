@@ -295,9 +295,9 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
     minutes on the selected agent. A training the summary has no time for takes it from
     ``shipped`` (:func:`shipped_training_times`) where its agent is shipped, with a note."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
-    from_shipped = []
+    from_shipped: list[str] = []
     if shipped:
-        rows_in = [{**s, "agents": [_shipped_time(s, r, shipped, from_shipped)
+        rows_in = [{**s, "agents": [_shipped_time(r, shipped, from_shipped)
                                     for r in s.get("agents", [])]} for s in rows_in]
     cols = attack_columns({a for s in rows_in for a in s.get("attacks", {})})
     header = ("Env.", "Method", "Training, per agent (seed: min)",
@@ -305,7 +305,8 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
     rows = []
     for s in rows_in:
         agents = sorted(s.get("agents", []), key=lambda r: r["seed"])
-        train = ", ".join(f"{r['seed']}: {_minutes(r.get('train_time_s'))}" for r in agents)
+        train = ", ".join(f"{r['seed']}: {_minutes(r.get('train_time_s'))}"
+                          f"{'*' if 'shipped_from' in r else ''}" for r in agents)
         att = s.get("attacks", {})
         rows.append((_cell(s["env"]), _cell(method_label(s)), _cell(train or "n/a"),
                      *[_cell(_minutes(att[a].get("elapsed_s")) if a in att else absent_cell(s, a))
@@ -316,25 +317,27 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
                f"part of a resumed run). Attacks: on the row's selected agent, summed over the "
                f"attack's settings and adversary training seeds (a learned attack's minutes "
                f"include its training).")
+    if from_shipped:
+        caption += (" Training minutes marked * are those of the shipped agent's log "
+                    "(samdp/deep/pretrained/NAME/log.csv.gz, for "
+                    f"{', '.join(f'`pretrained:{n}`' for n in from_shipped)}): the sweep kept "
+                    "no log of that run.")
     untimed = [f"{s['setup']} seed {r['seed']}" for s in rows_in for r in s.get("agents", [])
                if r.get("train_time_s") is None]
-    notes = tuple(from_shipped)
-    if untimed:
-        notes += (f"training time n/a: {', '.join(untimed)} (no training log was there when the "
-                  f"sweep's results were summarised)",)
+    notes = (f"training time n/a: {', '.join(untimed)} (no training log was there when the "
+             f"sweep's results were summarised)",) if untimed else ()
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
-def _shipped_time(setup: dict[str, Any], agent: dict[str, Any],
-                  shipped: dict[str, tuple[float, str]], notes: list[str]) -> dict[str, Any]:
-    """``agent`` with the training time of its shipped copy when it has none (noting where
-    that time comes from)."""
+def _shipped_time(agent: dict[str, Any], shipped: dict[str, tuple[float, str]],
+                  used: list[str]) -> dict[str, Any]:
+    """``agent`` with the training time of its shipped copy when it has none (``shipped_from``
+    names that copy, also added to ``used``)."""
     if agent.get("train_time_s") is not None or agent.get("id") not in shipped:
         return agent
     seconds, name = shipped[agent["id"]]
-    notes.append(f"training time of {setup['setup']} seed {agent['seed']}: from the log of the "
-                 f"shipped agent `pretrained:{name}` (samdp/deep/pretrained/{name}/log.csv.gz)")
-    return {**agent, "train_time_s": seconds}
+    used.append(name)
+    return {**agent, "train_time_s": seconds, "shipped_from": name}
 
 
 def sweep_records(dirs: list[str | Path]) -> dict[str, dict[str, Any]]:

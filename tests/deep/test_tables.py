@@ -235,13 +235,14 @@ def test_a_missing_training_time_is_taken_from_the_shipped_agents_log(tmp_path):
     s["agents"] = [{"id": "t0", "seed": 0}, {"id": "t1", "seed": 1, "train_time_s": 600.0},
                    {"id": "t2", "seed": 2}]
     t = tables.table_times([s], shipped=times)
-    assert t.rows[0][2]["text"] == "0: 4.0, 1: 10.0, 2: n/a"
-    assert t.notes[0].startswith("training time of Walker2d-v5/ppo seed 0: from the log of the "
-                                 "shipped agent `pretrained:walker2d-ppo`")
-    assert t.notes[1].startswith("training time n/a: Walker2d-v5/ppo seed 2 ")
+    assert t.rows[0][2]["text"] == "0: 4.0*, 1: 10.0, 2: n/a"
+    assert "marked * are those of the shipped agent's log" in t.caption
+    assert "`pretrained:walker2d-ppo`" in t.caption
+    assert len(t.notes) == 1 and t.notes[0].startswith("training time n/a: Walker2d-v5/ppo seed 2 ")
     # a time the summary has is kept, even where the agent is shipped
     s["agents"][0]["train_time_s"] = 120.0
-    assert tables.table_times([s], shipped=times).rows[0][2]["text"].startswith("0: 2.0")
+    kept = tables.table_times([s], shipped=times)
+    assert kept.rows[0][2]["text"].startswith("0: 2.0,") and "marked *" not in kept.caption
 
 
 def test_tables_say_when_there_is_no_data(tmp_path, capsys):
