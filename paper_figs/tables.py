@@ -293,7 +293,8 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
                 shipped: dict[str, tuple[float, str]] | None = None) -> Table:
     """Run times beside Table 1: per setup, each agent's training minutes and each attack's
     minutes on the selected agent. A training the summary has no time for takes it from
-    ``shipped`` (:func:`shipped_training_times`) where its agent is shipped, with a note."""
+    ``shipped`` (:func:`shipped_training_times`) where its agent is shipped (marked *, the
+    agents named in the caption)."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
     from_shipped: list[str] = []
     if shipped:
