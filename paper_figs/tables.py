@@ -296,10 +296,11 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
     ``shipped`` (:func:`shipped_training_times`) where its agent is shipped (marked *, the
     agents named in the caption)."""
     rows_in = [s for s in setups if methods is None or s["method"] in methods]
-    from_shipped: list[str] = []
     if shipped:
-        rows_in = [{**s, "agents": [_shipped_time(r, shipped, from_shipped)
-                                    for r in s.get("agents", [])]} for s in rows_in]
+        rows_in = [{**s, "agents": [_shipped_time(r, shipped) for r in s.get("agents", [])]}
+                   for s in rows_in]
+    from_shipped = [r["shipped_from"] for s in rows_in for r in s.get("agents", [])
+                    if "shipped_from" in r]
     cols = attack_columns({a for s in rows_in for a in s.get("attacks", {})})
     header = ("Env.", "Method", "Training, per agent (seed: min)",
               *[attack_label(a) for a in cols])
@@ -330,14 +331,13 @@ def table_times(setups: list[dict[str, Any]], methods: list[str] | None = None,
     return Table(header, tuple(rows), caption, notes, "tab:run_times")
 
 
-def _shipped_time(agent: dict[str, Any], shipped: dict[str, tuple[float, str]],
-                  used: list[str]) -> dict[str, Any]:
+def _shipped_time(agent: dict[str, Any], shipped: dict[str, tuple[float, str]]
+                  ) -> dict[str, Any]:
     """``agent`` with the training time of its shipped copy when it has none (``shipped_from``
-    names that copy, also added to ``used``)."""
+    names that copy)."""
     if agent.get("train_time_s") is not None or agent.get("id") not in shipped:
         return agent
     seconds, name = shipped[agent["id"]]
-    used.append(name)
     return {**agent, "train_time_s": seconds, "shipped_from": name}
 
 

@@ -5,15 +5,12 @@ import csv
 import gzip
 import io
 import json
-from pathlib import Path
 
 import pytest
 from conftest import load_script
 
+from samdp.deep.policy import PRETRAINED_DIR
 from samdp.deep.training import last_logged_row, logged_training_time, read_run_log
-
-REPO = Path(__file__).resolve().parents[2]
-PRETRAINED = REPO / "samdp" / "deep" / "pretrained"
 
 
 @pytest.fixture(scope="module")
@@ -33,9 +30,9 @@ def test_write_gzipped_round_trips_and_is_byte_stable(ship_agent, tmp_path):
     assert a.stat().st_size < src.stat().st_size
 
 
-@pytest.mark.parametrize("folder", sorted(p.parent.name for p in PRETRAINED.glob("*/agent.pt")))
+@pytest.mark.parametrize("folder", sorted(p.parent.name for p in PRETRAINED_DIR.glob("*/agent.pt")))
 def test_every_shipped_agent_has_a_readable_log_up_to_its_steps(folder):
-    d = PRETRAINED / folder
+    d = PRETRAINED_DIR / folder
     assert not (d / "log.csv").exists(), "shipped logs are gzipped"
     with gzip.open(d / "log.csv.gz", "rt") as f:
         rows = list(csv.DictReader(io.StringIO(f.read())))
