@@ -591,11 +591,20 @@ def load_victim(spec: str, env_id: str | None = None, *, vecnormalize: Any = Non
     ``sb3:MODEL.zip`` or ``sb3:MODEL.zip,VECNORMALIZE.pkl`` (a Stable-Baselines3 model and its
     observation statistics), ``module:PATH.pt`` (a ``torch.nn.Module`` saved whole with
     ``torch.save(module, path)`` or TorchScript; unpickling runs code: load only files you
-    trust), else our own agents (a run dir, ``agent.pt`` or ``pretrained:NAME``, returned as the
-    :class:`~samdp.deep.policy.Agent` itself). Outside policies need ``env_id``. ``log`` receives
-    one line saying in which units ``eps`` is measured.
+    trust), ``published:PATH.model`` (a released agent of the SA-PPO / ATLA code family,
+    :func:`~samdp.deep.published.load_published`; read without running pickled code; ``env_id``
+    defaults to the one it was trained on), else our own agents (a run dir, ``agent.pt`` or
+    ``pretrained:NAME``, returned as the :class:`~samdp.deep.policy.Agent` itself). Outside
+    policies need ``env_id``. ``log`` receives one line saying in which units ``eps`` is measured.
     """
     kind, _, rest = spec.partition(":")
+    if kind == "published":
+        from .published import load_published
+
+        victim = load_published(rest, env_id)
+        if log is not None:
+            log(eps_sentence(victim))
+        return victim
     if kind not in ("sb3", "module"):
         from .policy import load_agent
 

@@ -16,9 +16,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
-__all__ = ["check_env_id", "make_env", "make_vec_env", "vec_env_from_fn", "VECTORIZATIONS"]
+__all__ = ["check_env_id", "make_env", "make_vec_env", "vec_env_from_fn", "VECTORIZATIONS",
+           "V2_MODEL_IDS"]
 
 VECTORIZATIONS = ("sync", "async")
+
+#: Gymnasium ``-v5`` environments on the model file of gym ``-v2`` where the two differ:
+#: Walker2d-v5 gives both feet friction 1.9, -v2 (Gymnasium's ``walker2d.xml``) 0.9 and 1.9.
+V2_MODEL_IDS: dict[str, str] = {"v2model/Walker2d-v5": "walker2d.xml"}
+for _id, _xml in V2_MODEL_IDS.items():
+    if _id not in gym.registry:
+        gym.register(id=_id, entry_point="gymnasium.envs.mujoco.walker2d_v5:Walker2dEnv",
+                     kwargs={"xml_file": _xml}, max_episode_steps=1000)
 
 
 def check_env_id(env_id: str) -> None:

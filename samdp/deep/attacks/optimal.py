@@ -62,7 +62,8 @@ from .registry import AttackEntry, BuildContext, register_attack
 __all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",
            "AdversaryTrainingResult", "train_adversary", "adversary_grid", "OptimalAttack",
            "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR", "build_learned_attack",
-           "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID"]
+           "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID",
+           "load_trained_adversary"]
 
 PLAIN_VICTIM_LR_FACTOR = 10.0
 """Base adversary rates against an agent trained without an adversary, in multiples of its own
@@ -124,6 +125,12 @@ class AdversarySettings:
         Seed of the adversary's PPO (network init, exploration, environment resets); None: the
         seed passed to :func:`train_adversary` (the attack's). Independent adversaries of one
         setting differ only here, which is how a best-of-several protocol is run.
+    adversary_file : str or None
+        Apply a trained adversary instead of training one: a finished attack's folder (its
+        ``adversary.pt``, or ``director.pt`` for PA-AD), such a file itself, or, for the optimal
+        attack, a released ``attack-*.model`` file (the authors' own adversary,
+        :func:`samdp.deep.published.load_published_adversary`). The training settings are then
+        unused.
     """
 
     steps: int = 1_000_000
@@ -146,6 +153,7 @@ class AdversarySettings:
     select_episodes: int = 5
     select_seed: int = 20_000
     train_seed: int | None = None
+    adversary_file: str | None = None
 
     def __post_init__(self) -> None:
         from .paad import check_actor_objective, check_memory_horizon
@@ -426,6 +434,27 @@ def _progress_callback(ctx: BuildContext, name: str, total: int
     return on_log, lambda: None
 
 
+def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -> Any:
+    """A trained adversary (``mode="state"``) or PA-AD director (``"direction"``) from ``path``:
+    an attack's output folder (its ``adversary.pt`` / ``director.pt``), such a file, or (state
+    mode) a released ``attack-*.model`` file. ``ValueError`` naming the path otherwise."""
+    from ..policy import load_agent
+
+    p = Path(str(path).removeprefix("published:"))
+    if p.is_dir():
+        p = p / ("adversary.pt" if mode == "state" else "director.pt")
+    if not p.exists():
+        raise FileNotFoundError(f"adversary_file: no trained adversary at {p}")
+    if p.suffix == ".model" or str(path).startswith("published:"):
+        if mode != "state":
+            raise ValueError(f"adversary_file={path}: a released file holds a state adversary "
+                             "(the optimal attack), not a PA-AD director")
+        from ..published import load_published_adversary
+
+        return load_published_adversary(p, victim)
+    return load_agent(p)
+
+
 def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
     """Train an adversary (``mode="state"``, the optimal attack) or a PA-AD director
     (``"direction"``) against ``ctx.agent`` and wrap it as an attack; with ``ctx.out_dir`` the
@@ -434,6 +463,12 @@ def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
     from ..policy import save_agent
 
     s = ctx.settings
+    if s.adversary_file:
+        adversary = load_trained_adversary(s.adversary_file, ctx.agent, mode)
+        ctx.log(f"{name}: applying the adversary of {s.adversary_file} (no training)")
+        if mode == "state":
+            return OptimalAttack(ctx.agent, adversary, ctx.eps, ctx.seed)
+        return _paad(ctx.agent, adversary, ctx.eps, s, ctx.seed)
     p_lr, v_lr = adversary_lrs(ctx.agent, s)
     ctx.log(f"{name}: training the {'adversary' if mode == 'state' else 'director'} for "
             f"{s.steps} steps (policy lr {p_lr:.3g}, value lr {v_lr:.3g}, "
