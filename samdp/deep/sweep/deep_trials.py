@@ -22,7 +22,8 @@ from .trials import episode_stats
 
 __all__ = ["train", "attack", "natural", "versions", "known_methods", "known_attacks", "check_envs",
            "check_overrides", "paper_eps", "SWEEP_TRAIN_DEFAULTS", "RESULT_PACKAGES",
-           "evaluate_natural", "train_result", "trial_config", "redundant_attack"]
+           "evaluate_natural", "train_result", "trial_config", "redundant_attack",
+           "network_of", "outside_agent"]
 
 
 #: Sweep defaults for training (a spec's overrides win): no TensorBoard, a checkpoint every 25
@@ -73,6 +74,52 @@ def trial_config(params: dict[str, Any]) -> Any:
                           where="the trial's overrides")
 
 
+def network_of(params: dict[str, Any]) -> str:
+    """``"mlp"`` or ``"lstm"``: the network of the agent of training trial ``params``."""
+    if "outside" in params:
+        return params["outside"]["network"]
+    return trial_config(params).network
+
+
+def outside_agent(agent: str, written: str, env: str | None, where: str) -> dict[str, str]:
+    """The fields of a :class:`~samdp.deep.sweep.spec.OutsideAgent` for ``train.agents`` entry
+    ``written`` (``agent``: the same with its path resolved): the agent is loaded (by
+    :func:`samdp.deep.agents.load_victim`), its environment (``env``, default the one it
+    records) checked, its network read and its parameters hashed. Only agents the sweep can
+    save as ``agent.pt`` are taken: our runs, ``pretrained:NAME``, ``published:PATH``."""
+    from ..agents import load_victim
+    from ..envs import check_env_id
+    from ..policy import Agent, agent_digest
+
+    kind = written.partition(":")[0]
+    if kind in ("sb3", "module"):
+        raise SpecError(f"{where}: {written}: a sweep attacks agents it can save as agent.pt "
+                        f"(a run folder, pretrained:NAME, published:PATH), not {kind}: models")
+    if env is not None:
+        try:
+            check_env_id(env)
+        except ValueError as e:
+            raise SpecError(f"{where}.env: {e}") from None
+    try:
+        a = load_victim(agent, env)
+    except (OSError, ValueError) as e:
+        raise SpecError(f"{where}: {written}: {e}") from None
+    if not isinstance(a, Agent):
+        raise SpecError(f"{where}: {written} is not an agent the sweep can save")
+    env = env or a.meta.get("env_id")
+    if not env:
+        raise SpecError(f"{where}: {written} records no environment; give it as "
+                        f"{{agent: {written}, env: ENV_ID}}")
+    if kind == "published":
+        from ..published import published_key
+
+        label = f"published:{published_key(agent.partition(':')[2])}"
+    else:
+        label = written
+    return {"agent": agent, "label": label, "env": env,
+            "network": "lstm" if a.recurrent else "mlp", "digest": agent_digest(a)}
+
+
 def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ...]) -> str | None:
     """Why attack ``attack`` would repeat another of ``attacks`` on the agent of training trial
     ``params``, or None: a memory-aware attack on an agent without memory equals its memoryless
@@ -80,7 +127,7 @@ def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ..
     from ..attacks import get_attack
 
     same = get_attack(attack).memoryless_equivalent
-    if same is None or same not in attacks or trial_config(params).network == "lstm":
+    if same is None or same not in attacks or network_of(params) == "lstm":
         return None
     return f"equals {same} on an agent without memory"
 
@@ -123,6 +170,8 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     from ..training import train_agent
 
     set_threads(1)
+    if "outside" in params:
+        return _load_outside(params, d / "run")
     cfg, run = trial_config(params), d / "run"
     if _resumable(run, cfg):
         print(f"resuming {run} from its checkpoint", file=sys.stderr)
@@ -133,6 +182,22 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     if run.exists():
         shutil.rmtree(run)
     return train_result(train_agent(cfg, run), params)
+
+
+def _load_outside(params: dict[str, Any], run: Path) -> dict[str, Any]:
+    """The trial of an agent trained elsewhere: load it (refused if its parameters are no
+    longer those the spec was planned with), save it as ``run/agent.pt``, measure it."""
+    from ..agents import load_victim
+    from ..policy import agent_digest, save_agent
+
+    o = params["outside"]
+    agent = load_victim(params["agent_path"], params["env"])
+    if agent_digest(agent) != o["digest"]:
+        raise ValueError(f"{params['agent_path']}: its parameters changed since the sweep was "
+                         f"planned (digest {agent_digest(agent)}, planned {o['digest']})")
+    run.mkdir(parents=True, exist_ok=True)
+    save_agent(agent, run / "agent.pt")
+    return {**train_result(agent, params), "outside": dict(o)}
 
 
 def natural(params: dict[str, Any], d: Path) -> dict[str, Any]:

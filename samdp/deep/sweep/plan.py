@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from .kinds import load_kind
-from .spec import GRID_KEY, AttackSpec, SweepSpec, product
+from .spec import GRID_KEY, AttackSpec, OutsideAgent, SweepSpec, product
 
 __all__ = ["SWEEP_FORMAT", "Trial", "canonical_json", "trial_id", "setup_key", "train_trials",
-           "attack_trials", "learned_trials", "more_seed_values", "skipped_attacks"]
+           "outside_trial", "attack_trials", "learned_trials", "more_seed_values", "skipped_attacks"]
 
 #: Version of the trial parameter layout; part of every trial id (bump on a layout change).
 SWEEP_FORMAT = "samdp-sweep-1"
@@ -80,7 +80,21 @@ def train_trials(spec: SweepSpec) -> list[Trial]:
                               "eval_episodes": t.eval_episodes, "eval_seed": t.eval_seed}
                     params["setup"] = setup_key(params)
                     out.append(Trial(trial_id(params), "train", params))
-    return out
+    return out + [outside_trial(spec, a) for a in t.agents]
+
+
+def outside_trial(spec: SweepSpec, agent: OutsideAgent) -> Trial:
+    """The "training" trial of an agent trained elsewhere: it loads the agent, saves it in the
+    trial and measures its natural return. Its id hashes the agent's label, environment and
+    parameter digest, not where the file lies (``params["agent_path"]``, left out of the id)."""
+    t = spec.train
+    params = {"format": SWEEP_FORMAT, "type": "train", "kind": spec.kind, "env": agent.env,
+              "method": agent.label, "seed": 0, "steps": 0, "overrides": {}, "grid_point": {},
+              "eval_episodes": t.eval_episodes, "eval_seed": t.eval_seed,
+              "outside": {"label": agent.label, "digest": agent.digest,
+                          "network": agent.network}}
+    params["setup"] = setup_key(params)
+    return Trial(trial_id(params), "train", {**params, "agent_path": agent.agent})
 
 
 def attack_trials(spec: SweepSpec, agent: Trial, attacks: tuple[AttackSpec, ...],

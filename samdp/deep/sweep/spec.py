@@ -6,7 +6,8 @@ per setup, the agent of median robustness (21 agents per setup in the paper) and
 the learned attacks. This module is plain Python: a ``kind: deep`` spec's checks import torch only
 to compare its config overrides with the trainers' config classes (:mod:`samdp.deep.sweep.kinds`).
 
-Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
+Spec format (YAML; every key but ``train.envs/methods/seeds`` optional; with ``train.agents``,
+those three may be left out)::
 
     extends: hopper_v5.yaml       # optional: a base spec (path relative to this file) whose
                                   # keys this one's override (mappings merged key by key, lists
@@ -25,6 +26,9 @@ Spec format (YAML; every key but ``train.envs/methods/seeds`` optional)::
       grid: {kappa: [0.01, 0.1]}  # product of values; each point is its own setup
       eval_episodes: 5            # natural-return episodes after training
       eval_seed: 0                # episode k starts from reset(seed=eval_seed + k)
+      agents:                     # agents trained elsewhere, attacked as they are (no training):
+        - published:../agents/model-ppo-hopper.model    # paths relative to the spec's folder
+        - {agent: pretrained:hopper-ppo, env: Hopper-v5} # env: default the agent's own
     attacks:
       episodes: 10                # episodes per (agent, attack setting)
       seed: 0                     # attack seed; episode k starts from reset(seed=seed + k)
@@ -60,6 +64,7 @@ from ..cli_args import load_yaml
 from .kinds import KIND_MODULES, load_kind
 
 __all__ = [
+    "OutsideAgent",
     "SpecError",
     "SweepSpec",
     "TrainSpec",
@@ -157,6 +162,34 @@ class AttackSpec:
 
 
 @dataclass(frozen=True)
+class OutsideAgent:
+    """An agent of ``train.agents``: trained elsewhere, attacked in the sweep as it is.
+
+    Attributes
+    ----------
+    agent : str
+        What loads it (an ``--agent`` spec: a run folder, ``pretrained:NAME``,
+        ``published:PATH``), paths resolved against the spec's folder.
+    label : str
+        Its name in the sweep's setups (``published:`` + the file's path under
+        ``released-agents/`` for the authors' released files; else the spec as written).
+    env : str
+        The environment its episodes run on.
+    network : str
+        ``"mlp"`` or ``"lstm"`` (memory-aware attacks run on ``"lstm"`` agents only).
+    digest : str
+        :func:`samdp.deep.policy.agent_digest` of the loaded agent: with ``label`` and ``env``
+        its trials' identity (a moved file keeps its trials, a changed one gets new ones).
+    """
+
+    agent: str
+    label: str
+    env: str
+    network: str
+    digest: str
+
+
+@dataclass(frozen=True)
 class TrainSpec:
     """Which agents to train.
 
@@ -180,6 +213,8 @@ class TrainSpec:
     eval_seed : int
         Episode ``k`` of the natural evaluation starts from ``reset(seed=eval_seed + k)``; the
         attack evaluations use ``attacks.seed`` the same way (both 0 by default: same states).
+    agents : tuple of OutsideAgent
+        Agents trained elsewhere (``train.agents``), each attacked as it is, one setup each.
     """
 
     envs: tuple[str, ...]
@@ -192,6 +227,11 @@ class TrainSpec:
     grid: dict[str, list[Any]] = field(default_factory=dict)
     eval_episodes: int = 10
     eval_seed: int = 0
+    agents: tuple[OutsideAgent, ...] = ()
+
+    def all_envs(self) -> tuple[str, ...]:
+        """``envs`` and the environments of ``agents``, in order, each once."""
+        return tuple(dict.fromkeys((*self.envs, *(a.env for a in self.agents))))
 
     def steps_for(self, method: str) -> int:
         """Training steps of ``method``."""
@@ -464,12 +504,16 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     if not t:
         raise SpecError(f"{w}: 'train' is required (envs, methods, seeds)")
     _check_keys(t, ["envs", "methods", "seeds", "steps", "overrides", "per_method", "per_env",
-                    "grid", "eval_episodes", "eval_seed"], f"{w}: train")
-    for req in ("envs", "methods", "seeds"):
-        if req not in t:
-            raise SpecError(f"{w}: train.{req} is required")
-    envs = _str_list(t["envs"], f"{w}: train.envs")
-    methods = _str_list(t["methods"], f"{w}: train.methods")
+                    "grid", "eval_episodes", "eval_seed", "agents"], f"{w}: train")
+    agents = _outside_agents(t.get("agents"), kind_mod, Path(source).parent
+                             if source != "<spec>" else Path.cwd(), f"{w}: train.agents")
+    if not agents or any(k in t for k in ("envs", "methods", "seeds")):
+        for req in ("envs", "methods", "seeds"):
+            if req not in t:
+                raise SpecError(f"{w}: train.{req} is required"
+                                + (" (with train.methods)" if agents else ""))
+    envs = _str_list(t["envs"], f"{w}: train.envs") if "envs" in t else ()
+    methods = _str_list(t["methods"], f"{w}: train.methods") if "methods" in t else ()
     kind_mod.check_envs(envs, f"{w}: train.envs")
     known_m = kind_mod.known_methods()
     if known_m is not None:
@@ -501,8 +545,9 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
         if k in overrides or k in grid:
             raise SpecError(f"{w}: train: set {k!r} through train.envs/methods/seeds/steps, "
                             f"not as an override")
-    train = TrainSpec(envs=envs, methods=methods,
-                      seeds=_method_seeds(t["seeds"], methods, f"{w}: train.seeds"),
+    train = TrainSpec(envs=envs, methods=methods, agents=agents,
+                      seeds=_method_seeds(t["seeds"], methods, f"{w}: train.seeds")
+                      if "seeds" in t else (),
                       steps=_steps(t.get("steps", 2_000_000), methods, f"{w}: train.steps"),
                       overrides=overrides, per_method={k: dict(v) for k, v in per_method.items()},
                       per_env={k: dict(v) for k, v in per_env.items()}, grid=grid,
@@ -528,9 +573,9 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     elif isinstance(eps_raw, dict):
         eps = {}
         for k, v in eps_raw.items():
-            if k != "default" and k not in envs:
-                raise SpecError(f"{w}: attacks.eps.{k}: not one of train.envs {list(envs)} "
-                                f"(or 'default')")
+            if k != "default" and k not in train.all_envs():
+                raise SpecError(f"{w}: attacks.eps.{k}: not one of the sweep's environments "
+                                f"{list(train.all_envs())} (or 'default')")
             eps[k] = _eps(v, f"{w}: attacks.eps.{k}")
     else:
         eps = {"default": _eps(eps_raw, f"{w}: attacks.eps")}
@@ -550,12 +595,52 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     if out is not None and not isinstance(out, str):
         raise SpecError(f"{w}: out must be a path string, got {out!r}")
     if suite or learned:
-        for e in envs:
+        for e in train.all_envs():
             if e not in eps and "default" not in eps:
                 eps[e] = _paper_eps(kind, e, w)
     spec = SweepSpec(name=name, kind=kind, train=train, suite=suite, learned=learned, eps=eps,
                      attack_seed=seed, select_by=by, learned_on=learned_on, out=out, source=source)
     return spec
+
+
+def _outside_agents(v: Any, kind_mod: Any, base: Path, where: str) -> tuple[OutsideAgent, ...]:
+    """``train.agents``: each entry ``SPEC`` or ``{agent: SPEC, env: ENV_ID}``, loaded once here
+    by the kind's ``outside_agent(spec, env, where)`` (which names the file at fault)."""
+    if v is None:
+        return ()
+    if not isinstance(v, list) or not v:
+        raise SpecError(f"{where} must be a non-empty list of agents, got {v!r}")
+    describe = getattr(kind_mod, "outside_agent", None)
+    if describe is None:
+        raise SpecError(f"{where}: this sweep kind attacks only the agents it trains")
+    out: list[OutsideAgent] = []
+    for i, e in enumerate(v):
+        w = f"{where}[{i}]"
+        if isinstance(e, dict):
+            _check_keys(e, ["agent", "env"], w)
+            spec, env = e.get("agent"), e.get("env")
+        else:
+            spec, env = e, None
+        if not isinstance(spec, str) or not spec:
+            raise SpecError(f"{w}: an agent is a string (a run folder, pretrained:NAME, "
+                            f"published:PATH), got {spec!r}")
+        if env is not None and (not isinstance(env, str) or not env):
+            raise SpecError(f"{w}.env must be an environment id, got {env!r}")
+        a = OutsideAgent(**describe(_resolve_agent(spec, base), spec, env, w))
+        if any((b.label, b.env) == (a.label, a.env) for b in out):
+            raise SpecError(f"{w}: {a.label} on {a.env} is listed twice")
+        out.append(a)
+    return tuple(out)
+
+
+def _resolve_agent(spec: str, base: Path) -> str:
+    """``spec`` with a relative file path resolved against ``base`` (the spec's folder)."""
+    prefix, sep, rest = spec.partition(":")
+    if sep and prefix == "pretrained":
+        return spec
+    if sep and prefix == "published":
+        return f"published:{(base / rest).resolve()}"
+    return str((base / spec).resolve())
 
 
 def _paper_eps(kind: str, env_id: str, where: str) -> float:
