@@ -4,15 +4,11 @@
 # (Ant-v5 3M, bench/sweeps/ant_v5.yaml); under random/critic/MAD/Snooping/RS (6 RS settings
 # sharing one data collection), then each method's median agent under the learned attacks (the
 # memory-aware variants on LSTM agents only).
-#
-# The learned attacks are the best of 2 adversary training seeds, with a 3rd and then a 4th only
-# while the two strongest seeds so far differ by more than 10% of the agent's natural return
-# (`more_seeds`). Measured on the 20 pairs of seeds of the first sweeps: the two seeds differed
-# by a median 8% of the natural return, by more than 10% in 10 pairs and by more than 1000 in 6,
-# so the best of 2 alone is a loose bound there, and a tight one where the seeds agree.
+# The attacks are those of base/suite_v5.yaml (this spec's base), best of 2 to 4 adversary seeds.
 #
 # This file is the protocol of every environment's spec (hopper_v5, walker2d_v5, halfcheetah_v5,
 # ant_v5 extend it, each with its environment); run as it is it sweeps all four in one folder.
+extends: base/suite_v5.yaml
 name: mujoco_v5
 kind: deep
 train:
@@ -21,24 +17,3 @@ train:
   seeds: {ppo: [0, 1, 2], atla-ppo-lstm-sa: [0, 1, 2], wocar-ppo: [0, 1, 2], default: [0]}
   steps: 2000000
   eval_episodes: 50
-attacks:
-  episodes: 50
-  suite:
-    - random
-    - critic
-    - mad
-    - snooping
-    - {name: rs, split: false, grid: {sarsa_eps: [0.05, 0.1, 0.2], reg: [1.0, 10.0]}}
-  learned:
-    - {name: optimal, steps: 1000000, params: {select_every: 10, select_episodes: 5},
-       grid: {train_seed: [1, 2]}, more_seeds: {train_seed: [3, 4], gap: 0.1}}
-    - {name: paad, steps: 300000, params: {select_every: 10, select_episodes: 5},
-       grid: {train_seed: [1, 2]}, more_seeds: {train_seed: [3, 4], gap: 0.1}}
-    # the memory-aware attacks, on LSTM agents only (on an MLP agent they equal the two above)
-    - {name: optimal-memory, steps: 200000, params: {select_every: 4, select_episodes: 5},
-       grid: {train_seed: [1, 2]}, more_seeds: {train_seed: [3, 4], gap: 0.1}}
-    - {name: paad-memory, steps: 200000, params: {select_every: 4, select_episodes: 5},
-       grid: {train_seed: [1, 2]}, more_seeds: {train_seed: [3, 4], gap: 0.1}}
-selection:
-  by: [random, critic, mad, rs]
-  learned_on: median
