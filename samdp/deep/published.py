@@ -58,7 +58,8 @@ from .policy import Agent
 from .safe_unpickle import record_class, record_state, safe_torch_load
 
 __all__ = ["load_published", "load_published_adversary", "read_published", "PublishedFile",
-           "PublishedFormatError", "PUBLISHED_PREFIX", "ENV_FAMILIES", "published_key"]
+           "PublishedFormatError", "PUBLISHED_PREFIX", "ENV_FAMILIES", "published_key",
+           "RELEASED_METHODS", "released_method", "authors_adversary_file"]
 
 #: the agent-spec prefix (``--agent published:PATH``)
 PUBLISHED_PREFIX = "published:"
@@ -69,6 +70,12 @@ _INERT_MODULES = ("policy_gradients", "src.policy_gradients", "gym", "mujoco_py"
 ENV_FAMILIES: dict[str, str] = {"hopper": "Hopper", "walker": "Walker2d", "walker2d": "Walker2d",
                                 "halfcheetah": "HalfCheetah", "half_cheetah": "HalfCheetah",
                                 "ant": "Ant"}
+#: folder of a released file (``atla/<SETTING>/``, ``pa-atla/``, ``wocar/``, as the authors'
+#: repositories name them) -> the method of :mod:`samdp.deep.methods` it was trained with
+RELEASED_METHODS: dict[str, str] = {
+    "atla/PPO": "ppo", "atla/SAPPO": "sa-ppo", "atla/ATLA-PPO": "atla-ppo",
+    "atla/LSTM-PPO": "ppo-lstm", "atla/ATLA-LSTM-PPO": "atla-ppo-lstm",
+    "atla/ATLA-LSTM-SAPPO": "atla-ppo-lstm-sa", "pa-atla": "pa-atla-ppo", "wocar": "wocar-ppo"}
 _V2_OBS = {"Hopper": 11, "Walker2d": 17, "HalfCheetah": 17, "Ant": 111}
 #: Ant-v2's world-body contact-force entries, absent from Ant-v5
 _ANT_WORLD = slice(27, 33)
@@ -118,6 +125,24 @@ def published_key(path: str | Path) -> str:
         rest = (Path(path).name,)
     key = "/".join(rest)
     return key[:-len(".model")] if key.endswith(".model") else key
+
+
+def released_method(key: str) -> str | None:
+    """The training method of released file ``key`` (:func:`published_key`, e.g.
+    ``atla/SAPPO/model-sappo-convex-hopper`` -> ``sa-ppo``), or None outside
+    :data:`RELEASED_METHODS`' folders."""
+    folder = key.rsplit("/", 1)[0] if "/" in key else ""
+    return RELEASED_METHODS.get(folder)
+
+
+def authors_adversary_file(path: str | Path) -> Path | None:
+    """The authors' own learned adversary against released agent ``path``
+    (``<SETTING>/model-NAME.model`` -> ``<SETTING>/attack-NAME.model`` beside it), or None."""
+    p = Path(path)
+    if not p.name.startswith("model-"):
+        return None
+    f = p.with_name("attack-" + p.name[len("model-"):])
+    return f if f.exists() else None
 
 
 def _file_format(path: Path) -> str:

@@ -205,3 +205,21 @@ def test_every_released_file_loads():
         if f.name.startswith("attack-"):
             adv = load_published_adversary(f, agent)
             assert adv.act_dim == agent.obs_dim
+
+
+def test_release_layout_names_method_and_adversary(tmp_path):
+    from samdp.deep.methods import method_names
+    from samdp.deep.published import RELEASED_METHODS, authors_adversary_file, released_method
+
+    assert released_method("atla/SAPPO/model-sappo-convex-hopper") == "sa-ppo"
+    assert released_method("atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-ant") == "atla-ppo-lstm-sa"
+    assert released_method("wocar/wocar_ant") == "wocar-ppo" and released_method("x/y") is None
+    known = set(method_names())
+    assert {m for m in RELEASED_METHODS.values() if m not in known} <= {"pa-atla-ppo"}
+    d = tmp_path / "atla" / "PPO"
+    d.mkdir(parents=True)
+    (d / "model-ppo-hopper.model").write_bytes(b"")
+    assert authors_adversary_file(d / "model-ppo-hopper.model") is None  # none beside it
+    (d / "attack-ppo-hopper.model").write_bytes(b"")
+    assert authors_adversary_file(d / "model-ppo-hopper.model") == d / "attack-ppo-hopper.model"
+    assert authors_adversary_file(d / "attack-ppo-hopper.model") is None
