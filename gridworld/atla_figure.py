@@ -79,18 +79,35 @@ def _plot(results: list[tuple[str, ATLAResult]], path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m gridworld.atla_figure", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("paper_figs"))
+    parser.add_argument("--out", type=Path, default=Path("paper_figs"),
+                        help="output directory (default: paper_figs/); an existing "
+                             "gridworld_atla.png there needs --overwrite")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing gridworld_atla.png (set aside as "
+                             "NAME.replaced-<time> when its bytes differ)")
     parser.add_argument("--rounds", type=int, default=8, help="rounds on random SA-MDPs")
     parser.add_argument("--max-iter", type=int, default=200,
                         help="HSVI trials per round (default 200)")
     parser.add_argument("--time-limit", type=float, default=1.0,
                         help="solver seconds per round (default 1)")
     args = parser.parse_args(argv)
+    from samdp.cli import report_errors
+
+    return report_errors(parser.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    from samdp.checks import check_values
+    from samdp.outputs import staged_files
+
+    check_values({"--rounds": args.rounds, "--max-iter": args.max_iter,
+                  "--time-limit": args.time_limit})
     t0 = time.perf_counter()
-    results = run(random_rounds=args.rounds, max_iter=args.max_iter,
-                  time_limit=args.time_limit)
-    args.out.mkdir(parents=True, exist_ok=True)
-    _plot(results, args.out / "gridworld_atla.png")
+    png = args.out / "gridworld_atla.png"
+    with staged_files([png], overwrite=args.overwrite) as staged:
+        results = run(random_rounds=args.rounds, max_iter=args.max_iter,
+                      time_limit=args.time_limit)
+        _plot(results, staged[png])
     for title, res in results:
         print(f"{title}: unattacked optimum {res.unattacked_optimal_value:.4f}")
         print("  round  worst-case  vs-training-set  no-attack  nodes")

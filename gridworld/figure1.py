@@ -432,31 +432,76 @@ def _dumps(summary: dict) -> str:
     return text + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m gridworld.figure1", description=__doc__,
+PROG = "python -m gridworld.figure1"
+#: the files main writes into --out
+OUTPUTS = ("figure1.png", "figure1.pdf", "figure1_fsc.png", "figure1.json")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m gridworld.figure1``."""
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("paper_figs"),
-                        help="output directory (default: paper_figs/)")
+                        help="output directory (default: paper_figs/); an existing figure1.* "
+                             "there needs --overwrite")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace existing figure1.* files: an old file whose bytes differ "
+                             "is set aside as NAME.replaced-<time>; an identical one is left "
+                             "as it is")
     parser.add_argument("--time-limit", type=float, default=5.0,
                         help="POMDP solver wall-clock limit in seconds (default 5)")
     parser.add_argument("--timings", action="store_true",
                         help="also write the wall time of each part into figure1.json (the file "
                              "then differs from run to run)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def write_figure1(out: str | Path, time_limit: float = 5.0, timings: bool = False,
+                  overwrite: bool = False) -> dict:
+    """Compute Figure 1 and write :data:`OUTPUTS` into ``out``, by the output rule of
+    :func:`samdp.outputs.staged_files`; returns the summary (``figure1.json``).
+
+    Raises
+    ------
+    ValueError
+        ``time_limit`` is not a number > 0 (:func:`samdp.checks.check_value`), or an output
+        file exists and ``overwrite`` is False (:class:`samdp.outputs.OutputExistsError`),
+        checked before any work.
+    """
+    from samdp.checks import check_value
+    from samdp.outputs import staged_files
+
+    check_value("time_limit", time_limit)
+    out = Path(out)
     t0 = time.perf_counter()
-    fig1 = compute(PAPER, time_limit=args.time_limit)
-    args.out.mkdir(parents=True, exist_ok=True)
-    draw(fig1, args.out / "figure1.png")
-    draw_fsc(fig1, args.out / "figure1_fsc.png")
-    summary = fig1.summary(timings=args.timings)
-    total = time.perf_counter() - t0
-    if args.timings:
-        summary["seconds"]["total_with_drawing"] = total
-    (args.out / "figure1.json").write_text(_dumps(summary))
-    print(_table(summary))
-    print(f"wrote {args.out / 'figure1.png'}, figure1.pdf, figure1_fsc.png, figure1.json "
-          f"in {total:.1f} s")
-    return 0
+    with staged_files([out / n for n in OUTPUTS], overwrite=overwrite) as staged:
+        fig1 = compute(PAPER, time_limit=time_limit)
+        draw(fig1, staged[out / "figure1.png"])
+        staged[out / "figure1.png"].with_suffix(".pdf").replace(staged[out / "figure1.pdf"])
+        draw_fsc(fig1, staged[out / "figure1_fsc.png"])
+        summary = fig1.summary(timings=timings)
+        if timings:
+            summary["seconds"]["total_with_drawing"] = time.perf_counter() - t0
+        staged[out / "figure1.json"].write_text(_dumps(summary))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    from samdp.checks import check_value
+    from samdp.cli import report_errors
+
+    args = build_parser().parse_args(argv)
+
+    def body() -> int:
+        check_value("--time-limit", args.time_limit)
+        t0 = time.perf_counter()
+        summary = write_figure1(args.out, args.time_limit, args.timings, args.overwrite)
+        print(_table(summary))
+        print(f"wrote {args.out / 'figure1.png'}, figure1.pdf, figure1_fsc.png, figure1.json "
+              f"in {time.perf_counter() - t0:.1f} s")
+        return 0
+
+    return report_errors(PROG, body)
 
 
 if __name__ == "__main__":

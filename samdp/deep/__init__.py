@@ -18,6 +18,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from samdp.cli import check_extra
+
+check_extra()  # python -m samdp.deep.* without the [deep] extra: one line saying what to install
+
 __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrainer",
            "run_episodes", "make_vec_env", "register_method", "MethodSpec", "run_attack",
            "run_attack_suite", "AttackResult", "REGISTRY", "AttackEntry", "register_attack",

@@ -184,8 +184,13 @@ class ObsNormalization:
         source = "VecNormalize statistics"
         if isinstance(vecnormalize, str | Path):
             source = f"VecNormalize statistics {vecnormalize}"
-            with open(vecnormalize, "rb") as f:
-                vecnormalize = pickle.load(f)  # the file format of VecNormalize.save / .load
+            try:
+                with open(vecnormalize, "rb") as f:
+                    vecnormalize = pickle.load(f)  # the file format of VecNormalize.save / .load
+            except (pickle.UnpicklingError, EOFError, ImportError, AttributeError, ValueError,
+                    TypeError, IndexError) as e:
+                raise ValueError(f"{source} is not a saved VecNormalize (the file "
+                                 f"VecNormalize.save writes): {type(e).__name__}: {e}") from None
         rms = getattr(vecnormalize, "obs_rms", None)
         if rms is None or isinstance(rms, dict):
             raise ValueError("expected a VecNormalize of a flat Box observation space (its obs_rms "
@@ -403,11 +408,28 @@ class AgentVictim:
 
 
 def _sb3_algorithm(path: Path) -> Any:
-    """The SB3 class that saved ``path`` (read from the archive's ``data`` entry)."""
-    import stable_baselines3 as sb3
+    """The SB3 class that saved ``path`` (read from the archive's ``data`` entry).
 
-    with zipfile.ZipFile(path) as z:
-        data = json.loads(z.read("data"))
+    Raises
+    ------
+    ValueError
+        ``path`` is not a Stable-Baselines3 model archive (not a zip, or no readable ``data``
+        entry), or Stable-Baselines3 is not installed.
+    """
+    try:
+        import stable_baselines3 as sb3
+    except ImportError:
+        raise ValueError(f"{path}: loading a Stable-Baselines3 model needs stable-baselines3: "
+                         "pip install 'samdp[sb3]'") from None
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path} is not a Stable-Baselines3 model (the .zip that model.save() "
+                         f"writes): {type(e).__name__}: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} is not a Stable-Baselines3 model (its data entry is not a "
+                         "JSON object)")
     module = str(data.get("policy_class", {}).get("__module__", ""))
     if module.endswith("sac.policies"):
         return sb3.SAC
@@ -596,6 +618,15 @@ def load_victim(spec: str, env_id: str | None = None, *, vecnormalize: Any = Non
     defaults to the one it was trained on), else our own agents (a run dir, ``agent.pt`` or
     ``pretrained:NAME``, returned as the :class:`~samdp.deep.policy.Agent` itself). Outside
     policies need ``env_id``. ``log`` receives one line saying in which units ``eps`` is measured.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at the path given.
+    ValueError
+        An outside policy without ``env_id``; a file that is not what its prefix says (not a
+        Stable-Baselines3 archive, not a saved module or VecNormalize; a
+        :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged one), naming the file.
     """
     kind, _, rest = spec.partition(":")
     if kind == "published":
@@ -618,7 +649,14 @@ def load_victim(spec: str, env_id: str | None = None, *, vecnormalize: Any = Non
         path = Path(rest)
         if not path.exists():
             raise FileNotFoundError(f"no torch module at {path}")
-        module = torch.load(path, map_location="cpu", weights_only=False)
+        from .atomic_io import torch_load_checked
+
+        module = torch_load_checked(path, what="saved torch module", weights_only=False,
+                                    remedy="Give a file written by torch.save(module, path)")
+        if not isinstance(module, torch.nn.Module):
+            raise ValueError(f"{path} holds a {type(module).__name__}, not a torch.nn.Module "
+                             "saved whole (torch.save(module, path)); an agent file of this "
+                             "package is given as --agent PATH, without module:")
         victim = from_module(module, env_id, source=f"torch module {path}")
     if log is not None:
         log(eps_sentence(victim))

@@ -37,7 +37,8 @@ from typing import Any
 
 __all__ = ["DamagedFileError", "write_bytes_atomic", "write_text_atomic", "write_json_atomic",
            "torch_save_atomic", "torch_load_checked", "read_json_checked", "CsvLog",
-           "truncate_csv", "remove_stale_temporaries", "fault_point", "FAULT_ENV"]
+           "truncate_csv", "remove_stale_temporaries", "fault_point", "FAULT_ENV",
+           "torch_archive_root"]
 
 #: environment variable of the fault-injection hook (see the module docstring)
 FAULT_ENV = "SAMDP_FAULT_KILL"
@@ -187,11 +188,33 @@ def torch_load_checked(path: str | Path, *, what: str, remedy: str,
         size = path.stat().st_size
         with open(path, "rb") as f:
             head = f.read(4)
-        kind = ("cut short or corrupted (a torch zip archive that does not read back)"
-                if head == b"PK\x03\x04" else "not a torch file (unknown content)")
+        if head != b"PK\x03\x04":
+            kind = "not a torch file (unknown content)"
+        elif torch_archive_root(path) is None:
+            kind = "cut short or corrupted (a torch zip archive that does not read back)"
+        else:
+            kind = (f"an intact torch file, but not a {what} (it holds objects a {what} does "
+                    "not)")
         raise DamagedFileError(path, f"the {what} ({size} bytes) is {kind}: "
                                      f"{type(e).__name__}: {str(e).splitlines()[0][:200]}",
                                remedy) from e
+
+
+def torch_archive_root(path: str | Path) -> str | None:
+    """The name of the top folder of the intact ``torch.save`` zip archive ``path`` (``torch.save``
+    names it after the file it wrote: ``"checkpoint"`` for a ``checkpoint.pt``), or None when
+    ``path`` is not a zip archive or does not read back whole (cut short, a bad CRC). Reads the
+    archive only (nothing is unpickled)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            if z.testzip() is not None:
+                return None
+            pkl = [n for n in z.namelist() if n.endswith("/data.pkl")]
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError):
+        return None
+    return pkl[0].split("/", 1)[0] if pkl else None
 
 
 def read_json_checked(path: str | Path, *, what: str, remedy: str) -> Any:

@@ -25,11 +25,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_values
+from samdp.cli import report_errors
+
 from .atomic_io import write_text_atomic
 from .cli_args import add_set_argument, coerce_fields, split_assignments
 from .threads import set_threads
 
-__all__ = ["main", "parse_overrides", "check_overrides", "list_settings"]
+__all__ = ["main", "build_parser", "parse_overrides", "check_overrides", "list_settings"]
+
+PROG = "python -m samdp.deep.attack"
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -62,14 +67,19 @@ def check_overrides(attack: str, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .attacks import attack_names
-
-    p = argparse.ArgumentParser(prog="python -m samdp.deep.attack",
+    """The command line of ``python -m samdp.deep.attack`` (nothing heavy imported: the attack
+    name is checked against the registry after parsing, with suggestions)."""
+    p = argparse.ArgumentParser(prog=PROG,
                                 description="Attack one agent's observations and evaluate it "
-                                            "(ATLA paper protocol).")
+                                            "(ATLA paper protocol). Outputs: a non-empty --out "
+                                            "is refused unless --resume (the same request) or "
+                                            "--overwrite (sets it aside as "
+                                            "NAME.replaced-<time>).")
     p.add_argument("--agent", help="run directory, path to agent.pt, or pretrained:NAME "
                                    "(required unless --list-settings)")
-    p.add_argument("--attack", required=True, choices=attack_names())
+    p.add_argument("--attack", required=True,
+                   help="a registered attack (an unknown name is refused with the list of the "
+                        "registered ones)")
     p.add_argument("--eps", type=float, default=None,
                    help="l_inf radius in normalised units (default: the env's, e.g. Hopper 0.075)")
     p.add_argument("--steps", type=int, default=None,
@@ -90,11 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the natural episodes (natural_mean is then null)")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of torch and of numpy's BLAS (default 1)")
-    p.add_argument("--out", help="output directory (required unless --list-settings)")
+    p.add_argument("--out", help="output directory (required unless --list-settings); a "
+                                 "non-empty one needs --resume or --overwrite")
     p.add_argument("--resume", action="store_true",
                    help="reuse the points already finished in --out with the same request "
                         "(agent, attack settings, eps, episodes, seed) instead of running them "
-                        "again")
+                        "again; another request is refused")
+    p.add_argument("--overwrite", action="store_true",
+                   help="set a non-empty --out aside (renamed NAME.replaced-<time>) and start "
+                        "afresh")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar while a learned attack (optimal, paad) trains")
     p.add_argument("--list-settings", action="store_true",
@@ -118,40 +132,41 @@ def list_settings(attack: str, overrides: dict[str, Any] | None = None) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    return report_errors(PROG, lambda: _main(parser, args))
+
+
+def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from .attacks import get_attack
+
+    get_attack(args.attack)  # an unknown name: the registered ones, with the closest
     if args.list_settings:
-        try:
-            print(list_settings(args.attack, parse_overrides(args.set)))
-        except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+        print(list_settings(args.attack, parse_overrides(args.set)))
         return 0
     missing = [f"--{k}" for k in ("agent", "out") if getattr(args, k) is None]
     if missing:
         parser.error(f"the following arguments are required: {', '.join(missing)}")
-
+    check_values({"--episodes": args.episodes, "--seed": args.seed, "--steps": args.steps,
+                  "--eps": args.eps, "--threads": args.threads, "--batch": args.batch,
+                  "--grid-limit": args.grid_limit})
+    if args.resume and args.overwrite:
+        raise ValueError("--resume continues what --out holds and --overwrite sets it aside: "
+                         "give one of them")
     from .attack_run import check_attack, run_attack
-    from .attacks import get_attack
 
-    set_threads(max(1, args.threads))
+    set_threads(args.threads)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    try:
-        if args.episodes < 1:
-            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-        overrides = check_overrides(args.attack, parse_overrides(args.set))
-        grid = get_attack(args.attack).grid_points(args.grid_limit) if args.grid else False
-        check_attack(args.attack, overrides, args.steps, grid)
-        res = run_attack(args.agent, args.attack, eps=args.eps, episodes=args.episodes,
-                         seed=args.seed, steps=args.steps, grid=grid, overrides=overrides,
-                         natural=not args.no_natural, out_dir=Path(args.out), batch=args.batch,
-                         log=log, progress=not args.no_progress, resume=args.resume)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    overrides = check_overrides(args.attack, parse_overrides(args.set))
+    grid = get_attack(args.attack).grid_points(args.grid_limit) if args.grid else False
+    check_attack(args.attack, overrides, args.steps, grid)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    res = run_attack(args.agent, args.attack, eps=args.eps, episodes=args.episodes,
+                     seed=args.seed, steps=args.steps, grid=grid, overrides=overrides,
+                     natural=not args.no_natural, out_dir=out, batch=args.batch,
+                     log=log, progress=not args.no_progress, resume=args.resume,
+                     overwrite=args.overwrite)
     write_text_atomic(out / "attack.json", json.dumps(res.to_json(), indent=2))
     print(res.summary())
     return 0

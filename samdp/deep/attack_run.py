@@ -23,6 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from samdp.checks import check_values
+from samdp.outputs import check_dir, claim_dir
+
 from .atomic_io import write_text_atomic
 from .attacks import Attack, BuildContext, default_eps, get_attack
 from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
@@ -178,6 +181,23 @@ def _saved_point(folder: Path | None, request: dict, log: Log) -> AttackResult |
     return saved
 
 
+def _check_saved_request(folder: Path | None, request: dict) -> None:
+    """``ValueError`` if ``folder`` holds a readable result saved under a request other than
+    ``request`` (resuming continues the same request only)."""
+    if folder is None or not (folder / RESULT_FILE).exists():
+        return
+    try:
+        saved = AttackResult.from_json(json.loads((folder / RESULT_FILE).read_text()))
+    except (ValueError, KeyError, TypeError):
+        return  # unreadable: run again (said when it is reached)
+    if saved.request != request:
+        diff = sorted(k for k in set(saved.request) | set(request)
+                      if saved.request.get(k) != request.get(k))
+        raise ValueError(f"--resume: {folder / RESULT_FILE} was made by another request (it "
+                         f"differs in {', '.join(diff)}); --resume continues the same request "
+                         "only: use another --out, or --overwrite to set the old results aside")
+
+
 def check_attack(name: str, overrides: dict | None = None, steps: int | None = None,
                  grid: bool | Sequence[dict] = False) -> list[Any]:
     """Validate an attack request before any work: the name, and the settings of every grid
@@ -245,7 +265,8 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
                grid: bool | Sequence[dict] = False, overrides: dict | None = None,
                natural: bool = True, out_dir: str | Path | None = None,
                batch: int | None = None, cache: dict | None = None, log: Log = _quiet,
-               progress: bool = False, resume: bool = False) -> AttackResult:
+               progress: bool = False, resume: bool = False,
+               overwrite: bool = False) -> AttackResult:
     """Attack ``agent`` with attack ``name`` under the evaluation protocol.
 
     The request (name, settings of every grid point) is validated first; then the natural
@@ -285,7 +306,13 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         A progress bar while an RL-trained attack trains.
     resume : bool
         With ``out_dir``: a point whose saved ``attack.json`` has the same request
-        (:func:`attack_request`) is loaded, not trained and evaluated again.
+        (:func:`attack_request`) is loaded, not trained and evaluated again; a point saved
+        there under another request is refused (``ValueError`` naming what differs), before any
+        work.
+    overwrite : bool
+        Set a non-empty ``out_dir`` aside (renamed ``NAME.replaced-<time>``) instead of refusing
+        it: without ``resume`` or ``overwrite`` a non-empty ``out_dir`` is refused
+        (:mod:`samdp.outputs`), before any work.
 
     Returns
     -------
@@ -294,10 +321,14 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
     """
     from .policy import agent_digest
 
+    check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps,
+                  "batch": batch})
     points = grid_points(name, grid)
     check_attack(name, overrides, steps, points)
     if resume and out_dir is None:
         raise ValueError("resume needs out_dir (where the finished points were saved)")
+    if out_dir is not None:
+        check_dir(out_dir, overwrite=overwrite, resume=resume, what="attack's output folder")
     label = ""
     if isinstance(agent, str | Path):
         from .policy import load_agent
@@ -305,21 +336,27 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         label = str(agent)
         agent = load_agent(agent, seed=seed)
     eps = default_eps(agent.meta.get("env_id", "")) if eps is None else float(eps)
+    digest = (_resumable_digest(agent) if resume else
+              agent_digest(agent) if out_dir is not None else None)
+    subs = [None if out_dir is None else
+            Path(out_dir) / (f"grid{i:03d}" if len(points) > 1 else "") for i in range(len(points))]
+    if resume:
+        for sub, ov in zip(subs, points, strict=True):
+            _check_saved_request(sub, _request(digest, name, eps, episodes, seed, steps,
+                                               {**(overrides or {}), **ov}))
+    if out_dir is not None:
+        claim_dir(out_dir, overwrite=overwrite, resume=resume, what="attack's output folder")
     natural_mean = math.nan
     if natural:
         nat = evaluate_attack(agent, None, episodes, seed)
         natural_mean = nat.mean
         log(nat.summary())
     cache = {} if cache is None else cache
-    digest = (_resumable_digest(agent) if resume else
-              agent_digest(agent) if out_dir is not None else None)
     best: AttackResult | None = None
     scanned = []
     seconds = 0.0
     for i, ov in enumerate(points):
-        sub = None
-        if out_dir is not None:
-            sub = Path(out_dir) / (f"grid{i:03d}" if len(points) > 1 else "")
+        sub = subs[i]
         point = {**(overrides or {}), **ov}
         request = ({} if digest is None else
                    _request(digest, name, eps, episodes, seed, steps, point))

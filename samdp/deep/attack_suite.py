@@ -13,6 +13,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_values
+from samdp.outputs import claim_dir
+
 from .attack_run import AttackResult, check_attack, evaluate_attack, run_attack
 from .attacks import attack_names, default_eps, get_attack, parse_attacks
 from .episodes import EVAL_SEED
@@ -50,7 +53,7 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
                      batch: int | None = None, log: Callable[[str], None] = _quiet,
                      progress: bool = False,
                      overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                     resume: bool = False) -> SuiteResult:
+                     resume: bool = False, overwrite: bool = False) -> SuiteResult:
     """Natural episodes plus every attack in ``attacks``.
 
     Parameters
@@ -79,7 +82,12 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     resume : bool
         Load the attacks (grid points) already finished under ``out_dir`` with the same request
         instead of running them again (:func:`samdp.deep.attack_run.run_attack`).
+    overwrite : bool
+        Set a non-empty ``out_dir`` aside (renamed ``NAME.replaced-<time>``) instead of refusing
+        it (:mod:`samdp.outputs`; with ``resume`` what is there is continued).
     """
+    check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps,
+                  "batch": batch})
     names = parse_attacks(attacks)
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     extra = sorted(set(overrides) - set(names))
@@ -89,6 +97,9 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     for n in names:  # every request is checked before any episode runs
         check_attack(n, overrides.get(n), steps=steps, grid=grid and bool(get_attack(n).grid))
     eps = default_eps(agent.meta.get("env_id", "")) if eps is None else float(eps)
+    if out_dir is not None:
+        claim_dir(out_dir, overwrite=overwrite, resume=resume,
+                  what="folder of the trained attacks")
     log(f"natural: {episodes} episodes")
     natural = evaluate_attack(agent, None, episodes, seed)
     log(natural.summary())

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_values
+
 from .cli_args import coerce_fields, load_yaml
 
 __all__ = ["PPOConfig", "preset_path", "load_config_file", "config_from_dict", "ppo_part"]
@@ -130,9 +132,7 @@ class PPOConfig:
         for name in pos:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.total_steps < 1:
-            raise ValueError(f"total_steps (--steps) must be a positive number of environment "
-                             f"steps, got {self.total_steps}")
+        check_values({"total_steps": self.total_steps, "seed": self.seed})
         for name in ["gamma", "gae_lambda"]:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
@@ -194,7 +194,13 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     if not p.exists():
         raise ValueError(f"config file {p} does not exist")
-    text = p.read_text()
+    if p.is_dir():
+        raise ValueError(f"config file {p} is a folder; give a JSON or YAML file")
+    try:
+        text = p.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"config file {p} is not text (a binary file?); give a JSON or YAML "
+                         "file") from None
     try:
         d = load_yaml(text) if p.suffix in (".yaml", ".yml") else json.loads(text)
     except ValueError as e:  # json.JSONDecodeError and yaml.YAMLError

@@ -32,8 +32,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
+
+from samdp.checks import check_values
 
 __all__ = ["EVAL_SEED", "EpisodeBatch", "run_episodes", "raw_env_steps_per_s"]
 
@@ -138,13 +139,14 @@ def run_episodes(agent: Any, attack: Any = None, episodes: int = 50, seed: int =
     progress : bool
         Print each episode's return to stderr as it ends.
     """
+    import gymnasium as gym
+
     from .envs import check_env_id
 
     if attack is not None and not callable(getattr(attack, "perturb", None)):
         raise TypeError(f"attack must be an Attack (with reset() and perturb()), got "
                         f"{type(attack).__name__}; pass the environment as env_id=...")
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    check_values({"episodes": episodes, "seed": seed, "max_steps": max_steps, "batch": batch})
     env_id = env_id or agent.meta.get("env_id")
     if not env_id:
         raise ValueError("the agent has no meta['env_id']; pass env_id")
@@ -205,6 +207,8 @@ def run_episodes(agent: Any, attack: Any = None, episodes: int = 50, seed: int =
 
 def raw_env_steps_per_s(env_id: str, steps: int = 5000, seed: int = 0) -> float:
     """Steps/s of the bare environment with pre-drawn random actions (resets included)."""
+    import gymnasium as gym
+
     env = gym.make(env_id)
     rng = np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high

@@ -23,7 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from .atomic_io import DamagedFileError, torch_load_checked, torch_save_atomic
+from .atomic_io import DamagedFileError, torch_archive_root, torch_load_checked, torch_save_atomic
 from .networks import LSTMState, make_networks
 from .normalize import ObsNormalizer
 
@@ -255,11 +255,21 @@ def load_agent(path: str | Path, seed: int = 0) -> Agent:
         No agent file there.
     samdp.deep.atomic_io.DamagedFileError
         (a ``ValueError``) The file is empty, cut short, or not a samdp agent file.
+    ValueError
+        The file is a run's training checkpoint (``checkpoint.pt``), not its agent; or ``NAME``
+        of ``pretrained:NAME`` is unknown.
     """
     p = _resolve(path)
     remedy = (f"Re-train (or re-run the sweep trial that wrote it), or load a snapshot from "
               f"{p.parent / 'checkpoints'}/ if the run has one.")
-    d = torch_load_checked(p, what="agent file", remedy=remedy, weights_only=True)
+    try:
+        d = torch_load_checked(p, what="agent file", remedy=remedy, weights_only=True)
+    except DamagedFileError:
+        if torch_archive_root(p) == "checkpoint":  # intact: torch.save names it after the file
+            raise ValueError(f"{p} is a training checkpoint (what train --resume continues), not "
+                             f"an agent file: give the run folder {p.parent} or its agent.pt, or "
+                             f"a snapshot from {p.parent / 'checkpoints'}/") from None
+        raise
     try:
         return agent_from_payload(d, seed=seed)
     except (ValueError, KeyError, RuntimeError, TypeError, AttributeError) as e:

@@ -94,10 +94,25 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
                    vecnormalize: Any = None, seed: int = 10_000, steps: int | None = None,
                    grid: bool = False, out_dir: str | Path | None = None,
                    log: Log | None = _stderr, progress: bool = False,
-                   overrides: dict[str, dict] | None = None) -> tuple[Any, dict]:
-    """:func:`evaluate_robustness` as ``(SuiteResult, extra)``; ``extra`` holds ``victim`` and
-    ``skipped`` (the shared core of the function and of ``python -m samdp.deep.evaluate``)."""
+                   overrides: dict[str, dict] | None = None, allow_other_env: bool = False,
+                   label: str = "the agent", overwrite: bool = False) -> tuple[Any, dict]:
+    """:func:`evaluate_robustness` as ``(SuiteResult, extra)``; ``extra`` holds ``victim``,
+    ``skipped``, ``env_id`` (where the episodes ran) and ``agent_env_id`` (where our agent was
+    trained; None for an outside policy): the shared core of the function and of
+    ``python -m samdp.deep.evaluate``. Every value is checked before any work; an ``env_id``
+    other than the one our agent records is refused unless ``allow_other_env``
+    (:func:`samdp.deep.agent_env.scoring_env`, ``label`` names the agent in its message)."""
+    from samdp.checks import check_values
+
+    from .agent_env import recorded_env, scoring_env
+    from .agents import AgentVictim
+
+    check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps})
     victim = as_victim(policy, env_id, vecnormalize=vecnormalize)
+    trained_on = recorded_env(victim)
+    env = scoring_env(victim, env_id, allow_other_env, label=label)
+    if trained_on and victim.meta.get("env_id") != env:
+        victim = AgentVictim(victim, env)
     log = log or (lambda m: None)
     names, skipped = plan_attacks(victim, attacks)
     e = resolve_eps(victim, eps)
@@ -108,8 +123,9 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
 
     suite = run_attack_suite(victim, names, episodes=episodes, eps=e, seed=seed, steps=steps,
                              grid=grid, out_dir=out_dir, log=log, progress=progress,
-                             overrides=overrides)
-    return suite, {**victim_record(victim), "skipped": skipped}
+                             overrides=overrides, overwrite=overwrite)
+    return suite, {**victim_record(victim), "skipped": skipped, "env_id": env,
+                   "agent_env_id": trained_on}
 
 
 def evaluate_robustness(policy: Any, env_id: str | None = None,
@@ -117,7 +133,8 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
                         eps: float | None = None, *, vecnormalize: Any = None,
                         seed: int = 10_000, steps: int | None = None, grid: bool = False,
                         out_dir: str | Path | None = None, log: Log | None = _stderr,
-                        overrides: dict[str, dict] | None = None) -> dict:
+                        overrides: dict[str, dict] | None = None,
+                        allow_other_env: bool = False, overwrite: bool = False) -> dict:
     """Natural and attacked returns of ``policy`` on ``env_id``, and the worst attack.
 
     Parameters
@@ -137,9 +154,12 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
         Default: the environment's (e.g. Hopper 0.075).
     vecnormalize : VecNormalize or path, optional
         An SB3 model's observation statistics.
-    seed, steps, grid, out_dir, overrides
+    seed, steps, grid, out_dir, overrides, overwrite
         As :func:`samdp.deep.attack_suite.run_attack_suite` (``steps``: training budget of the
-        learned attacks; default 1M adversary steps).
+        learned attacks; default 1M adversary steps; a non-empty ``out_dir`` is refused unless
+        ``overwrite``, which sets it aside).
+    allow_other_env : bool
+        Score our agent on an ``env_id`` other than the one it was trained on.
     log : callable or None
         Progress lines (default: standard error); the ``eps`` units line is its first.
 
@@ -152,5 +172,6 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
     """
     suite, extra = run_robustness(policy, attacks, episodes, eps, env_id=env_id,
                                   vecnormalize=vecnormalize, seed=seed, steps=steps, grid=grid,
-                                  out_dir=out_dir, log=log, overrides=overrides)
+                                  out_dir=out_dir, log=log, overrides=overrides,
+                                  allow_other_env=allow_other_env, overwrite=overwrite)
     return {**suite.to_json(), **extra}

@@ -29,6 +29,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from samdp.outputs import check_dir, claim_dir
+
 from .atomic_io import (
     CsvLog,
     DamagedFileError,
@@ -44,7 +46,8 @@ from .cli_args import coerce_fields
 from .config import config_from_dict, load_config_file, preset_path
 from .methods import get_method
 
-__all__ = ["resolve_config", "resume_config", "run_config", "train_agent", "load_checkpoint", "CSV_FIELDS"]
+__all__ = ["resolve_config", "resume_config", "run_config", "train_agent", "check_run_dir",
+           "load_checkpoint", "CSV_FIELDS"]
 
 CSV_FIELDS = ["iteration", "steps", "time_s", "fps", "ep_return", "ep_return_100", "ep_length",
               "episodes", "pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac", "std",
@@ -265,8 +268,18 @@ def _deferred_interrupt():
         signal.signal(signal.SIGINT, prev)
 
 
+def check_run_dir(out: str | Path, overwrite: bool = False) -> None:
+    """Refuse ``out`` as the folder of a new run unless it is missing or empty (or
+    ``overwrite``): the output rule of :mod:`samdp.outputs`, whose message names ``--resume OUT``
+    where ``out`` holds a run that can be continued. Nothing is changed."""
+    out = Path(out)
+    resumable = out.is_dir() and (out / "checkpoint.pt").exists()
+    check_dir(out, overwrite=overwrite, resume_option=f"--resume {out}" if resumable else None,
+              what="run folder")
+
+
 def train_agent(config: Any, out: str | Path, *, resume: bool = False,
-                progress: bool = False) -> Any:
+                progress: bool = False, overwrite: bool = False) -> Any:
     """Train an agent with ``config`` and write the run into directory ``out``.
 
     Parameters
@@ -288,6 +301,10 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         (``vectorization="async"``) are not captured: they restart at a fresh episode.
     progress : bool
         Show a tqdm progress bar.
+    overwrite : bool
+        A new run into a non-empty ``out`` sets what is there aside (renamed
+        ``OUT.replaced-<time>``, nothing deleted); without it a non-empty ``out`` is refused
+        (:func:`check_run_dir`).
 
     Returns
     -------
@@ -297,8 +314,9 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     Raises
     ------
     ValueError
-        When ``out`` already holds a run (and ``resume`` is False) or holds no checkpoint to
-        resume; :class:`~samdp.deep.atomic_io.DamagedFileError` when its checkpoint or log is
+        When ``out`` is not empty (and neither ``resume`` nor ``overwrite`` is set; a
+        :class:`samdp.outputs.OutputExistsError`) or holds no checkpoint to resume;
+        :class:`~samdp.deep.atomic_io.DamagedFileError` when its checkpoint or log is
         damaged.
     KeyboardInterrupt
         On Ctrl-C (SIGINT): the current iteration is finished and a checkpoint written first,
@@ -308,8 +326,9 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     out = Path(out)
     if resume and not (out / "checkpoint.pt").exists():
         raise ValueError(f"{out}: no checkpoint.pt to resume")
-    if not resume and (out / "checkpoint.pt").exists():
-        raise ValueError(f"{out} already holds a run; resume it or choose another directory")
+    if not resume:
+        check_run_dir(out, overwrite=overwrite)
+        claim_dir(out, overwrite=overwrite, resume_option=None, what="run folder")
     cfg = config
     state = load_checkpoint(out / "checkpoint.pt") if resume else None
     trainer = get_method(cfg.method).load_trainer()(cfg)

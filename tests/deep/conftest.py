@@ -30,9 +30,11 @@ def train_fails(argv, capsys, match):
     """``python -m samdp.deep.train ARGV`` exits with status 2 and ``match`` in its stderr."""
     from samdp.deep import train
 
-    with pytest.raises(SystemExit) as e:
-        train.main(argv)
-    assert e.value.code == 2
+    try:
+        code = train.main(argv)
+    except SystemExit as e:  # an argparse usage error
+        code = e.code
+    assert code == 2
     err = capsys.readouterr().err
     assert match in err, err
     return err

@@ -19,7 +19,6 @@ pytest.importorskip("gymnasium")
 from test_attacks import tiny_agent  # noqa: E402  (pytest puts tests/deep on sys.path)
 
 from samdp.deep import attack_run  # noqa: E402
-from samdp.deep.attack import build_parser  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
 from samdp.deep.attack_run import check_attack, run_attack  # noqa: E402
 from samdp.deep.attack_suite import format_markdown, run_attack_suite  # noqa: E402
@@ -124,10 +123,12 @@ def test_entries_are_validated():
         register_attack(AttackEntry(name="mad", label="MAD", build=build))
 
 
-def test_a_registered_attack_appears_in_the_attack_cli(toy, agent_dir, tmp_path):
-    choices = next(a.choices for a in build_parser()._actions if a.dest == "attack")
-    assert list(choices) == [*SHIPPED, "toy"]  # after the shipped ones (default column)
-    assert parse_attacks("all") == [*SHIPPED, "toy"]
+def test_a_registered_attack_appears_in_the_attack_cli(toy, agent_dir, tmp_path, capsys):
+    assert parse_attacks("all") == [*SHIPPED, "toy"]  # after the shipped ones (default column)
+    # the command checks --attack against the registry (not fixed argparse choices)
+    assert attack_main(["--agent", str(agent_dir), "--attack", "tyo", "--out",
+                        str(tmp_path / "u")]) == 2
+    assert "did you mean toy" in capsys.readouterr().err and not (tmp_path / "u").exists()
     rc = attack_main(["--agent", str(agent_dir), "--attack", "toy", "--episodes", "2",
                       "--set", "scale=0.5", "--no-natural", "--out", str(tmp_path / "t")])
     assert rc == 0

@@ -79,16 +79,19 @@ def test_grid_resumes_only_matching_points(tmp_path, builds):
     assert builds[2:] == [("mad", GRID[1])]
     assert third.grid == first.grid
 
-    # another request in the same folder is never taken for the saved one
-    for kw in ({"episodes": 3, "seed": 7}, {"episodes": 2, "seed": 8},
-               {"episodes": 2, "seed": 7, "eps": 0.2}):
+    # another request in the same folder is never taken for the saved one, nor written over it:
+    # it is refused before any work, naming what differs
+    before = {p: p.read_bytes() for p in tmp_path.rglob("attack.json")}
+    for kw, what in (({"episodes": 3, "seed": 7}, "episodes"), ({"episodes": 2, "seed": 8}, "seed"),
+                     ({"episodes": 2, "seed": 7, "eps": 0.2}, "eps")):
         n = len(builds)
-        run_attack(agent, "mad", grid=GRID, out_dir=tmp_path, resume=True, **kw)
-        assert len(builds) == n + 2, kw
-    n = len(builds)
-    run_attack(tiny_agent("mlp", seed=2), "mad", episodes=2, seed=8, grid=GRID,
-               out_dir=tmp_path, resume=True)
-    assert len(builds) == n + 2  # another agent
+        with pytest.raises(ValueError, match=f"another request .*differs in {what}"):
+            run_attack(agent, "mad", grid=GRID, out_dir=tmp_path, resume=True, **kw)
+        assert len(builds) == n, kw
+    with pytest.raises(ValueError, match="agent_digest"):  # another agent
+        run_attack(tiny_agent("mlp", seed=2), "mad", episodes=2, seed=7, grid=GRID,
+                   out_dir=tmp_path, resume=True)
+    assert {p: p.read_bytes() for p in tmp_path.rglob("attack.json")} == before
 
 
 def test_damaged_file_runs_again(tmp_path, builds):

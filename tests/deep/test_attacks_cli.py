@@ -139,10 +139,9 @@ def test_evaluate_set_gives_each_attack_its_settings_checked_before_any_episode(
     for bad, word in ((["mad.stepz=3"], "did you mean steps"), (["steps=3"], "ATTACK.KEY"),
                       (["madd.steps=3"], "mad"), (["critic.steps=x"], "not an integer"),
                       (["random.steps=3"], "takes no settings")):
-        with pytest.raises(SystemExit) as e:
-            evaluate_main(["--agent", str(agent_dir), "--attacks", "mad,critic", "--episodes",
-                           "1", "--set", *bad])
-        assert e.value.code == 2 and word in capsys.readouterr().err, bad
+        assert evaluate_main(["--agent", str(agent_dir), "--attacks", "mad,critic", "--episodes",
+                              "1", "--set", *bad]) == 2
+        assert word in capsys.readouterr().err, bad
     assert calls == []  # refused before the agent was even loaded
     out = tmp_path / "eval.json"
     evaluate_main(["--agent", str(agent_dir), "--attacks", "mad,critic", "--episodes", "1",

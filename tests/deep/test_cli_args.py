@@ -138,7 +138,7 @@ def test_library_equals_the_command_bit_for_bit(tmp_path):
         assert (tmp_path / "cli" / f).read_bytes() == (tmp_path / "lib" / f).read_bytes(), f
     assert json.loads((tmp_path / "lib" / "config.json").read_text())["epochs"] == 1
     # the library raises (never exits) on a directory that already holds a run
-    with pytest.raises(ValueError, match="already holds a run"):
+    with pytest.raises(ValueError, match="is not empty"):
         train_agent(cfg, tmp_path / "lib")
 
 

@@ -158,11 +158,11 @@ def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
     assert set(d["attacks"]) == {"random", "mad"} and d["victim"]["eps_units"] == "raw"
     assert not d["victim"]["capabilities"]["value_function"]
     assert "RAW observation units" in capsys.readouterr().err
-    with pytest.raises(SystemExit):  # the critic attack refuses a policy without a value
-        evaluate.main(module + ["--attacks", "random,critic"])
+    # the critic attack refuses a policy without a value
+    assert evaluate.main(module + ["--attacks", "random,critic"]) == 2
     assert "'critic' needs a differentiable value function" in capsys.readouterr().err
-    with pytest.raises(SystemExit):  # an outside policy needs --env
-        evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--attacks", "random"])
+    # an outside policy needs --env
+    assert evaluate.main(["--agent", f"module:{tmp_path / 'pi.pt'}", "--attacks", "random"]) == 2
 
 
 def test_wrapper_observations_stay_in_the_ball(sb3_files):

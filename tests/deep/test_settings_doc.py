@@ -94,9 +94,7 @@ def test_train_list_settings_prints_the_resolved_config_and_writes_nothing(tmp_p
     assert "total_steps = 4096  (int)" in out
     assert "wocar_eps = -1.0  (float)" in out and "Negative: attack_eps" in out
     assert "env_id = 'Walker2d-v5'" in out
-    with pytest.raises(SystemExit) as e:
-        train_cli.main(["--method", "ppo", "--list-settings", "--set", "no_such_key=1"])
-    assert e.value.code == 2
+    assert train_cli.main(["--method", "ppo", "--list-settings", "--set", "no_such_key=1"]) == 2
 
 
 def test_attack_list_settings_needs_no_agent(capsys):

@@ -304,9 +304,8 @@ def test_only_runs_one_setup_to_the_end_and_the_rest_later(tmp_path, capsys):
     assert main([str(good), "--out", str(tmp_path / "o"), "--only", "atla-ppo-lstm",
                  "--dry-run"]) == 0
     assert "train: 3 trials, 0 finished, 3 to run" in capsys.readouterr().out
-    with pytest.raises(SystemExit) as e:
-        main([str(good), "--out", str(tmp_path / "o"), "--only", "Ant-v5"])
-    assert e.value.code == 2 and "matches no setup" in capsys.readouterr().err
+    assert main([str(good), "--out", str(tmp_path / "o"), "--only", "Ant-v5"]) == 2
+    assert "matches no setup" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -373,17 +372,14 @@ def test_unknown_override_field_is_caught_at_the_door():
 def test_cli_bad_yaml_and_missing_file(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("train: [envs: {\n")
-    with pytest.raises(SystemExit) as e:
-        main([str(bad)])
-    assert e.value.code == 2 and "not valid YAML" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as e:
-        main([str(tmp_path / "nope.yaml")])
-    assert e.value.code == 2 and "does not exist" in capsys.readouterr().err
+    assert main([str(bad)]) == 2
+    assert "not valid YAML" in capsys.readouterr().err
+    assert main([str(tmp_path / "nope.yaml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
     good = tmp_path / "good.yaml"
     good.write_text(yaml.safe_dump(toy_spec()))
-    with pytest.raises(SystemExit) as e:
-        main([str(good), "--out", str(tmp_path / "o"), "--resume"])
-    assert e.value.code == 2 and "holds no sweep" in capsys.readouterr().err
+    assert main([str(good), "--out", str(tmp_path / "o"), "--resume"]) == 2
+    assert "holds no sweep" in capsys.readouterr().err
 
 
 def test_dry_run_plans_without_running(tmp_path, capsys):

@@ -2,7 +2,6 @@
 
 import json
 
-import pytest
 from conftest import train_fails
 
 from samdp.deep import evaluate, train
@@ -24,7 +23,7 @@ def test_unknown_env(tmp_path, capsys):
 
 def test_negative_steps(tmp_path, capsys):
     _fails(["--steps", "-5", "--out", str(tmp_path / "r")], capsys,
-           "total_steps (--steps) must be a positive number")
+           "--steps must be an integer >= 1")
 
 
 def test_unknown_set_key(tmp_path, capsys):
@@ -61,7 +60,7 @@ def test_tiny_run_resume_and_evaluate(tmp_path, capsys):
     assert cfg["num_steps"] == 64 and cfg["env_id"] == "Pendulum-v1"
     assert len((out / "log.csv").read_text().strip().splitlines()) == 3  # header + 2 iterations
     # a second run into the same dir is refused; --resume continues it
-    _fails(TINY + ["--out", str(out)], capsys, "already holds a run")
+    _fails(TINY + ["--out", str(out)], capsys, f"use --resume {out}")
     assert train.main(["--resume", str(out), "--steps", "192", "--no-progress"]) == 0
     rows = (out / "log.csv").read_text().strip().splitlines()
     assert len(rows) == 4 and rows[-1].startswith("3,192,")
@@ -70,15 +69,17 @@ def test_tiny_run_resume_and_evaluate(tmp_path, capsys):
     assert load_agent(out).meta["steps"] == 192
     capsys.readouterr()
     assert evaluate.main(["--agent", str(out), "--episodes", "2", "--max-steps", "20"]) == 0
-    res = json.loads((out / "eval.json").read_text())
+    assert not (out / "eval.json").exists()  # nothing written into the agent's folder
+    assert evaluate.main(["--agent", str(out), "--episodes", "2", "--max-steps", "20",
+                          "--out", str(tmp_path / "eval.json")]) == 0
+    res = json.loads((tmp_path / "eval.json").read_text())
     assert res["episodes"] == 2 and res["lengths"] == [20, 20] and res["agent_steps"] == 192
     assert "mean" in capsys.readouterr().out
 
 
 def test_evaluate_bad_agent(capsys):
-    with pytest.raises(SystemExit) as e:
-        evaluate.main(["--agent", "pretrained:nope"])
-    assert e.value.code == 2 and "unknown pretrained agent" in capsys.readouterr().err
+    assert evaluate.main(["--agent", "pretrained:nope"]) == 2
+    assert "unknown pretrained agent" in capsys.readouterr().err
 
 
 def test_ctrl_c_saves_checkpoint_then_resume(tmp_path, monkeypatch, capsys):

@@ -69,8 +69,9 @@ def run_forked(target, *args, env=None, timeout=120.0) -> int:
     return p.exitcode
 
 
-def train(method, out, steps, overrides, resume=False):
-    """Train (or resume) ``method`` on Hopper-v5 into ``out``."""
+def train(method, out, steps, overrides, resume=False, overwrite=False):
+    """Train (or resume) ``method`` on Hopper-v5 into ``out`` (``overwrite``: set a non-empty
+    ``out`` aside first)."""
     from samdp.deep import resolve_config, train_agent
     from samdp.deep.training import resume_config
 
@@ -79,7 +80,7 @@ def train(method, out, steps, overrides, resume=False):
     else:
         cfg = resolve_config("Hopper-v5", method, steps=steps, seed=3,
                              overrides={"tensorboard": False, **overrides})
-    train_agent(cfg, out, resume=resume)
+    train_agent(cfg, out, resume=resume, overwrite=overwrite)
 
 
 def log_rows(path):

@@ -72,10 +72,8 @@ def test_damaged_checkpoint_refuses_resume(run, tmp_path, how, capsys):
     for f in ("checkpoint.pt", "config.json", "log.csv"):
         (out / f).write_bytes((run / f).read_bytes())
     damage(out / "checkpoint.pt", how)
-    with pytest.raises(SystemExit) as e:
-        train_cli.main(["--resume", str(out), "--no-progress"])
+    assert train_cli.main(["--resume", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert e.value.code == 2
     assert str(out / "checkpoint.pt") in err and "training checkpoint" in err
     assert EXPECT[how] in err and "start the run again" in err
     assert not (out / "agent.pt").exists()

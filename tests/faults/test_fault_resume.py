@@ -82,16 +82,25 @@ def test_kill_between_checkpoints_drops_and_relogs_rows(references, tmp_path):
 
 
 def test_killed_before_the_first_checkpoint_starts_again(references, tmp_path):
-    """Nothing to resume (a clear error); training again in the same directory gives the run."""
+    """Nothing to resume (a clear error); a new run into the same directory is refused (the
+    partial run's snapshots would mix with the new ones); with overwrite the partial run is set
+    aside and the new one gives the run."""
     from samdp.deep.training import resume_config
+    from samdp.outputs import OutputExistsError
 
     method, steps, ov, ref_dir = references["ppo"]
     out = tmp_path / "run"
     assert run_forked(train, method, out, steps, ov, env={FAULT_ENV: "mid:checkpoint.pt@1"}) == -9
     with pytest.raises(ValueError, match="nothing to resume"):
         resume_config(out)
-    assert run_forked(train, method, out, steps, ov) == 0
+    partial = sorted(p.relative_to(out) for p in out.rglob("*"))
+    with pytest.raises(OutputExistsError, match="--overwrite"):
+        train(method, out, steps, ov)
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == partial
+    assert run_forked(train, method, out, steps, ov, False, True) == 0
     assert_same_run(ref_dir, out)
+    (aside,) = tmp_path.glob("run.replaced-*")
+    assert sorted(p.relative_to(aside) for p in aside.rglob("*")) == partial
 
 
 def test_log_line_cut_short_is_dropped_on_resume(references, tmp_path):

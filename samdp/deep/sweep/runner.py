@@ -71,6 +71,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_value
+from samdp.cli import report_errors
+from samdp.outputs import check_dir, is_empty_dir, set_aside
+
 from ..atomic_io import DamagedFileError, read_json_checked, write_text_atomic
 from ..cli_args import plain_text
 from .backends import BACKENDS, Backend, make_backend
@@ -407,8 +411,28 @@ def _group(trains: list[Trial]) -> dict[str, list[Trial]]:
     return groups
 
 
+def check_sweep_out(out: str | Path, overwrite: bool = False) -> None:
+    """The output rule (:mod:`samdp.outputs`) for a sweep folder: missing, empty, or holding a
+    sweep (``sweep.json``), which is then continued (a sweep's trials are named by what they
+    compute, so running it again is resuming it; a ``sweep.lock`` or ``trials/`` without
+    ``sweep.json`` is a sweep whose driver was killed before it wrote it, or trials adopted into
+    the folder, :mod:`~samdp.deep.sweep.adopt`); any other non-empty folder, or a file, is
+    refused unless ``overwrite``. Nothing is changed.
+
+    Raises
+    ------
+    samdp.outputs.OutputExistsError
+        ``out`` is a file, or a non-empty folder holding no sweep, and ``overwrite`` is False.
+    """
+    out = Path(out)
+    if out.is_dir() and any((out / n).exists() for n in ("sweep.json", "sweep.lock", "trials")):
+        return
+    check_dir(out, overwrite=overwrite, resume_option=None, what="sweep's output folder")
+
+
 def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool = True,
-              log: Any = None, only: Sequence[str] | None = None) -> SweepResult:
+              log: Any = None, only: Sequence[str] | None = None,
+              overwrite: bool = False) -> SweepResult:
     """Run (or resume) ``spec`` into ``out`` on ``backend``; see the module docstring.
 
     Parameters
@@ -425,10 +449,17 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         Where failures are reported (default stderr).
     only : sequence of str, optional
         Run the matching setups only (:func:`select_setups`); the summary covers every setup.
+    overwrite : bool
+        Set ``out`` aside (renamed ``OUT.replaced-<time>``, nothing deleted) and start afresh;
+        without it a non-empty ``out`` that holds no sweep is refused
+        (:func:`check_sweep_out`), and one that holds a sweep is continued.
     """
     log = log or sys.stderr
     wanted = select_setups(spec, only)
     out = Path(out)
+    check_sweep_out(out, overwrite)
+    if overwrite and out.exists() and not is_empty_dir(out):
+        set_aside(out)
     out.mkdir(parents=True, exist_ok=True)
     with SweepLock(out):
         sweep_file = out / "sweep.json"
@@ -437,8 +468,11 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
                 sweep_file, what="sweep record",
                 remedy="Delete it (it is written again from the spec) and re-run the sweep"
                 ) != resolved:
+            kept = [str(set_aside(out / n).name) for n in ("sweep.json", "summary.json",
+                                                           "selection.json") if (out / n).exists()]
             warnings.warn(f"{out} holds a sweep of a different spec; finished trials that the new "
-                          f"spec shares are reused, the others are run", stacklevel=2)
+                          f"spec shares are reused, the others are run (the old spec's records "
+                          f"kept as {', '.join(kept)})", stacklevel=2)
         write_json_atomic(sweep_file, resolved)
 
         trains, attacks = _plan(spec)
@@ -756,6 +790,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep in the output directory (it must exist); finished "
                         "trials are always skipped, with or without this flag")
+    p.add_argument("--overwrite", action="store_true",
+                   help="set the output directory aside (renamed OUT.replaced-<time>, nothing "
+                        "deleted) and start afresh; without it a non-empty directory that holds "
+                        "no sweep is refused")
     p.add_argument("--only", action="append", metavar="SETUP",
                    help="run only the setups of this method, environment or setup key "
                         "(ENV/METHOD); repeatable; the summary still covers every setup")
@@ -880,20 +918,25 @@ def main(argv: list[str] | None = None) -> int:
     stop_on_sigint()
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        spec = load_spec(args.spec)
-        out = Path(args.out) if args.out else default_out(spec)
-        if args.resume and not (out / "sweep.json").exists():
-            raise SpecError(f"--resume: {out} holds no sweep (no sweep.json); run without "
-                            f"--resume to start it")
-        if args.address and args.backend != "ray":
-            raise SpecError("--address needs --backend ray")
-        workers = (os.cpu_count() or 1) if args.workers is None else args.workers
-        if workers < 0 or (workers == 0 and args.backend == "ray"):
-            raise SpecError(f"--workers must be >= 1 (>= 0 for local), got {workers}")
-        wanted = select_setups(spec, args.only)
-    except SpecError as e:
-        parser.exit(2, f"{parser.prog}: error: {e}\n")
+    return report_errors(parser.prog, lambda: _main(parser, args))
+
+
+def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    spec = load_spec(args.spec)
+    out = Path(args.out) if args.out else default_out(spec)
+    if args.resume and not (out / "sweep.json").exists():
+        raise SpecError(f"--resume: {out} holds no sweep (no sweep.json); run without "
+                        f"--resume to start it")
+    if args.resume and args.overwrite:
+        raise SpecError("--resume continues the sweep in the output directory and --overwrite "
+                        "sets it aside: give one of them")
+    if args.address and args.backend != "ray":
+        raise SpecError("--address needs --backend ray")
+    check_value("--workers", args.workers)
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    if workers == 0 and args.backend == "ray":
+        raise SpecError("--workers must be >= 1 with --backend ray, got 0")
+    wanted = select_setups(spec, args.only)
     if args.dry_run:
         return _dry_run(spec, out, wanted)
     if args.summarize:
@@ -906,13 +949,15 @@ def main(argv: list[str] | None = None) -> int:
         write_json_atomic(out / "summary.json", summary)
         print(format_table(summary))
         return 0
+    check_sweep_out(out, args.overwrite)
     try:
         backend = make_backend(args.backend, workers, args.address)
     except ImportError as e:
-        parser.exit(2, f"{parser.prog}: error: {e}\n")
+        raise SpecError(str(e)) from None
     interrupted = False
     try:
-        res = run_sweep(spec, out, backend, progress=not args.no_progress, only=args.only)
+        res = run_sweep(spec, out, backend, progress=not args.no_progress, only=args.only,
+                        overwrite=args.overwrite)
     except KeyboardInterrupt:
         interrupted = True
     finally:
