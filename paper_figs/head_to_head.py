@@ -1,0 +1,247 @@
+"""The authors' released agents beside ours, per environment: same simulator, episodes and attacks.
+
+    python paper_figs/head_to_head.py       # reads paper_figs/published_agents/ and our sweeps
+
+Reads the released agents' sweeps (``paper_figs/published_agents/<sweep>/summary.json``, written
+by ``bench/published_agents.py --publish``), the authors' own adversaries against them
+(``authors_adversary.json``) and our sweeps shipped in ``paper_figs/`` (:func:`tables.load_setups`),
+and writes into ``paper_figs/published_agents/``:
+
+- ``head_to_head.json``: ``{ENV_ID: {"released": {FILE_KEY: entry}, "ours": {METHOD: entry}}}``,
+  each entry with ``natural``, ``worst`` and ``worst_attack`` (over every attack measured on the
+  agent: our full suite, and for a released ATLA agent its authors' adversary), ``worst_paper_suite``
+  (over the paper's six attacks: random, critic, MAD, Snooping, Robust Sarsa, "optimal", the
+  authors' adversary counting as an "optimal"), ``attacks`` (each attack's mean), ``missing``
+  (what is not measured yet), and for released files ``method``, ``published_natural`` and
+  ``published_worst`` (gym -v2, the authors' own suite). Released Walker2d agents measured on
+  ``v2model/Walker2d-v5`` too carry that measurement as ``on_v2_model``.
+- ``head_to_head.md``: one table per environment (a row per method: the released agent, then our
+  median agent of the same method), and ``head_to_head.png``: per environment and method, the
+  worst case of the released agent and of ours, the published worst case marked.
+
+``FILE_KEY`` is the file's path under ``released-agents/`` without ``.model``; ``METHOD`` a method
+of :mod:`samdp.deep.methods`.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import tables  # noqa: E402
+
+from samdp.deep.published import PUBLISHED_PREFIX, released_method  # noqa: E402
+from samdp.deep.table import Table, cell, to_markdown  # noqa: E402
+
+__all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "entry", "released_entries", "our_entries",
+           "published_numbers", "head_to_head", "env_table", "plot", "write_all", "main"]
+
+HERE = Path(__file__).resolve().parent
+FOLDER = HERE / "published_agents"
+#: the attacks of the ATLA paper's evaluation (its Table 1 and the authors' README)
+PAPER_SUITE = ("random", "critic", "mad", "snooping", "rs", "optimal")
+#: the column of the authors' own learned adversary against a released agent
+AUTHORS_ADVERSARY = "authors-optimal"
+#: where the published numbers of a released ATLA file are (its median agent's row)
+_ATLA_SOURCES = ("ATLA README", tables.PAPER_TABLE2)
+V2_MODEL = "v2model/"
+
+
+def entry(natural: dict[str, Any] | None, attacks: dict[str, dict[str, Any]],
+          missing: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
+    """One agent's entry from its natural statistics and ``{attack: {"mean", ...}}``."""
+    means = {k: float(v["mean"]) for k, v in attacks.items()}
+    worst = min(means, key=lambda k: (means[k], k), default=None)
+    paper = [k for k in means if k in PAPER_SUITE or k == AUTHORS_ADVERSARY]
+    return {"natural": None if natural is None else float(natural["mean"]),
+            "worst": None if worst is None else means[worst], "worst_attack": worst,
+            "worst_paper_suite": min((means[k] for k in paper), default=None),
+            "attacks": means, "missing": list(missing)}
+
+
+def published_numbers(key: str, env: str, path: str | Path = tables.PUBLISHED
+                      ) -> tuple[float | None, float | None, str | None]:
+    """``(natural, worst, source)`` its authors published for released file ``key`` on ``env``'s
+    family: the released-file measurement where there is one, else the ATLA README's row of
+    its method (the released median agents), else the paper's Table 2."""
+    d = json.loads(Path(path).read_text())
+    own = d.get("released_files", {}).get(key)
+    if own is not None:
+        return float(own["natural"]["mean"]), float(own["best_attack"]["mean"]), own["source"]
+    method, fam = released_method(key), env.removeprefix(V2_MODEL).split("-")[0]
+    for source in _ATLA_SOURCES:
+        for r in d["rows"]:
+            if (r["source"] == source and r["method"] == method
+                    and r["env"].split("-")[0] == fam and "best_attack" in r):
+                return float(r["natural"]["mean"]), float(r["best_attack"]["mean"]), source
+    return None, None, None
+
+
+def released_entries(folder: str | Path = FOLDER) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{ENV_ID: {FILE_KEY: entry}}`` of the released agents' sweeps under ``folder``, the
+    authors' adversaries included (``v2model/`` measurements under ``on_v2_model``)."""
+    folder = Path(folder)
+    adv_file = folder / "authors_adversary.json"
+    adversaries = json.loads(adv_file.read_text()) if adv_file.exists() else {}
+    setups, _ = tables.load_setups(sorted(p.parent for p in folder.glob("*/summary.json")))
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    v2: dict[tuple[str, str], dict[str, Any]] = {}
+    for s in setups:
+        if not s["method"].startswith(PUBLISHED_PREFIX):
+            continue
+        key, env = s["method"][len(PUBLISHED_PREFIX):], s["env"]
+        attacks = dict(s.get("attacks") or {})
+        adv = adversaries.get(f"{env}/{key}")
+        if adv is not None:
+            attacks[AUTHORS_ADVERSARY] = adv["attack"]
+        e = entry(s.get("natural"), attacks, s.get("missing") or ())
+        if env.startswith(V2_MODEL):
+            v2[(env.removeprefix(V2_MODEL), key)] = e
+            continue
+        nat, worst, source = published_numbers(key, env)
+        out.setdefault(env, {})[key] = {"method": released_method(key), **e,
+                                        "published_natural": nat, "published_worst": worst,
+                                        "published_source": source}
+    for (env, key), e in v2.items():
+        if key in out.get(env, {}):
+            out[env][key]["on_v2_model"] = e
+    return out
+
+
+def our_entries(setups: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{ENV_ID: {METHOD: entry}}`` of our setups with a selected agent (no training grid)."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for s in setups:
+        if s["method"].startswith(PUBLISHED_PREFIX) or s.get("grid_point") or not s.get("selected"):
+            continue
+        out.setdefault(s["env"], {})[s["method"]] = entry(s.get("natural"), s.get("attacks") or {},
+                                                          s.get("missing") or ())
+    return out
+
+
+def head_to_head(released: dict[str, dict[str, dict[str, Any]]],
+                 ours: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """The JSON of ``head_to_head.json``: every environment of either side."""
+    envs = sorted({*released, *ours}, key=tables._env_rank)
+    return {env: {"released": released.get(env, {}), "ours": ours.get(env, {})} for env in envs}
+
+
+def _num(x: float | None) -> dict[str, Any]:
+    return cell("-" if x is None else f"{x:.0f}")
+
+
+def env_table(env: str, data: dict[str, Any]) -> Table:
+    """One environment's table: per method, the released agent's row, then ours."""
+    rows = []
+    methods = {e["method"] for e in data["released"].values()} | set(data["ours"])
+    for m in sorted(methods, key=lambda m: (tables._METHOD_RANK.get(m or "", 99), m or "")):
+        label = tables.METHOD_NAMES.get(m, m) if m else "?"
+        for key, e in data["released"].items():
+            if e["method"] != m:
+                continue
+            v2 = e.get("on_v2_model", {}).get("natural")
+            rows.append((cell(label), cell(f"released `{key}`"),
+                         _num(e["published_natural"]), _num(e["published_worst"]),
+                         _num(e["natural"]), _num(v2), _num(e["worst_paper_suite"]),
+                         _num(e["worst"]), cell(e["worst_attack"] or "-"),
+                         _num(e["attacks"].get(AUTHORS_ADVERSARY))))
+        e = data["ours"].get(m)
+        if e is not None:
+            rows.append((cell(label), cell("ours (median agent)"), cell(""), cell(""),
+                         _num(e["natural"]), cell(""), _num(e["worst_paper_suite"]),
+                         _num(e["worst"]), cell(e["worst_attack"] or "-"), cell("")))
+    header = ("method", "agent", "published natural (-v2)", "published worst (-v2)",
+              f"natural ({env})", "natural (-v2 model)", "worst, paper's six attacks",
+              "worst, full suite", "strongest attack", "authors' adversary")
+    notes = tuple(f"{key}: not measured yet: {'; '.join(e['missing'])}"
+                  for key, e in data["released"].items() if e["missing"])
+    caption = (f"{env}: the authors' released agents and our median agents of the same method, "
+               f"measured in one protocol (50 deterministic episodes per attack, the paper's "
+               f"eps; full suite: random, critic, MAD, Snooping, Robust Sarsa's grid, the learned "
+               f"attacks with 2 to 4 adversary seeds, memory-aware ones on LSTM agents, and the "
+               f"authors' own adversary where released). Published numbers: gym -v2 on MuJoCo "
+               f"1.5, the authors' suite.")
+    return Table(header, tuple(rows), caption, notes, f"tab:head_to_head_{env.split('-')[0]}")
+
+
+def plot(data: dict[str, dict[str, Any]], path: str | Path) -> Path:
+    """Per environment, per method: the worst case (full suite) of the released agent and of
+    ours as bars, the published worst case as a black mark."""
+    envs = [e for e in data if data[e]["released"] or data[e]["ours"]]
+    fig, axes = plt.subplots(1, max(len(envs), 1), figsize=(4.2 * max(len(envs), 1), 3.6),
+                             squeeze=False)
+    for ax, env in zip(axes[0], envs, strict=False):
+        d = data[env]
+        methods = sorted({e["method"] for e in d["released"].values()} | set(d["ours"]),
+                         key=lambda m: (tables._METHOD_RANK.get(m or "", 99), m or ""))
+        for i, m in enumerate(methods):
+            rel = [e for e in d["released"].values() if e["method"] == m]
+            r = rel[0] if rel else None
+            o = d["ours"].get(m)
+            if r is not None and r["worst"] is not None:
+                ax.bar(i - 0.2, r["worst"], 0.4, color="tab:gray",
+                       label="released" if i == 0 else None)
+            if o is not None and o["worst"] is not None:
+                ax.bar(i + 0.2, o["worst"], 0.4, color="tab:blue",
+                       label="ours" if i == 0 else None)
+            if r is not None and r["published_worst"] is not None:
+                ax.plot([i - 0.4, i], [r["published_worst"]] * 2, color="black", lw=2,
+                        label="published (-v2)" if i == 0 else None)
+        ax.set_xticks(range(len(methods)))
+        ax.set_xticklabels([tables.METHOD_NAMES.get(m, m) for m in methods], rotation=40,
+                           ha="right", fontsize=7)
+        ax.axhline(0, color="black", lw=0.5)
+        ax.set_title(env)
+        ax.set_ylabel("worst-case return")
+    handles, labels = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    if handles:
+        fig.legend(handles, labels, loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_all(folder: str | Path = FOLDER) -> Path:
+    """Write ``head_to_head.json``, ``.md`` and ``.png`` into ``folder``; returns the JSON path."""
+    folder = Path(folder)
+    ours_setups, _ = tables.load_setups(tables.shipped_sweeps())
+    data = head_to_head(released_entries(folder), our_entries(ours_setups))
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / "head_to_head.json"
+    out.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    (folder / "head_to_head.md").write_text(
+        "\n\n".join(to_markdown(env_table(env, d)) for env, d in data.items()) + "\n")
+    plot(data, folder / "head_to_head.png")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--folder", type=Path, default=FOLDER,
+                    help="the released agents' published results (default "
+                         "paper_figs/published_agents)")
+    args = ap.parse_args(argv)
+    out = write_all(args.folder)
+    print((out.parent / "head_to_head.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
