@@ -35,7 +35,7 @@ from typing import Any
 
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.plan import train_trials
-from samdp.deep.sweep.runner import run_sweep, sweep_progress
+from samdp.deep.sweep.runner import run_sweep, summary_from_results, sweep_progress
 from samdp.deep.sweep.spec import load_spec
 from samdp.deep.sweep.trials import episode_stats, write_json_atomic
 
@@ -45,7 +45,7 @@ LIVE = ROOT / "bench" / "campaign" / "live"
 PUBLISHED = ROOT / "paper_figs" / "published_agents"
 SWEEPS = ("published_agents", "published_agents_more")
 #: the files of a sweep folder that the published copy keeps (not its trials)
-SWEEP_FILES = ("summary.json", "results.jsonl", "selection.json", "sweep.json")
+SWEEP_FILES = ("results.jsonl", "sweep.json")
 
 
 def authors_adversary_runs(spec_name: str) -> list[tuple[str, str, str, float]]:
@@ -132,13 +132,16 @@ def publish(live: Path = LIVE) -> Path:
     adversaries: dict[str, dict[str, Any]] = {}
     for name in SWEEPS:
         src = Path(live) / name
-        if not (src / "summary.json").exists():
+        if not (src / "results.jsonl").exists():
             continue
         dst = PUBLISHED / name
         dst.mkdir(exist_ok=True)
         for f in SWEEP_FILES:
             if (src / f).exists():
                 shutil.copy2(src / f, dst / f)
+        # what is finished so far, also while the sweep runs (its summary is written per stage)
+        write_json_atomic(dst / "summary.json",
+                          summary_from_results(load_spec(SPECS / f"{name}.yaml"), dst))
         adversaries.update(authors_adversary_results(name, live))
     write_json_atomic(PUBLISHED / "authors_adversary.json", adversaries)
     return head_to_head.write_all(PUBLISHED)

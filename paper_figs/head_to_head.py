@@ -98,11 +98,13 @@ def released_entries(folder: str | Path = FOLDER) -> dict[str, dict[str, dict[st
         if not s["method"].startswith(PUBLISHED_PREFIX):
             continue
         key, env = s["method"][len(PUBLISHED_PREFIX):], s["env"]
-        attacks = dict(s.get("attacks") or {})
+        agent = (s.get("agents") or [{}])[0]  # one agent per released file: its own numbers
+        natural = s.get("natural") or agent.get("natural")  # also before it is "selected"
+        attacks = dict(s.get("attacks") or agent.get("attacks") or {})
         adv = adversaries.get(f"{env}/{key}")
         if adv is not None:
             attacks[AUTHORS_ADVERSARY] = adv["attack"]
-        e = entry(s.get("natural"), attacks, s.get("missing") or ())
+        e = entry(natural, attacks, s.get("missing") or ())
         if env.startswith(V2_MODEL):
             v2[(env.removeprefix(V2_MODEL), key)] = e
             continue

@@ -31,7 +31,9 @@ selected agent (the learned attacks' adversary seeds; read from ``results.jsonl`
 the strongest, this one shows how far apart they are.
 
 Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex``, ``times.md``, ``runs.md``
-(and ``published.md``) into ``--out-dir`` and prints the markdown.
+(and ``published.md``) into ``--out-dir`` and prints the markdown. With the shipped sweeps, the
+head-to-head tables of the authors' released agents beside ours follow
+(``paper_figs/head_to_head.py``, into ``paper_figs/published_agents/``).
 """
 
 from __future__ import annotations
@@ -568,6 +570,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(md)
     print(f"wrote the tables into {args.out_dir}", file=sys.stderr)
+    if not args.sweeps and not args.no_published:
+        import head_to_head  # the released agents beside ours (reads this module's tables)
+
+        if any(head_to_head.FOLDER.glob("*/summary.json")):
+            out = head_to_head.write_all()
+            print("\n## The authors' released agents beside ours\n\n"
+                  + (out.parent / "head_to_head.md").read_text())
+            print(f"wrote {out.parent / 'head_to_head.md'}", file=sys.stderr)
     return 0
 
 

@@ -47,6 +47,8 @@ def test_released_entries_hold_the_authors_adversary_and_the_v2_model(tmp_path):
     setups = [setup("Walker2d-v5", f"published:{key}", 3000, {"mad": att(2000), "paad": att(800)}),
               setup("v2model/Walker2d-v5", f"published:{key}", 4200, {"mad": att(3500)}),
               setup("Hopper-v5", "published:wocar/wocar_hopper", 3600, {}, missing=["rs"])]
+    setups[2].update(selected=None, natural=None, agents=[{"natural": att(3600), "attacks": {
+        "mad": att(3100)}}])  # attacks under way: the agent's own numbers so far
     (sweep / "summary.json").write_text(json.dumps({"kind": "deep", "setups": setups}))
     (tmp_path / "authors_adversary.json").write_text(json.dumps(
         {f"Walker2d-v5/{key}": {"attack": att(600)}}))
@@ -56,7 +58,8 @@ def test_released_entries_hold_the_authors_adversary_and_the_v2_model(tmp_path):
         "sa-ppo", 3000, 600, hh.AUTHORS_ADVERSARY)
     assert w["published_worst"] == 2908 and w["on_v2_model"]["natural"] == 4200
     assert "v2model/Walker2d-v5" not in rel  # a column of the -v5 row, not an environment
-    assert rel["Hopper-v5"]["wocar/wocar_hopper"]["missing"] == ["rs"]
+    wocar = rel["Hopper-v5"]["wocar/wocar_hopper"]
+    assert (wocar["missing"], wocar["natural"], wocar["worst"]) == (["rs"], 3600, 3100)
 
     ours = hh.our_entries([setup("Walker2d-v5", "sa-ppo", 4500, {"mad": att(3549)}),
                            setup("Walker2d-v5", "ppo", 4400, {}, selected=False)])
