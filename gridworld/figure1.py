@@ -442,8 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("paper_figs"),
-                        help="output directory (default: paper_figs/); an existing figure1.* "
-                             "there needs --overwrite")
+                        help="output directory (default: paper_figs/); existing identical "
+                             "figure1.* files are left as they are, a differing one needs "
+                             "--overwrite")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace existing figure1.* files: an old file whose bytes differ "
                              "is set aside as NAME.replaced-<time>; an identical one is left "
@@ -459,14 +460,17 @@ def build_parser() -> argparse.ArgumentParser:
 def write_figure1(out: str | Path, time_limit: float = 5.0, timings: bool = False,
                   overwrite: bool = False) -> dict:
     """Compute Figure 1 and write :data:`OUTPUTS` into ``out``, by the output rule of
-    :func:`samdp.outputs.staged_files`; returns the summary (``figure1.json``).
+    :func:`samdp.outputs.staged_files`; returns the summary (``figure1.json``). The files are
+    the same bytes on every run, so existing identical ones are left as they are (re-running
+    into ``paper_figs/`` changes nothing); a file that would change is refused unless
+    ``overwrite``, which sets the old one aside as ``NAME.replaced-<time>``.
 
     Raises
     ------
     ValueError
-        ``time_limit`` is not a number > 0 (:func:`samdp.checks.check_value`), or an output
-        file exists and ``overwrite`` is False (:class:`samdp.outputs.OutputExistsError`),
-        checked before any work.
+        ``time_limit`` is not a number > 0 (:func:`samdp.checks.check_value`), or ``out`` is a
+        file (before any work); an existing output file would change and ``overwrite`` is False
+        (:class:`samdp.outputs.OutputExistsError`; nothing written).
     """
     from samdp.checks import check_value
     from samdp.outputs import staged_files
@@ -474,7 +478,8 @@ def write_figure1(out: str | Path, time_limit: float = 5.0, timings: bool = Fals
     check_value("time_limit", time_limit)
     out = Path(out)
     t0 = time.perf_counter()
-    with staged_files([out / n for n in OUTPUTS], overwrite=overwrite) as staged:
+    with staged_files([out / n for n in OUTPUTS], overwrite=overwrite,
+                      same_bytes_ok=True) as staged:
         fig1 = compute(PAPER, time_limit=time_limit)
         draw(fig1, staged[out / "figure1.png"])
         staged[out / "figure1.png"].with_suffix(".pdf").replace(staged[out / "figure1.pdf"])

@@ -158,38 +158,50 @@ def _contents(p: Path, n: int = 3) -> str:
 
 
 @contextmanager
-def staged_files(paths: Sequence[str | Path], *, overwrite: bool = False
-                 ) -> Iterator[dict[Path, Path]]:
+def staged_files(paths: Sequence[str | Path], *, overwrite: bool = False,
+                 same_bytes_ok: bool = False) -> Iterator[dict[Path, Path]]:
     """The output rule for files written into a shared folder (a figure script's PNG, PDF and
-    JSON beside other files): every one of ``paths`` is checked first (:func:`check_file`, the
-    first that exists is refused unless ``overwrite``); the body writes each into the staging
-    path this yields for it (same file name, in a hidden folder beside it); when the body
-    returns, each staged file is moved into place, and an old file there is set aside
-    (:func:`set_aside`) unless it has the same bytes (then it is left as it is: regenerating an
-    identical figure changes nothing). When the body raises, nothing is moved.
+    JSON beside other files).
+
+    Every one of ``paths`` is checked first (:func:`check_file`: one that exists is refused
+    unless ``overwrite`` or ``same_bytes_ok``); the body writes each into the staging path this
+    yields for it (same file name, in a hidden folder beside it); when the body returns, each
+    staged file is moved into place. An old file with the same bytes is left as it is
+    (regenerating an identical figure changes nothing); an old file that differs is set aside
+    (:func:`set_aside`) with ``overwrite``, and without it (``same_bytes_ok``: the script's
+    output is deterministic, so a re-run normally gives the same bytes) nothing at all is moved
+    and the differing files are refused. When the body raises, nothing is moved.
 
     Raises
     ------
     OutputExistsError
-        A path exists (without ``overwrite``), is a folder, or lies under a file; before the body
-        runs.
+        A path is a folder or lies under a file, or (without ``overwrite`` and
+        ``same_bytes_ok``) exists: before the body runs. With ``same_bytes_ok`` and without
+        ``overwrite``: a new file differs from the existing one (after the body, nothing moved).
     """
     targets = [Path(p) for p in paths]
     for p in targets:
-        check_file(p, overwrite=overwrite)
+        check_file(p, overwrite=overwrite or same_bytes_ok)
     for p in targets:
         p.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".staged-", dir=targets[0].parent if targets
                                      else None) as d:
         staged = {p: Path(d) / str(i) / p.name for i, p in enumerate(targets)}
-        for s in staged.values():
-            s.parent.mkdir()
+        for f in staged.values():
+            f.parent.mkdir()
         yield staged
-        for p, s in staged.items():
-            if not s.exists():
+        ready = {p: f for p, f in staged.items() if f.exists()}
+        same = {p for p, f in ready.items()
+                if p.is_file() and filecmp.cmp(p, f, shallow=False)}
+        differ = [p for p in ready if p.exists() and p not in same]
+        if differ and not overwrite:
+            raise OutputExistsError(differ[0], f"the output file{'s' if len(differ) > 1 else ''} "
+                                    f"{', '.join(map(str, differ))} exist{'' if len(differ) > 1 else 's'} "
+                                    "already and the new one differs (nothing was written); "
+                                    f"{_ways_on(None)}")
+        for p, f in ready.items():
+            if p in same:
                 continue
             if p.exists():
-                if p.is_file() and filecmp.cmp(p, s, shallow=False):
-                    continue
                 set_aside(p)
-            shutil.move(s, p)
+            shutil.move(f, p)

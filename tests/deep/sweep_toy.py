@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from samdp.deep.atomic_io import read_json_checked
 from samdp.deep.attacks import attack_names
 from samdp.deep.sweep.spec import GRID_KEY
 from samdp.deep.sweep.trials import attempts, episode_stats
@@ -125,7 +126,8 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
 
 def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, Any]:
     _maybe_fail(d)
-    agent = json.loads((Path(deps[params["agent"]]) / "agent.json").read_text())
+    agent = read_json_checked(Path(deps[params["agent"]]) / "agent.json", what="toy agent file",
+                              remedy="Train it again")  # damaged: a DamagedFileError, as agent.pt
     base = dict(params["params"])
     points = [{**base, **p} for p in base.pop(GRID_KEY, [{}])]
     best = None

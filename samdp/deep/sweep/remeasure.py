@@ -50,7 +50,7 @@ from .trials import (
     write_json_atomic,
 )
 
-__all__ = ["RemeasureReport", "remeasure_sweep", "result_versions", "main"]
+__all__ = ["RemeasureReport", "remeasure_sweep", "result_versions", "set_trial_aside", "main"]
 
 
 @dataclass(frozen=True)
@@ -102,8 +102,9 @@ def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
     return out or ([res["versions"]] if res.get("versions") else None)
 
 
-def _set_aside(d: Path) -> Path:
-    """Move ``done.json`` and the outputs of trial ``d`` into ``d/superseded-<UTC time>/``."""
+def set_trial_aside(d: Path) -> Path:
+    """Move ``done.json`` and the outputs of trial ``d`` into ``d/superseded-<UTC time>/`` (the
+    next run of the sweep runs the trial again; nothing is deleted); returns that folder."""
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     dest, k = d / f"{SUPERSEDED_PREFIX}{stamp}", 1
     while dest.exists():
@@ -114,6 +115,9 @@ def _set_aside(d: Path) -> Path:
     for p in outputs:
         shutil.move(str(p), str(dest / p.name))
     return dest
+
+
+_set_aside = set_trial_aside
 
 
 def remeasure_sweep(out: str | Path, dry_run: bool = False,

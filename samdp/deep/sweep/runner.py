@@ -235,6 +235,44 @@ def _result_line(t: Trial, rec: dict[str, Any]) -> dict[str, Any]:
             "result": rec["result"], "elapsed_s": rec.get("elapsed_s")}
 
 
+def damaged_dependency(out: Path, t: Trial, error: str) -> str | None:
+    """The id of the trial among ``t``'s dependencies whose damaged file (a
+    :class:`~samdp.deep.atomic_io.DamagedFileError` named in ``error``) made ``t`` fail, or
+    None. Such a dependency is finished, so running the sweep again fails the same way until it
+    is run again (``--redo``)."""
+    if "DamagedFileError" not in error:
+        return None
+    for dep in t.deps:
+        d = out / "trials" / dep
+        if any(f"{x}/" in error for x in {str(d), str(d.resolve())}):
+            return dep
+    return None
+
+
+def redo_trials(out: Path, ids: Sequence[str], log: Any = None) -> list[Path]:
+    """Set the finished trials ``ids`` of the sweep in ``out`` aside
+    (:func:`~samdp.deep.sweep.remeasure.set_trial_aside`), so that the sweep runs them again;
+    returns the folders their files went to.
+
+    Raises
+    ------
+    SpecError
+        An id names no trial folder under ``out/trials/``; checked for every id before anything
+        is moved.
+    """
+    from .remeasure import set_trial_aside
+
+    unknown = [i for i in ids if not (out / "trials" / i).is_dir()]
+    if unknown:
+        raise SpecError(f"--redo {', '.join(unknown)}: no such trial in {out / 'trials'} (the "
+                        "trial ids are its folder names, as the failure messages name them)")
+    moved = []
+    for i in ids:
+        moved.append(set_trial_aside(out / "trials" / i))
+        print(f"trial {i}: its files set aside into {moved[-1]}; it runs again", file=log)
+    return moved
+
+
 def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, progress: bool,
                log: Any) -> tuple[dict[str, dict[str, Any]], list[str], int]:
     """Run the unfinished ``trials``; returns (records of finished ones, failed ids, executed)."""
@@ -270,6 +308,12 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
                     failed.append(t.id)
                     print(f"trial {t.id} ({stage} {t.params['setup']}) failed: "
                           f"{rec.get('error')}", file=log)
+                    dep = damaged_dependency(out, t, str(rec.get("error", "")))
+                    if dep is not None:
+                        print(f"  the damaged file belongs to the finished trial {dep}, which a "
+                              f"re-run does not run again: add --redo {dep} (its files are set "
+                              f"aside into trials/{dep}/superseded-<time>/ and it runs again)",
+                              file=log)
                 if bar is not None:
                     if failed:
                         bar.set_postfix(failed=len(failed), refresh=False)
@@ -432,7 +476,7 @@ def check_sweep_out(out: str | Path, overwrite: bool = False) -> None:
 
 def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool = True,
               log: Any = None, only: Sequence[str] | None = None,
-              overwrite: bool = False) -> SweepResult:
+              overwrite: bool = False, redo: Sequence[str] = ()) -> SweepResult:
     """Run (or resume) ``spec`` into ``out`` on ``backend``; see the module docstring.
 
     Parameters
@@ -453,6 +497,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         Set ``out`` aside (renamed ``OUT.replaced-<time>``, nothing deleted) and start afresh;
         without it a non-empty ``out`` that holds no sweep is refused
         (:func:`check_sweep_out`), and one that holds a sweep is continued.
+    redo : sequence of str
+        Ids of finished trials to run again (:func:`redo_trials`: their files are set aside
+        first; for a trial whose file was damaged after it finished).
     """
     log = log or sys.stderr
     wanted = select_setups(spec, only)
@@ -462,6 +509,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
         set_aside(out)
     out.mkdir(parents=True, exist_ok=True)
     with SweepLock(out):
+        if redo:
+            redo_trials(out, redo, log)
         sweep_file = out / "sweep.json"
         resolved = json.loads(json.dumps({"format": SWEEP_FORMAT, "spec": spec.to_dict()}))
         if sweep_file.exists() and read_json_checked(
@@ -797,6 +846,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", action="append", metavar="SETUP",
                    help="run only the setups of this method, environment or setup key "
                         "(ENV/METHOD); repeatable; the summary still covers every setup")
+    p.add_argument("--redo", action="append", metavar="TRIAL", default=[],
+                   help="run this finished trial again (its files are set aside into "
+                        "trials/TRIAL/superseded-<time>/ first): for a trial whose file was "
+                        "damaged after it finished; repeatable")
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     p.add_argument("--summarize", action="store_true",
                    help="rewrite summary.json and selection.json from results.jsonl, running "
@@ -957,7 +1010,7 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     interrupted = False
     try:
         res = run_sweep(spec, out, backend, progress=not args.no_progress, only=args.only,
-                        overwrite=args.overwrite)
+                        overwrite=args.overwrite, redo=args.redo)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -972,8 +1025,9 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
           f"summary in {res.out / 'summary.json'}")
     if not res.complete:
         print(f"{len(res.failed)} failed, {res.total - res.done} not finished: re-run the same "
-              f"command to retry them (tracebacks in {res.out}/trials/<id>/error.json)",
-              file=sys.stderr)
+              f"command to retry them (tracebacks in {res.out}/trials/<id>/error.json; a "
+              f"failure caused by a damaged file of a finished trial needs --redo TRIAL, as "
+              f"said with it)", file=sys.stderr)
         return 1
     return 0
 
