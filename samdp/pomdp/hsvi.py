@@ -23,6 +23,12 @@ Departures from the papers, each for speed in numpy:
   models): the cost of a trial step stays bounded when beliefs are dense or S is large.
 - Alpha vectors are pruned to those that are maximal at some stored belief (SARSOP-like pruning
   by the sampled belief set); sawtooth points that other points dominate are dropped.
+- Trial depth: HSVI's own bound from the discount and the reward range
+  (:func:`trial_depth`), not a fixed cap. At a discount near 1 a trial often goes round a cycle
+  of beliefs many times (deterministic dynamics, informative observations); bounds change only
+  on the way up, so the children of a belief met again are computed once per trial, and on the
+  way up each new vector at a belief replaces the one added there earlier in the same trial
+  (the way up is then value iteration round the cycle, with one vector per belief).
 """
 
 from __future__ import annotations
@@ -51,7 +57,7 @@ from .pointbased import (
     collect_beliefs,
 )
 
-__all__ = ["HSVIOptions"]
+__all__ = ["HSVIOptions", "trial_depth"]
 
 
 @dataclass(frozen=True)
@@ -73,8 +79,16 @@ class HSVIOptions:
     ----------
     zeta : float
         Trial precision relative to the current gap at b0: ``eps = max(target_gap, zeta * gap)``.
-    max_depth : int
-        Hard cap on trial depth (steps from b0).
+    max_depth : int or None
+        Cap on trial depth (steps from b0). None (default): HSVI's own depth bound, from the
+        problem's discount and reward range (:func:`trial_depth`): a trial stops at depth t once
+        the gap at its belief is at most ``eps * gamma^-t``, and no gap exceeds
+        ``(R_max - R_min) / (1 - gamma)``, so no trial needs more than
+        ``log((R_max - R_min) / ((1 - gamma) eps)) / log(1 / gamma)`` steps; capped so that a
+        trial's successor beliefs stay within ``trial_memory`` bytes. At discount 0.95 this is
+        about the former fixed cap of 250; at 0.999 it is thousands of steps (a fixed 250 cut
+        machine maintenance's trials at a quarter of the horizon ``1 / (1 - gamma)``, and its
+        lower bound stalled).
     sweep_every : int
         Every this many trials, back up all stored beliefs in batches (0: never).
     batch : int
@@ -105,6 +119,9 @@ class HSVIOptions:
         Any subset of the points is a valid bound; with dense beliefs (noisy sensors) the full
         sawtooth made a trial step cost ``A * O * nnz(points)`` and starved the lower bound
         (on mit, 204 states at discount 0.99: 8 trials in 20 s).
+    trial_memory : int
+        Bytes of successor beliefs a trial may hold (``depth * A * O * S * 8`` dense), the
+        depth cap when ``max_depth`` is None.
     burst_share : float
         Work budget of that burst, as a fraction of ``time_limit * WORK_PER_SECOND`` (about the
         fraction of the time limit on a quiet machine; a result depends on ``time_limit`` only
@@ -112,7 +129,7 @@ class HSVIOptions:
     """
 
     zeta: float = 0.5
-    max_depth: int = 250
+    max_depth: int | None = None
     sweep_every: int = 4
     batch: int = 256
     prune_growth: float = 1.5
@@ -122,6 +139,22 @@ class HSVIOptions:
     burst_rounds: int = 8
     burst_share: float = 0.1
     trial_saw_nnz: int = 4096
+    trial_memory: int = 1 << 28
+
+
+def trial_depth(k: _Kernel, eps: float, opts: HSVIOptions) -> int:
+    """Depth cap of a trial at precision ``eps`` (reward units): ``opts.max_depth``, or when
+    None the smaller of HSVI's depth bound ``ceil(log(W / eps) / log(1 / gamma))``, ``W =
+    (R_max - R_min) / (1 - gamma)`` the widest possible gap, and ``trial_memory / (8 A O S)``
+    (at least 1)."""
+    if opts.max_depth is not None:
+        return int(opts.max_depth)
+    A, O, S = k.n_actions, k.n_observations, k.n_states
+    mem = max(1, int(opts.trial_memory // (8 * A * O * S)))
+    width = float(k.R.max() - k.R.min()) / (1.0 - k.gamma)
+    if not (width > eps and k.gamma > 0.0):
+        return 1
+    return int(max(1, min(mem, np.ceil(np.log(width / eps) / -np.log(k.gamma)))))
 
 
 class _Children:
@@ -209,8 +242,13 @@ class _HSVI:
                 c.qU[a] = c.rb[a] + self.k.gamma * float(c.p[sel] @ c.U[sel])
 
     # ------------------------------------------------------------------ updates
-    def update(self, b: np.ndarray, c: _Children | None = None) -> tuple[float, float]:
-        """Back up both bounds at b (one belief); returns the new (upper, lower) at b."""
+    def update(self, b: np.ndarray, c: _Children | None = None,
+               replaces: int = -1) -> tuple[float, float, int]:
+        """Back up both bounds at b (one belief); returns the new (upper, lower) at b and the
+        archive id of the vector added (-1: none). ``replaces``: a vector added at b earlier
+        in the same trial, deactivated when a better one is added (a trial round a cycle of
+        beliefs backs each of them up many times; the last vector stands for the others, and
+        any subset of the vectors is a valid lower bound)."""
         if c is None:
             c = self.children(b)
         u_new = float(c.qU[self.sharpen(c)])
@@ -219,20 +257,27 @@ class _HSVI:
             self.ub.add(b, u_new)
         bk = _backup(self.k, self.al, b[None])
         l_old = float(self.lb_value(b[None])[0])
+        new_id = -1
         if bk.value[0] > l_old + 1e-12:
-            self.add_backup(bk)
-        return min(u_new, u_old), max(l_old, float(bk.value[0]))
+            ids = self.add_backup(bk)
+            new_id = int(ids[0])
+            if replaces >= 0:
+                act = self.al.active
+                self.al.set_active(act[act != replaces])
+        return min(u_new, u_old), max(l_old, float(bk.value[0])), new_id
 
-    def add_backup(self, bk: _Backup, B: np.ndarray | None = None) -> None:
-        """Add backed-up vectors that improve their belief's lower bound."""
+    def add_backup(self, bk: _Backup, B: np.ndarray | None = None) -> np.ndarray:
+        """Add backed-up vectors that improve their belief's lower bound; returns their ids."""
         if B is not None:
             cur = self.lb_value(B)
             good = bk.value > cur + 1e-12
         else:
             good = np.ones(bk.value.size, dtype=bool)
-        if good.any():
-            ids = self.al.add(bk.vec[good], bk.act[good], bk.succ[good])
-            self.al.activate(ids)
+        if not good.any():
+            return np.zeros(0, dtype=np.int64)
+        ids = self.al.add(bk.vec[good], bk.act[good], bk.succ[good])
+        self.al.activate(ids)
+        return ids
 
     def batch_update(self, B: np.ndarray) -> None:
         """Back up the lower bound at all beliefs of B (n, S) at once, and the upper bound too."""
@@ -268,10 +313,16 @@ class _HSVI:
         gi = 1.0  # gamma^-t
         U0, L0 = self.bounds_at(b[None])
         gap = float(U0[0] - L0[0])
-        for _ in range(self.o.max_depth):
+        # Bounds change only on the way up, so a belief met again on the way down (a trial
+        # that goes round a cycle of beliefs) has the same children: computed once per trial.
+        memo: dict[bytes, _Children] = {}
+        for _ in range(trial_depth(k, eps, self.o)):
             if gap <= eps * gi or (self.clock is not None and self.clock.out):
                 break
-            c = self.children(b)
+            key = np.round(b, 10).tobytes()
+            c = memo.get(key)
+            if c is None:
+                c = memo[key] = self.children(b)
             a = self.sharpen(c)
             sel = np.nonzero(c.aa == a)[0]
             if sel.size == 0:
@@ -282,21 +333,29 @@ class _HSVI:
             b = c.nb[j]
             gap = float(c.U[j] - c.L[j])
             gi /= k.gamma
+        memo_ids = {id(c) for c in memo.values()}
         u_child = l_child = None
+        added: dict[int, int] = {}  # id(children) -> vector added there in this trial
         for bb, c, j in reversed(path):
             if u_child is not None:
                 c.U[j] = min(c.U[j], u_child)
                 c.L[j] = max(c.L[j], l_child)
                 c.qU = c.rb + k.gamma * np.bincount(c.aa, weights=c.p * c.U, minlength=k.n_actions)
-            u_child, l_child = self.update(bb, c)
+            u_child, l_child, new_id = self.update(bb, c, added.get(id(c), -1))
+            if new_id >= 0:
+                added[id(c)] = new_id
         if path:
-            P = np.asarray([x[0] for x in path])
-            for bb in P:
+            uniq = []  # the trial's distinct beliefs, deepest first
+            for bb, c, _ in reversed(path):
+                if id(c) in memo_ids:
+                    uniq.append(bb)
+                    memo_ids.discard(id(c))
+            for bb in uniq[::-1]:
                 key = np.round(bb, 10).tobytes()
                 if key not in self.Bkeys:
                     self.Bkeys.add(key)
                     self.Bstore.append(bb)
-            self.batch_update(P[::-1])
+            self.batch_update(np.asarray(uniq))
         return len(path)
 
     def sweep(self) -> None:

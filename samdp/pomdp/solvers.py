@@ -24,13 +24,22 @@ step runs, how long the HSVI burst lasts) depends on counted work (``SolveResult
 the clock. A solve that stops on ``target_gap``, ``max_iter`` or a solver's own stopping rule is
 bit-identical for the same arguments whatever the machine load; only a solve stopped by
 ``time_limit`` depends on the machine (how far it got).
+
+Threads: a solve runs with one BLAS thread by default (``solve(..., blas_threads=1)``, through
+``threadpoolctl`` when it is installed; the process's setting is restored afterwards). The
+solvers' products are small (vectors x states, a batch of beliefs at a time), so further BLAS
+threads mostly spin on other cores: they cost CPU time for little or no gain in bound per
+wall-clock second, and the ``time_limit`` stop makes a result depend on how far it got. Pass
+``blas_threads=None`` to keep the process's own setting (e.g. ``OMP_NUM_THREADS``), or a larger
+number to allow more.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,6 +51,36 @@ from .model import TabularPOMDP
 from .pointbased import _Clock, _run_pointbased, certified_bounds
 
 __all__ = ["SolveResult", "PlanGraph", "solve", "SOLVERS"]
+
+_THREADPOOLS: list = []  # the threadpoolctl controller, made on the first solve (it scans libraries)
+
+
+@contextlib.contextmanager
+def blas_thread_limit(n: int | None) -> Iterator[None]:
+    """Limit the BLAS libraries loaded in the process to ``n`` threads inside the block.
+
+    ``None``: no change. Needs ``threadpoolctl`` (without it, no change either). The controller
+    that finds the libraries is made once per process (the scan of the loaded libraries costs
+    more than a tiny solve); the limit itself is set and restored on every call.
+    """
+    if n is None:
+        yield
+        return
+    if not _THREADPOOLS:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # optional: without it the process's setting stays
+            _THREADPOOLS.append(None)
+        else:
+            import scipy.linalg  # noqa: F401  (load scipy's BLAS before the scan)
+
+            _THREADPOOLS.append(ThreadpoolController())
+    ctl = _THREADPOOLS[0]
+    if ctl is None:
+        yield
+        return
+    with ctl.limit(limits=int(n), user_api="blas"):
+        yield
 
 
 def _hsvi(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
@@ -258,6 +297,7 @@ def solve(
     seed: int = 0,
     timer: Callable[[], float] = time.perf_counter,
     options=None,
+    blas_threads: int | None = 1,
 ) -> SolveResult:
     """Solve a POMDP for its value at the initial belief, with valid lower and upper bounds.
 
@@ -292,6 +332,9 @@ def solve(
         Clock, ``time.perf_counter`` by default (``time.process_time`` for CPU seconds).
     options : HSVIOptions, optional
         Settings of the heuristic-search solver.
+    blas_threads : int or None
+        BLAS threads during the solve (default 1; see the module docstring); None keeps the
+        process's setting.
 
     Returns
     -------
@@ -305,12 +348,15 @@ def solve(
     """
     if method not in SOLVERS:
         raise ValueError(f"method must be one of {tuple(SOLVERS)}, got {method!r}")
+    if blas_threads is not None and not int(blas_threads) >= 1:
+        raise ValueError(f"blas_threads must be None or >= 1, got {blas_threads}")
     kw = dict(method=method, time_limit=time_limit, target_gap=target_gap, progress=progress,
               horizon=horizon, max_iter=max_iter, n_beliefs=n_beliefs, batch=batch, seed=seed,
               timer=timer, options=options)
-    if isinstance(problem, AgentPOMDP):
-        return _solve_lemma2(problem, **kw)
-    return _solve_standard(problem, **kw)
+    with blas_thread_limit(blas_threads):
+        if isinstance(problem, AgentPOMDP):
+            return _solve_lemma2(problem, **kw)
+        return _solve_standard(problem, **kw)
 
 
 def _solve_lemma2(agent: AgentPOMDP, *, target_gap, progress, horizon, **kw) -> SolveResult:
