@@ -70,6 +70,16 @@ def set_aside(path: str | Path) -> Path:
     return target
 
 
+def _check_ancestors(p: Path) -> None:
+    """``OutputExistsError`` when the nearest existing folder above ``p`` is in fact a file."""
+    for a in p.parents:
+        if a.exists():
+            if not a.is_dir():
+                raise OutputExistsError(a, f"{a} is a file, so {p} cannot be written there; "
+                                           "choose another output")
+            return
+
+
 def _ways_on(resume: str | None) -> str:
     if resume:
         return (f"use {resume} to continue what is there, or --overwrite to set it aside "
@@ -103,6 +113,7 @@ def check_dir(path: str | Path, *, overwrite: bool = False, resume: bool = False
         ``path`` is a file, or a non-empty folder without ``resume`` or ``overwrite``.
     """
     p = Path(path)
+    _check_ancestors(p)
     if p.exists() and not p.is_dir():
         if overwrite:
             return
@@ -122,10 +133,7 @@ def check_file(path: str | Path, *, overwrite: bool = False, what: str = "output
                                    "path; choose another one")
     if p.exists() and not overwrite:
         raise OutputExistsError(p, f"the {what} {p} exists already; {_ways_on(None)}")
-    if not p.parent.exists():
-        return
-    if not p.parent.is_dir():
-        raise OutputExistsError(p.parent, f"{p.parent} is a file, so {p} cannot be written there")
+    _check_ancestors(p)
 
 
 def claim_dir(path: str | Path, *, overwrite: bool = False, resume: bool = False,

@@ -315,7 +315,8 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     ------
     ValueError
         When ``out`` is not empty (and neither ``resume`` nor ``overwrite`` is set; a
-        :class:`samdp.outputs.OutputExistsError`) or holds no checkpoint to resume;
+        :class:`samdp.outputs.OutputExistsError`) or holds no checkpoint to resume, or when
+        resuming with a budget (``config.total_steps``) below the steps already trained;
         :class:`~samdp.deep.atomic_io.DamagedFileError` when its checkpoint or log is
         damaged.
     KeyboardInterrupt
@@ -335,6 +336,12 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     if state is not None:
         trainer.load_state_dict(state)
         del state
+        if trainer.iteration > cfg.num_iterations:  # checked before anything is written
+            trainer.close()
+            raise ValueError(f"{out} has trained {trainer.steps} steps ({trainer.iteration} "
+                             f"iterations), more than the {cfg.total_steps} steps asked for: "
+                             f"--steps may only extend a run (give --steps {trainer.steps} or "
+                             "more, or none to keep the run's budget)")
         print(f"resumed {out} at iteration {trainer.iteration}, step {trainer.steps}",
               file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)

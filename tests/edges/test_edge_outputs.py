@@ -157,3 +157,31 @@ def test_library_train_agent_refuses_and_sets_aside(run_copy, tmp_path):
     shutil.rmtree(run_copy / "checkpoints")
     with pytest.raises(OutputExistsError, match="--overwrite"):
         train_agent(cfg, run_copy)
+
+
+@pytest.mark.parametrize("cmd", ["train", "attack", "evaluate"])
+def test_an_output_below_a_file_is_refused(tiny_run, tmp_path, capsys, cmd):
+    train, attack, evaluate = _mains()
+    f = tmp_path / "notes.txt"
+    f.write_text("mine\n")
+    below = f / "sub" / "out"
+    argv = {"train": (train, TINY + ["--out", str(below)]),
+            "attack": (attack, ["--agent", str(tiny_run), "--attack", "random", "--eps", "0.1",
+                                "--out", str(below)]),
+            "evaluate": (evaluate, ["--agent", str(tiny_run), "--episodes", "1",
+                                    "--out", str(below / "e.json")])}[cmd]
+    refused(*argv, capsys, [f"{f} is a file", "cannot be written"], [tmp_path, tiny_run])
+
+
+def test_library_run_attack_refuses_a_non_empty_out_dir(tiny_run, tmp_path):
+    from samdp.deep import load_agent, run_attack, run_attack_suite
+    from samdp.outputs import OutputExistsError
+
+    (tmp_path / "old.json").write_text("{}")
+    before = tree_hashes(tmp_path)
+    agent = load_agent(tiny_run)
+    with pytest.raises(OutputExistsError, match="is not empty"):
+        run_attack(agent, "random", eps=0.1, episodes=1, out_dir=tmp_path)
+    with pytest.raises(OutputExistsError, match="is not empty"):
+        run_attack_suite(agent, "random", eps=0.1, episodes=1, out_dir=tmp_path)
+    assert tree_hashes(tmp_path) == before

@@ -42,6 +42,14 @@ def test_resume_with_more_steps_extends_the_run(run_copy, capsys):
     assert json.loads((run_copy / "config.json").read_text())["total_steps"] == 192
 
 
+def test_resume_with_fewer_steps_than_trained_is_refused(run_copy, capsys):
+    """It rewrote config.json with the smaller budget, beside an agent trained longer."""
+    from samdp.deep import train
+
+    refused(train.main, ["--resume", str(run_copy), "--steps", "64", "--no-progress"], capsys,
+            [str(run_copy), "128 steps", "--steps may only extend"], [run_copy])
+
+
 def test_evaluate_on_another_env_with_the_same_shapes_is_refused(tmp_path, capsys):
     """Walker2d-v5 and HalfCheetah-v5 share observation and action shapes."""
     from samdp.deep import evaluate
