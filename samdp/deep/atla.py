@@ -348,8 +348,8 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         for _ in range(cfg.atla_n_nu):
             adv_stats = self._adversary_iteration()
             self.schedule.append(ADVERSARY)
-        for k in ("ep_return", "ep_return_100", "pg_loss", "v_loss", "entropy", "approx_kl",
-                  "clip_frac", "std", "policy_lr", "value_lr", "fps"):
+        for k in ("ep_return", "ep_return_100", "ep_length", "pg_loss", "v_loss", "entropy",
+                  "approx_kl", "clip_frac", "std", "policy_lr", "value_lr", "fps"):
             if k in adv_stats:
                 stats[f"adv_{k}"] = adv_stats[k]
         r = adv_stats.get("ep_return", math.nan)

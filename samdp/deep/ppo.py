@@ -17,9 +17,10 @@ Deliberate differences from the reference (each a bug fix or a speed-up with the
   stats; tested);
 - the MLP minibatch step (forward, backward, Adam of both networks) runs in numpy
   (:mod:`samdp.deep.numpy_ppo`): same losses, minibatches and Adam, float32 rounding aside (tested
-  against the autograd path, ``update_backend = "torch"``); the SGLD state-adversarial
-  regulariser of SA-PPO and WocaR-PPO runs there too (:mod:`samdp.deep.numpy_sa`: the same
-  generator draws and search, about 1.6x faster WocaR-PPO iterations on Hopper);
+  against the autograd path, ``update_backend = "torch"``); the state-adversarial regulariser
+  of SA-PPO, WocaR-PPO and ATLA-PPO (MLP) runs there too: SGLD by :mod:`samdp.deep.numpy_sa`
+  (the same generator draws and search), IBP / CROWN-IBP by :mod:`samdp.deep.numpy_convex` (the
+  same bounds and relaxations, with a hand-written backward pass);
 - a SAME_STEP ``SyncVectorEnv`` is stepped by :func:`step_vec_env` (same transitions, without
   gymnasium's per-step info batching); the LSTM policy and value nets act in one numpy step.
 
@@ -670,7 +671,9 @@ class PPOTrainer:
         return cfg.policy_lr * frac, cfg.value_lr * frac
 
     def iterate(self) -> dict[str, float]:
-        """Collect one batch and update on it; returns scalar statistics."""
+        """Collect one batch and update on it; returns scalar statistics (``std``, ``std_min``,
+        ``std_max``: the mean, least and largest standard deviation of the policy's action
+        dimensions after the update)."""
         t0 = time.perf_counter()
         lrs = self.learning_rates()
         for g, lr in zip(self.optimizer.param_groups, lrs, strict=True):
@@ -681,10 +684,11 @@ class PPOTrainer:
         stats = self._update_lstm(buf) if self.recurrent else self._update_mlp(buf)
         t2 = time.perf_counter()
         self.iteration += 1
+        std = torch.exp(self.policy_net.log_std.detach())
         stats.update(info)
         stats.update(iteration=int(self.iteration), steps=int(self.steps),
                      policy_lr=lrs[0], value_lr=lrs[1],
-                     std=float(torch.exp(self.policy_net.log_std.detach()).mean()),
+                     std=float(std.mean()), std_min=float(std.min()), std_max=float(std.max()),
                      rollout_s=t1 - t0, update_s=t2 - t1,
                      fps=self.config.batch_size / (t2 - t0),
                      ep_return_100=float(np.mean(self.episode_returns))

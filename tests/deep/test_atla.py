@@ -346,3 +346,22 @@ def test_adversary_config_is_the_agents_with_its_own_settings():
         assert getattr(adv, f.name) == want, f.name
     assert adv.gamma == 0.95 and adv.clip_value
     tr.close()
+
+
+def test_each_round_logs_the_schedule_the_std_spread_and_the_adversary():
+    """A round's stats carry what the training log needs per iteration: the regulariser's
+    applied eps and kappa and its value, the policy std (mean, least, largest) and the
+    adversary's return and episode length (max_episode_steps 25: every episode ends)."""
+    cfg = atla_config(network="lstm", kappa=0.3, sa_method="sgld", sa_sgld_steps=1,
+                      total_steps=3 * 64)
+    tr = ATLATrainer(cfg)
+    rows = [tr.iterate() for _ in range(3)]
+    tr.close()
+    for i, r in enumerate(rows):
+        assert r["sa_kappa"] == 0.3
+        assert r["sa_eps"] == pytest.approx(EPS * min(1.0, i / (0.75 * 3)))
+        assert "sa_reg_ibp" not in r  # SGLD: no convex bounds
+        assert (r["sa_reg"] > 0) == (i > 0)
+        assert r["std_min"] <= r["std"] <= r["std_max"]
+        assert r["adv_ep_length"] == 25
+        assert r["adv_victim_return"] == pytest.approx(-r["adv_ep_return"])
