@@ -40,6 +40,7 @@ import torch
 
 from .config import PPOConfig
 from .networks import LSTMState
+from .numpy_convex import NUMPY_BOUNDS, convex_regularizer
 from .numpy_ppo import NumpyMLPStep
 from .numpy_sa import sgld_regularizer
 from .ppo import PPOTrainer, forward_trimmed
@@ -224,8 +225,9 @@ class SARegularizerMixin:
     """Adds ``kappa * R(theta)`` to a :class:`PPOTrainer`'s policy loss (see module docstring).
 
     Use before the trainer in the bases (``class T(SARegularizerMixin, PPOTrainer)``) and call
-    :meth:`_sa_setup` at the end of ``__init__``. Each iteration's stats gain ``sa_eps``,
-    ``sa_beta`` and ``sa_reg`` (the mean regulariser value over its minibatches; NaN when off).
+    :meth:`_sa_setup` at the end of ``__init__``. Each iteration's stats gain the regulariser's
+    schedule and values (``sa_eps``, ``sa_beta``, ``sa_kappa``, ``sa_reg``, ``sa_reg_ibp``,
+    ``sa_reg_crown``; see :meth:`iterate`), which the run's ``log.csv`` records.
     """
 
     config: RobustPPOConfig
@@ -233,10 +235,15 @@ class SARegularizerMixin:
     iteration: int
     #: the LSTM hook reads real steps only (see :attr:`PPOTrainer.seq_loss_masks_padding`)
     seq_loss_masks_padding = True
+    #: True (default): the numpy update computes the regulariser in numpy (SGLD by
+    #: :mod:`samdp.deep.numpy_sa`, IBP / CROWN-IBP by :mod:`samdp.deep.numpy_convex`); False:
+    #: through torch autograd inside the numpy step (the reference it is tested against)
+    numpy_regularizer = True
 
     def _sa_setup(self) -> None:
         self._sa_gen = torch.Generator().manual_seed(int(self.config.seed) + 4_242)
         self._sa_values: list[float] = []
+        self._sa_parts: list[tuple[float, float]] = []  # convex: (IBP alone, CROWN-IBP alone)
 
     # -- schedule -----------------------------------------------------------------------------
     def sa_schedule(self, iteration: int | None = None) -> SASchedule:
@@ -307,28 +314,54 @@ class SARegularizerMixin:
             return None
         reg = self.sa_regularizer(obs, mean, eps, beta)
         self._sa_values.append(float(reg.detach()))
+        if self.config.sa_method == "convex":
+            self._sa_parts.append(self._convex_parts(obs, mean, eps, beta))
         return self.config.kappa * reg
 
-    def _extra_grad_fn(self, obs: np.ndarray, step: NumpyMLPStep):
-        """The numpy update's hook: the SGLD regulariser in numpy (:mod:`samdp.deep.numpy_sa`),
-        the same computation as :meth:`extra_policy_loss` (the same generator draws), without
-        torch's per-call overhead; the convex regulariser goes through torch."""
-        if self.config.sa_method != "sgld":
-            return super()._extra_grad_fn(obs, step)  # type: ignore[misc]
+    def _convex_parts(self, obs: torch.Tensor, mean: torch.Tensor, eps: float,
+                      beta: float) -> tuple[float, float]:
+        """The convex regulariser by IBP alone and by the configured bound alone (NaN where the
+        mix does not use it), for the log; no gradient."""
         cfg = self.config
+        with torch.no_grad():
+            def value(method: str) -> float:
+                return float(sa_regularizer_convex(self.policy_net, None, obs, eps, method=method,
+                                                   mean=mean.detach()))
+            ibp = value("ibp")
+            tight = value(cfg.sa_bound) if cfg.sa_bound != "ibp" and beta < 1 else math.nan
+        return ibp, tight
+
+    def _extra_grad_fn(self, obs: np.ndarray, step: NumpyMLPStep):
+        """The numpy update's hook: the regulariser in numpy, the same computation as
+        :meth:`extra_policy_loss` without torch's per-call overhead -- SGLD by
+        :mod:`samdp.deep.numpy_sa` (the same generator draws), the convex bounds (IBP, CROWN-IBP
+        and their mix) by :mod:`samdp.deep.numpy_convex`; full CROWN goes through torch."""
+        cfg = self.config
+        convex = cfg.sa_method == "convex"
+        if not self.numpy_regularizer or (convex and cfg.sa_bound not in NUMPY_BOUNDS):
+            return super()._extra_grad_fn(obs, step)  # type: ignore[misc]
         grad = np.zeros(step.P, np.float32)
         layers, g_log_std = step.policy_views(grad)
+        g_std = None if cfg.sa_detach_std else g_log_std
+        kappa = np.float32(cfg.kappa)
 
         def f(mean: np.ndarray):
-            active, eps, _ = self._sa_active()
+            active, eps, beta = self._sa_active()
             if not active:
                 return None, None, None
-            reg = sgld_regularizer(layers, step.log_std, obs, mean, eps, cfg.sa_sgld_steps,
-                                   self._sa_gen,
-                                   g_log_std=None if cfg.sa_detach_std else g_log_std)
+            d_mean = None
+            if convex:
+                reg, d_mean, parts = convex_regularizer(layers, step.log_std, obs, mean, eps,
+                                                        ibp_weight=beta, method=cfg.sa_bound,
+                                                        g_log_std=g_std)
+                self._sa_parts.append((parts.ibp, parts.crown))
+                d_mean *= kappa
+            else:
+                reg = sgld_regularizer(layers, step.log_std, obs, mean, eps, cfg.sa_sgld_steps,
+                                       self._sa_gen, g_log_std=g_std)
             self._sa_values.append(reg)
-            np.multiply(grad, np.float32(cfg.kappa), out=grad)
-            return None, grad, cfg.kappa * reg
+            np.multiply(grad, kappa, out=grad)
+            return d_mean, grad, cfg.kappa * reg
 
         return f
 
@@ -344,15 +377,32 @@ class SARegularizerMixin:
         return self.config.kappa * reg
 
     def _sa_stats(self, eps: float, beta: float) -> dict[str, float]:
+        """The regulariser's log entries of one iteration (see :meth:`iterate`)."""
         vals, self._sa_values = self._sa_values, []
-        return {"sa_eps": eps if self.config.kappa > 0 else 0.0,
-                "sa_beta": beta if self.config.kappa > 0 else 0.0,
-                "sa_reg": float(sum(vals) / len(vals)) if vals else math.nan}
+        parts, self._sa_parts = self._sa_parts, []
+        on = self.config.kappa > 0
+
+        def mean(xs: list[float]) -> float:
+            return float(np.mean(xs)) if xs and not all(map(math.isnan, xs)) else math.nan
+
+        out = {"sa_eps": eps if on else 0.0, "sa_beta": beta if on else 0.0,
+               "sa_kappa": float(self.config.kappa), "sa_reg": mean(vals)}
+        if self.config.sa_method == "convex":
+            out.update(sa_reg_ibp=mean([p[0] for p in parts]),
+                       sa_reg_crown=mean([p[1] for p in parts]))
+        return out
 
     def iterate(self) -> dict[str, float]:
-        """:meth:`PPOTrainer.iterate`, plus ``sa_eps``, ``sa_beta``, ``sa_reg``."""
+        """:meth:`PPOTrainer.iterate`, plus the regulariser's entries: ``sa_eps`` (its radius
+        this iteration, normalised units; 0 when ``kappa`` is 0), ``sa_beta`` (the IBP weight of
+        the convex mix), ``sa_kappa`` (its weight in the loss; no schedule), ``sa_reg`` (its
+        mean value over the iteration's minibatches, squared policy-std units; NaN while off)
+        and, for the convex method only, ``sa_reg_ibp`` and ``sa_reg_crown``: the value on the same
+        minibatches by IBP alone and by ``sa_bound`` alone (NaN where the mix does not compute
+        it: IBP weight 1, or ``sa_bound="ibp"``)."""
         sch = self.sa_schedule()
         self._sa_values = []
+        self._sa_parts = []
         stats = super().iterate()  # type: ignore[misc]
         stats.update(self._sa_stats(sch.eps, sch.ibp_weight))
         return stats
