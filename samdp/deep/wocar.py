@@ -57,6 +57,7 @@ from torch import Tensor, nn
 from .attacks.base import NumpyMLP, pgd_linf, pgd_linf_np
 from .bounds import BOUND_METHODS, Bounds, Method, compute_bounds
 from .networks import MLPValueNet
+from .numpy_ppo import layers_backward, layers_forward
 from .ppo import PPOTrainer
 from .rollout import RolloutBuffer
 from .sa_ppo import RobustPPOConfig, SARegularizerMixin
@@ -319,6 +320,94 @@ def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
             pt.lerp_(p, tau)
 
 
+class _NumpyCriticStep:
+    """The critic's TD minibatch steps in float32 numpy: the MSE loss, its gradient by hand
+    (:func:`samdp.deep.numpy_ppo.layers_backward`), ``torch.optim.Adam``'s update and the Polyak
+    step of the target (``lerp_``), on flat copies of ``q_net``, ``q_target`` and the Adam
+    moments: the same steps as the torch path, float32 rounding aside (tested). :meth:`load`
+    copies the torch state in, :meth:`store_params` writes the parameters back (the PGD and
+    the targets read them), :meth:`store` the Adam state too.
+    """
+
+    def __init__(self, q_net: WorstCaseQNet, q_target: WorstCaseQNet,
+                 optimizer: torch.optim.Optimizer, tau: float) -> None:
+        self.optimizer, self.tau = optimizer, np.float32(tau)
+        self.params = list(q_net.parameters())
+        if [id(p) for p in optimizer.param_groups[0]["params"]] != [id(p) for p in self.params]:
+            raise ValueError("the critic's optimizer must hold q_net's parameters in order")
+        sizes = [p.numel() for p in self.params]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        n = int(self.offsets[-1])
+        self.theta, self.grad = np.zeros(n, np.float32), np.zeros(n, np.float32)
+        self.m, self.v = np.zeros(n, np.float32), np.zeros(n, np.float32)
+        self.target = np.zeros(n, np.float32)
+        self.t = 0
+        views = {id(p): (self.theta[o:o + p.numel()].reshape(p.shape),
+                         self.grad[o:o + p.numel()].reshape(p.shape))
+                 for p, o in zip(self.params, self.offsets[:-1], strict=True)}
+        linears = [m for m in q_net.body.net if isinstance(m, nn.Linear)]
+        self.layers = [(views[id(m.weight)][0], views[id(m.bias)][0], views[id(m.weight)][1],
+                        views[id(m.bias)][1]) for m in linears]
+        self._q_views = [p.detach().numpy().reshape(-1) for p in self.params]
+        self._t_views = [p.detach().numpy().reshape(-1) for p in q_target.parameters()]
+
+    def load(self) -> None:
+        """Copy the critic's and the target's parameters and the Adam state in."""
+        steps = set()
+        for p, o, qv, tv in zip(self.params, self.offsets[:-1], self._q_views, self._t_views,
+                                strict=True):
+            k = slice(o, o + p.numel())
+            self.theta[k], self.target[k] = qv, tv
+            st = self.optimizer.state.get(p)
+            self.m[k] = st["exp_avg"].reshape(-1).numpy() if st else 0.0
+            self.v[k] = st["exp_avg_sq"].reshape(-1).numpy() if st else 0.0
+            steps.add(int(float(st["step"])) if st else 0)
+        if len(steps) != 1:
+            raise ValueError(f"Adam step counts differ between parameters: {sorted(steps)}")
+        self.t = steps.pop()
+
+    def store_params(self) -> None:
+        """Write the critic's and the target's parameters back into the torch modules."""
+        for o, qv, tv in zip(self.offsets[:-1], self._q_views, self._t_views, strict=True):
+            qv[:] = self.theta[o:o + qv.size]
+            tv[:] = self.target[o:o + tv.size]
+
+    def store(self) -> None:
+        """:meth:`store_params`, and the Adam moments and step count into the optimizer."""
+        self.store_params()
+        for p, o in zip(self.params, self.offsets[:-1], strict=True):
+            k = slice(o, o + p.numel())
+            st = self.optimizer.state.setdefault(p, {})
+            if not st:
+                st["step"] = torch.tensor(0.0)
+                st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            st["step"].fill_(float(self.t))
+            st["exp_avg"].view(-1).copy_(torch.from_numpy(self.m[k]))
+            st["exp_avg_sq"].view(-1).copy_(torch.from_numpy(self.v[k]))
+
+    def step(self, x: np.ndarray, y: np.ndarray) -> float:
+        """One TD step on the minibatch ``x = [s, a]`` ``(B, D + A)``, targets ``y`` ``(B,)``;
+        returns its loss (before the step)."""
+        acts = layers_forward(self.layers, x)
+        diff = acts[-1][:, 0] - y
+        loss = float(np.dot(diff, diff)) / len(y)
+        layers_backward(self.layers, acts, (diff * np.float32(2.0 / len(y)))[:, None])
+        g = self.optimizer.param_groups[0]
+        b1, b2 = g["betas"]
+        self.t += 1
+        m, v = self.m, self.v
+        m += (self.grad - m) * np.float32(1.0 - b1)
+        v *= np.float32(b2)
+        v += (self.grad * self.grad) * np.float32(1.0 - b2)
+        denom = np.sqrt(v)
+        denom /= np.float32(math.sqrt(1.0 - b2 ** self.t))
+        denom += np.float32(g["eps"])
+        self.theta -= (m / denom) * np.float32(g["lr"] / (1.0 - b1 ** self.t))
+        self.target += (self.theta - self.target) * self.tau
+        return loss
+
+
 class WocaRTrainer(SARegularizerMixin, PPOTrainer):
     """WocaR-PPO: PPO + worst-attack critic in the advantage + SA regulariser (module docstring).
 
@@ -337,6 +426,9 @@ class WocaRTrainer(SARegularizerMixin, PPOTrainer):
 
     config_cls = WocaRConfig
     config: WocaRConfig
+    #: with ``update_backend = "numpy"``: the critic's TD steps in numpy (:class:`_NumpyCriticStep`);
+    #: False keeps them in torch (the reference they are tested against)
+    numpy_critic = True
 
     def __init__(self, config: WocaRConfig) -> None:
         super().__init__(config)
@@ -348,6 +440,7 @@ class WocaRTrainer(SARegularizerMixin, PPOTrainer):
                                             eps=cfg.adam_eps)
         self._q_rng = np.random.default_rng(int(cfg.seed) + 7_919)
         self._wocar_stats: dict[str, float] = {}
+        self._np_critic: _NumpyCriticStep | None = None  # the numpy TD steps, made on first use
 
     def wocar_weight(self, iteration: int | None = None) -> float:
         """Weight ``w_t`` of the worst-attack value at ``iteration`` (default: the current one).
@@ -382,6 +475,8 @@ class WocaRTrainer(SARegularizerMixin, PPOTrainer):
         r = torch.from_numpy(buf.r_t.reshape(-1).astype(np.float32))
         term = torch.from_numpy(buf.terminated_t.reshape(-1))
         box = action_box(self.policy_net, nxt, cfg.box_eps, cfg.wocar_bound)
+        if self.update_backend == "numpy" and self.numpy_critic:
+            return self._train_worst_q_numpy(obs, act, nxt, r, term, box)
         losses: list[Tensor] = []
         for _ in range(cfg.wocar_q_epochs):
             y = worst_case_td_target(self.q_net, self.q_target, nxt, r, term, cfg.gamma, box,
@@ -396,6 +491,29 @@ class WocaRTrainer(SARegularizerMixin, PPOTrainer):
                 polyak_update(self.q_target, self.q_net, cfg.wocar_q_tau)
                 losses.append(loss.detach())
         return {"q_loss": float(torch.stack(losses).mean()),
+                "box_width": float(box.width.mean())}
+
+    def _train_worst_q_numpy(self, obs: Tensor, act: Tensor, nxt: Tensor, r: Tensor,
+                             term: Tensor, box: Bounds) -> dict[str, float]:
+        """:meth:`train_worst_q`'s epochs with the TD steps in numpy (:class:`_NumpyCriticStep`;
+        the same minibatches, targets and order as the torch path)."""
+        cfg = self.config
+        if self._np_critic is None:
+            self._np_critic = _NumpyCriticStep(self.q_net, self.q_target, self.q_optimizer,
+                                               cfg.wocar_q_tau)
+        crit = self._np_critic
+        crit.load()
+        x = np.ascontiguousarray(torch.cat([obs, act], dim=-1).numpy(), dtype=np.float32)
+        losses: list[float] = []
+        for _ in range(cfg.wocar_q_epochs):
+            crit.store_params()  # the PGD and the target critic read the torch modules
+            y = worst_case_td_target(self.q_net, self.q_target, nxt, r, term, cfg.gamma, box,
+                                     cfg.wocar_pgd_steps).numpy()
+            perm = torch.from_numpy(self._q_rng.permutation(len(x)))
+            losses = [crit.step(x[mb], y[mb]) for mb in
+                      (m.numpy() for m in torch.tensor_split(perm, cfg.num_minibatches))]
+        crit.store()
+        return {"q_loss": float(np.mean(np.asarray(losses, np.float32))),
                 "box_width": float(box.width.mean())}
 
     # -- PPOTrainer hooks ---------------------------------------------------------------------

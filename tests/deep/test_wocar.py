@@ -269,3 +269,35 @@ def test_cli_trains_and_resumes(tmp_path):
     assert main(["--resume", str(out), "--steps", "192", "--no-progress"]) == 0
     ck = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert ck["iteration"] == 3 and "q_target" in ck["wocar"]
+
+
+@pytest.mark.parametrize("iterations", [1, 2])
+def test_numpy_critic_steps_equal_the_torch_path(iterations):
+    """The critic's TD epochs in numpy (the default) against the torch reference
+    (``update_backend = "torch"``), from the same state on the same batch: critic, target and
+    Adam state agree to float32 rounding, after Adam's first steps and later ones."""
+    cfg = wocar_config(env_id="Hopper-v5", eps=-1.0, wocar_q_epochs=3, num_minibatches=4)
+    tr = WocaRTrainer(cfg)
+    for _ in range(iterations - 1):
+        tr.iterate()
+    buf, _ = tr.collect()
+    start = copy.deepcopy(tr.state_dict())
+    out = {}
+    for backend in ("torch", "numpy"):
+        tr.load_state_dict(copy.deepcopy(start))
+        tr.update_backend = backend
+        stats = tr.train_worst_q(buf)
+        st = tr.q_optimizer.state_dict()["state"]
+        out[backend] = (stats, all_params(tr)[2:],
+                        torch.cat([st[i]["exp_avg_sq"].flatten() for i in sorted(st)]),
+                        {int(float(st[i]["step"])) for i in st})
+    tr.close()
+    (s_t, p_t, v_t, n_t), (s_n, p_n, v_n, n_n) = out["torch"], out["numpy"]
+    assert n_t == n_n == {iterations * 3 * 4}
+    assert s_n["q_loss"] == pytest.approx(s_t["q_loss"], rel=1e-4)
+    assert s_n["box_width"] == s_t["box_width"]
+    before = torch.cat([v.flatten() for v in start["wocar"]["q"].values()])
+    assert (p_t[0] - before).abs().max() > 1e-4  # the critic moved
+    for a, b in zip(p_n, p_t, strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    torch.testing.assert_close(v_n, v_t, rtol=1e-3, atol=1e-12)
