@@ -50,6 +50,20 @@ def test_sweep_overwrite_sets_the_folder_aside(toy_spec_file, tmp_path, capsys):
     assert (aside / "notes.txt").read_text() == "mine\n" and (out / "sweep.json").exists()
 
 
+def test_sweep_out_an_existing_file(toy_spec_file, tmp_path, capsys):
+    f = tmp_path / "notes.txt"
+    f.write_text("mine\n")
+    refused(_sweep(), [str(toy_spec_file), "--out", str(f), "--workers", "0"], capsys,
+            [str(f), "is a file"], [tmp_path])
+
+
+def test_sweep_summarize_a_folder_without_results(toy_spec_file, tmp_path, capsys):
+    (tmp_path / "o").mkdir()
+    refused(_sweep(), [str(toy_spec_file), "--out", str(tmp_path / "o"), "--summarize"], capsys,
+            ["--summarize", str(tmp_path / "o"), "results.jsonl"], [tmp_path])
+    assert list((tmp_path / "o").iterdir()) == []
+
+
 def test_sweep_bad_workers_refused(toy_spec_file, tmp_path, capsys):
     refused(_sweep(), [str(toy_spec_file), "--out", str(tmp_path / "o"), "--workers", "-1"],
             capsys, ["--workers", ">= 0"], [tmp_path])

@@ -993,6 +993,9 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.dry_run:
         return _dry_run(spec, out, wanted)
     if args.summarize:
+        if not (out / "results.jsonl").is_file():
+            raise SpecError(f"--summarize: {out} holds no sweep results (no results.jsonl); run "
+                            "the sweep there first, or give its --out")
         try:
             summary = summary_from_results(spec, out)
         except (FileNotFoundError, SpecError, DamagedFileError) as e:
