@@ -69,6 +69,8 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     set_threads(1)
     _, record = natural_evaluation(str(dest), EVAL_EPISODES, EVAL_SEED)
     record["agent"] = str(dest.relative_to(ROOT))  # as the other shipped eval.json files say
+    if force:  # --force replaces the shipped agent in place (tracked by git), as the copies do
+        (dest / "eval.json").unlink(missing_ok=True)
     write_evaluation(dest / "eval.json", record)
     return dest
 
