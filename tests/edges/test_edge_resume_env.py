@@ -82,6 +82,18 @@ def test_allow_other_env_scores_it_and_records_both_ids(tmp_path, capsys):
     assert d["env_id"] == "HalfCheetah-v5" and d["agent_env_id"] == "Walker2d-v5"
 
 
+def test_allow_other_env_with_attacks_records_both_ids(tmp_path, capsys):
+    from samdp.deep import evaluate
+
+    out = tmp_path / "suite.json"
+    code, text = run_main(evaluate.main, ["--agent", "pretrained:walker2d-ppo", "--env",
+                                          "HalfCheetah-v5", "--allow-other-env", "--attacks",
+                                          "random", "--episodes", "1", "--out", str(out)], capsys)
+    assert code == 0, text
+    d = json.loads(out.read_text())
+    assert d["env_id"] == "HalfCheetah-v5" and d["agent_env_id"] == "Walker2d-v5"
+
+
 def test_the_recorded_env_is_the_default_and_the_same_env_passes(tmp_path, capsys):
     from samdp.deep import evaluate
 
