@@ -44,11 +44,13 @@ def fail(prog: str, message: str, status: int = 2) -> int:
     return status
 
 
-def report_errors(prog: str, body: Callable[[], int], status: int = 2) -> int:
-    """``body()``, with :data:`USER_ERRORS` reported by :func:`fail` (exit status ``status``)."""
+def report_errors(prog: str, body: Callable[[], int], status: int = 2,
+                  also: tuple[type[BaseException], ...] = ()) -> int:
+    """``body()``, with :data:`USER_ERRORS` (and the command's own ``also``) reported by
+    :func:`fail` (exit status ``status``)."""
     try:
         return body()
-    except USER_ERRORS as e:
+    except (*USER_ERRORS, *also) as e:
         return fail(prog, error_line(e), status)
 
 

@@ -64,6 +64,16 @@ def test_sweep_summarize_a_folder_without_results(toy_spec_file, tmp_path, capsy
     assert list((tmp_path / "o").iterdir()) == []
 
 
+def test_sweep_into_a_folder_another_live_driver_holds(toy_spec_file, tmp_path, capsys):
+    import os
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "sweep.lock").write_text(f"{os.getppid()}\n")  # a live process, not this one
+    refused(_sweep(), [str(toy_spec_file), "--out", str(out), "--workers", "0", "--no-progress"],
+            capsys, ["another sweep", str(out)], [tmp_path])
+
+
 def test_sweep_bad_workers_refused(toy_spec_file, tmp_path, capsys):
     refused(_sweep(), [str(toy_spec_file), "--out", str(tmp_path / "o"), "--workers", "-1"],
             capsys, ["--workers", ">= 0"], [tmp_path])

@@ -92,7 +92,7 @@ from .selection import score_agents, select_median
 from .spec import SpecError, SweepSpec, load_spec
 from .trials import read_done, write_json_atomic
 
-__all__ = ["SweepResult", "SweepLock", "run_sweep", "select_setups", "summarize",
+__all__ = ["SweepResult", "SweepLock", "SweepBusyError", "run_sweep", "select_setups", "summarize",
            "summary_from_results", "read_results", "sweep_progress", "stop_on_sigint", "main",
            "build_parser", "default_out"]
 
@@ -141,11 +141,16 @@ def default_out(spec: SweepSpec) -> Path:
 # driver
 
 
+class SweepBusyError(RuntimeError):
+    """Another live driver holds the lock of the sweep directory."""
+
+
 class SweepLock:
     """``OUT/sweep.lock`` with the driver's pid: two drivers on one directory would race.
 
-    A context manager; entering raises RuntimeError while another live process holds the lock
-    (a lock left by a killed process is taken over). Everything that writes trial records into
+    A context manager; entering raises :class:`SweepBusyError` (a ``RuntimeError``) while
+    another live process holds the lock (a lock left by a killed process is taken over).
+    Everything that writes trial records into
     a sweep directory (the sweep, :mod:`~samdp.deep.sweep.remeasure`,
     :func:`~samdp.deep.sweep.adopt.adopt_sweep`) holds it.
     """
@@ -163,7 +168,7 @@ class SweepLock:
                 except (ValueError, FileNotFoundError):
                     pid = 0
                 if pid and pid != os.getpid() and _alive(pid):
-                    raise RuntimeError(f"another sweep (pid {pid}) is running in "
+                    raise SweepBusyError(f"another sweep (pid {pid}) is running in "
                                        f"{self.path.parent}; wait for it or remove {self.path} "
                                        f"if it is gone") from None
                 self.path.unlink(missing_ok=True)  # left by a killed driver
@@ -971,7 +976,7 @@ def main(argv: list[str] | None = None) -> int:
     stop_on_sigint()
     parser = build_parser()
     args = parser.parse_args(argv)
-    return report_errors(parser.prog, lambda: _main(parser, args))
+    return report_errors(parser.prog, lambda: _main(parser, args), also=(SweepBusyError,))
 
 
 def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
