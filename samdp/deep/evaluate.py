@@ -186,6 +186,9 @@ def _attack_main(args: argparse.Namespace) -> int:
                          "not with --attacks")
     overrides = attack_overrides(args.set)
     out_dir = Path(args.out).with_suffix("") if args.out else None
+    if out_dir is not None and out_dir == Path(args.out):
+        raise ValueError(f"--out {args.out}: with --attacks give a file name ending in .json (the "
+                         "trained attacks go into the folder of that name without .json)")
     if out_dir is not None:
         check_dir(out_dir, overwrite=args.overwrite, resume_option=None,
                   what="folder of the trained attacks")

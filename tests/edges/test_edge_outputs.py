@@ -185,3 +185,12 @@ def test_library_run_attack_refuses_a_non_empty_out_dir(tiny_run, tmp_path):
     with pytest.raises(OutputExistsError, match="is not empty"):
         run_attack_suite(agent, "random", eps=0.1, episodes=1, out_dir=tmp_path)
     assert tree_hashes(tmp_path) == before
+
+
+def test_evaluate_attacks_out_without_a_suffix_refused(tiny_run, tmp_path, capsys):
+    """The trained attacks' folder (--out without .json) would be the --out file itself."""
+    _, _, evaluate = _mains()
+    refused(evaluate, ["--agent", str(tiny_run), "--attacks", "random", "--episodes", "1",
+                       "--eps", "0.05", "--out", str(tmp_path / "res")], capsys,
+            ["--out", str(tmp_path / "res"), ".json"], [tmp_path, tiny_run])
+    assert list(tmp_path.iterdir()) == []
