@@ -75,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
                                             "is refused unless --resume (the same request) or "
                                             "--overwrite (sets it aside as "
                                             "NAME.replaced-<time>).")
-    p.add_argument("--agent", help="run directory, path to agent.pt, or pretrained:NAME "
+    p.add_argument("--agent", help="run directory, path to agent.pt, pretrained:NAME or "
+                                   "published:PATH (a released .model file) "
                                    "(required unless --list-settings)")
     p.add_argument("--attack", required=True,
                    help="a registered attack (an unknown name is refused with the list of the "

@@ -245,7 +245,9 @@ def agent_from_payload(d: dict, seed: int = 0) -> Agent:
 
 
 def load_agent(path: str | Path, seed: int = 0) -> Agent:
-    """Load an agent from a run directory, an ``agent.pt`` path, or ``"pretrained:NAME"``.
+    """Load an agent from a run directory, an ``agent.pt`` path, ``"pretrained:NAME"`` or
+    ``"published:PATH"`` (a released ``.model`` file of the SA-PPO / ATLA code family, on its
+    family's ``-v5`` environment: :func:`samdp.deep.published.load_published`).
 
     ``NAME`` is one of :data:`PRETRAINED`. ``seed`` seeds the agent's stochastic actions.
 
@@ -259,6 +261,10 @@ def load_agent(path: str | Path, seed: int = 0) -> Agent:
         The file is a run's training checkpoint (``checkpoint.pt``), not its agent; or ``NAME``
         of ``pretrained:NAME`` is unknown.
     """
+    if str(path).startswith("published:"):
+        from .published import load_published
+
+        return load_published(str(path).split(":", 1)[1], seed=seed)
     p = _resolve(path)
     remedy = (f"Re-train (or re-run the sweep trial that wrote it), or load a snapshot from "
               f"{p.parent / 'checkpoints'}/ if the run has one.")

@@ -223,3 +223,16 @@ def test_release_layout_names_method_and_adversary(tmp_path):
     (d / "attack-ppo-hopper.model").write_bytes(b"")
     assert authors_adversary_file(d / "model-ppo-hopper.model") == d / "attack-ppo-hopper.model"
     assert authors_adversary_file(d / "attack-ppo-hopper.model") is None
+
+
+def test_load_agent_takes_the_published_spec(tmp_path):
+    from samdp.deep.policy import load_agent
+
+    f = tmp_path / "model-ppo-hopper.model"
+    write_released(f)
+    a, b = load_agent(f"published:{f}"), load_published(f)
+    obs = np.random.default_rng(1).normal(0, 1, (4, 11)).astype(np.float32)
+    assert a.meta["env_id"] == "Hopper-v5"
+    assert np.array_equal(a.act(obs)[0], b.act(obs)[0])
+    with pytest.raises(FileNotFoundError):
+        load_agent(f"published:{tmp_path / 'missing.model'}")
