@@ -316,7 +316,8 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
     ValueError
         When ``out`` is not empty (and neither ``resume`` nor ``overwrite`` is set; a
         :class:`samdp.outputs.OutputExistsError`) or holds no checkpoint to resume, or when
-        resuming with a budget (``config.total_steps``) below the steps already trained;
+        resuming with a budget (``config.total_steps``) below the steps already trained, or
+        with both ``resume`` and ``overwrite``;
         :class:`~samdp.deep.atomic_io.DamagedFileError` when its checkpoint or log is
         damaged.
     KeyboardInterrupt
@@ -325,6 +326,9 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         its previous checkpoint.
     """
     out = Path(out)
+    if resume and overwrite:
+        raise ValueError("resume continues the run in out and overwrite sets it aside: give one "
+                         "of them")
     if resume and not (out / "checkpoint.pt").exists():
         raise ValueError(f"{out}: no checkpoint.pt to resume")
     if not resume:

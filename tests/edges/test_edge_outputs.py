@@ -157,6 +157,9 @@ def test_library_train_agent_refuses_and_sets_aside(run_copy, tmp_path):
     shutil.rmtree(run_copy / "checkpoints")
     with pytest.raises(OutputExistsError, match="--overwrite"):
         train_agent(cfg, run_copy)
+    with pytest.raises(ValueError, match="give one of them"):
+        train_agent(cfg, run_copy, resume=True, overwrite=True)
+    assert not list(tmp_path.glob("run.replaced-*"))
 
 
 @pytest.mark.parametrize("cmd", ["train", "attack", "evaluate"])
