@@ -56,7 +56,7 @@ __all__ = ["RenderUnavailable", "check_gl", "Episode", "FrameRenderer", "RenderR
            "side_by_side", "shrink", "write_video", "quantize", "filmstrip_steps",
            "filmstrip_rows", "write_filmstrip",
            "write_trajectory_plot", "episode_record", "render", "raw_frame_seconds",
-           "default_every", "check_outputs", "OUTPUT_NAMES", "main"]
+           "default_every", "render_fps", "check_outputs", "OUTPUT_NAMES", "main"]
 
 Log = Callable[[str], None]
 
@@ -157,11 +157,12 @@ def default_every(env_id: str) -> int:
     """Steps between drawn frames so that a video plays at about real time and at most 30 frames
     per second: ``ceil(render_fps / 30)`` (Hopper/Walker2d 125 fps -> 5; HalfCheetah/Ant 20 fps
     -> 1)."""
-    fps = _render_fps(env_id)
+    fps = render_fps(env_id)
     return max(1, math.ceil(fps / 30))
 
 
-def _render_fps(env_id: str) -> float:
+def render_fps(env_id: str) -> float:
+    """Frames per second of real time of ``env_id`` (its ``metadata["render_fps"]``, ``1 / dt``)."""
     import gymnasium as gym
 
     env = gym.make(env_id)
@@ -366,53 +367,107 @@ def load_trained_attack(name: str, agent: Any, eps: float, source: str | Path, *
 # drawing
 
 
+#: Offscreen scenes (environment with its GL context) by ``(env_id, width, height)``, kept until
+#: the process ends: with Mesa's EGL, freeing a context and then simulating and rendering another
+#: model gave black frames (every later context). Reusing one also saves its creation (1-4 s).
+_SCENES: dict[tuple[str, int, int], Any] = {}
+
+
+def _scene(env_id: str, width: int, height: int) -> Any:
+    """The cached offscreen environment of ``env_id`` at ``width`` x ``height`` (made, and its
+    first frame drawn, on first use; :class:`RenderUnavailable` when no GL backend works)."""
+    key = (env_id, int(width), int(height))
+    env = _SCENES.get(key)
+    if env is not None:
+        return env
+    check_gl()
+    import gymnasium as gym
+
+    env = None
+    try:
+        env = gym.make(env_id, render_mode="rgb_array", width=key[1], height=key[2])
+        env.reset(seed=0)
+        env.render()
+    except Exception as e:  # the backend's errors are of many kinds (ImportError, GLError...)
+        if env is not None:
+            with contextlib.suppress(Exception):  # a half-made viewer fails to close
+                env.close()
+        raise RenderUnavailable(f"{_GL_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
+                                f"{type(e).__name__}: {e})") from e
+    _SCENES[key] = env
+    return env
+
+
 class FrameRenderer:
-    """One offscreen MuJoCo renderer of ``env_id`` at ``width`` x ``height`` pixels, drawing given
-    states with the environment's own camera (its ``rgb_array`` view). Created once; every frame
-    reuses its GL context and model. Use as a context manager or call :meth:`close`. ``fast``
-    turns off shadows and reflections (about 6x cheaper with a software renderer).
+    """An offscreen MuJoCo renderer of ``env_id`` at ``width`` x ``height`` pixels, drawing given
+    states with the environment's own camera (its ``rgb_array`` view). Its GL context and model
+    are made once per environment and size in a process and reused by every frame and every
+    renderer of the same size (:data:`_SCENES`); :meth:`close` (or leaving a ``with`` block)
+    only gives it up.
+
+    ``fast`` turns off shadows and reflections (about 6x cheaper with a software renderer).
+    ``track`` (default) makes the environment's free camera follow the torso: Gymnasium's -v5
+    view is a free camera that stays where the episode started (its ``trackbodyid`` applies to a
+    tracking camera only), so a running agent leaves the frame; tracked, at the environment's
+    distance, elevation and azimuth, it stays in it and the floor shows which way it moves.
 
     Raises :class:`RenderUnavailable` when no OpenGL backend works.
     """
 
     def __init__(self, env_id: str, width: int = 320, height: int = 240,
-                 fast: bool = False) -> None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        import gymnasium as gym
+                 fast: bool = False, track: bool = True) -> None:
+        import mujoco
 
+        self._mujoco = mujoco
         self.env_id, self.width, self.height = env_id, int(width), int(height)
-        self.env = None
-        try:
-            import mujoco  # an unknown MUJOCO_GL fails here
-
-            self._mujoco = mujoco
-            self.env = gym.make(env_id, render_mode="rgb_array", width=self.width,
-                                height=self.height)
-            self.env.reset(seed=0)
-            self.env.render()
-        except Exception as e:  # the backend's errors are of many kinds (ImportError, GLError...)
-            if self.env is not None:
-                with contextlib.suppress(Exception):  # a half-made viewer fails to close
-                    self.env.close()
-            raise RenderUnavailable(f"{_GL_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
-                                    f"{type(e).__name__}: {e})") from e
+        self.env = _scene(env_id, self.width, self.height)
         u = self.env.unwrapped
         self.model, self.data = u.model, u.data
+        self.viewer = u.mujoco_renderer.viewer
+        self.camera_id = u.mujoco_renderer.camera_id
         self.fast = bool(fast)
-        if self.fast:
-            scn = u.mujoco_renderer.viewer.scn
-            scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self.tracking = self.camera_id in (None, -1) and bool(track)
+        self.closed = False
+        # the floor (a finite plane: 40 x 40 m around the origin) follows a tracked agent in
+        # whole texture periods, so the checkerboard looks fixed to the ground far from the start
+        m = self.model
+        self._floors = []
+        for g in range(m.ngeom):
+            mat = int(m.geom_matid[g])
+            if (m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_bodyid[g] == 0
+                    and mat >= 0 and not m.mat_texuniform[mat]
+                    and (m.mat_texrepeat[mat] > 0).all()):
+                period = 2 * m.geom_size[g][:2] / m.mat_texrepeat[mat]
+                self._floors.append((g, period, m.geom_pos[g][:2].copy()))
+
+    def _setup(self) -> None:
+        """This renderer's settings on the shared scene (another renderer may have changed them)."""
+        mj = self._mujoco
+        flags = self.viewer.scn.flags
+        flags[mj.mjtRndFlag.mjRND_SHADOW] = flags[mj.mjtRndFlag.mjRND_REFLECTION] = \
+            0 if self.fast else 1
+        if self.tracking:
+            self.viewer.cam.type = mj.mjtCamera.mjCAMERA_TRACKING
+            self.viewer.cam.trackbodyid = 1
 
     def draw(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """The frame of state ``(qpos (nq,), qvel (nv,))``: ``(height, width, 3)`` uint8."""
+        if self.closed:
+            raise RuntimeError("the renderer is closed")
+        self._setup()
         self.data.qpos[:] = qpos
         self.data.qvel[:] = qvel
         self._mujoco.mj_forward(self.model, self.data)
+        for g, period, origin in self._floors:  # the world's geoms are placed once: move it here
+            shift = np.round(self.data.xpos[1][:2] / period) * period if self.tracking else 0.0
+            self.data.geom_xpos[g][:2] = origin + shift
+        if self.tracking:  # env.render() would set the camera back to free
+            return np.asarray(self.viewer.render(render_mode="rgb_array"), np.uint8).copy()
         return np.asarray(self.env.render(), np.uint8).copy()
 
     def close(self) -> None:
-        self.env.close()
+        """Give the renderer up (the shared GL context stays, see the class docstring)."""
+        self.closed = True
 
     def __enter__(self) -> FrameRenderer:
         return self
@@ -490,11 +545,13 @@ def quantize(frames: np.ndarray, colors: int = 64) -> np.ndarray:
                                 .convert("RGB")) for f in frames])
 
 
-def write_video(frames: np.ndarray, path: str | Path, fps: float, gif_colors: int = 64) -> Path:
+def write_video(frames: np.ndarray, path: str | Path, fps: float, gif_colors: int = 64,
+                crf: int = 23) -> Path:
     """Encode ``frames`` ``(F, H, W, 3)`` uint8 at ``fps`` frames per second, by the file's
-    suffix: MP4 (H.264 by imageio's ffmpeg plugin, imageio-ffmpeg's binary) or GIF (imageio's
-    Pillow plugin, ``gif_colors`` colours, :func:`quantize`; GIF delays are whole centiseconds,
-    at least 2)."""
+    suffix: MP4 (H.264, yuv420p, constant quality ``crf``: 23 is ffmpeg's default, higher is
+    smaller; by imageio's ffmpeg plugin with imageio-ffmpeg's binary) or GIF (imageio's Pillow
+    plugin, ``gif_colors`` colours, :func:`quantize`; GIF delays are whole centiseconds, at
+    least 2)."""
     try:
         import imageio.v3 as iio
     except ImportError as e:
@@ -508,8 +565,9 @@ def write_video(frames: np.ndarray, path: str | Path, fps: float, gif_colors: in
         import imageio_ffmpeg  # noqa: F401
     except ImportError as e:
         raise ImportError("writing MP4 needs imageio-ffmpeg: pip install 'samdp[render]'") from e
-    iio.imwrite(path, frames, plugin="FFMPEG", fps=fps, codec="libx264", quality=6,
-                macro_block_size=2, ffmpeg_log_level="error")
+    iio.imwrite(path, frames, plugin="FFMPEG", fps=fps, codec="libx264", quality=None,
+                macro_block_size=2, ffmpeg_log_level="error",
+                output_params=["-crf", str(int(crf)), "-pix_fmt", "yuv420p"])
     return path
 
 
@@ -762,7 +820,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     every = default_every(env_id) if every is None else int(every)
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
-    fps = _render_fps(env_id) / every if fps is None else float(fps)
+    fps = render_fps(env_id) / every if fps is None else float(fps)
     renderer = FrameRenderer(env_id, width, height, fast)  # before any training: fail early
     try:
         att = make_attack(attack, victim, eps, adversary=adversary, overrides=overrides,

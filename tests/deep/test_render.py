@@ -98,6 +98,7 @@ def test_frames_show_the_episode(plain):
     # the hopper moves: the first and last frames differ, and the x-positions are the torso's
     nat = plain.natural
     assert not np.array_equal(nat.frames[0], nat.frames[STEPS])
+    assert min(f.mean() for f in nat.frames.values()) > 30  # not black
     assert nat.x[0] == pytest.approx(nat.qpos[0][0]) and nat.x[-1] == nat.qpos[-1][0]
 
 
@@ -177,7 +178,7 @@ def test_render_failure_is_render_unavailable(monkeypatch):
     make = gym.make
     monkeypatch.setattr(gym, "make", lambda *a, **k: Broken(make(a[0])))
     with pytest.raises(R.RenderUnavailable, match="libEGL.so.1") as e:
-        R.FrameRenderer("Hopper-v5")
+        R.FrameRenderer("Hopper-v5", 38, 26)  # a size no other test makes (scenes are cached)
     assert "MUJOCO_GL=egl" in str(e.value) and "libegl1" in str(e.value)
 
 
@@ -191,6 +192,21 @@ def test_trained_attack_takes_adversary_only_when_trained():
         R.make_attack("none", agent, adversary="x.pt")
     with pytest.raises(FileNotFoundError, match="no adversary at"):
         R.make_attack("paad", agent, adversary="/nonexistent/director.pt")
+
+
+def test_renderers_of_several_envs_after_simulating(gl):
+    # a GL context freed, then another model simulated and drawn, gave black frames: scenes
+    # are kept and shared instead
+    from samdp.deep.policy import load_agent
+
+    for env_id, name in (("Hopper-v5", "hopper-ppo"), ("Walker2d-v5", "walker2d-ppo"),
+                         ("Hopper-v5", "hopper-ppo")):
+        ep = R.run_episode(load_agent(f"pretrained:{name}"), None, SEED, max_steps=3)
+        with R.FrameRenderer(env_id, 64, 48, fast=True) as r:
+            frames = R.draw_frames(ep, r, [0, 3])
+        assert frames.shape == (2, 48, 64, 3) and frames.mean() > 30, env_id
+    with pytest.raises(RuntimeError, match="closed"):
+        r.draw(ep.qpos[0], ep.qvel[0])
 
 
 def test_video_steps():
