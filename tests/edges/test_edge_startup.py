@@ -9,7 +9,7 @@ DEEP_COMMANDS = ["samdp.deep.evaluate", "samdp.deep.attack", "samdp.deep.train",
 
 
 @needs_deep
-@pytest.mark.parametrize("module", ["samdp.deep.evaluate", "samdp.deep.attack"])
+@pytest.mark.parametrize("module", DEEP_COMMANDS)
 def test_help_imports_neither_torch_nor_gymnasium(module):
     r = run_module(module, ["--help"], env={"PYTHONPROFILEIMPORTTIME": "1"})
     assert r.returncode == 0, r.stderr
@@ -17,7 +17,8 @@ def test_help_imports_neither_torch_nor_gymnasium(module):
     imported = {line.split("|")[-1].strip() for line in r.stderr.splitlines()
                 if line.startswith("import time:")}
     assert "torch" not in imported and "gymnasium" not in imported, sorted(imported)[:20]
-    assert "numpy" not in imported or module == "samdp.deep.evaluate"
+    if module == "samdp.deep.attack":
+        assert "numpy" not in imported
 
 
 @pytest.fixture
