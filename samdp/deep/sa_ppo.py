@@ -244,6 +244,7 @@ class SARegularizerMixin:
         self._sa_gen = torch.Generator().manual_seed(int(self.config.seed) + 4_242)
         self._sa_values: list[float] = []
         self._sa_parts: list[tuple[float, float]] = []  # convex: (IBP alone, CROWN-IBP alone)
+        self._sa_np_views: tuple[Any, ...] | None = None  # numpy step -> its gradient buffer
 
     # -- schedule -----------------------------------------------------------------------------
     def sa_schedule(self, iteration: int | None = None) -> SASchedule:
@@ -340,15 +341,19 @@ class SARegularizerMixin:
         convex = cfg.sa_method == "convex"
         if not self.numpy_regularizer or (convex and cfg.sa_bound not in NUMPY_BOUNDS):
             return super()._extra_grad_fn(obs, step)  # type: ignore[misc]
-        grad = np.zeros(step.P, np.float32)
-        layers, g_log_std = step.policy_views(grad)
+        active, eps, beta = self._sa_active()  # constant within the iteration's update
+        if not active:
+            return lambda mean: (None, None, None)
+        cache = self._sa_np_views
+        if cache is None or cache[0] is not step:  # one buffer per numpy step, every entry
+            grad = np.zeros(step.P, np.float32)   # rewritten by each call (log_std's stays 0
+            cache = (step, grad, *step.policy_views(grad))  # when detached)
+            self._sa_np_views = cache
+        _, grad, layers, g_log_std = cache
         g_std = None if cfg.sa_detach_std else g_log_std
         kappa = np.float32(cfg.kappa)
 
         def f(mean: np.ndarray):
-            active, eps, beta = self._sa_active()
-            if not active:
-                return None, None, None
             d_mean = None
             if convex:
                 reg, d_mean, parts = convex_regularizer(layers, step.log_std, obs, mean, eps,
