@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .linsolve import DENSE_MAX, solve_discounted
+from .linsolve import DENSE_FILL, DENSE_FILL_MAX, DENSE_MAX, solve_discounted
 
 __all__ = [
     "BoundVectors",
@@ -269,7 +269,7 @@ def fast_informed_bound(pomdp, tol: float = 1e-9, max_iter: int = 1000) -> Bound
     converged = False
     for it in range(1, max_iter + 1):  # noqa: B007
         c = choice[ch[0], ch[1], ch[2]]
-        if A * S <= DENSE_MAX:
+        if A * S <= DENSE_MAX or (A * S <= DENSE_FILL_MAX and wts.size >= DENSE_FILL * (A * S) ** 2):
             M = np.bincount(rows * (A * S) + c * S + cols, weights=wts,
                             minlength=(A * S) ** 2).reshape(A * S, A * S)
         else:

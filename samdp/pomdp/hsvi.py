@@ -111,6 +111,11 @@ class HSVIOptions:
         work exceeds ``burst_share`` of the time limit's nominal work (``time_limit *
         WORK_PER_SECOND``). Cheap, and on small problems it finds the optimal controller before
         the first trial ends.
+    burst_successors : int
+        Cap on the successor beliefs of one burst round (beliefs x actions x observations): the
+        burst gets ``min(burst_beliefs, burst_successors // (A * O))`` beliefs (at least one),
+        so that a round's cost stays bounded on problems with many actions and observations
+        (with the defaults, 300 beliefs up to ``A * O = 120``).
     trial_saw_nnz : int
         Nonzeros of the newest sawtooth points used to bound a trial's successor beliefs and
         the corners' backups, counted per belief over its candidate points only (points whose
@@ -136,6 +141,7 @@ class HSVIOptions:
     policy_graph_max: int = 40_000
     policy_graph_share: float = 0.25
     burst_beliefs: int = 300
+    burst_successors: int = 36_000
     burst_rounds: int = 8
     burst_share: float = 0.1
     trial_saw_nnz: int = 4096
@@ -415,8 +421,10 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
     hist = [(clock.elapsed, float(L[0]), float(U[0]))]
     converged, msg = False, "iteration limit reached"
     pg_work = 0.0
+    per = k.n_actions * k.n_observations
+    n_burst = min(opts.burst_beliefs, max(1, opts.burst_successors // per))
     if opts.burst_rounds > 0 and opts.burst_beliefs > 0:
-        Bb = collect_beliefs(k, opts.burst_beliefs, seed=0)
+        Bb = collect_beliefs(k, n_burst, seed=0)
         stalls = 0
         burst_budget = opts.burst_share * clock.limit * WORK_PER_SECOND
         for _ in range(opts.burst_rounds):

@@ -5,7 +5,8 @@ iteration, finite-state controllers) solves such a system. Three ways, chosen by
 discount:
 
 - ``"dense"``: LAPACK LU of the dense matrix, for at most ``DENSE_MAX`` unknowns (no sparse
-  set-up cost: on a 4-state model it is 10-20x faster than a sparse LU);
+  set-up cost: on a 4-state model it is 10-20x faster than a sparse LU), and for up to
+  ``DENSE_FILL_MAX`` when the matrix is at least ``DENSE_FILL`` full (a sparse LU would fill in);
 - ``"splu"``: sparse LU (SuperLU, COLAMD ordering), one iterative-refinement step;
 - ``"krylov"``: BiCGSTAB, then GMRES, without preconditioner, at most ``50 + 200 / (1 -
   gamma)`` iterations each. On large systems (``n > KRYLOV_MIN``) "auto" first tries a short
@@ -32,7 +33,14 @@ import scipy.sparse as sp
 __all__ = ["EvaluationError", "SolveReport", "solve_discounted"]
 
 DENSE_MAX = 400
-"""Largest number of unknowns solved densely."""
+"""Largest number of unknowns always solved densely."""
+DENSE_FILL_MAX = 2000
+"""Up to this many unknowns, a system whose matrix has at least ``DENSE_FILL`` of its entries
+nonzero is solved densely too (a sparse LU of it fills in to about dense, at several times the
+cost of LAPACK's LU: e.g. the fast informed bound's (state, action) system when observations
+are many and noisy)."""
+DENSE_FILL = 1.0 / 16.0
+"""Fill (nonzeros / n^2) from which a system of at most ``DENSE_FILL_MAX`` unknowns is dense."""
 KRYLOV_MIN = 3000
 """Systems larger than this try the Krylov solvers first when the discount allows it."""
 SPLU_MAX = 1_000_000
@@ -81,7 +89,8 @@ def solve_discounted(
         Accept a Krylov answer when its certified error is at most ``rtol * (1 + ||x||_inf)``
         (LU answers: whenever finite; their certified error is in the report).
     method : {"auto", "dense", "splu", "krylov"}
-        "auto": dense up to ``DENSE_MAX`` unknowns; up to ``KRYLOV_MIN`` sparse LU, then Krylov;
+        "auto": dense up to ``DENSE_MAX`` unknowns (or ``DENSE_FILL_MAX`` when at least
+        ``DENSE_FILL`` of the entries are nonzero); up to ``KRYLOV_MIN`` sparse LU, then Krylov;
         above, a short BiCGSTAB, the sparse LU (up to ``SPLU_MAX`` unknowns), then Krylov. A
         named method is the only one tried.
 
@@ -101,7 +110,8 @@ def solve_discounted(
         raise ValueError(f"gamma must satisfy 0 <= gamma < 1, got {gamma}")
     n = r.size
     if method == "auto":
-        if n <= DENSE_MAX:
+        nnz = M.nnz if sp.issparse(M) else np.count_nonzero(M)
+        if n <= DENSE_MAX or (n <= DENSE_FILL_MAX and nnz >= DENSE_FILL * n * n):
             order = ("dense", "splu")
         elif n > SPLU_MAX:
             order = ("short", "krylov")

@@ -215,6 +215,7 @@ def test_evaluation_that_cannot_be_done_says_so(monkeypatch):
 
     monkeypatch.setitem(ls._WAYS, "splu", no_memory)
     monkeypatch.setitem(ls._WAYS, "krylov", no_convergence)
+    monkeypatch.setattr(ls, "DENSE_FILL_MAX", 0)  # this filled system would be solved densely
     with pytest.raises(ls.EvaluationError, match="600-unknown.*splu: failed: MemoryError") as e:
         ls.solve_discounted(fsc_system(fsc, p), np.ones(600), 0.999)
     assert "krylov: certified error" in str(e.value)
