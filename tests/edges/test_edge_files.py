@@ -60,6 +60,18 @@ def test_sb3_vecnormalize_that_is_not_one(tmp_path, junk, capsys):
             [tmp_path])
 
 
+def test_sb3_agent_without_stable_baselines3_installed(tmp_path, monkeypatch, capsys):
+    import sys
+    import zipfile
+
+    model = tmp_path / "m.zip"
+    with zipfile.ZipFile(model, "w") as z:
+        z.writestr("data", "{}")
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # as if not installed
+    refused(_evaluate(), ["--agent", f"sb3:{model}", "--env", "Pendulum-v1", "--episodes", "1"],
+            capsys, [str(model), "stable-baselines3", "pip install"], [tmp_path])
+
+
 def test_missing_agent_file(tmp_path, capsys):
     refused(_evaluate(), ["--agent", str(tmp_path / "nope"), "--episodes", "1"], capsys,
             [str(tmp_path / "nope"), "no agent file"], [tmp_path])
