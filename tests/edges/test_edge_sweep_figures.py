@@ -147,3 +147,16 @@ def test_figure1_bad_time_limit(tmp_path, capsys):
     refused(_figure1(), ["--out", str(tmp_path / "f"), "--time-limit", "0"], capsys,
             ["--time-limit", "> 0"], [tmp_path])
     assert not (tmp_path / "f").exists()
+
+
+def test_atla_figure_existing_png_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    from gridworld import atla_figure
+
+    ran = []
+    monkeypatch.setattr(atla_figure, "run", lambda **k: ran.append(k))
+    (tmp_path / "gridworld_atla.png").write_bytes(b"old png")
+    refused(atla_figure.main, ["--out", str(tmp_path)], capsys,
+            [str(tmp_path / "gridworld_atla.png"), "exists", "--overwrite"], [tmp_path])
+    refused(atla_figure.main, ["--out", str(tmp_path / "new"), "--rounds", "-1"], capsys,
+            ["--rounds", ">= 0"], [tmp_path])
+    assert ran == [] and not (tmp_path / "new").exists()
