@@ -6,17 +6,24 @@ prints the lower / upper bound at the initial belief after the time limit, the C
 ``reference/sarsop-bounds.csv``), SARSOP's own time to that target (first row of its log at or above
 it), their ratio, and the exact value of the extracted finite-state controller.
 
-Timing: CPU seconds (``time.process_time``), as SARSOP's log; BLAS is limited to one thread, so
+Timing: CPU seconds (``time.process_time``), as SARSOP's log; BLAS is limited to one thread (the
+solver's default, ``solve(..., blas_threads=1)``; the environment variables below as well), so
 CPU time is single-core time. The clock starts before the solver compiles the model (the file is
 read before). SARSOP logs in units of 0.01 s; a logged 0 is counted as 0.01 s in the ratio.
+Before the first file, one short solve loads what a solve imports lazily, so the first file's
+time is not the process's start-up.
 
 Then the generated problems of ``samdp.pomdp.generators`` (Tag, noisy mazes at discount 0.99 and
-0.999, RockSample(5, 7)): bounds and controller values only (no SARSOP curve), and the
-end-to-end RockSample(7, 8) check: write its ``.pomdp`` file, read it back, solve and evaluate the
-controller within 60 s in all, compared with the published 21.27 (HSVI2; SARSOP 21.47).
+0.999, RockSample(5, 7)) and a random model of 100 states, 10 actions and 31 observations (the
+shape where start-up costs that grow with ``A * O`` and a filled fast-informed-bound system
+show): bounds, controller values and ``t99``, the CPU time to 99% of the run's own final lower
+bound (no SARSOP curve); then the end-to-end RockSample(7, 8) check: write its ``.pomdp`` file,
+read it back, solve and evaluate the controller within 60 s in all, compared with the published
+21.27 (HSVI2; SARSOP 21.47).
 
 The upper-bound column ``gap/S`` is our gap over SARSOP's 20 s gap, where SARSOP's gap is below
-10% of its value (else ``-``).
+10% of its value (else ``-``); ``L/S-L`` is our lower bound at the end over SARSOP's 20 s one
+(where that is positive).
 
 mini-hall2 is malformed on purpose (a transition row sums to 0): it is read with
 ``repair=True`` (zero rows become self-loops, with a warning) and reported as "repaired".
@@ -49,6 +56,7 @@ sys.path.insert(0, str(ROOT))
 from samdp.pomdp.fileformat import read_pomdp, write_pomdp  # noqa: E402
 from samdp.pomdp.generators import noisy_maze, rocksample, tag  # noqa: E402
 from samdp.pomdp.solvers import solve  # noqa: E402
+from samdp.random_models import random_pomdp  # noqa: E402
 
 SARSOP_TICK = 0.01  # resolution of SARSOP's log, seconds
 
@@ -93,11 +101,14 @@ def main() -> None:
         files = [f for f in files if f.name in want]
     curves = sarsop_curves(shared / "reference" / "sarsop-bounds.csv")
     methods = args.methods.split(",")
+    warm = noisy_maze(4, gamma=0.9, seed=0)
+    for m in methods:  # lazy imports and one-time set-up, outside the timed solves
+        solve(warm, method=m, time_limit=0.05).fsc().value(warm)
 
     head = (
         f"{'file':18s} {'method':8s} {'lower':>10s} {'upper':>10s} {'S-lower':>9s} "
         f"{'S-upper':>9s} {'target':>9s} {'t_ours':>7s} {'t_SARSOP':>8s} {'ratio':>6s} "
-        f"{'fsc_val':>10s} {'nodes':>6s} {'fsc_ok':>6s} {'gap/S':>6s}"
+        f"{'fsc_val':>10s} {'nodes':>6s} {'fsc_ok':>6s} {'gap/S':>6s} {'L/S-L':>7s}"
     )
     print(f"# time limit {args.time_limit} s per run, CPU seconds, 1 BLAS thread")
     print(head)
@@ -126,7 +137,7 @@ def main() -> None:
         for m in methods:
             res = solve(
                 pomdp, method=m, time_limit=args.time_limit, target_gap=1e-3,
-                timer=time.process_time,
+                timer=time.process_time, blas_threads=1,
             )
             t_o = time_to(res.history, target) if target is not None else None
             ratio = (t_o / t_s) if (t_o is not None and t_s) else None
@@ -139,12 +150,14 @@ def main() -> None:
                 print(f"  fsc failed: {e}")
             ok = fv >= res.lower_bound - 0.01 * abs(res.lower_bound)
             gr = res.gap / max(s_gap, 1e-12) if gap_ok else None
+            lr = res.lower_bound / cur[-1, 1] if cur is not None and cur[-1, 1] > 0 else None
             summary.append((f.name, m, ratio, ok))
             print(
                 f"{f.name:18s} {m:8s} {res.lower_bound:10.4f} {res.upper_bound:10.4f} {s_lo} "
                 f"{s_up} {_f(target, 9, 4, 'n/a')} {_f(t_o, 7, 2, '-')} "
                 f"{_f(t_s, 8, 2, 'n/a')} {_f(ratio, 6, 2, '-')} "
-                f"{fv:10.4f} {nodes:6d} {'yes' if ok else 'NO':>6s} {_f(gr, 6, 2, '-')}{note}",
+                f"{fv:10.4f} {nodes:6d} {'yes' if ok else 'NO':>6s} {_f(gr, 6, 2, '-')} "
+                f"{_f(lr, 7, 4, '-')}{note}",
                 flush=True,
             )
             note = ""
@@ -168,6 +181,8 @@ GENERATED = {
     "maze(12, 0.99)": lambda: noisy_maze(12, gamma=0.99, seed=0),
     "maze(16, 0.999)": lambda: noisy_maze(16, gamma=0.999, seed=0),
     "rocksample(5, 7)": lambda: rocksample(5, 7),
+    "random(100, 10, 31)": lambda: random_pomdp(100, 10, 31, gamma=0.95, sparsity=0.9,
+                                                observation_power=4, seed=0),
 }
 RS78_PUBLISHED = 21.27  # HSVI2's value for RockSample(7, 8) (Smith & Simmons 2005; SARSOP 21.47)
 
@@ -177,15 +192,20 @@ def generated(time_limit: float, methods: list[str]) -> None:
     import tempfile
 
     print()
-    print(f"{'problem':18s} {'method':8s} {'S':>6s} {'lower':>10s} {'upper':>10s} {'fsc_val':>10s}")
+    print(
+        f"{'problem':20s} {'method':8s} {'S':>6s} {'lower':>10s} {'upper':>10s} {'fsc_val':>10s} "
+        f"{'t99':>7s}"
+    )
     for name, make in GENERATED.items():
         p = make()
         for m in methods:
             res = solve(p, method=m, time_limit=time_limit, timer=time.process_time)
             fv = res.fsc().value(p)
+            L = res.history[-1, 1]
+            t99 = time_to(res.history, L - 0.01 * abs(L))
             print(
-                f"{name:18s} {m:8s} {p.n_states:6d} {res.lower_bound:10.4f} "
-                f"{res.upper_bound:10.4f} {fv:10.4f}",
+                f"{name:20s} {m:8s} {p.n_states:6d} {res.lower_bound:10.4f} "
+                f"{res.upper_bound:10.4f} {fv:10.4f} {_f(t99, 7, 2, '-')}",
                 flush=True,
             )
     budget = 60.0
