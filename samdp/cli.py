@@ -45,13 +45,19 @@ def fail(prog: str, message: str, status: int = 2) -> int:
 
 
 def report_errors(prog: str, body: Callable[[], int], status: int = 2,
-                  also: tuple[type[BaseException], ...] = ()) -> int:
+                  also: tuple[type[BaseException], ...] = (),
+                  interrupted: str = "") -> int:
     """``body()``, with :data:`USER_ERRORS` (and the command's own ``also``) reported by
-    :func:`fail` (exit status ``status``)."""
+    :func:`fail` (exit status ``status``), and Ctrl-C (``KeyboardInterrupt``) as one line,
+    ``PROG: interrupted`` plus ``interrupted`` (what was kept, how to go on), exit status 130."""
     try:
         return body()
     except (*USER_ERRORS, *also) as e:
         return fail(prog, error_line(e), status)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted" + (f"; {interrupted}" if interrupted else ""),
+              file=sys.stderr, flush=True)
+        return 130
 
 
 def launched_module(argv: Sequence[str] | None = None) -> str | None:

@@ -133,7 +133,9 @@ def list_settings(attack: str, overrides: dict[str, Any] | None = None) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    return report_errors(PROG, lambda: _main(parser, args))
+    return report_errors(PROG, lambda: _main(parser, args),
+                         interrupted="the grid points finished so far are kept in --out: run "
+                                     "the same command with --resume to go on")
 
 
 def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
-    return report_errors(PROG, lambda: _main(args))
+    return report_errors(PROG, lambda: _main(args), interrupted="the result (--out) was not written")
 
 
 def _main(args: argparse.Namespace) -> int:

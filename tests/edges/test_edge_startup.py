@@ -2,7 +2,7 @@
 every ``samdp.deep`` command (--help included) says in one line what to install."""
 
 import pytest
-from conftest import ROOT, needs_deep, run_module
+from conftest import ROOT, deep_available, needs_deep, run_module
 
 DEEP_COMMANDS = ["samdp.deep.evaluate", "samdp.deep.attack", "samdp.deep.train",
                  "samdp.deep.sweep"]
@@ -55,3 +55,20 @@ def test_import_samdp_deep_stays_cheap_and_checks_nothing_when_imported():
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+@pytest.mark.skipif(not deep_available(), reason="needs the [deep] extra")
+def test_ctrl_c_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
+    from samdp.deep import evaluate
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(evaluate, "natural_evaluation", interrupt)
+    before = sorted(tmp_path.iterdir())
+    code = evaluate.main(["--agent", "pretrained:hopper-ppo", "--episodes", "1", "--out",
+                          str(tmp_path / "e.json")])
+    err = capsys.readouterr().err
+    assert code == 130 and "Traceback" not in err
+    assert "interrupted" in err and "not written" in err
+    assert sorted(tmp_path.iterdir()) == before
