@@ -115,3 +115,17 @@ def test_library_scoring_env_refuses_another_env():
         scoring_env(agent, "HalfCheetah-v5")
     assert scoring_env(agent, "HalfCheetah-v5", allow_other_env=True) == "HalfCheetah-v5"
     assert scoring_env(agent, None) == "Walker2d-v5"
+
+
+def test_library_evaluate_robustness_refuses_another_env(tmp_path):
+    from samdp.deep import load_agent
+    from samdp.deep.evaluate import natural_evaluation
+    from samdp.deep.robustness import evaluate_robustness
+
+    agent = load_agent("pretrained:walker2d-ppo")
+    with pytest.raises(ValueError, match="--allow-other-env"):
+        evaluate_robustness(agent, "HalfCheetah-v5", attacks="random", episodes=1,
+                            out_dir=tmp_path / "r", log=None)
+    with pytest.raises(ValueError, match="trained on Walker2d-v5"):
+        natural_evaluation("pretrained:walker2d-ppo", episodes=1, env="HalfCheetah-v5")
+    assert not (tmp_path / "r").exists()
