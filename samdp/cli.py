@@ -64,13 +64,16 @@ def launched_module(argv: Sequence[str] | None = None) -> str | None:
     """The module of ``python -m MODULE`` that started this interpreter, else None
     (read from ``sys.orig_argv``)."""
     args = list(sys.orig_argv if argv is None else argv)
-    for i, a in enumerate(args[1:], 1):
+    i = 1
+    while i < len(args):
+        a = args[i]
         if a == "-m":
             return args[i + 1] if i + 1 < len(args) else None
         if a.startswith("-m"):
             return a[2:]
-        if a == "-c" or not a.startswith("-"):
+        if a == "-c" or a.startswith("-c") or not a.startswith("-") or a == "-":
             return None
+        i += 2 if a in ("-X", "-W") else 1  # these take their value as the next argument
     return None
 
 

@@ -72,3 +72,14 @@ def test_ctrl_c_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
     assert code == 130 and "Traceback" not in err
     assert "interrupted" in err and "not written" in err
     assert sorted(tmp_path.iterdir()) == before
+
+
+def test_launched_module_reads_the_interpreter_options():
+    from samdp.cli import launched_module
+
+    assert launched_module(["python", "-m", "samdp.deep.train"]) == "samdp.deep.train"
+    assert launched_module(["python", "-X", "importtime", "-W", "ignore", "-B", "-m",
+                            "samdp.deep.attack", "--help"]) == "samdp.deep.attack"
+    assert launched_module(["python", "-msamdp.deep.evaluate"]) == "samdp.deep.evaluate"
+    assert launched_module(["python", "-c", "import samdp.deep"]) is None
+    assert launched_module(["python", "script.py", "-m", "samdp.deep.train"]) is None
