@@ -28,7 +28,8 @@ Departures from the papers, each for speed in numpy:
   of beliefs many times (deterministic dynamics, informative observations); bounds change only
   on the way up, so the children of a belief met again are computed once per trial, and on the
   way up each new vector at a belief replaces the one added there earlier in the same trial
-  (the way up is then value iteration round the cycle, with one vector per belief).
+  (the way up is then value iteration round the cycle, with one vector per belief); rounds
+  that no longer change the bounds are skipped (``HSVIOptions.cycle_tol``).
 """
 
 from __future__ import annotations
@@ -127,6 +128,12 @@ class HSVIOptions:
     trial_memory : int
         Bytes of successor beliefs a trial may hold (``depth * A * O * S * 8`` dense), the
         depth cap when ``max_depth`` is None.
+    cycle_tol : float
+        On the way up a trial that went round a cycle of beliefs, once as many consecutive
+        backups as the trial has distinct beliefs changed neither bound at their belief by more
+        than ``cycle_tol * eps`` since that belief's previous backup, the remaining rounds are
+        skipped: the way up goes on from the current belief's first visit (skipped backups
+        leave valid bounds).
     burst_share : float
         Work budget of that burst, as a fraction of ``time_limit * WORK_PER_SECOND`` (about the
         fraction of the time limit on a quiet machine; a result depends on ``time_limit`` only
@@ -146,6 +153,7 @@ class HSVIOptions:
     burst_share: float = 0.1
     trial_saw_nnz: int = 4096
     trial_memory: int = 1 << 28
+    cycle_tol: float = 0.01
 
 
 def trial_depth(k: _Kernel, eps: float, opts: HSVIOptions) -> int:
@@ -340,9 +348,17 @@ class _HSVI:
             gap = float(c.U[j] - c.L[j])
             gi /= k.gamma
         memo_ids = {id(c) for c in memo.values()}
+        first: dict[int, int] = {}  # id(children) -> first index on the path
+        for i in range(len(path) - 1, -1, -1):
+            first[id(path[i][1])] = i
         u_child = l_child = None
         added: dict[int, int] = {}  # id(children) -> vector added there in this trial
-        for bb, c, j in reversed(path):
+        last: dict[int, tuple[float, float]] = {}  # id(children) -> its latest (upper, lower)
+        tol = self.o.cycle_tol * eps
+        quiet = 0
+        i = len(path) - 1
+        while i >= 0:
+            bb, c, j = path[i]
             if u_child is not None:
                 c.U[j] = min(c.U[j], u_child)
                 c.L[j] = max(c.L[j], l_child)
@@ -350,6 +366,15 @@ class _HSVI:
             u_child, l_child, new_id = self.update(bb, c, added.get(id(c), -1))
             if new_id >= 0:
                 added[id(c)] = new_id
+            prev = last.get(id(c))
+            last[id(c)] = (u_child, l_child)
+            if prev is not None and abs(prev[0] - u_child) <= tol and abs(prev[1] - l_child) <= tol:
+                quiet += 1
+            else:
+                quiet = 0
+            # a whole round of the cycle changed no bound by more than tol: the rounds left
+            # on the way up would change little; go on from this belief's first visit
+            i = first[id(c)] - 1 if quiet >= len(memo) else i - 1
         if path:
             uniq = []  # the trial's distinct beliefs, deepest first
             for bb, c, _ in reversed(path):

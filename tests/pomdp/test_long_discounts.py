@@ -127,3 +127,43 @@ def test_blas_threads_limited_during_the_solve_and_restored():
         assert seen and all(t == before for t in seen)  # left alone
     with pytest.raises(ValueError, match="blas_threads"):
         solve(pomdp, blas_threads=0)
+
+
+def test_trials_round_a_cycle_skip_quiet_rounds_and_stay_valid():
+    """Deterministic cycle, observed state, discount 0.999: trials go round the same beliefs;
+    the way up skips rounds that change no bound, and the bounds still hold the exact value."""
+    S, A, gamma = 4, 2, 0.999
+    T = np.zeros((S, A, S))
+    T[np.arange(S), 0, (np.arange(S) + 1) % S] = 1.0  # step
+    T[np.arange(S), 1, (np.arange(S) + 2) % S] = 1.0  # jump
+    R = -np.ones((S, A))
+    R[0, 0] = R[1, 1] = R[3, 0] = 10.0  # best: the cycle 0 -> 1 -> 3 -> 0, no blind policy
+    Z = np.zeros((S, A, S))
+    Z[np.arange(S), :, np.arange(S)] = 1.0
+    b0 = np.eye(S)[0]
+    pomdp = TabularPOMDP(T, Z, R, gamma, b0)
+    v_star = float(brute_optimal_values(TabularMDP(T, R, gamma)) @ b0)
+    counts = {"updates": 0, "depth": 0}
+    up, tr = hsvi._HSVI.update, hsvi._HSVI.trial
+
+    def update(self, *a, **kw):
+        counts["updates"] += 1
+        return up(self, *a, **kw)
+
+    def trial(self, eps):
+        d = tr(self, eps)
+        counts["depth"] += d
+        return d
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(hsvi._HSVI, "update", update)
+    mp.setattr(hsvi._HSVI, "trial", trial)
+    try:
+        res = solve(pomdp, max_iter=6, time_limit=1e4, target_gap=1e-6,
+                    options=HSVIOptions(burst_rounds=0))
+    finally:
+        mp.undo()
+    tol = 1e-9 * (1 + abs(v_star))
+    assert res.lower_bound <= v_star + tol <= res.upper_bound + 2 * tol
+    assert counts["depth"] > 4 * S  # trials went round the cycle
+    assert counts["updates"] < counts["depth"]  # and quiet rounds were skipped on the way up
