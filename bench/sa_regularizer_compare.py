@@ -18,7 +18,9 @@ tighter CROWN) and by SGLD (10 steps, a lower estimate of the max), at the attac
 
 States: the raw observations of ``--episodes`` deterministic natural episodes of each agent
 (episode seeds 10000, 10001, ...; at most ``--max-steps`` steps each), pooled; each agent
-normalises them with its own frozen statistics. Printed per agent and per state source:
+normalises them with its own frozen statistics. With ``--mad``, also the true states of each
+agent's episodes under MAD (:class:`samdp.deep.attacks.mad.MADAttack`, radius ``--eps``), each
+set on its own (``NAME@mad``; not in the pool). Printed per agent and per state source:
 the regulariser by each bound and by SGLD (mean and 90th percentile over the states), the policy
 std (min / mean / max over action dimensions), the observation normaliser (mean and std per
 dimension; the std's ratio to the released agent's) and the normalised states (mean |s|, the
@@ -27,6 +29,7 @@ fraction at the clip), and, for a run folder, the last rows of its training log.
 Usage::
 
     OMP_NUM_THREADS=1 python bench/sa_regularizer_compare.py
+    OMP_NUM_THREADS=1 python bench/sa_regularizer_compare.py --mad   # and under MAD
     python bench/sa_regularizer_compare.py --ours runs/hopper-sa-ppo-s1 --episodes 3
     python bench/sa_regularizer_compare.py --agent mine=runs/x --json out.json
 """
@@ -64,18 +67,31 @@ def load(spec: str) -> Any:
     return load_victim(spec, ENV)
 
 
-def states(agent: Any, episodes: int, max_steps: int) -> tuple[np.ndarray, list[float]]:
-    """Raw observations of ``episodes`` deterministic natural episodes, and their returns."""
+def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None = None
+           ) -> tuple[np.ndarray, list[float]]:
+    """Raw observations of ``episodes`` deterministic episodes, and their returns: natural, or
+    with the agent's observations perturbed by MAD at radius ``attack_eps`` (the true states are
+    recorded)."""
     import gymnasium as gym
+
+    from samdp.deep.attacks.mad import MADAttack
 
     env = gym.make(ENV)
     obs_all, rets = [], []
     for k in range(episodes):
         obs, _ = env.reset(seed=EVAL_SEED + k)
+        attack = None
+        if attack_eps is not None:
+            attack = MADAttack(agent, attack_eps, seed=k)
+            attack.reset(1, EVAL_SEED + k)
         ret = 0.0
         for _ in range(max_steps):
             obs_all.append(np.asarray(obs, np.float64))
-            a, _ = agent.act(obs)
+            if attack is None:
+                a, _ = agent.act(obs)
+            else:
+                x = attack.perturb(agent.normalize(obs)[None])[0]
+                a, _ = agent.act_normalized(x)
             obs, r, term, trunc, _ = env.step(a)
             ret += float(r)
             if term or trunc:
@@ -135,6 +151,8 @@ def main() -> None:
     p.add_argument("--eps", type=float, default=0.075)
     p.add_argument("--episodes", type=int, default=5)
     p.add_argument("--max-steps", type=int, default=1000)
+    p.add_argument("--mad", action="store_true",
+                   help="also the states of each agent's episodes under MAD at eps")
     p.add_argument("--json", help="also write the figures to this file")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -159,11 +177,17 @@ def main() -> None:
         print(f"  states of {k}: {len(raw)} (natural returns "
               f"{', '.join(f'{r:.0f}' for r in rets)})")
         out["agents"][k] = {"spec": specs[k], "natural_returns": rets, "n_states": len(raw)}
-    pooled = np.concatenate(list(pools.values()))
+        if args.mad:
+            raw, rets = states(a, args.episodes, args.max_steps, args.eps)
+            pools[f"{k}@mad"] = raw
+            print(f"  states of {k} under MAD: {len(raw)} (returns "
+                  f"{', '.join(f'{r:.0f}' for r in rets)})")
+            out["agents"][k].update(mad_returns=rets, n_states_mad=len(raw))
+    pooled = np.concatenate([v for k, v in pools.items() if not k.endswith("@mad")])
     ref = agents["released"].normalizer.rms
     print("\nSA regulariser (squared policy-std units; mean over the states, 90th percentile in "
           "brackets), per agent and state source:")
-    head = f"{'agent':9s} {'states':9s} " + " ".join(f"{m:>19s}" for m in (*BOUNDS, "sgld"))
+    head = f"{'agent':9s} {'states':12s} " + " ".join(f"{m:>19s}" for m in (*BOUNDS, "sgld"))
     print(head)
     for k, a in agents.items():
         rec = out["agents"][k]
@@ -176,7 +200,7 @@ def main() -> None:
                 rec.setdefault("regulariser", {}).setdefault(src, {})[m] = {"mean": mean,
                                                                              "q90": q90}
                 cells.append(f"{fmt(mean):>9s} ({fmt(q90):>7s})")
-            print(f"{k:9s} {src:9s} " + " ".join(cells))
+            print(f"{k:9s} {src:12s} " + " ".join(cells))
             if src == "pooled":
                 x = r["x"]
                 clip = a.normalizer.clip
