@@ -256,6 +256,7 @@ class _Parser:
         self.Z: _RowStore | None = None
         self.last_line = {"T": None, "O": None}
         self.r_entries: list[tuple[int, tuple, str, np.ndarray]] = []
+        self.text = text  # for quoting a line in an error (split only then)
         self.n_lines = text.count("\n") + 1
         self.rescaled: dict[str, int] = {}
         self.max_dev = 0.0
@@ -264,6 +265,31 @@ class _Parser:
     # ------------------------------------------------------------------ small parsers
     def err(self, reason: str, line: int | None) -> PomdpFormatError:
         return PomdpFormatError(reason, line=line, path=self.path)
+
+    def line_text(self, line: int) -> str:
+        """The text of line ``line`` (1-based), stripped, for quoting in a message."""
+        lines = self.text.splitlines()
+        return lines[line - 1].strip() if 0 < line <= len(lines) else ""
+
+    def stray(self, i: int, after: str | None = None) -> PomdpFormatError:
+        """The error for token ``i``, which starts no entry: an unknown keyword (``word:``),
+        a keyword missing its ':', or a stray word; ``after``: the entry it follows, when it is
+        the surplus of a one-value entry. Names the token's own line and quotes it."""
+        t = self.toks[i]
+        nxt = self.toks[i + 1] if i + 1 < len(self.toks) else None
+        if nxt is not None and nxt.text == ":" and t.text not in _TOP:
+            what = f"unknown keyword {t.text + ':'!r}"
+        elif t.text in _TOP:
+            what = f"{t.text!r} without its ':'"
+        else:
+            what = f"unexpected {t.text!r}"
+            if after is not None:
+                what += f" after {after!r}"
+        return self.err(
+            f"{what} (the line reads {self.line_text(t.line)!r}); an entry starts with one "
+            "of discount:, values:, states:, actions:, observations:, start:, T:, O:, R:",
+            t.line,
+        )
 
     def peek(self, k: int = 0) -> _Tok | None:
         i = self.pos + k
@@ -310,6 +336,9 @@ class _Parser:
             t = self.toks[self.pos]
             if not names and not _is_number(t.text) and t.text not in _DATA_WORDS:
                 break
+            u = self.peek(1)
+            if u is not None and u.text == ":":
+                break  # "word :" starts an entry (an unknown keyword): never data
             out.append(t)
             self.pos += 1
         return out
@@ -322,12 +351,7 @@ class _Parser:
                 self.pos += 1
                 continue
             if not self.at_top():
-                t = self.toks[self.pos]
-                raise self.err(
-                    f"unexpected {t.text!r}: expected one of discount:, values:, states:, "
-                    "actions:, observations:, start:, T:, O:, R:",
-                    t.line,
-                )
+                raise self.stray(self.pos)
             key = self.toks[self.pos]
             self.pos += 1
             if key.text == "start":
@@ -345,8 +369,17 @@ class _Parser:
         return self.finish()
 
     # ------------------------------------------------------------------ preamble
+    def surplus(self, vals: list[_Tok], key: _Tok) -> None:
+        """Refuse what follows the one value of ``key`` (read by :meth:`data` just now),
+        naming the line of the first surplus token: a word after ``values: reward`` is an entry
+        gone wrong there, not a wrong value on the ``values:`` line."""
+        if len(vals) > 1:
+            raise self.stray(self.pos - len(vals) + 1, after=f"{key.text}: {vals[0].text}")
+
     def parse_discount(self, key: _Tok) -> None:
         vals = self.data(names=True)
+        if len(vals) > 1 and _is_number(vals[0].text) and not _is_number(vals[1].text):
+            self.surplus(vals, key)
         if len(vals) != 1 or not _is_number(vals[0].text):
             got = " ".join(v.text for v in vals) or "nothing"
             raise self.err(f"discount: expects one number, got {got!r}", key.line)
@@ -357,6 +390,8 @@ class _Parser:
 
     def parse_values(self, key: _Tok) -> None:
         vals = self.data(names=True)
+        if vals and vals[0].text in ("reward", "cost"):
+            self.surplus(vals, key)
         if len(vals) != 1 or vals[0].text not in ("reward", "cost"):
             got = " ".join(v.text for v in vals) or "nothing"
             raise self.err(f"values: expects 'reward' or 'cost', got {got!r}", key.line)
@@ -371,6 +406,8 @@ class _Parser:
         vals = self.data(names=True)
         if not vals:
             raise self.err(f"{what}: expects a count or a list of names, got nothing", key.line)
+        if _INT_RE.match(vals[0].text):
+            self.surplus(vals, key)
         if len(vals) == 1 and _INT_RE.match(vals[0].text):
             n = int(vals[0].text)
             if n <= 0:
@@ -436,6 +473,10 @@ class _Parser:
         vals = self.data(names=True)
         if not vals:
             raise self.err("start: expects a distribution, a state, or 'uniform'", key.line)
+        if mode == "vector" and len(vals) > 1 and not _is_number(vals[0].text) and (
+            vals[0].text == "uniform" or vals[1].line > vals[0].line
+        ):
+            self.surplus(vals, _Tok("start", key.line))
         b = np.zeros(S)
         if mode in ("include", "exclude"):
             idx = sorted({self._state_index(v) for v in vals})
@@ -869,7 +910,7 @@ def read_pomdp(path: str | os.PathLike, repair: bool = False) -> TabularPOMDP:
     PomdpFormatError
         (a ``ValueError``) naming the file, the line and what is wrong: unknown names, wrong
         counts of numbers, probabilities outside [0, 1], rows not summing to 1, a missing
-        preamble item, unexpected tokens.
+        preamble item, unknown keywords and stray words (named on their own line, quoted).
     """
     p = os.fspath(path)
     with open(p, encoding="utf-8", errors="replace") as fh:
