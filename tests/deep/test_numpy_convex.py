@@ -51,13 +51,14 @@ def test_numpy_convex_regulariser_equals_autograd(seed, method, weight):
                                             mean.detach().numpy(), eps, ibp_weight=weight,
                                             method=method, g_log_std=g_log_std)
     assert value == pytest.approx(float(reg.detach()), rel=1e-5)
-    ibp = float(sa_regularizer_convex(net, None, obs, eps, method="ibp", mean=mean.detach()))
+    ibp = float(sa_regularizer_convex(net, None, obs, eps, method="ibp",
+                                      mean=mean.detach()).detach())
     assert parts.ibp == pytest.approx(ibp, rel=1e-5)
     if method == "ibp" or weight == 1.0:
         assert np.isnan(parts.crown)
     else:
         crown = float(sa_regularizer_convex(net, None, obs, eps, method=method,
-                                            mean=mean.detach()))
+                                            mean=mean.detach()).detach())
         assert parts.crown == pytest.approx(crown, rel=1e-5)
         assert parts.crown < parts.ibp  # CROWN-IBP is the tighter bound here
     pairs = [(grads[0], d_mu), (by_id[id(net.log_std)], g_log_std)]
