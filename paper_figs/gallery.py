@@ -1,0 +1,146 @@
+"""The README gallery: per environment, PPO beside the most robust shipped agent under one attack.
+
+    python paper_figs/gallery.py              # paper_figs/gallery/*.gif and gallery.json
+    python paper_figs/gallery.py --overwrite
+
+Each GIF shows two episodes side by side from the same initial state (``reset(seed=0)``, the
+sweeps' first evaluation episode) under the same attack, each attack trained against its own
+victim: left the shipped PPO agent, right the environment's most robust shipped agent (the
+highest worst case in the robustness table of ``samdp/deep/pretrained/README.md``).
+
+- Walker2d: "optimal", HalfCheetah and Ant: PA-AD, the adversaries the benchmark sweeps trained
+  against these agents (their trial folders; for the two PPO agents whose strongest PA-AD trial
+  kept no weights, the ones ``paper_figs/figure2.py`` trained again from the trial's request);
+- Hopper (no sweep trained attacks against the two shipped Hopper agents): Robust Sarsa at its
+  default setting, trained here once per agent into ``gallery/adversaries/`` (about 2 min each).
+
+Hopper and Walker2d show the first 500 steps (every 10th, 12.5 frames a second: real time),
+HalfCheetah and Ant the first 200 (every 4th, 5 frames a second: real time). The frames give the step and the
+return so far; ``gallery.json`` records every episode's return, length and torso travel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import figure2
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "gallery"
+SEED = 0
+#: env -> (attack, steps, every, ((agent, sweep trial of its adversary or None), ...)): PPO first
+PAIRS = {"Hopper-v5": ("rs", 500, 10, (("hopper-ppo", None),
+                                         ("hopper-atla-ppo-lstm-sa", None))),
+         "Walker2d-v5": ("optimal", 500, 10, (("walker2d-ppo", "bcc1f44f4478747c"),
+                                                ("walker2d-sa-ppo", "9937ad7d11acab40"))),
+         "HalfCheetah-v5": ("paad", 200, 4, (("halfcheetah-ppo", "8a852bcb273ff7b1"),
+                                             ("halfcheetah-sa-ppo", "d22b15b8934ad223"))),
+         "Ant-v5": ("paad", 200, 4, (("ant-ppo", "55655b673e9f6537"),
+                                     ("ant-atla-ppo-lstm-sa", "84dd5024cb92ef49")))}
+#: Panel size and GIF palette: the tracked camera scrolls the checkerboard floor, which GIF
+#: compresses badly, so about 50 frames of 2 x 160x120 in 32 colours keep each GIF near 300 KB.
+WIDTH, HEIGHT, COLORS = 160, 120, 32
+
+
+def gif_name(env_id: str) -> str:
+    """``Hopper-v5`` -> ``hopper.gif``."""
+    return env_id.split("-")[0].lower() + ".gif"
+
+
+def attack_for(name: str, agent, attack: str, trial: str | None, records: dict, log=print):
+    """``(attack object, record)``: the sweep trial's adversary, or Robust Sarsa trained here."""
+    from samdp.deep.attack_run import build_attack
+    from samdp.deep.attacks import default_eps
+    from samdp.deep.render import load_trained_attack
+
+    if trial is None:
+        eps = default_eps(agent.meta["env_id"])
+        folder = OUT / "adversaries" / name
+        if sorted(folder.glob("rs_q*.pt")):
+            return (load_trained_attack(attack, agent, eps, folder, log=log),
+                    {"adversary": str(folder.relative_to(HERE.parent)), "eps": eps})
+        log(f"{name}: training {attack} (default settings) into {folder}")
+        return (build_attack(attack, agent, eps, seed=0, out_dir=folder, log=log),
+                {"adversary": str(folder.relative_to(HERE.parent)), "eps": eps})
+    from samdp.deep.policy import PRETRAINED_DIR
+
+    rec = records[trial]
+    source = json.loads((Path(PRETRAINED_DIR) / name / "source.json").read_text())
+    if rec["params"]["attack"] != attack or rec["params"]["agent"] != source["trial"]:
+        raise ValueError(f"trial {trial} is not {attack} on pretrained:{name}")
+    folder, again = figure2.adversary_dir(rec, f"pretrained:{name}", log)
+    p = rec["params"]
+    return (load_trained_attack(attack, agent, p["eps"], folder, seed=p["seed"], log=log),
+            {"adversary": str(folder.resolve().relative_to(HERE.parent)), "eps": p["eps"],
+             "trial": trial, "trained_again": again,
+             "sweep_mean": rec["result"]["attack"]["mean"]})
+
+
+def make_gif(env_id: str, records: dict, log=print) -> dict:
+    """Write ``gallery/<env>.gif`` and return its record."""
+    from samdp.deep.policy import load_agent
+    from samdp.deep.render import (
+        FrameRenderer,
+        annotate,
+        draw_frames,
+        render_fps,
+        run_episode,
+        side_by_side,
+        video_steps,
+        write_video,
+    )
+
+    attack, steps, every, agents = PAIRS[env_id]
+    t0 = time.perf_counter()
+    stacks, rec = [], {"attack": attack, "seed": SEED, "max_steps": steps, "every": every,
+                       "episodes": {}}
+    with FrameRenderer(env_id, WIDTH, HEIGHT, fast=True) as r:
+        for name, trial in agents:
+            agent = load_agent(f"pretrained:{name}")
+            att, info = attack_for(name, agent, attack, trial, records, log)
+            ep = run_episode(agent, att, SEED, max_steps=steps, label=name)
+            s = video_steps(ep.length, every)
+            draw_frames(ep, r, s)
+            stacks.append(annotate(ep, s, f"{name}, {attack}"))
+            rec["episodes"][name] = {"return": ep.total_return, "length": ep.length,
+                                     "terminated": ep.terminated,
+                                     "torso_travel_m": float(ep.x[-1] - ep.x[0]), **info}
+            log(f"{env_id} {name} under {attack}: {ep.total_return:.0f} in {ep.length} steps, "
+                f"torso {ep.x[-1] - ep.x[0]:+.1f} m")
+    path = write_video(side_by_side(*stacks), OUT / gif_name(env_id),
+                       render_fps(env_id) / every, COLORS)
+    rec.update(file=path.name, kib=round(path.stat().st_size / 1024),
+               seconds=round(time.perf_counter() - t0, 1))
+    return rec
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--env", action="append", choices=tuple(PAIRS))
+    ap.add_argument("--overwrite", action="store_true", help="replace existing GIFs")
+    args = ap.parse_args(argv)
+    from samdp.deep.render import check_gl
+    from samdp.deep.threads import set_threads
+
+    envs = args.env or list(PAIRS)
+    there = [gif_name(e) for e in envs if (OUT / gif_name(e)).exists()]
+    if there and not args.overwrite:
+        raise SystemExit(f"{', '.join(there)} exist in {OUT}: pass --overwrite")
+    check_gl()
+    set_threads(1)
+    OUT.mkdir(parents=True, exist_ok=True)
+    doc_path = OUT / "gallery.json"
+    doc = json.loads(doc_path.read_text()) if doc_path.exists() else {}
+    records = figure2.sweep_records()
+    for env_id in envs:
+        doc[env_id] = make_gif(env_id, records)
+        doc_path.write_text(json.dumps(doc, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
