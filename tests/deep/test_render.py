@@ -215,3 +215,26 @@ def test_video_steps():
     assert R.filmstrip_steps(1000, 6).tolist() == [0, 200, 400, 600, 800, 1000]
     with pytest.raises(ValueError):
         R.video_steps(5, 0)
+
+
+def test_figure2_draws_the_sweeps_strongest_trials():
+    # paper_figs/figure2.py: the strongest RS and learned trials on the shipped agents, and an
+    # adversary on disk for each (kept by the sweep, or trained again once and committed)
+    from conftest import load_script
+
+    fig2 = load_script("paper_figs/figure2.py", "figure2_under_test")
+    records = fig2.sweep_records()
+    for env in fig2.AGENTS:
+        trials = fig2.panel_trials(env, records)
+        agent_trial = trials["rs"]["params"]["agent"]
+        for k, names in (("rs", ("rs",)), ("learned", fig2.LEARNED)):
+            rec = trials[k]
+            means = [r["result"]["attack"]["mean"] for r in records.values()
+                     if r["params"].get("agent") == agent_trial and "result" in r
+                     and r["params"].get("attack") in names]
+            assert rec["result"]["attack"]["mean"] == min(means)
+            assert (fig2.kept_weights(rec) is not None
+                    or (fig2.ADVERSARIES / rec["id"] / "reproduced.json").exists()), rec["id"]
+        ov = fig2.trial_overrides(trials["rs"])
+        assert set(ov) == {"reg", "sarsa_eps"}
+        assert ov == {key: trials["rs"]["result"]["settings"][key] for key in ov}
