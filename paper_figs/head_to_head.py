@@ -21,6 +21,10 @@ and writes into ``paper_figs/published_agents/``:
 
 ``FILE_KEY`` is the file's path under ``released-agents/`` without ``.model``; ``METHOD`` a method
 of :mod:`samdp.deep.methods`.
+
+Run as a script, it follows the output rule: files re-rendered with the same bytes are left as
+they are; a file whose content would change is refused (nothing written) unless ``--overwrite``,
+which sets the old one aside as ``NAME.replaced-<time>``.
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ from samdp.deep.published import PUBLISHED_PREFIX, released_method  # noqa: E402
 from samdp.deep.table import Table, cell, to_markdown  # noqa: E402
 
 __all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "entry", "released_entries", "our_entries",
-           "published_numbers", "head_to_head", "env_table", "plot", "write_all", "main"]
+           "published_numbers", "head_to_head", "env_table", "plot", "write_all", "render",
+           "OUTPUTS", "main"]
 
 HERE = Path(__file__).resolve().parent
 FOLDER = HERE / "published_agents"
@@ -53,6 +58,8 @@ AUTHORS_ADVERSARY = "authors-optimal"
 #: where the published numbers of a released ATLA file are (its median agent's row)
 _ATLA_SOURCES = ("ATLA README", tables.PAPER_TABLE2)
 V2_MODEL = "v2model/"
+#: the files :func:`write_all` writes into its folder
+OUTPUTS = ("head_to_head.json", "head_to_head.md", "head_to_head.png")
 
 
 def entry(natural: dict[str, Any] | None, attacks: dict[str, dict[str, Any]],
@@ -232,17 +239,40 @@ def write_all(folder: str | Path = FOLDER) -> Path:
     return out
 
 
+def render(folder: str | Path, json_path: Path, md_path: Path, png_path: Path) -> dict[str, Any]:
+    """:func:`write_all`'s three files from the sources in ``folder``, written to the given
+    paths instead (the staging paths of the output rule in :func:`main`); returns the data."""
+    ours_setups, _ = tables.load_setups(tables.shipped_sweeps())
+    data = head_to_head(released_entries(Path(folder)), our_entries(ours_setups))
+    json_path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    md_path.write_text(
+        "\n\n".join(to_markdown(env_table(env, d)) for env, d in data.items()) + "\n")
+    plot(data, png_path)
+    return data
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    from samdp.cli import report_errors
+    from samdp.outputs import staged_files
+
+    ap = argparse.ArgumentParser(prog="python paper_figs/head_to_head.py",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--folder", type=Path, default=FOLDER,
                     help="the released agents' published results (default "
                          "paper_figs/published_agents)")
+    ap.add_argument("--overwrite", action="store_true", help=tables.OVERWRITE_HELP)
     args = ap.parse_args(argv)
-    out = write_all(args.folder)
-    print((out.parent / "head_to_head.md").read_text())
-    return 0
+
+    def body() -> int:
+        targets = [args.folder / n for n in OUTPUTS]
+        with staged_files(targets, overwrite=args.overwrite, same_bytes_ok=True) as staged:
+            render(args.folder, *(staged[t] for t in targets))
+        print((args.folder / "head_to_head.md").read_text())
+        return 0
+
+    return report_errors(ap.prog, body)
 
 
 if __name__ == "__main__":

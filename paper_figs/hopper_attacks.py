@@ -7,25 +7,34 @@ adversary's training steps, for each training seed of the state-space "optimal" 
 PA-AD (the ``*_history.json`` files their runs save): thin lines the victim's mean return on the
 adversary's training episodes (stochastic adversary), dots the held-out score of the mean
 adversary each time a snapshot was scored, dashed lines the final 50-episode results. The data
-behind the plot are written beside it as JSON (``runs/`` is not kept in git).
+behind the plot are written beside it as JSON (``runs/`` is not kept in git). Files re-rendered
+with the same bytes are left as they are; a file whose content would change is refused (nothing
+written) unless ``--overwrite``, which sets the old one aside as ``NAME.replaced-<time>``.
 
     python paper_figs/hopper_attacks.py [--suite runs/attacks_hopper_v4/suite.json] \\
-        [--curves runs/attacks_hopper_v5_optimal runs/attacks_hopper_v5_paad] [--out PATH]
+        [--curves runs/attacks_hopper_v5_optimal runs/attacks_hopper_v5_paad] [--out PATH] \\
+        [--overwrite]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 import matplotlib
 
+from samdp.cli import report_errors
 from samdp.deep.attacks import REGISTRY, attack_names
+from samdp.outputs import staged_files
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hopper_curves import OVERWRITE_HELP  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Bar labels, in the registry's column order.
@@ -75,19 +84,36 @@ def learning_curves(bench_dirs: list[Path]) -> dict:
     return out
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python paper_figs/hopper_attacks.py",
+                                description=__doc__.split("\n")[0])
     p.add_argument("--suite", default=str(ROOT / "runs/attacks_hopper_v4/suite.json"))
     p.add_argument("--curves", nargs="*", default=[str(ROOT / "runs/attacks_hopper_v5_optimal"),
                                                    str(ROOT / "runs/attacks_hopper_v5_paad")])
-    p.add_argument("--out", default=str(ROOT / "paper_figs/hopper_attacks"))
-    args = p.parse_args()
+    p.add_argument("--out", default=str(ROOT / "paper_figs/hopper_attacks"),
+                   help="the figure's path without its suffix (.json and .png are written)")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+    args = p.parse_args(argv)
+    return report_errors(p.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    targets = [out.with_suffix(".json"), out.with_suffix(".png")]
+    with staged_files(targets, overwrite=args.overwrite, same_bytes_ok=True) as staged:
+        _write(args, *(staged[t] for t in targets))
+    print(f"wrote {targets[1]} and .json")
+    return 0
+
+
+def _write(args: argparse.Namespace, json_path: Path, png_path: Path) -> None:
+    """The figure into ``png_path`` and its data into ``json_path``."""
     suite = json.loads(Path(args.suite).read_text())
     data = {"suite": str(args.suite), "bars": suite_bars(Path(args.suite)),
             "curves": learning_curves([Path(c) for c in args.curves]),
             "agent": str(suite.get("agent", "pretrained:hopper-ppo")).removeprefix("pretrained:"),
             "eps": next(iter(suite["attacks"].values()))["eps"] if suite["attacks"] else None}
-    Path(args.out).with_suffix(".json").write_text(json.dumps(data, indent=1))
+    json_path.write_text(json.dumps(data, indent=1))
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11.5, 4.4),
                                    gridspec_kw={"width_ratios": [1.0, 1.3]})
@@ -120,9 +146,9 @@ def main() -> None:
     ax1.set_title("learned attacks: victim return while the adversary trains")
     ax1.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    fig.savefig(Path(args.out).with_suffix(".png"), dpi=130)
-    print(f"wrote {Path(args.out).with_suffix('.png')} and .json")
+    fig.savefig(png_path, dpi=130)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -5,15 +5,18 @@ directory (``runs/<name>`` for seed 0, ``runs/<name>-s<k>`` for seed k) if prese
 gzipped copy shipped in ``samdp/deep/pretrained/<name>/log.csv.gz``, and writes
 ``paper_figs/hopper_ppo_curve.png`` (mean stochastic-policy training return over the last 100
 episodes against environment steps, the shipped seed drawn bold) plus the shipped agent's
-deterministic evaluation as a marker.
+deterministic evaluation as a marker. A PNG re-rendered with the same bytes is left as it is; one
+whose content would change is refused (nothing written) unless ``--overwrite``, which sets the
+old one aside as ``NAME.replaced-<time>``.
 
-    python paper_figs/hopper_curves.py [--runs runs]
+    python paper_figs/hopper_curves.py [--runs runs] [--out PATH] [--overwrite]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -21,10 +24,16 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from samdp.cli import report_errors  # noqa: E402
 from samdp.deep.training import read_run_log  # noqa: E402
+from samdp.outputs import staged_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = {"hopper-ppo": "PPO (MLP)", "hopper-ppo-lstm": "PPO (LSTM)"}
+#: the help of ``--overwrite`` of the hopper_* figure scripts (as ``tables.py``'s)
+OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
+                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
+                  "nothing is written. A file re-rendered with the same bytes is left as it is")
 
 
 def read_log(run: Path) -> tuple[list[float], list[float]]:
@@ -44,15 +53,30 @@ def run_dirs(runs: Path, name: str, needs: str = "log.csv") -> list[tuple[int, P
     return sorted(out)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python paper_figs/hopper_curves.py",
+                                description=__doc__.split("\n")[0])
     p.add_argument("--runs", default=str(ROOT / "runs"))
     p.add_argument("--out", default=str(ROOT / "paper_figs" / "hopper_ppo_curve.png"))
-    args = p.parse_args()
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+    args = p.parse_args(argv)
+
+    def body() -> int:
+        out = Path(args.out)
+        with staged_files([out], overwrite=args.overwrite, same_bytes_ok=True) as staged:
+            _plot(Path(args.runs), staged[out])
+        print(f"wrote {out}")
+        return 0
+
+    return report_errors(p.prog, body)
+
+
+def _plot(runs: Path, out: Path) -> None:
+    """The figure of every seed's learning curve into ``out``."""
     fig, ax = plt.subplots(figsize=(7.0, 4.4))
     for (name, label), color in zip(NAMES.items(), ("C0", "C1"), strict=True):
         shipped = ROOT / "samdp" / "deep" / "pretrained" / name
-        dirs = run_dirs(Path(args.runs), name)
+        dirs = run_dirs(runs, name)
         if not dirs and (shipped / "log.csv.gz").exists():
             dirs = [(int(json.loads((shipped / "config.json").read_text())["seed"]), shipped)]
         if not dirs:
@@ -81,9 +105,9 @@ def main() -> None:
     ax.legend(fontsize=6.5, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,7 +11,9 @@ lowest mean over every attack and setting), mean +- std over the evaluation epis
 named by ``--reference`` (in the same environment, no kappa) are drawn as horizontal lines of
 their best-attack return, as the paper compares with its ATLA agents. Writes the PNG, a
 ``.csv`` and a ``.md`` of the plotted numbers beside it, and prints the table; kappas without data
-are listed, never silently dropped.
+are listed, never silently dropped. Files re-rendered with the same bytes are left as they are; a
+file whose content would change is refused (nothing written) unless ``--overwrite``, which sets the
+old one aside as ``NAME.replaced-<time>``.
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tables import load_setups, method_label  # noqa: E402
+from tables import OVERWRITE_HELP, load_setups, method_label  # noqa: E402
+
+from samdp.cli import report_errors  # noqa: E402
+from samdp.outputs import staged_files  # noqa: E402
 
 __all__ = ["KappaPoint", "kappa_points", "plot", "main"]
 
@@ -106,7 +111,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reference", action="append", default=[],
                    help="method drawn as a horizontal line (repeatable)")
     p.add_argument("--out", default="paper_figs/out/kappa_sweep.png")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = p.parse_args(argv)
+    return report_errors(p.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     setups, notes = load_setups(args.sweeps)
     points, env = kappa_points(setups, args.env, args.method, args.param)
     for n in notes:
@@ -123,7 +133,18 @@ def main(argv: list[str] | None = None) -> int:
         refs += [(method_label(s), s["best_attack"]["mean"]) for s in r]
     toy = any(s.get("kind") == "toy" for s in setups)
     out = Path(args.out)
-    plot(points, refs, env, args.method, out, toy)
+    targets = [out, out.with_suffix(".md"), out.with_suffix(".csv")]
+    with staged_files(targets, overwrite=args.overwrite, same_bytes_ok=True) as staged:
+        md = _write(points, refs, env, args, toy, *(staged[t] for t in targets))
+    print(md)
+    print(f"wrote {out} (+ .csv, .md)", file=sys.stderr)
+    return 0
+
+
+def _write(points: list[KappaPoint], refs: list[tuple[str, float]], env: str,
+           args: argparse.Namespace, toy: bool, png: Path, md_path: Path, csv_path: Path) -> str:
+    """The PNG, the ``.md`` and the ``.csv`` of the plotted numbers; returns the markdown."""
+    plot(points, refs, env, args.method, png, toy)
     lines = [("TOY DATA (not results). " if toy else "") +
              f"{args.method} on {env}: median agent per {args.param}", "",
              f"| {args.param} | agents | natural | strongest attack | attack |",
@@ -135,17 +156,15 @@ def main(argv: list[str] | None = None) -> int:
     if miss:
         lines += ["", "Missing data:", *miss]
     md = "\n".join(lines) + "\n"
-    out.with_suffix(".md").write_text(md)
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
+    md_path.write_text(md)
+    with open(csv_path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow([args.param, "agents", "natural_mean", "natural_std", "worst_mean",
                     "worst_std", "worst_attack"])
         for q in points:
             w.writerow([q.kappa, q.agents, *(q.natural or ("", "")), *(q.worst or ("", "")),
                         q.worst_attack or ""])
-    print(md)
-    print(f"wrote {out} (+ .csv, .md)", file=sys.stderr)
-    return 0
+    return md
 
 
 if __name__ == "__main__":

@@ -34,13 +34,21 @@ Writes ``table1.md``, ``table1.tex``, ``table2.md``, ``table2.tex``, ``times.md`
 (and ``published.md``) into ``--out-dir`` and prints the markdown. With the shipped sweeps, the
 head-to-head tables of the authors' released agents beside ours follow
 (``paper_figs/head_to_head.py``, into ``paper_figs/published_agents/``).
+
+No result is overwritten: re-rendering a file with the same bytes leaves it as it is (running this
+twice changes nothing), a file whose content would change is refused, with nothing written,
+unless ``--overwrite``, which sets the old one aside as ``NAME.replaced-<time>``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -52,11 +60,13 @@ from samdp.deep.sweep.runner import read_results
 from samdp.deep.table import Table, to_latex, to_markdown
 from samdp.deep.table import cell as _cell
 from samdp.deep.training import logged_training_time
+from samdp.outputs import staged_files
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
            "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table",
-           "attack_runs", "table_runs", "most_robust_returns", "shipped_training_times"]
+           "attack_runs", "table_runs", "most_robust_returns", "shipped_training_times",
+           "table_files", "staged_outputs", "OVERWRITE_HELP"]
 
 HERE = Path(__file__).resolve().parent
 #: Published numbers of the paper and later baselines (gym -v2, MuJoCo 1.5).
@@ -551,6 +561,38 @@ def comparison_table(setups: list[dict[str, Any]], path: str | Path = PUBLISHED)
     return Table(header, tuple(rows), caption, (), "tab:against_published")
 
 
+def table_files(published: bool = True) -> tuple[str, ...]:
+    """The names of the files :func:`write_tables` writes."""
+    names = ("table1.md", "table1.tex", "table2.md", "table2.tex", "times.md", "runs.md")
+    return (*names, "published.md") if published else names
+
+
+#: the help of the figure scripts' ``--overwrite``
+OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
+                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
+                  "nothing is written. A file re-rendered with the same bytes is left as it is")
+
+
+@contextmanager
+def staged_outputs(folder: str | Path, names: Sequence[str], *, overwrite: bool = False,
+                   also: Sequence[Path] = ()) -> Iterator[tuple[Path, dict[Path, Path]]]:
+    """The output rule for a script whose library writer puts the files ``names`` into one
+    folder (:func:`write_tables`, ``worst_case.write_figure``): yields a scratch folder to give
+    the writer and the staging paths of ``also`` (more files, written by the body itself); when
+    the body returns, each file is put in place by :func:`samdp.outputs.staged_files` with
+    identical bytes allowed (a file that would change is refused, nothing moved, unless
+    ``overwrite``, which sets the old one aside). When the body raises, nothing is moved."""
+    folder = Path(folder)
+    targets = [folder / n for n in names]
+    with staged_files([*targets, *also], overwrite=overwrite, same_bytes_ok=True) as staged:
+        with tempfile.TemporaryDirectory(prefix=".scratch-", dir=folder) as d:
+            yield Path(d), {p: staged[p] for p in also}
+            for t in targets:
+                f = Path(d) / t.name
+                if f.exists():
+                    shutil.move(f, staged[t])
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python paper_figs/tables.py", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -560,24 +602,39 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--methods", help="comma-separated methods to include (default: all)")
     p.add_argument("--no-published", action="store_true",
                    help="leave out the block of published numbers")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = p.parse_args(argv)
+    from samdp.cli import report_errors
+
+    return report_errors(p.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     methods = args.methods.split(",") if args.methods else None
-    try:
-        md = write_tables(args.sweeps or shipped_sweeps(), args.out_dir, methods,
-                          published=not args.no_published)
+    hh = None
+    if not args.sweeps and not args.no_published:
+        import head_to_head  # the released agents beside ours (reads this module's tables)
+
+        if any(head_to_head.FOLDER.glob("*/summary.json")):
+            hh = head_to_head
+    also = [hh.FOLDER / n for n in hh.OUTPUTS] if hh is not None else []
+    out_dir = Path(args.out_dir)
+    try:  # one commit for the tables and the head-to-head: all of them or nothing
+        with staged_outputs(out_dir, table_files(not args.no_published), also=also,
+                            overwrite=args.overwrite) as (scratch, staged):
+            md = write_tables(args.sweeps or shipped_sweeps(), scratch, methods,
+                              published=not args.no_published)
+            if hh is not None:
+                hh.render(hh.FOLDER, *(staged[p] for p in also))
+                hh_md = staged[hh.FOLDER / "head_to_head.md"].read_text()
     except NoData as e:
         print(f"no data: {e}", file=sys.stderr)
         return 1
     print(md)
     print(f"wrote the tables into {args.out_dir}", file=sys.stderr)
-    if not args.sweeps and not args.no_published:
-        import head_to_head  # the released agents beside ours (reads this module's tables)
-
-        if any(head_to_head.FOLDER.glob("*/summary.json")):
-            out = head_to_head.write_all()
-            print("\n## The authors' released agents beside ours\n\n"
-                  + (out.parent / "head_to_head.md").read_text())
-            print(f"wrote {out.parent / 'head_to_head.md'}", file=sys.stderr)
+    if hh is not None:
+        print("\n## The authors' released agents beside ours\n\n" + hh_md)
+        print(f"wrote {hh.FOLDER / 'head_to_head.md'}", file=sys.stderr)
     return 0
 
 

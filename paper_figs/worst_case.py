@@ -8,7 +8,9 @@ return under the strongest attack of the whole suite (mean +- std over the evalu
 the attack named under the bar), as in Table 2 of ``paper_figs/tables.py``. Black marks are the
 published worst cases of the same method (``paper_figs/published.json``: gym ``-v2`` on MuJoCo 1.5,
 each source with its own, often weaker, attack suite: anchors, not the same measurement). Writes
-the PNG and a JSON of the plotted numbers beside it.
+the PNG and a JSON of the plotted numbers beside it: files re-rendered with the same bytes are left
+as they are, a file whose content would change is refused (nothing written) unless
+``--overwrite``, which sets the old one aside as ``NAME.replaced-<time>``.
 """
 
 from __future__ import annotations
@@ -128,14 +130,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("sweeps", nargs="*", help="sweep output directories (with summary.json); "
                    "default: the sweeps shipped in paper_figs/")
     p.add_argument("--out", default=str(tables.HERE / "worst_case.png"), help="the PNG to write")
+    p.add_argument("--overwrite", action="store_true", help=tables.OVERWRITE_HELP)
     args = p.parse_args(argv)
+    from samdp.cli import report_errors
+
+    return report_errors(p.prog, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    from samdp.outputs import OutputExistsError
+
+    png = Path(args.out)
     try:
-        png = write_figure(args.sweeps or tables.shipped_sweeps(), args.out)
+        with tables.staged_outputs(png.parent, [png.name, png.with_suffix(".json").name],
+                                   overwrite=args.overwrite) as (scratch, _):
+            write_figure(args.sweeps or tables.shipped_sweeps(), scratch / png.name)
+    except OutputExistsError:
+        raise
     except ValueError as e:
         print(f"no data: {e}", file=sys.stderr)
         return 1
     print(f"wrote {png} and {png.with_suffix('.json')}", file=sys.stderr)
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())
