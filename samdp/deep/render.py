@@ -20,8 +20,9 @@ same agent, attack and seed give the same returns here and in every command of t
 simulation runs without rendering and records the MuJoCo state (``qpos``, ``qvel``) of every
 step; one offscreen renderer (one GL context, one model) then draws the states a video or a
 filmstrip shows, so rendering never changes an episode and costs one frame each. ``fast``
-(``--fast``) turns off shadows and floor reflections, about 6x cheaper with Mesa's software
-renderer.
+(``--fast``) turns off shadows and floor reflections, 4-6x cheaper with Mesa's software
+renderer. The camera follows the torso (Gymnasium's -v5 view is a free camera that stays at the
+start) and the checkerboard floor moves with it, so a running agent stays on the floor in view.
 
 Rendering uses MuJoCo's offscreen OpenGL: ``MUJOCO_GL=egl`` unless set otherwise (Mesa's software
 EGL works on machines without a GPU). :class:`RenderUnavailable` names what to install or set when
@@ -405,7 +406,7 @@ class FrameRenderer:
     renderer of the same size (:data:`_SCENES`); :meth:`close` (or leaving a ``with`` block)
     only gives it up.
 
-    ``fast`` turns off shadows and reflections (about 6x cheaper with a software renderer).
+    ``fast`` turns off shadows and reflections (4-6x cheaper with a software renderer).
     ``track`` (default) makes the environment's free camera follow the torso: Gymnasium's -v5
     view is a free camera that stays where the episode started (its ``trackbodyid`` applies to a
     tracking camera only), so a running agent leaves the frame; tracked, at the environment's
@@ -946,7 +947,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the GIF's size relative to the video's (default 1)")
     p.add_argument("--gif-colors", type=int, default=64, help="GIF palette size (default 64)")
     p.add_argument("--fast", action="store_true",
-                   help="no shadows or reflections: about 6x faster with a software renderer")
+                   help="no shadows or reflections: 4-6x faster with a software renderer")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--threads", type=int, default=1, help="torch / BLAS threads (default 1)")
     args = p.parse_args(argv)
