@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 iio = pytest.importorskip("imageio.v3")
@@ -220,8 +221,6 @@ def test_video_steps():
 def test_figure2_draws_the_sweeps_strongest_trials():
     # paper_figs/figure2.py: the strongest RS and learned trials on the shipped agents, and an
     # adversary on disk for each (kept by the sweep, or trained again once and committed)
-    from conftest import load_script
-
     fig2 = load_script("paper_figs/figure2.py", "figure2_under_test")
     records = fig2.sweep_records()
     for env in fig2.AGENTS:

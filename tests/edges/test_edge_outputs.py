@@ -9,7 +9,7 @@ import json
 import shutil
 
 import pytest
-from conftest import TINY, needs_deep, refused, tree_hashes
+from conftest import TINY, needs_deep, refused, run_main, tree_hashes
 
 pytestmark = needs_deep
 
@@ -56,8 +56,6 @@ def test_train_overwrite_sets_the_old_run_aside(run_copy, tmp_path, capsys):
 
 
 def test_evaluate_without_out_writes_nothing_into_the_agents_folder(run_copy, capsys):
-    from conftest import run_main
-
     _, _, evaluate = _mains()
     (run_copy / "eval.json").write_text('{"mean": 1.0, "episodes": 50}\n')
     before = tree_hashes(run_copy)
@@ -68,8 +66,6 @@ def test_evaluate_without_out_writes_nothing_into_the_agents_folder(run_copy, ca
 
 
 def test_evaluate_without_out_on_a_shipped_agent_leaves_its_eval_json(capsys):
-    from conftest import run_main
-
     from samdp.deep.policy import PRETRAINED_DIR
 
     _, _, evaluate = _mains()
