@@ -288,7 +288,11 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         """``s_hat = s + eps * hardtanh(a)``, through the one projection (and the environment's
         ``project_observation``, where it has one)."""
         x_hat = x + self.eps * np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip, without dispatch
-        x_hat = project_linf(x_hat.astype(np.float32), x, self.eps)
+        if x.dtype == np.float32:  # project_linf's clamp, without its checks (eps checked once)
+            e = np.float32(self.eps)
+            x_hat = np.minimum(np.maximum(x_hat.astype(np.float32), x - e), x + e)
+        else:
+            x_hat = project_linf(x_hat.astype(np.float32), x, self.eps)
         if self._project is not None:
             x_hat = np.asarray(self._project(x_hat, x, self._normalize_frozen), np.float32)
         return x_hat

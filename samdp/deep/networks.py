@@ -279,9 +279,12 @@ def _cell_step(w_x: np.ndarray, b_x: np.ndarray, whh: np.ndarray, H: int):
 
     def step(x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.tanh(np.asarray(x, dtype=np.float32) @ w_x + b_x + h @ whh)
-        i, fg, o = ((s + 1.0) * 0.5 for s in (t[:, :H], t[:, H:2 * H], t[:, 3 * H:]))
-        c = fg * c + i * t[:, 2 * H:3 * H]
-        return o * np.tanh(c), c
+        # (t + 1) / 2 on all gates in two array calls (the cell gate's part is unused): the same
+        # elementwise operations on the same values as one slice at a time
+        s = t + np.float32(1.0)
+        s *= np.float32(0.5)
+        c = s[:, H:2 * H] * c + s[:, :H] * t[:, 2 * H:3 * H]
+        return s[:, 3 * H:] * np.tanh(c), c
 
     return step
 

@@ -27,6 +27,11 @@ def _clip(x: np.ndarray, c: float) -> np.ndarray:
     return np.minimum(np.maximum(x, -c), c)
 
 
+#: largest ``eps`` for which ``float32(x / (1 + eps)) == x`` for every float32 ``x`` (half an
+#: ulp is at least ``2**-25`` of ``|x|``): :class:`ObsNormalizer` with no statistics is the clip
+_IDENTITY_EPS = 2.0**-26
+
+
 def _welford(mean: Any, var: Any, n: int, x: Any) -> tuple[Any, Any]:
     """Mean and population variance after adding ``x`` as the ``n``-th sample (``n >= 2``):
     one Welford step, the same operations on Python floats and on numpy arrays."""
@@ -146,6 +151,12 @@ class ObsNormalizer:
 
     def __call__(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
         """Normalise ``obs`` of shape ``(..., obs_dim)``; returns float32 of the same shape."""
+        if (self.frozen and self.rms.count == 0 and type(obs) is np.ndarray
+                and obs.dtype == np.float32 and self.eps <= _IDENTITY_EPS
+                and obs.shape[-1] == self.obs_dim and not self.rms.mean.any()):
+            # frozen at no statistics (mean 0, std 1): the float64 division by 1 + eps rounds
+            # back to every float32 input, so the result is the clip alone (same values)
+            return _clip(obs, np.float32(self.clip)).astype(np.float32)
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape[-1] != self.obs_dim:
             raise ValueError(f"observation has last dimension {obs.shape[-1]}, "

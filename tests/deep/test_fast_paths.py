@@ -367,6 +367,31 @@ def test_lstm_snapshot_equals_reference_cell_bit_for_bit():
         assert np.abs(m1).max() > 0.1 and np.abs(c).max() > 0.5  # gates far from their middle
 
 
+def test_frozen_normaliser_without_statistics_is_its_clip_bit_for_bit():
+    """A frozen observation normaliser with no statistics (ATLA's adversary) on float32 input:
+    the clip alone, against the float64 formula, over a sweep of float32 bit patterns (NaN stays
+    NaN, whatever its payload); float64 input, statistics, or not frozen take the formula."""
+    from samdp.deep.normalize import ObsNormalizer
+
+    norm = ObsNormalizer(7)
+    norm.frozen = True
+    bits = np.arange(0, 2**32, 4099, dtype=np.uint64).astype(np.uint32)
+    x = bits[: len(bits) // 7 * 7].view(np.float32).reshape(-1, 7)
+    x = np.concatenate([x, np.float32([[10, -10, 0, -0.0, 1e-45, 9.999999, 10.000001]])])
+    with np.errstate(invalid="ignore", over="ignore"):
+        want = np.minimum(np.maximum(x.astype(np.float64) / (1.0 + 1e-8), -10), 10)
+        want = want.astype(np.float32)
+    got = norm(x)
+    assert got.dtype == np.float32 and got is not x
+    nan = np.isnan(want)
+    assert np.array_equal(np.isnan(got), nan)
+    np.testing.assert_array_equal(got.view(np.uint32)[~nan], want.view(np.uint32)[~nan])
+    x64 = np.float64([[1 + 2**-40] * 7])  # not a float32: the formula, which rounds it away
+    assert norm(x64)[0, 0] == np.float32(x64[0, 0] / (1 + 1e-8))
+    norm.rms.update(np.ones((2, 7)) * [[1.0], [3.0]])
+    np.testing.assert_array_equal(norm(np.float32([[2.0] * 7])), np.zeros((1, 7), np.float32))
+
+
 def test_reward_scaler_one_env_float_path_equals_array_path_bit_for_bit():
     """One environment: Python-float reward scaling against the array formula (running return,
     RunningMeanStd's Welford step and std, clip, reset at episode ends), bit for bit."""

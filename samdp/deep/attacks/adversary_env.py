@@ -229,7 +229,8 @@ class AdversaryEnv(gym.Env):
     def perturbed(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``s_hat`` for clean ``s`` ``(D,)`` and adversary action ``a`` (inside the ball, then
         through the environment's ``project_observation`` where it has one)."""
-        a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0)  # hardtanh
+        a = np.asarray(a, dtype=np.float32)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # hardtanh (np.clip, without its dispatch)
         if self.mode == "state":
             x = s + self.eps * a
         elif self._np_mean is not None:
