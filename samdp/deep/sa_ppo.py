@@ -71,7 +71,7 @@ def resolve_eps(eps: float, env_id: str) -> float:
 def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
                         mean: torch.Tensor, mask: torch.Tensor, eps: float, *, steps: int,
                         generator: torch.Generator | None = None,
-                        detach_std: bool = False) -> torch.Tensor:
+                        detach_std: bool = False, reuse_forward: bool = False) -> torch.Tensor:
     """SA regulariser of an LSTM policy on padded BPTT chunks, over their real steps only.
 
     ``E_s[max_{s' in ball} sum(((mu(s') - mu(s)) / sigma)^2)]`` with the expectation over the
@@ -106,6 +106,9 @@ def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
         ``(chunk, step)`` order -- independent of the padding and of the grouping.
     detach_std : bool
         Stop the gradient through ``log_std``.
+    reuse_forward : bool
+        ``reuse_forward`` of :func:`samdp.deep.sa_reg.sa_regularizer_sgld` (the same value and
+        gradient, one LSTM pass fewer when the last SGLD iterate wins on every chunk).
 
     Returns
     -------
@@ -124,7 +127,7 @@ def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
 
     return sa_regularizer_sgld(mean_fn, net.log_std, x, eps, steps=steps, generator=generator,
                                best_per="sequence", mean=mean, detach_center=True,
-                               detach_std=detach_std, mask=mask)
+                               detach_std=detach_std, mask=mask, reuse_forward=reuse_forward)
 
 
 @dataclass(frozen=True)
@@ -239,6 +242,10 @@ class SARegularizerMixin:
     #: :mod:`samdp.deep.numpy_sa`, IBP / CROWN-IBP by :mod:`samdp.deep.numpy_convex`); False:
     #: through torch autograd inside the numpy step (the reference it is tested against)
     numpy_regularizer = True
+    #: True (default): the LSTM regulariser takes ``mu(s')`` with its graph from SGLD's last
+    #: forward where the last iterate is the maximiser of every chunk (one LSTM pass fewer, the
+    #: same values); False: a forward of its own at the maximiser (the reference path)
+    sgld_reuse_forward = True
 
     def _sa_setup(self) -> None:
         self._sa_gen = torch.Generator().manual_seed(int(self.config.seed) + 4_242)
@@ -306,7 +313,8 @@ class SARegularizerMixin:
         eps = self.sa_schedule().eps if eps is None else eps
         return sa_regularizer_lstm(self.policy_net, x, state, mean, mask, eps,
                                    steps=cfg.sa_sgld_steps, generator=self._sa_gen,
-                                   detach_std=cfg.sa_detach_std)
+                                   detach_std=cfg.sa_detach_std,
+                                   reuse_forward=self.sgld_reuse_forward)
 
     # -- PPOTrainer hooks ---------------------------------------------------------------------
     def extra_policy_loss(self, obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor | None:

@@ -178,10 +178,15 @@ class SGLDResult:
         Perturbed observations (detached), inside the ball.
     value : Tensor, shape (...)
         Objective ``sum(((mu(obs_adv) - mu(obs)) / sigma)^2)`` at ``obs_adv`` (detached).
+    output : Tensor or None
+        With ``output_graph``: ``mu(obs_adv)`` with its graph to the network's parameters, when
+        ``obs_adv`` is the last iterate everywhere (else None: the best iterate is an earlier one
+        somewhere, whose forward was not kept).
     """
 
     obs_adv: Tensor
     value: Tensor
+    output: Tensor | None = None
 
 
 def _mean_fn(mean_net: MeanNet) -> Callable[[Tensor], Tensor]:
@@ -232,7 +237,8 @@ def sgld_max_deviation(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Tens
                        generator: torch.Generator | None = None, keep_best: bool = True,
                        init: Literal["small", "uniform"] = "small",
                        best_per: Literal["element", "sequence"] = "element",
-                       mean: Tensor | None = None, mask: Tensor | None = None) -> SGLDResult:
+                       mean: Tensor | None = None, mask: Tensor | None = None,
+                       output_graph: bool = False) -> SGLDResult:
     """Approximate ``argmax_{s' in ball} sum(((mu(s') - mu(s)) / sigma)^2)`` by SGLD.
 
     From a random start (``init="small"``: ``s + U[-step_size, step_size]``, near the reference's
@@ -287,6 +293,11 @@ def sgld_max_deviation(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Tens
         keep radius 0 (not perturbed), and the objective -- the keep-best score, the sum whose
         gradient the signed steps follow, and the returned value (0 there) -- counts real
         observations only. ``mean_net``'s outputs on masked-out slots are never read.
+    output_graph : bool
+        Evaluate the objective at the last iterate with gradients enabled and return that
+        forward's output (:attr:`SGLDResult.output`) when the last iterate is the result
+        everywhere, so that a caller differentiating ``mu`` at the result can reuse it instead of
+        running the network again. The same values either way.
 
     Returns
     -------
@@ -354,11 +365,24 @@ def sgld_max_deviation(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Tens
             n_i = torch.sqrt(2 * step * noise) / (i + 2)
             xi = draw(torch.randn)
             x_adv = project_linf(x_req.detach() + torch.sign(g + n_i * xi) * step, x, e)
-    with torch.no_grad():
-        v = objective(x_adv)
+    out_last = None
+    if output_graph:  # the last forward, kept for the caller's gradient (same values)
+        with torch.enable_grad():
+            out_last = f(x_adv)
+        with torch.no_grad():
+            v = deviation(out_last.detach(), mu0, sigma)
+            if real is not None:
+                v = torch.where(real, v, torch.zeros_like(v))
+    else:
+        with torch.no_grad():
+            v = objective(x_adv)
     if best_v is None or not keep_best:
-        return SGLDResult(x_adv, v)
-    return SGLDResult(*_keep_better(best_x, best_v, x_adv, v, per_seq))
+        return SGLDResult(x_adv, v, out_last)
+    better = _better(best_v, v, per_seq)
+    if out_last is not None and not bool(better.all()):
+        out_last = None  # an earlier iterate wins somewhere: its forward was not kept
+    return SGLDResult(torch.where(better.unsqueeze(-1), x_adv, best_x),
+                      torch.where(better, v, best_v), out_last)
 
 
 def _check_mask(mask: Tensor | None, x: Tensor) -> Tensor | None:
@@ -374,16 +398,21 @@ def _check_mask(mask: Tensor | None, x: Tensor) -> Tensor | None:
     return mask
 
 
-def _keep_better(best_x: Tensor, best_v: Tensor, x: Tensor, v: Tensor,
-                 per_sequence: bool) -> tuple[Tensor, Tensor]:
-    """Elementwise (or, per_sequence, per leading index on the summed value) best iterate."""
+def _better(best_v: Tensor, v: Tensor, per_sequence: bool) -> Tensor:
+    """Where the new values ``v`` beat ``best_v``: elementwise, or (per_sequence) per leading
+    index on the summed value, expanded to ``v``'s shape."""
     if per_sequence and v.dim() > 1:
         score_new = v.reshape(v.shape[0], -1).sum(1)
         score_old = best_v.reshape(v.shape[0], -1).sum(1)
         better = (score_new > score_old).reshape((-1,) + (1,) * (v.dim() - 1))
-        better = better.expand_as(v)
-    else:
-        better = v > best_v
+        return better.expand_as(v)
+    return v > best_v
+
+
+def _keep_better(best_x: Tensor, best_v: Tensor, x: Tensor, v: Tensor,
+                 per_sequence: bool) -> tuple[Tensor, Tensor]:
+    """Elementwise (or, per_sequence, per leading index on the summed value) best iterate."""
+    better = _better(best_v, v, per_sequence)
     return torch.where(better.unsqueeze(-1), x, best_x), torch.where(better, v, best_v)
 
 
@@ -395,7 +424,7 @@ def sa_regularizer_sgld(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Ten
                         best_per: Literal["element", "sequence"] = "element",
                         mean: Tensor | None = None, detach_center: bool = False,
                         detach_std: bool = False, reduction: Reduction = "mean",
-                        mask: Tensor | None = None) -> Tensor:
+                        mask: Tensor | None = None, reuse_forward: bool = False) -> Tensor:
     """SA regulariser with the inner max approximated by SGLD (a lower estimate of the max).
 
     The perturbed observations come from :func:`sgld_max_deviation` (no gradient through the
@@ -416,6 +445,10 @@ def sa_regularizer_sgld(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Ten
     mask : Tensor of bool, optional
         The real observations, as in :func:`sgld_max_deviation` (padding is not a state: it is
         neither perturbed nor counted).
+    reuse_forward : bool
+        Take ``mu(s')`` with its graph from the search's last forward where the last iterate is
+        the maximiser everywhere (``output_graph`` of :func:`sgld_max_deviation`), instead of a
+        forward of its own: one network pass fewer, the same values and gradients.
 
     Returns
     -------
@@ -426,11 +459,12 @@ def sa_regularizer_sgld(mean_net: MeanNet, log_std: Tensor | None, obs_norm: Ten
     mu = f(obs_norm) if mean is None else mean
     res = sgld_max_deviation(mean_net, log_std, obs_norm, eps, steps, step_size, noise,
                              generator=generator, keep_best=keep_best, init=init,
-                             best_per=best_per, mean=mu.detach(), mask=mask)
+                             best_per=best_per, mean=mu.detach(), mask=mask,
+                             output_graph=reuse_forward)
     if detach_center:
         mu = mu.detach()
     sigma = _sigma(mean_net, log_std, detach_std)
-    out = f(res.obs_adv)
+    out = f(res.obs_adv) if res.output is None else res.output
     if mask is None:
         return _reduce(deviation(out, mu, sigma), reduction)
     v = deviation(out[mask], mu[mask], sigma)  # real observations only, (R,)

@@ -157,12 +157,59 @@ def test_mask_validation():
         sa_regularizer_lstm(net, x, st, mean, torch.zeros_like(mask), 0.1, steps=1)
 
 
-def _atla_run(seed: int):
+@pytest.mark.parametrize("seed,eps", [(s, e) for s in range(4) for e in (0.2, 10.0)])
+def test_reused_last_forward_gives_the_same_value_and_gradient(seed, eps):
+    """``reuse_forward``: the value and gradient of a forward of its own at the maximiser, whether
+    the last SGLD iterate wins on every chunk (its forward reused) or not (one of its own; a
+    radius of 10 overshoots on some chunk). Torch's LSTM kernels with and without gradient
+    round differently, so the agreement is to float32 rounding."""
+    net, x, st, mean, mask, _ = random_problem(seed, dtype=torch.float32)
+    outs = []
+    for reuse in (False, True):
+        net.zero_grad()
+        reg = sa_regularizer_lstm(net, x, st, mean.detach(), mask, eps, steps=2,
+                                  generator=torch.Generator().manual_seed(seed),
+                                  reuse_forward=reuse)
+        reg.backward()
+        outs.append([reg.detach()] + [p.grad.clone() for p in net.parameters()])
+    for a, b in zip(*outs, strict=True):
+        assert torch.allclose(a, b, rtol=1e-5, atol=1e-7)
+
+
+def test_sgld_output_graph_only_when_the_last_iterate_wins_everywhere():
+    """:attr:`SGLDResult.output` is the forward at the result where the last iterate is the
+    maximiser of every sequence, else None (radius 10: an overshoot on some sequence); the
+    search is the same (float32 rounding of the LSTM kernels with and without gradient apart)."""
+    from samdp.deep.sa_reg import sgld_max_deviation
+
+    seen = set()
+    for seed in range(12):
+        net, x, st, mean, mask, _ = random_problem(seed, dtype=torch.float32)
+
+        def f(o, net=net, st=st):
+            return net(o, st)[0]
+
+        res = sgld_max_deviation(f, net.log_std, x, 10.0, steps=2, best_per="sequence",
+                                 mask=mask, generator=torch.Generator().manual_seed(seed),
+                                 output_graph=True)
+        ref = sgld_max_deviation(f, net.log_std, x, 10.0, steps=2, best_per="sequence",
+                                 mask=mask, generator=torch.Generator().manual_seed(seed))
+        assert torch.equal(res.obs_adv, ref.obs_adv)
+        assert torch.allclose(res.value, ref.value, rtol=1e-5, atol=1e-6)
+        seen.add(res.output is not None)
+        if res.output is not None:
+            assert res.output.requires_grad
+            assert torch.allclose(res.output.detach()[mask], f(res.obs_adv).detach()[mask])
+    assert seen == {True, False}  # both cases met
+
+
+def _atla_run(seed: int, reuse: bool = True):
     cfg = ATLAConfig(env_id="Pendulum-v1", network="lstm", kappa=0.3, sa_sgld_steps=2, eps=0.1,
                      hidden=(16,), bptt_len=16, max_episode_steps=25, num_steps=64,
                      num_minibatches=1, epochs=2, total_steps=3 * 64, seed=seed,
                      tensorboard=False, checkpoint_every=0)
     tr = ATLATrainer(cfg)
+    tr.sgld_reuse_forward = reuse
     regs = [tr.iterate()["sa_reg"] for _ in range(cfg.num_iterations)]
     out = [torch.cat([p.detach().flatten() for p in net.parameters()])
            for net in (tr.policy_net, tr.value_net, tr.adv.policy_net)]
@@ -181,3 +228,14 @@ def test_seeded_atla_lstm_sa_training_is_deterministic():
         assert torch.equal(p, q)
     c, _ = _atla_run(1)
     assert not torch.equal(a[0], c[0])
+
+
+def test_reused_forward_training_matches_the_reference_path():
+    """The trainer's default (SGLD's last forward reused) against ``sgld_reuse_forward = False``
+    (a forward of its own): the same regulariser values and parameters, to float rounding."""
+    (a, ra), (b, rb) = _atla_run(0), _atla_run(0, reuse=False)
+    assert math.isnan(ra[0]) and math.isnan(rb[0])
+    assert ra[1:] == pytest.approx(rb[1:], rel=1e-5)
+    for p, q in zip(a[:-1], b[:-1], strict=True):
+        assert torch.allclose(p, q, rtol=1e-4, atol=1e-6)
+    assert torch.equal(a[-1], b[-1])  # the same draws
