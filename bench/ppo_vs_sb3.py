@@ -11,7 +11,9 @@ about the full run's; its first iteration, at radius 0, has no regulariser, 1 of
 against 1 of 976 in a 2M-step run); ATLA's time includes its adversary's training.
 ``sa-ppo-torch-reg`` is SA-PPO with its convex regulariser through torch autograd inside the numpy
 PPO step (the path before the numpy regulariser, :mod:`samdp.deep.numpy_convex`), and
-``wocar-ppo-torch-critic`` WocaR-PPO with its critic's TD steps in torch (before the numpy ones).
+``wocar-ppo-torch-critic`` WocaR-PPO with its critic's TD steps in torch (before the numpy ones),
+``atla-ppo-lstm-sa-own-forward`` ATLA-PPO-LSTM+SA whose regulariser runs its own LSTM forward at
+the SGLD maximiser (the reference path) instead of reusing the search's last forward.
 Each line is reported as CPU time per agent step and as a multiple of samdp PPO's, both measured
 in the same run (the ratio of the medians over rounds, and each round's ratio); ``--interleave``
 trains the method lines side by side, one iteration of each in turn. Also prints raw environment
@@ -51,17 +53,20 @@ from typing import Any
 import numpy as np
 
 LINES = ("ppo", "ppo-lstm", "sa-ppo", "sa-ppo-torch-reg", "wocar-ppo", "wocar-ppo-torch-critic",
-         "atla-ppo-lstm-sa", "sb3")
+         "atla-ppo-lstm-sa", "atla-ppo-lstm-sa-own-forward", "sb3")
 #: lines that run a samdp method with its Hopper preset: line -> (registry name, trainer
 #: attributes); ``sa-ppo-torch-reg`` computes the convex regulariser through torch autograd
 #: inside the numpy PPO step, the path before :mod:`samdp.deep.numpy_convex`;
-#: ``wocar-ppo-torch-critic`` takes the critic's TD steps in torch, the path before the numpy ones
+#: ``wocar-ppo-torch-critic`` takes the critic's TD steps in torch, the path before the numpy ones;
+#: ``atla-ppo-lstm-sa-own-forward`` runs the LSTM regulariser's forward at the SGLD maximiser
+#: itself instead of reusing the search's last one
 METHOD_LINES: dict[str, tuple[str, dict[str, object]]] = {
     "ppo": ("ppo", {}), "ppo-lstm": ("ppo-lstm", {}), "sa-ppo": ("sa-ppo", {}),
     "sa-ppo-torch-reg": ("sa-ppo", {"numpy_regularizer": False}),
     "wocar-ppo": ("wocar-ppo", {}),
     "wocar-ppo-torch-critic": ("wocar-ppo", {"numpy_critic": False}),
-    "atla-ppo-lstm-sa": ("atla-ppo-lstm-sa", {})}
+    "atla-ppo-lstm-sa": ("atla-ppo-lstm-sa", {}),
+    "atla-ppo-lstm-sa-own-forward": ("atla-ppo-lstm-sa", {"sgld_reuse_forward": False})}
 
 
 def load() -> float:

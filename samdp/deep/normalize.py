@@ -27,8 +27,8 @@ def _clip(x: np.ndarray, c: float) -> np.ndarray:
     return np.minimum(np.maximum(x, -c), c)
 
 
-#: largest ``eps`` for which ``float32(x / (1 + eps)) == x`` for every float32 ``x`` (half an
-#: ulp is at least ``2**-25`` of ``|x|``): :class:`ObsNormalizer` with no statistics is the clip
+#: an ``eps`` up to which ``float32(x / (1 + eps)) == x`` for every float32 ``x`` (half an ulp
+#: is at least ``2**-25`` of ``|x|``): :class:`ObsNormalizer` with no statistics is its clip
 _IDENTITY_EPS = 2.0**-26
 
 
