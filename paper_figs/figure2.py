@@ -1,6 +1,6 @@
 """The ATLA paper's Figure 2 on -v5: Ant and HalfCheetah PPO, natural and under the strongest attacks.
 
-    python paper_figs/figure2.py --overwrite       # figure2.png, figure2.json, figure2/ (2 min)
+    python paper_figs/figure2.py                   # figure2.png, figure2.json, figure2/ (2 min)
     python paper_figs/figure2.py --adversaries-only   # train the missing adversaries (see below)
     python paper_figs/figure2.py --remeasure       # score them as the sweep scored its own
 
@@ -304,8 +304,27 @@ def remeasure(envs: tuple[str, ...], which: tuple[str, ...] = ("rs", "learned"))
                   f"the sweep's {rec['result']['attack']['mean']:.1f}", flush=True)
 
 
+OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
+                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
+                  "nothing is written. A file re-rendered with the same bytes is left as it is")
+
+
+def outputs(envs: tuple[str, ...], video: bool = True) -> tuple[Path, Path, list[Path]]:
+    """``(figure PNG, its JSON, every file written)`` for ``envs``."""
+    fig_path = HERE / ("figure2.png" if envs == tuple(AGENTS) else
+                       f"figure2_{'_'.join(e.lower() for e in envs)}.png")
+    json_path = fig_path.with_suffix(".json")
+    files = [fig_path, json_path]
+    for env in envs:
+        files += [OUT_DIR / f"{env.lower()}_x.png", OUT_DIR / f"{env.lower()}_episodes.json"]
+        if video:
+            files.append(OUT_DIR / f"{env.lower()}.mp4")
+    return fig_path, json_path, files
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python paper_figs/figure2.py",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--adversaries-only", action="store_true",
                     help="only make sure the adversaries are on disk (train missing ones)")
     ap.add_argument("--env", action="append", choices=tuple(AGENTS))
@@ -313,8 +332,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--remeasure", action="store_true",
                     help="score the trained-again adversaries as the sweep scored its own")
     ap.add_argument("--no-video", action="store_true", help="the figure and its data only")
-    ap.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = ap.parse_args(argv)
+    from samdp.cli import report_errors
+    from samdp.deep.render import RenderUnavailable
+
+    return report_errors(ap.prog, lambda: _main(args), also=(RenderUnavailable,))
+
+
+def _main(args: argparse.Namespace) -> int:
     envs = tuple(args.env or AGENTS)
     if args.adversaries_only:
         reproduce(envs, tuple(args.which or ("rs", "learned")))
@@ -334,65 +360,57 @@ def main(argv: list[str] | None = None) -> int:
         write_video,
     )
     from samdp.deep.threads import set_threads
+    from samdp.outputs import staged_files
 
-    fig_path = HERE / ("figure2.png" if envs == tuple(AGENTS) else
-                       f"figure2_{'_'.join(e.lower() for e in envs)}.png")
-    json_path = fig_path.with_suffix(".json")
-    if not args.overwrite:
-        there = [p for p in (fig_path, json_path) if p.exists()]
-        if there:
-            raise SystemExit(f"{', '.join(map(str, there))} exist: pass --overwrite")
+    fig_path, json_path, files = outputs(envs, not args.no_video)
     check_gl()
     set_threads(1)
     t0 = time.perf_counter()
     records = sweep_records()
     panels: dict[str, dict[str, Any]] = {}
-    seconds: dict[str, float] = {}
-    OUT_DIR.mkdir(parents=True, exist_ok=True)
-    for env in envs:
-        t = time.perf_counter()
-        eps = panels[env] = panel_episodes(env, records)
-        seconds[f"{env}_simulate"] = round(time.perf_counter() - t, 1)
-        env_id = f"{env}-v5"
-        length = max(ep.length for ep, _ in eps.values())
-        t = time.perf_counter()
-        with FrameRenderer(env_id, TILE_W, TILE_H) as r:
-            for ep, _ in eps.values():
-                draw_frames(ep, r, np.minimum(filmstrip_steps(length, TILES), ep.length))
-        strips = {k: {s: ep.frames[s] for s in ep.frames} for k, (ep, _) in eps.items()}
-        if not args.no_video:
-            for ep, _ in eps.values():
+    with staged_files(files, overwrite=args.overwrite, same_bytes_ok=True) as staged:
+        for env in envs:
+            eps = panels[env] = panel_episodes(env, records)
+            env_id = f"{env}-v5"
+            length = max(ep.length for ep, _ in eps.values())
+            with FrameRenderer(env_id, TILE_W, TILE_H) as r:
+                for ep, _ in eps.values():
+                    draw_frames(ep, r, np.minimum(filmstrip_steps(length, TILES), ep.length))
+            strips = {k: dict(ep.frames) for k, (ep, _) in eps.items()}
+            if not args.no_video:
+                for ep, _ in eps.values():
+                    ep.frames.clear()
+                with FrameRenderer(env_id, VIDEO_W, VIDEO_H, fast=True) as r:
+                    stacks = []
+                    for k, what in ROWS:
+                        ep = eps[k][0]
+                        steps = video_steps(ep.length, VIDEO_EVERY)
+                        draw_frames(ep, r, steps)
+                        stacks.append(annotate(ep, steps, what if k == "natural" else
+                                               f"{what} ({eps[k][1]['attack']})"))
+                video = side_by_side(side_by_side(stacks[0], stacks[1]), stacks[2])
+                write_video(video, staged[OUT_DIR / f"{env.lower()}.mp4"], 20 / VIDEO_EVERY,
+                            crf=VIDEO_CRF)
+            for k, (ep, _) in eps.items():  # the filmstrip's frames for the figure
                 ep.frames.clear()
-            with FrameRenderer(env_id, VIDEO_W, VIDEO_H, fast=True) as r:
-                stacks = []
-                for k, what in ROWS:
-                    ep = eps[k][0]
-                    steps = video_steps(ep.length, VIDEO_EVERY)
-                    draw_frames(ep, r, steps)
-                    stacks.append(annotate(ep, steps, what if k == "natural" else
-                                           f"{what} ({eps[k][1]['attack']})"))
-            video = side_by_side(side_by_side(stacks[0], stacks[1]), stacks[2])
-            write_video(video, OUT_DIR / f"{env.lower()}.mp4", 20 / VIDEO_EVERY, crf=VIDEO_CRF)
-        for k, (ep, _) in eps.items():  # the filmstrip's frames for the figure
-            ep.frames.clear()
-            ep.frames.update(strips[k])
-        seconds[f"{env}_draw_and_encode"] = round(time.perf_counter() - t, 1)
-        write_trajectory_plot([eps[k][0] for k, _ in ROWS], OUT_DIR / f"{env.lower()}_x.png",
-                              f"{env}-v5, pretrained:{AGENTS[env]}: natural, "
-                              f"{eps['rs'][1]['attack']}, {eps['learned'][1]['attack']}")
-        doc = {k: _episode_doc(ep, info) for k, (ep, info) in eps.items()}
-        (OUT_DIR / f"{env.lower()}_episodes.json").write_text(json.dumps(doc) + "\n")
-    write_figure(panels, fig_path)
-    seconds["total"] = round(time.perf_counter() - t0, 1)
-    summary = {"paper": PAPER, "seed": SEED, "seconds": seconds, "panels": {
-        env: {k: {"return": ep.total_return, "length": ep.length, "terminated": ep.terminated,
-                  "x_start": float(ep.x[0]), "x_end": float(ep.x[-1]), **info}
-              for k, (ep, info) in eps.items()} for env, eps in panels.items()}}
-    json_path.write_text(json.dumps(summary, indent=1) + "\n")
+                ep.frames.update(strips[k])
+            write_trajectory_plot([eps[k][0] for k, _ in ROWS],
+                                  staged[OUT_DIR / f"{env.lower()}_x.png"],
+                                  f"{env}-v5, pretrained:{AGENTS[env]}: natural, "
+                                  f"{eps['rs'][1]['attack']}, {eps['learned'][1]['attack']}")
+            doc = {k: _episode_doc(ep, info) for k, (ep, info) in eps.items()}
+            staged[OUT_DIR / f"{env.lower()}_episodes.json"].write_text(json.dumps(doc) + "\n")
+        write_figure(panels, staged[fig_path])
+        summary = {"paper": PAPER, "seed": SEED, "panels": {
+            env: {k: {"return": ep.total_return, "length": ep.length,
+                      "terminated": ep.terminated, "x_start": float(ep.x[0]),
+                      "x_end": float(ep.x[-1]), **info}
+                  for k, (ep, info) in eps.items()} for env, eps in panels.items()}}
+        staged[json_path].write_text(json.dumps(summary, indent=1) + "\n")
     for env, eps in panels.items():
         print(" | ".join(f"{env} {k} {ep.total_return:.0f} (paper {PAPER[env][k]})"
                          for k, (ep, _) in eps.items()))
-    print(f"wrote {fig_path}, {json_path} and {OUT_DIR}/ in {seconds['total']:.0f} s")
+    print(f"wrote {fig_path}, {json_path} and {OUT_DIR}/ in {time.perf_counter() - t0:.0f} s")
     return 0
 
 

@@ -1,7 +1,7 @@
 """The README gallery: per environment, PPO beside the most robust shipped agent under one attack.
 
     python paper_figs/gallery.py              # paper_figs/gallery/*.gif and gallery.json
-    python paper_figs/gallery.py --overwrite
+    python paper_figs/gallery.py --env Ant-v5 # one of them (gallery.json keeps the others)
 
 Each GIF shows two episodes side by side from the same initial state (``reset(seed=0)``, the
 sweeps' first evaluation episode) under the same attack, each attack trained against its own
@@ -80,8 +80,8 @@ def attack_for(name: str, agent, attack: str, trial: str | None, records: dict, 
              "sweep_mean": rec["result"]["attack"]["mean"]})
 
 
-def make_gif(env_id: str, records: dict, log=print) -> dict:
-    """Write ``gallery/<env>.gif`` and return its record."""
+def make_gif(env_id: str, records: dict, path: Path, log=print) -> dict:
+    """Write ``env_id``'s GIF to ``path`` and return its record."""
     from samdp.deep.policy import load_agent
     from samdp.deep.render import (
         FrameRenderer,
@@ -111,34 +111,41 @@ def make_gif(env_id: str, records: dict, log=print) -> dict:
                                      "torso_travel_m": float(ep.x[-1] - ep.x[0]), **info}
             log(f"{env_id} {name} under {attack}: {ep.total_return:.0f} in {ep.length} steps, "
                 f"torso {ep.x[-1] - ep.x[0]:+.1f} m")
-    path = write_video(side_by_side(*stacks), OUT / gif_name(env_id),
-                       render_fps(env_id) / every, COLORS)
-    rec.update(file=path.name, kib=round(path.stat().st_size / 1024),
-               seconds=round(time.perf_counter() - t0, 1))
+    write_video(side_by_side(*stacks), path, render_fps(env_id) / every, COLORS)
+    rec.update(file=gif_name(env_id), kib=round(path.stat().st_size / 1024))
+    log(f"{env_id}: {gif_name(env_id)}, {rec['kib']} KiB, {time.perf_counter() - t0:.0f} s")
     return rec
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python paper_figs/gallery.py",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--env", action="append", choices=tuple(PAIRS))
-    ap.add_argument("--overwrite", action="store_true", help="replace existing GIFs")
+    ap.add_argument("--overwrite", action="store_true", help=figure2.OVERWRITE_HELP)
     args = ap.parse_args(argv)
+    from samdp.cli import report_errors
+    from samdp.deep.render import RenderUnavailable
+
+    return report_errors(ap.prog, lambda: _main(args), also=(RenderUnavailable,))
+
+
+def _main(args: argparse.Namespace) -> int:
     from samdp.deep.render import check_gl
     from samdp.deep.threads import set_threads
+    from samdp.outputs import staged_files
 
     envs = args.env or list(PAIRS)
-    there = [gif_name(e) for e in envs if (OUT / gif_name(e)).exists()]
-    if there and not args.overwrite:
-        raise SystemExit(f"{', '.join(there)} exist in {OUT}: pass --overwrite")
+    doc_path = OUT / "gallery.json"
+    files = [OUT / gif_name(e) for e in envs] + [doc_path]
     check_gl()
     set_threads(1)
-    OUT.mkdir(parents=True, exist_ok=True)
-    doc_path = OUT / "gallery.json"
-    doc = json.loads(doc_path.read_text()) if doc_path.exists() else {}
     records = figure2.sweep_records()
-    for env_id in envs:
-        doc[env_id] = make_gif(env_id, records)
-        doc_path.write_text(json.dumps(doc, indent=1) + "\n")
+    with staged_files(files, overwrite=args.overwrite, same_bytes_ok=True) as staged:
+        doc = json.loads(doc_path.read_text()) if doc_path.exists() else {}
+        for env_id in envs:
+            doc[env_id] = make_gif(env_id, records, staged[OUT / gif_name(env_id)])
+        doc = {k: doc[k] for k in PAIRS if k in doc}
+        staged[doc_path].write_text(json.dumps(doc, indent=1) + "\n")
     return 0
 
 
