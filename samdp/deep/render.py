@@ -57,7 +57,7 @@ __all__ = ["RenderUnavailable", "check_gl", "Episode", "FrameRenderer", "RenderR
            "side_by_side", "shrink", "write_video", "quantize", "filmstrip_steps",
            "filmstrip_rows", "write_filmstrip",
            "write_trajectory_plot", "episode_record", "render", "raw_frame_seconds",
-           "default_every", "render_fps", "check_outputs", "OUTPUT_NAMES", "main"]
+           "default_every", "render_fps", "OUTPUT_NAMES", "main"]
 
 Log = Callable[[str], None]
 
@@ -731,21 +731,6 @@ class RenderResult:
                 f"{self.seconds['total']:.0f} s")
 
 
-def check_outputs(out: str | Path, names: Sequence[str], overwrite: bool = False) -> None:
-    """``FileExistsError`` naming the outputs in ``out`` that exist already, unless
-    ``overwrite``."""
-    there = [n for n in names if (Path(out) / n).exists()]
-    if there and not overwrite:
-        raise FileExistsError(f"{out} already holds {', '.join(there)}; pass overwrite "
-                              "(--overwrite) to replace them, or choose another output folder")
-
-
-def _planned(side: bool, mp4: bool, gif: bool) -> list[str]:
-    stems = ["side_by_side"] if side else ["natural", "attacked"]
-    vids = [f"{s}.{x}" for s in stems for x, on in (("mp4", mp4), ("gif", gif)) if on]
-    return [*vids, "filmstrip.png", "trajectory.png", "episode.json"]
-
-
 def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
            env_id: str | None = None, eps: float | None = None, seed: int = EVAL_SEED,
            max_steps: int | None = None, adversary: str | Path | None = None,
@@ -766,7 +751,9 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     attack : str
         ``"none"`` or a registered attack name.
     out : path
-        Output folder (created); existing outputs are refused unless ``overwrite``.
+        Output folder (created): refused when it holds anything, before any work, unless
+        ``overwrite``, which sets what is there aside as ``OUT.replaced-<time>``
+        (:mod:`samdp.outputs`).
     env_id : str, optional
         Default: the agent's own.
     eps : float, optional
@@ -797,15 +784,16 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     fast : bool
         No shadows or reflections (:class:`FrameRenderer`).
     overwrite : bool
-        Replace existing outputs.
+        Set a non-empty ``out`` aside instead of refusing it.
     log : callable
         Progress messages.
     """
+    from samdp.outputs import check_dir, claim_dir
+
     from .agents import load_victim
 
     out = Path(out)
-    names = _planned(side, mp4, gif)
-    check_outputs(out, names, overwrite)
+    check_dir(out, overwrite=overwrite, resume_option=None, what="render's output folder")
     for what, v in (("width", width), ("height", height), ("filmstrip", filmstrip),
                     ("gif_stride", gif_stride)):
         if int(v) < 1:
@@ -841,7 +829,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
         t2 = time.perf_counter()
     finally:
         renderer.close()
-    out.mkdir(parents=True, exist_ok=True)
+    claim_dir(out, overwrite=overwrite, resume_option=None, what="render's output folder")
     files: dict[str, Path] = {}
     adv_title = f"{adv.label} eps {att.eps:g}" if att is not None else "attack: none"
     nat_f = annotate(nat, steps[nat.label], "natural")
@@ -948,7 +936,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gif-colors", type=int, default=64, help="GIF palette size (default 64)")
     p.add_argument("--fast", action="store_true",
                    help="no shadows or reflections: 4-6x faster with a software renderer")
-    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--overwrite", action="store_true",
+                   help="set a non-empty --out aside (renamed OUT.replaced-<time>) and write it")
     p.add_argument("--threads", type=int, default=1, help="torch / BLAS threads (default 1)")
     args = p.parse_args(argv)
 

@@ -144,9 +144,21 @@ def test_attacked_json_returns_equal_evaluate(side):
     assert linf.max() <= eps + 1e-5 and linf.max() > 0
 
 
-def test_existing_outputs_refused(side):
-    with pytest.raises(FileExistsError, match="--overwrite"):
+def test_existing_outputs_refused_then_set_aside(side, tmp_path):
+    from samdp.outputs import OutputExistsError
+
+    before = sorted(p.name for p in side.iterdir())
+    with pytest.raises(OutputExistsError, match="--overwrite"):
         R.render(AGENT, "none", side, max_steps=STEPS, side=True)
+    assert sorted(p.name for p in side.iterdir()) == before
+    out = tmp_path / "again"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep me\n")
+    R.render(AGENT, "none", out, max_steps=3, width=W, height=H, fast=True, overwrite=True,
+             gif=False)
+    (aside,) = tmp_path.glob("again.replaced-*")
+    assert (aside / "mine.txt").read_text() == "keep me\n"
+    assert (out / "natural.mp4").exists() and not (out / "mine.txt").exists()
 
 
 def test_no_gl_backend_names_the_fix(tmp_path):
