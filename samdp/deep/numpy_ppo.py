@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["LossSettings", "NumpyMLPStep"]
+__all__ = ["LossSettings", "NumpyMLPStep", "adam_state_in", "adam_state_out"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 _sum = np.add.reduce  # ndarray.sum without the Python-level wrapper (axis 0 by default)
@@ -149,37 +149,14 @@ class NumpyMLPStep:
     # -- state in and out ---------------------------------------------------------------------
     def load(self) -> None:
         """Copy the torch parameters and the optimiser's Adam moments into the flat arrays."""
-        state = self.optimizer.state
-        steps = set()
         for p, o, tv in zip(self.params, self.offsets[:-1], self._torch_views, strict=True):
-            k = slice(o, o + p.numel())
-            self.theta[k] = tv
-            st = state.get(p)
-            if st:
-                self.m[k] = st["exp_avg"].reshape(-1).numpy()
-                self.v[k] = st["exp_avg_sq"].reshape(-1).numpy()
-                steps.add(int(float(st["step"])))
-            else:
-                self.m[k] = 0.0
-                self.v[k] = 0.0
-                steps.add(0)
-        if len(steps) != 1:
-            raise ValueError(f"Adam step counts differ between parameters: {sorted(steps)}")
-        self.t = steps.pop()
+            self.theta[o:o + p.numel()] = tv
+        self.t = adam_state_in(self.optimizer, self.params, self.offsets, self.m, self.v)
 
     def store(self) -> None:
         """Write parameters and Adam moments back into the torch modules and optimiser."""
         self.store_params()
-        for p, o in zip(self.params, self.offsets[:-1], strict=True):
-            k = slice(o, o + p.numel())
-            st = self.optimizer.state.setdefault(p, {})
-            if not st:
-                st["step"] = torch.tensor(0.0)
-                st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-            st["step"].fill_(float(self.t))
-            st["exp_avg"].view(-1).copy_(torch.from_numpy(self.m[k]))
-            st["exp_avg_sq"].view(-1).copy_(torch.from_numpy(self.v[k]))
+        adam_state_out(self.optimizer, self.params, self.offsets, self.m, self.v, self.t)
 
     def store_params(self) -> None:
         """Write only the parameters back into the torch modules."""
@@ -302,3 +279,36 @@ class NumpyMLPStep:
         upd = m / denom
         self.theta[:self.P] -= upd[:self.P] * np.float32(lr_policy / bc1)
         self.theta[self.P:] -= upd[self.P:] * np.float32(lr_value / bc1)
+
+
+def adam_state_in(optimizer: torch.optim.Optimizer, params: list[torch.Tensor],
+                  offsets: list[int], m: np.ndarray, v: np.ndarray) -> int:
+    """Copy ``optimizer``'s Adam moments of ``params`` into the flat arrays ``m``, ``v``
+    (parameter ``i`` at ``offsets[i]:offsets[i] + numel``; zeros before the first step) and
+    return the common step count; ``ValueError`` when the parameters' counts differ."""
+    steps = set()
+    for p, o in zip(params, offsets[:-1], strict=True):
+        k = slice(o, o + p.numel())
+        st = optimizer.state.get(p)
+        m[k] = st["exp_avg"].reshape(-1).numpy() if st else 0.0
+        v[k] = st["exp_avg_sq"].reshape(-1).numpy() if st else 0.0
+        steps.add(int(float(st["step"])) if st else 0)
+    if len(steps) != 1:
+        raise ValueError(f"Adam step counts differ between parameters: {sorted(steps)}")
+    return steps.pop()
+
+
+def adam_state_out(optimizer: torch.optim.Optimizer, params: list[torch.Tensor],
+                   offsets: list[int], m: np.ndarray, v: np.ndarray, t: int) -> None:
+    """The inverse of :func:`adam_state_in`: the flat moments and step count ``t`` into
+    ``optimizer``'s state (created where the optimiser has not stepped yet)."""
+    for p, o in zip(params, offsets[:-1], strict=True):
+        k = slice(o, o + p.numel())
+        st = optimizer.state.setdefault(p, {})
+        if not st:
+            st["step"] = torch.tensor(0.0)
+            st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        st["step"].fill_(float(t))
+        st["exp_avg"].view(-1).copy_(torch.from_numpy(m[k]))
+        st["exp_avg_sq"].view(-1).copy_(torch.from_numpy(v[k]))

@@ -57,7 +57,7 @@ from torch import Tensor, nn
 from .attacks.base import NumpyMLP, pgd_linf, pgd_linf_np
 from .bounds import BOUND_METHODS, Bounds, Method, compute_bounds
 from .networks import MLPValueNet
-from .numpy_ppo import layers_backward, layers_forward
+from .numpy_ppo import adam_state_in, adam_state_out, layers_backward, layers_forward
 from .ppo import PPOTrainer
 from .rollout import RolloutBuffer
 from .sa_ppo import RobustPPOConfig, SARegularizerMixin
@@ -353,18 +353,11 @@ class _NumpyCriticStep:
 
     def load(self) -> None:
         """Copy the critic's and the target's parameters and the Adam state in."""
-        steps = set()
         for p, o, qv, tv in zip(self.params, self.offsets[:-1], self._q_views, self._t_views,
                                 strict=True):
             k = slice(o, o + p.numel())
             self.theta[k], self.target[k] = qv, tv
-            st = self.optimizer.state.get(p)
-            self.m[k] = st["exp_avg"].reshape(-1).numpy() if st else 0.0
-            self.v[k] = st["exp_avg_sq"].reshape(-1).numpy() if st else 0.0
-            steps.add(int(float(st["step"])) if st else 0)
-        if len(steps) != 1:
-            raise ValueError(f"Adam step counts differ between parameters: {sorted(steps)}")
-        self.t = steps.pop()
+        self.t = adam_state_in(self.optimizer, self.params, self.offsets, self.m, self.v)
 
     def store_params(self) -> None:
         """Write the critic's and the target's parameters back into the torch modules."""
@@ -375,16 +368,7 @@ class _NumpyCriticStep:
     def store(self) -> None:
         """:meth:`store_params`, and the Adam moments and step count into the optimizer."""
         self.store_params()
-        for p, o in zip(self.params, self.offsets[:-1], strict=True):
-            k = slice(o, o + p.numel())
-            st = self.optimizer.state.setdefault(p, {})
-            if not st:
-                st["step"] = torch.tensor(0.0)
-                st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-            st["step"].fill_(float(self.t))
-            st["exp_avg"].view(-1).copy_(torch.from_numpy(self.m[k]))
-            st["exp_avg_sq"].view(-1).copy_(torch.from_numpy(self.v[k]))
+        adam_state_out(self.optimizer, self.params, self.offsets, self.m, self.v, self.t)
 
     def step(self, x: np.ndarray, y: np.ndarray) -> float:
         """One TD step on the minibatch ``x = [s, a]`` ``(B, D + A)``, targets ``y`` ``(B,)``;
