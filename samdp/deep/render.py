@@ -277,7 +277,7 @@ def make_attack(name: str, agent: Any, eps: float | None = None, *, adversary: s
         if not entry.trained:
             raise ValueError(f"attack {name!r} trains nothing: it takes no adversary")
         return load_trained_attack(name, agent, eps, adversary, seed=seed, log=log)
-    if entry.trained:
+    if entry.trained and not (overrides or {}).get("adversary_file"):
         log(f"{name}: no adversary given, training one (pass the folder of a finished attack "
             "run to reuse it)")
     return build_attack(name, agent, eps, seed=seed, steps=steps, overrides=overrides,
@@ -912,7 +912,8 @@ def main(argv: list[str] | None = None) -> int:
                         "--list-settings lists them)")
     p.add_argument("--adversary", help="what a finished attack run saved, instead of training: "
                                        "its --out folder or the file (rs_q*.pt, adversary.pt, "
-                                       "director.pt)")
+                                       "director.pt); a released authors' adversary is "
+                                       "--set adversary_file=PATH instead")
     p.add_argument("--attack-steps", type=int, help="training budget of an attack trained here")
     p.add_argument("--attack-seed", type=int, default=0, help="seed of an attack trained here")
     p.add_argument("--seed", type=int, default=EVAL_SEED,
