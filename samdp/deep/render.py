@@ -54,7 +54,7 @@ from .episodes import EVAL_SEED
 
 __all__ = ["RenderUnavailable", "check_gl", "Episode", "FrameRenderer", "RenderResult", "run_episode",
            "video_steps", "make_attack", "load_trained_attack", "draw_frames", "annotate",
-           "side_by_side", "shrink", "write_video", "quantize", "filmstrip_steps",
+           "side_by_side", "shrink", "check_encoders", "write_video", "quantize", "filmstrip_steps",
            "filmstrip_rows", "write_filmstrip",
            "write_trajectory_plot", "episode_record", "render", "raw_frame_seconds",
            "default_every", "render_fps", "OUTPUT_NAMES", "main"]
@@ -546,6 +546,18 @@ def quantize(frames: np.ndarray, colors: int = 64) -> np.ndarray:
                                 .convert("RGB")) for f in frames])
 
 
+def check_encoders(mp4: bool = True, gif: bool = True) -> None:
+    """``ImportError`` naming the ``[render]`` extra when imageio (GIF, MP4) or imageio-ffmpeg
+    (MP4) is missing: checked before any work."""
+    import importlib.util
+
+    need = (["imageio"] if mp4 or gif else []) + (["imageio_ffmpeg"] if mp4 else [])
+    missing = [m for m in need if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ImportError(f"writing videos needs {', '.join(missing)}, which is not installed: "
+                          "pip install 'samdp[render]' (or pip install imageio imageio-ffmpeg)")
+
+
 def write_video(frames: np.ndarray, path: str | Path, fps: float, gif_colors: int = 64,
                 crf: int = 23) -> Path:
     """Encode ``frames`` ``(F, H, W, 3)`` uint8 at ``fps`` frames per second, by the file's
@@ -794,6 +806,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
 
     out = Path(out)
     check_dir(out, overwrite=overwrite, resume_option=None, what="render's output folder")
+    check_encoders(mp4, gif)
     for what, v in (("width", width), ("height", height), ("filmstrip", filmstrip),
                     ("gif_stride", gif_stride)):
         if int(v) < 1:

@@ -249,3 +249,15 @@ def test_figure2_draws_the_sweeps_strongest_trials():
         ov = fig2.trial_overrides(trials["rs"])
         assert set(ov) == {"reg", "sarsa_eps"}
         assert ov == {key: trials["rs"]["result"]["settings"][key] for key in ov}
+
+
+def test_missing_encoder_names_the_extra_before_any_work(monkeypatch, tmp_path):
+    import importlib.util
+
+    find = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "imageio_ffmpeg" else find(name, *a))
+    with pytest.raises(ImportError, match=r"samdp\[render\]"):
+        R.render(AGENT, "none", tmp_path / "o", max_steps=3)
+    assert not (tmp_path / "o").exists()
+    R.check_encoders(mp4=False, gif=True)  # a GIF needs imageio only
