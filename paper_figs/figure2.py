@@ -35,6 +35,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -113,7 +114,8 @@ def kept_weights(rec: dict[str, Any]) -> Path | None:
     return None
 
 
-def adversary_dir(rec: dict[str, Any], agent_spec: str, log=print) -> tuple[Path, bool]:
+def adversary_dir(rec: dict[str, Any], agent_spec: str,
+                  log: Callable[[str], None] = print) -> tuple[Path, bool]:
     """``(folder, reproduced)``: where trial ``rec``'s trained attack pieces are, training them
     again from the trial's recorded request when the sweep did not keep them."""
     kept = kept_weights(rec)
@@ -183,7 +185,8 @@ VIDEO_W, VIDEO_H, VIDEO_EVERY, VIDEO_CRF = 200, 150, 4, 34
 ROWS = (("natural", "natural"), ("rs", "strongest Robust Sarsa"), ("learned", "strongest learned"))
 
 
-def panel_episodes(env: str, records: dict[str, dict[str, Any]], log=print) -> dict[str, Any]:
+def panel_episodes(env: str, records: dict[str, dict[str, Any]],
+                   log: Callable[[str], None] = print) -> dict[str, Any]:
     """The three episodes of ``env``'s panel, ``{"natural", "rs", "learned"}`` -> ``(Episode,
     info)``: the shipped agent from ``reset(seed=SEED)``, natural and under each trial's trained
     attack (loaded, not trained: :func:`adversary_dir` has put it on disk)."""

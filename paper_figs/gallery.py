@@ -25,7 +25,9 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import figure2
 
@@ -51,7 +53,8 @@ def gif_name(env_id: str) -> str:
     return env_id.split("-")[0].lower() + ".gif"
 
 
-def attack_for(name: str, agent, attack: str, trial: str | None, records: dict, log=print):
+def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: dict,
+               log: Callable[[str], None] = print) -> tuple[Any, dict]:
     """``(attack object, record)``: the sweep trial's adversary, or Robust Sarsa trained here."""
     from samdp.deep.attack_run import build_attack
     from samdp.deep.attacks import default_eps
@@ -80,7 +83,8 @@ def attack_for(name: str, agent, attack: str, trial: str | None, records: dict, 
              "sweep_mean": rec["result"]["attack"]["mean"]})
 
 
-def make_gif(env_id: str, records: dict, path: Path, log=print) -> dict:
+def make_gif(env_id: str, records: dict, path: Path,
+             log: Callable[[str], None] = print) -> dict:
     """Write ``env_id``'s GIF to ``path`` and return its record."""
     from samdp.deep.policy import load_agent
     from samdp.deep.render import (
