@@ -38,7 +38,6 @@ what a finished attack run saved: its output folder (``attack.json`` beside ``rs
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -372,6 +371,8 @@ def load_trained_attack(name: str, agent: Any, eps: float, source: str | Path, *
 #: the process ends: with Mesa's EGL, freeing a context and then simulating and rendering another
 #: model gave black frames (every later context). Reusing one also saves its creation (1-4 s).
 _SCENES: dict[tuple[str, int, int], Any] = {}
+#: Environments whose GL context could not be made (see :func:`_scene`).
+_BROKEN: list[Any] = []
 
 
 def _scene(env_id: str, width: int, height: int) -> Any:
@@ -384,17 +385,21 @@ def _scene(env_id: str, width: int, height: int) -> Any:
     check_gl()
     import gymnasium as gym
 
-    env = None
+    env, failed = None, ""
     try:
         env = gym.make(env_id, render_mode="rgb_array", width=key[1], height=key[2])
         env.reset(seed=0)
         env.render()
     except Exception as e:  # the backend's errors are of many kinds (ImportError, GLError...)
+        failed = f"{type(e).__name__}: {e}"
         if env is not None:
-            with contextlib.suppress(Exception):  # a half-made viewer fails to close
-                env.close()
+            _BROKEN.append(env)  # its half-made viewer raises in close() and __del__
+    if failed:
+        # raised without the backend's traceback: its frames hold half-made GL objects whose
+        # __del__ raises, and collected later in the middle of other work (pytest's report)
+        # that broke the interpreter (SystemError)
         raise RenderUnavailable(f"{_GL_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL')}: "
-                                f"{type(e).__name__}: {e})") from e
+                                f"{failed})")
     _SCENES[key] = env
     return env
 
