@@ -53,7 +53,6 @@ from .pointbased import (
     _next_beliefs,
     _pg_due,
     _policy_graph_step,
-    _reachable_graph_step,
     _sparse_rows,
     _successors_sparse,
     collect_beliefs,
@@ -99,10 +98,7 @@ class HSVIOptions:
         Prune alpha vectors / sawtooth points when their number grows by this factor.
     policy_graph_max : int
         Largest ``nodes * states`` for which the policy graph of the vectors is evaluated exactly
-        (point-based policy iteration step) after a trial. Above it, the nodes of that graph
-        reachable from b0's best vector are evaluated instead, when they fit (at long
-        discounts backups move values slowly, and the controller's exact value carries them
-        the whole horizon at once).
+        (point-based policy iteration step) after a trial.
     policy_graph_share : float
         At most this fraction of the counted work (multiply-adds, see
         ``samdp.pomdp.pointbased.WORK_PER_SECOND``) is spent in those evaluations, once about a
@@ -485,10 +481,6 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
         if _pg_due(k, h.al, pg_work, opts.policy_graph_share, opts.policy_graph_max):
             w0 = h.al.work
             _policy_graph_step(k, h.al, np.asarray(h.Bstore))
-            pg_work += h.al.work - w0
-        elif _pg_due(k, h.al, pg_work, opts.policy_graph_share, np.inf):
-            w0 = h.al.work  # too large as a whole: the part reachable from b0
-            _reachable_graph_step(k, h.al, np.asarray(h.Bstore), opts.policy_graph_max)
             pg_work += h.al.work - w0
         h.maybe_prune()
         U, L = h.bounds_at(k.b0[None])

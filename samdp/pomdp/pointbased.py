@@ -608,65 +608,6 @@ def _policy_graph_step(k: _Kernel, al: _Alphas, B: np.ndarray) -> int:
     return int(ids.size)
 
 
-def _reachable_graph_step(k: _Kernel, al: _Alphas, B: np.ndarray, max_size: int) -> int:
-    """:func:`_policy_graph_step` restricted to the nodes reachable from b0's best vector.
-
-    For when the whole witness graph is too large to evaluate (``nodes * states > max_size``):
-    the witness successors are found node by node from b0's best vector (breadth first), and
-    the closed set of reachable nodes is evaluated exactly, if ``nodes * states <= max_size``.
-    Its nodes' successors are nodes of the same set, so the new vectors are exact plan values.
-    Returns the number of new vectors activated (better than the current lower bound at b0 or
-    at some belief of B), 0 when the reachable set is too large.
-    """
-    from .fsc import FiniteStateController
-
-    V = al.matrix
-    acts_all = al.act[al.active]
-    K, O, S = V.shape[0], k.n_observations, k.n_states
-    sc = B @ V.T
-    wit = B[(sc - sc.max(axis=1, keepdims=True)).argmax(axis=0)]  # (K, S) witness beliefs
-    al.work += sc.size * S + _PG_STEP_CALLS * _CALL
-    order = [int((V @ k.b0).argmax())]
-    pos = {order[0]: 0}
-    rows: list[list[int]] = []
-    i = 0
-    while i < len(order):
-        n = order[i]
-        a = int(acts_all[n])
-        bt = np.asarray(k.TT[a] @ wit[n]).ravel()  # (S,) = wit[n] @ T[a]
-        nb = bt[None, :] * k.Z[a].T  # (O, S) unnormalised successors
-        best = (nb @ V.T).argmax(axis=1)
-        default = int((V @ bt).argmax())
-        succ = np.where(nb.sum(axis=1) > 0, best, default)
-        al.work += (O + 1) * K * S + 3 * _CALL
-        row = []
-        for m in succ.tolist():
-            if m not in pos:
-                pos[m] = len(order)
-                order.append(m)
-            row.append(pos[m])
-        rows.append(row)
-        i += 1
-        if len(order) * S > max_size:
-            return 0
-    ids = np.asarray(order)
-    acts = acts_all[ids]
-    tr = np.asarray(rows, dtype=np.int64)
-    W = FiniteStateController(acts, tr, 0).evaluate(k)
-    nnz = np.array([k.T[a].nnz for a in range(k.n_actions)])
-    al.work += _PG_EVAL_COST * O * nnz[acts].sum() + (B.shape[0] + 1) * W.shape[0] * S
-    Bx = np.vstack([k.b0[None], B])
-    cur = np.maximum(sc.max(axis=1), -np.inf)
-    cur = np.concatenate([[float((V @ k.b0).max())], cur])
-    better = (Bx @ W.T > cur[:, None] + 1e-12).any(axis=0)
-    base = al.n
-    al.add(W, acts, base + tr)
-    new = base + np.nonzero(better)[0]
-    if new.size:
-        al.activate(new)
-    return int(new.size)
-
-
 # ----------------------------------------------------------------------------------------------
 # Finite horizon (gamma <= 1 allowed)
 # ----------------------------------------------------------------------------------------------

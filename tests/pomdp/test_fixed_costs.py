@@ -61,33 +61,3 @@ def test_burst_size_from_actions_and_observations(monkeypatch, A, O, n):
     res = solve(p, max_iter=2, time_limit=1e4)
     assert seen == [n]
     assert res.lower_bound <= res.upper_bound
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_reachable_policy_graph_step_adds_exact_plan_values(monkeypatch, seed):
-    """When the whole witness graph is too large to evaluate, the part reachable from b0 is:
-    its vectors are exact plan values (the plan controller's value is the lower bound), and
-    the bounds hold the optimum (brute-force interval)."""
-    from brute import pomdp_value_interval
-
-    from samdp.pomdp import pointbased
-
-    p = random_models.random_pomdp(4, 2, 2, gamma=0.5, sparsity=0.3, observation_power=3,
-                                   seed=seed)
-    lo_star, hi_star = pomdp_value_interval(p, H=7)
-    calls = []
-    orig = pointbased._reachable_graph_step
-
-    def counting(k, al, B, max_size):
-        calls.append(orig(k, al, B, max_size))
-        return calls[-1]
-
-    monkeypatch.setattr(hsvi, "_reachable_graph_step", counting)
-    monkeypatch.setattr(hsvi, "_policy_graph_step", lambda *a: 0)  # the whole graph never fits
-    opts = HSVIOptions(policy_graph_max=4 * 8, burst_rounds=0)  # at most 8 nodes
-    res = solve(p, max_iter=30, time_limit=1e4, target_gap=1e-6, options=opts)
-    assert calls and max(calls) > 0  # the reachable step ran and added vectors
-    span = 1 + abs(lo_star)
-    assert res.lower_bound <= hi_star + 1e-9 and res.upper_bound >= lo_star - 1e-9
-    fv = res.fsc("plans").value(p)
-    assert abs(fv - res.lower_bound) <= 1e-6 * span
