@@ -19,12 +19,24 @@ given" and always passes. No torch here: ``gridworld/`` uses it too.
 
 from __future__ import annotations
 
+import difflib
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Rule", "RULES", "check_value", "check_values"]
+__all__ = ["Rule", "RULES", "check_value", "check_values", "did_you_mean"]
+
+
+def did_you_mean(word: Any, known: Iterable[Any], n: int = 3) -> str:
+    """``"; did you mean X or Y?"`` for the (at most ``n``) closest of ``known`` to ``word``
+    (difflib), else ``""``: the one suggestion of every "unknown name" message.
+
+    >>> did_you_mean("mda", ["mad", "random"])
+    '; did you mean mad?'
+    """
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=n)
+    return f"; did you mean {' or '.join(close)}?" if close else ""
 
 
 @dataclass(frozen=True)

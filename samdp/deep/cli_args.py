@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import difflib
 import functools
 import math
 import re
@@ -32,6 +31,8 @@ import types
 import typing
 from collections.abc import Mapping
 from typing import Any
+
+from samdp.checks import did_you_mean
 
 __all__ = ["add_set_argument", "split_assignments", "check_keys", "coerce_fields",
            "coerce_value", "load_yaml", "plain_text"]
@@ -81,9 +82,7 @@ def check_keys(keys: Any, known: list[str], where: str, what: str = "key") -> No
     """``ValueError`` naming the first of ``keys`` not in ``known``, with the closest matches."""
     for k in keys:
         if k not in known:
-            close = difflib.get_close_matches(str(k), known, n=3)
-            hint = f"; did you mean {' or '.join(close)}?" if close else ""
-            raise ValueError(f"unknown {what} {k!r} in {where}{hint} "
+            raise ValueError(f"unknown {what} {k!r} in {where}{did_you_mean(k, known)} "
                              f"(known: {', '.join(known)})")
 
 

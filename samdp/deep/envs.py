@@ -10,11 +10,11 @@ would instead insert a dummy transition after every episode end.
 
 from __future__ import annotations
 
-import difflib
-
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
+
+from samdp.checks import did_you_mean
 
 __all__ = ["check_env_id", "make_env", "make_vec_env", "vec_env_from_fn", "VECTORIZATIONS",
            "V2_MODEL_IDS"]
@@ -33,9 +33,8 @@ for _id, _xml in V2_MODEL_IDS.items():
 def check_env_id(env_id: str) -> None:
     """Raise ``ValueError`` (with close matches) unless ``env_id`` is a registered Gymnasium id."""
     if env_id not in gym.registry:
-        close = difflib.get_close_matches(env_id, list(gym.registry), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise ValueError(f"unknown Gymnasium environment {env_id!r}{hint}")
+        raise ValueError(f"unknown Gymnasium environment {env_id!r}"
+                         f"{did_you_mean(env_id, gym.registry)}")
 
 
 def make_env(env_id: str) -> gym.Env:

@@ -18,6 +18,8 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
+from samdp.checks import did_you_mean
+
 __all__ = ["MethodSpec", "BUILTIN", "register_method", "get_method", "method_names"]
 
 
@@ -90,5 +92,6 @@ def method_names() -> list[str]:
 def get_method(name: str) -> MethodSpec:
     """The registered method ``name``; ``ValueError`` listing the known ones otherwise."""
     if name not in _REGISTRY:
-        raise ValueError(f"unknown method {name!r}; known methods: {', '.join(method_names())}")
+        raise ValueError(f"unknown method {name!r}{did_you_mean(name, method_names())}; "
+                         f"known methods: {', '.join(method_names())}")
     return _REGISTRY[name]

@@ -17,11 +17,12 @@ adversary trained by RL against the agent: optimal, paad).
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
+
+from samdp.checks import did_you_mean
 
 __all__ = ["TRAINING", "AttackEntry", "BuildContext", "REGISTRY", "register_attack", "get_attack",
            "attack_names", "parse_attacks", "did_you_mean"]
@@ -32,12 +33,6 @@ TRAINING = ("none", "fitted", "rl")
 
 def _quiet(msg: str) -> None:
     pass
-
-
-def did_you_mean(word: str, known: Sequence[str]) -> str:
-    """``"; did you mean X?"`` for the closest of ``known`` to ``word`` (difflib), else ``""``."""
-    close = difflib.get_close_matches(word, list(known), n=3)
-    return f"; did you mean {' or '.join(close)}?" if close else ""
 
 
 @dataclass(frozen=True)

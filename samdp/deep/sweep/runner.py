@@ -60,7 +60,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import difflib
 import json
 import os
 import signal
@@ -71,7 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from samdp.checks import check_value
+from samdp.checks import check_value, did_you_mean
 from samdp.cli import report_errors
 from samdp.outputs import check_dir, is_empty_dir, set_aside
 
@@ -377,10 +376,8 @@ def select_setups(spec: SweepSpec, only: Sequence[str] | None) -> frozenset[str]
         if not hit:
             names = sorted({*setups, *(p["method"] for p in setups.values()),
                             *(p["env"] for p in setups.values())})
-            close = difflib.get_close_matches(name, names, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise SpecError(f"--only {name!r} matches no setup of sweep {spec.name!r} (setups: "
-                            f"{', '.join(setups)}){hint}")
+                            f"{', '.join(setups)}){did_you_mean(name, names)}")
         wanted |= hit
     return frozenset(wanted)
 

@@ -52,7 +52,6 @@ The trials a spec names are expanded by :mod:`samdp.deep.sweep.plan`.
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import math
 import re
@@ -60,6 +59,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ...checks import did_you_mean
 from ..cli_args import load_yaml
 from .kinds import KIND_MODULES, load_kind
 
@@ -317,9 +317,8 @@ def product(grid: dict[str, list[Any]]) -> list[dict[str, Any]]:
 def _check_keys(d: dict, allowed: list[str], where: str) -> None:
     for k in d:
         if k not in allowed:
-            close = difflib.get_close_matches(str(k), allowed, n=2)
-            hint = f"; did you mean {' or '.join(close)}?" if close else ""
-            raise SpecError(f"{where}: unknown key {k!r}{hint} (allowed: {', '.join(allowed)})")
+            raise SpecError(f"{where}: unknown key {k!r}{did_you_mean(k, allowed, 2)} "
+                            f"(allowed: {', '.join(allowed)})")
 
 
 _FLOAT_LIKE = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
@@ -438,9 +437,8 @@ def _attack(entry: Any, where: str, known: tuple[str, ...], default_episodes: in
     grid = _grid(entry.get("grid"), f"{where}.grid")
     name = entry.get("name")
     if name not in known:
-        close = difflib.get_close_matches(str(name), list(known), n=2)
-        hint = f"; did you mean {' or '.join(close)}?" if close else ""
-        raise SpecError(f"{where}: unknown attack {name!r}{hint} (known: {', '.join(known)})")
+        raise SpecError(f"{where}: unknown attack {name!r}{did_you_mean(name, known, 2)} "
+                        f"(known: {', '.join(known)})")
     steps = entry.get("steps")
     more = entry.get("more_seeds")
     return AttackSpec(name=name, params=_mapping(entry.get("params"), f"{where}.params"),
@@ -519,9 +517,8 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     if known_m is not None:
         for m in methods:
             if m not in known_m:
-                close = difflib.get_close_matches(m, known_m, n=2)
-                hint = f"; did you mean {' or '.join(close)}?" if close else ""
-                raise SpecError(f"{w}: train.methods: unknown method {m!r}{hint} "
+                raise SpecError(f"{w}: train.methods: unknown method {m!r}"
+                                f"{did_you_mean(m, known_m, 2)} "
                                 f"(known: {', '.join(known_m)})")
     per_method = _mapping(t.get("per_method"), f"{w}: train.per_method")
     per_env = _mapping(t.get("per_env"), f"{w}: train.per_env")
