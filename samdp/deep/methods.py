@@ -92,6 +92,6 @@ def method_names() -> list[str]:
 def get_method(name: str) -> MethodSpec:
     """The registered method ``name``; ``ValueError`` listing the known ones otherwise."""
     if name not in _REGISTRY:
-        raise ValueError(f"unknown method {name!r}{did_you_mean(name, method_names())}; "
-                         f"known methods: {', '.join(method_names())}")
+        raise ValueError(f"unknown method {name!r}{did_you_mean(name, method_names())} "
+                         f"(known methods: {', '.join(method_names())})")
     return _REGISTRY[name]
