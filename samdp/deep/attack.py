@@ -92,8 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid-limit", type=int, default=None,
                    help="only the first N settings of the scan (a reduced grid)")
     p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--seed", type=int, default=10_000,
-                   help="episode i resets with seed+i (default 10000, as samdp.deep.evaluate)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="episode i resets with seed+i (default: the evaluation seed "
+                        "samdp.deep.episodes.EVAL_SEED, as samdp.deep.evaluate)")
     p.add_argument("--batch", type=int, default=None,
                    help="episodes run in lockstep (default min(episodes, 50))")
     add_set_argument(p, "attack settings (fields of the attack's settings dataclass)")
@@ -148,6 +149,10 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     missing = [f"--{k}" for k in ("agent", "out") if getattr(args, k) is None]
     if missing:
         parser.error(f"the following arguments are required: {', '.join(missing)}")
+    if args.seed is None:
+        from .episodes import EVAL_SEED
+
+        args.seed = EVAL_SEED
     check_values({"--episodes": args.episodes, "--seed": args.seed, "--steps": args.steps,
                   "--eps": args.eps, "--threads": args.threads, "--batch": args.batch,
                   "--grid-limit": args.grid_limit})

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from .agents import as_victim, capabilities_of, eps_sentence, require, supported_attacks, victim_record
+from .episodes import EVAL_SEED
 
 __all__ = ["evaluate_robustness", "run_robustness", "plan_attacks", "resolve_eps",
            "build_named_attack"]
@@ -91,7 +92,7 @@ def plan_attacks(victim: Any, attacks: str | Sequence[str]) -> tuple[list[str], 
 
 def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: int = 50,
                    eps: float | None = None, *, env_id: str | None = None,
-                   vecnormalize: Any = None, seed: int = 10_000, steps: int | None = None,
+                   vecnormalize: Any = None, seed: int = EVAL_SEED, steps: int | None = None,
                    grid: bool = False, out_dir: str | Path | None = None,
                    log: Log | None = _stderr, progress: bool = False,
                    overrides: dict[str, dict] | None = None, allow_other_env: bool = False,
@@ -131,7 +132,7 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
 def evaluate_robustness(policy: Any, env_id: str | None = None,
                         attacks: str | Sequence[str] = "all", episodes: int = 50,
                         eps: float | None = None, *, vecnormalize: Any = None,
-                        seed: int = 10_000, steps: int | None = None, grid: bool = False,
+                        seed: int = EVAL_SEED, steps: int | None = None, grid: bool = False,
                         out_dir: str | Path | None = None, log: Log | None = _stderr,
                         overrides: dict[str, dict] | None = None,
                         allow_other_env: bool = False, overwrite: bool = False) -> dict:

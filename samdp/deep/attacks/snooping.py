@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from ..episodes import EVAL_SEED
 from ..networks import LSTMPolicyNet, MLPPolicyNet
 from .base import StatefulTarget
 from .mad import MADAttack, MADSettings
@@ -49,7 +50,7 @@ class SnoopingSettings:
     mad: MADSettings = MADSettings()
 
 
-def record_episodes(agent: Any, episodes: int, env_id: str | None = None, seed: int = 10_000,
+def record_episodes(agent: Any, episodes: int, env_id: str | None = None, seed: int = EVAL_SEED,
                     max_steps: int = 1000) -> list[tuple[np.ndarray, np.ndarray]]:
     """The victim's natural deterministic episodes: a list of ``(obs (T, D), mean_action (T, A))``."""
     env_id = env_id or agent.meta.get("env_id")

@@ -161,6 +161,11 @@ class AttackSpec:
         return {**self.grid, k: [*self.grid[k], *extra]}
 
 
+#: the attacks whose worst mean ranks a setup's agents by default (the paper's: random, critic,
+#: MAD, Robust Sarsa)
+SELECT_BY = ("random", "critic", "mad", "rs")
+
+
 @dataclass(frozen=True)
 class OutsideAgent:
     """An agent of ``train.agents``: trained elsewhere, attacked in the sweep as it is.
@@ -283,7 +288,7 @@ class SweepSpec:
     learned: tuple[AttackSpec, ...] = ()
     eps: dict[str, float] = field(default_factory=dict)
     attack_seed: int = 0
-    select_by: tuple[str, ...] = ("random", "critic", "mad", "rs")
+    select_by: tuple[str, ...] = SELECT_BY
     learned_on: str = "median"
     out: str | None = None
     source: str = "<spec>"
@@ -580,7 +585,7 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
 
     s = _mapping(d.get("selection"), f"{w}: selection")
     _check_keys(s, ["by", "learned_on"], f"{w}: selection")
-    by = _str_list(s.get("by", ["random", "critic", "mad", "rs"]), f"{w}: selection.by")
+    by = _str_list(s.get("by", list(SELECT_BY)), f"{w}: selection.by")
     learned_on = s.get("learned_on", "median")
     if learned_on not in ("median", "all"):
         raise SpecError(f"{w}: selection.learned_on must be 'median' or 'all', got {learned_on!r}")
