@@ -31,6 +31,8 @@ from typing import Any
 
 import figure2
 
+from samdp.deep.env_ids import env_family
+
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "gallery"
 SEED = 0
@@ -50,7 +52,7 @@ WIDTH, HEIGHT, COLORS = 160, 120, 32
 
 def gif_name(env_id: str) -> str:
     """``Hopper-v5`` -> ``hopper.gif``."""
-    return env_id.split("-")[0].lower() + ".gif"
+    return env_family(env_id).lower() + ".gif"
 
 
 def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: dict,

@@ -42,6 +42,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tables  # noqa: E402
 
+from samdp.deep.env_ids import env_family  # noqa: E402
 from samdp.deep.published import PUBLISHED_PREFIX, released_method  # noqa: E402
 from samdp.deep.table import Table, cell, to_markdown  # noqa: E402
 
@@ -83,11 +84,11 @@ def published_numbers(key: str, env: str, path: str | Path = tables.PUBLISHED
     own = d.get("released_files", {}).get(key)
     if own is not None:
         return float(own["natural"]["mean"]), float(own["best_attack"]["mean"]), own["source"]
-    method, fam = released_method(key), env.removeprefix(V2_MODEL).split("-")[0]
+    method, fam = released_method(key), env_family(env)
     for source in _ATLA_SOURCES:
         for r in d["rows"]:
             if (r["source"] == source and r["method"] == method
-                    and r["env"].split("-")[0] == fam and "best_attack" in r):
+                    and env_family(r["env"]) == fam and "best_attack" in r):
                 return float(r["natural"]["mean"]), float(r["best_attack"]["mean"]), source
     return None, None, None
 

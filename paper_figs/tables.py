@@ -53,6 +53,7 @@ from pathlib import Path
 from typing import Any
 
 from samdp.deep.attacks import REGISTRY, attack_names
+from samdp.deep.env_ids import env_family
 from samdp.deep.methods import get_method
 from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources
 from samdp.deep.settings_doc import field_docs
@@ -88,7 +89,7 @@ _ENV_RANK = {e: i for i, e in enumerate(("Hopper", "Walker2d", "HalfCheetah", "A
 
 
 def _env_rank(env: str) -> tuple[int, str]:
-    return _ENV_RANK.get(env.split("-")[0], len(_ENV_RANK)), env
+    return _ENV_RANK.get(env_family(env), len(_ENV_RANK)), env
 
 
 def attack_columns(present: set[str]) -> list[str]:
@@ -532,10 +533,10 @@ def comparison_table(setups: list[dict[str, Any]], path: str | Path = PUBLISHED)
     envs = sorted({s["env"] for s in setups}, key=_env_rank)
     rows = []
     for env in envs:
-        fam = env.split("-")[0]
+        fam = env_family(env)
         mine = [s for s in setups if s["env"] == env and s.get("best_attack") is not None]
         ppo = next((s for s in mine if s["method"] == "ppo"), None)
-        pub = [r for r in rows_pub if r["env"].split("-")[0] == fam]
+        pub = [r for r in rows_pub if env_family(r["env"]) == fam]
         pub_ppo = next((r for r in sorted(pub, key=lambda r: r["source"] != PAPER_TABLE2)
                         if r["method"] == "ppo"), None)
         best = max(mine, key=lambda s: s["best_attack"]["mean"], default=None)

@@ -29,6 +29,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tables  # noqa: E402
 
+from samdp.deep.env_ids import env_family  # noqa: E402
+
 __all__ = ["worst_case_data", "plot_worst_case", "write_figure", "main"]
 
 #: marker per published source (others: "x")
@@ -37,7 +39,7 @@ _SOURCE_MARKERS = {"ATLA Tab. 2": "_", "ATLA README": "x", "PA-AD README": "^", 
 
 def _family(env: str) -> str:
     """``"Hopper-v5"`` -> ``"Hopper"``: published -v2 rows sit beside our -v5 rows."""
-    return env.split("-")[0]
+    return env_family(env)
 
 
 def worst_case_data(setups: list[dict[str, Any]],

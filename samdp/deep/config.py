@@ -19,6 +19,7 @@ from typing import Any
 from samdp.checks import check_values
 
 from .cli_args import coerce_fields, load_yaml
+from .env_ids import env_family
 
 __all__ = ["PPOConfig", "preset_path", "load_config_file", "config_from_dict", "ppo_part"]
 
@@ -183,8 +184,9 @@ def config_from_dict(cls: type, d: Mapping[str, Any], where: str = "config") -> 
 
 
 def preset_path(env_id: str, method: str) -> Path:
-    """``configs/<env>_<method>.json``, with ``<env>`` the lower-case id before ``-v``."""
-    base = env_id.split("-v")[0].lower()
+    """``configs/<env>_<method>.json``, with ``<env>`` the lower-case family of the id
+    (:func:`samdp.deep.env_ids.env_family`)."""
+    base = env_family(env_id).lower()
     return CONFIG_DIR / f"{base}_{method}.json"
 
 

@@ -30,6 +30,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import torch
 
+from ..env_ids import env_family
 from ..networks import LSTMState, _sigmoid, lstm_numpy_weights
 from .projection import clamp_box, linf_bounds, project_linf
 
@@ -64,7 +65,7 @@ DEFAULT_EPS: dict[str, float] = {"Hopper": 0.075, "Walker2d": 0.05, "HalfCheetah
 
 def default_eps(env_id: str) -> float:
     """The paper's ``eps`` for ``env_id`` (e.g. "Hopper-v5" -> 0.075); ``ValueError`` if unknown."""
-    base = str(env_id).split("-v")[0].split("/")[-1]
+    base = env_family(env_id)
     if base not in DEFAULT_EPS:
         raise ValueError(f"no default eps for environment {env_id!r}; pass --eps explicitly "
                          f"(defaults exist for {', '.join(DEFAULT_EPS)})")
