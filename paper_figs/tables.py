@@ -54,7 +54,7 @@ from typing import Any
 
 from samdp.deep.attacks import REGISTRY, attack_names
 from samdp.deep.env_ids import env_family
-from samdp.deep.methods import get_method
+from samdp.deep.methods import get_method, method_names
 from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources
 from samdp.deep.settings_doc import field_docs
 from samdp.deep.sweep.runner import read_results
@@ -75,15 +75,14 @@ PUBLISHED = HERE / "published.json"
 #: the source of the paper's worst cases (its Table 2) in ``published.json``
 PAPER_TABLE2 = "ATLA Tab. 2"
 
-#: Row labels of the paper's tables (unknown methods are shown by their registry name).
-METHOD_NAMES = {
-    "ppo": "PPO (vanilla)", "sa-ppo": "SA-PPO", "pattanaik": "Pattanaik et al.",
-    "pattanaik-ppo": "Pattanaik et al.", "critic-adv": "Pattanaik et al.",
-    "atla-ppo": "ATLA-PPO (MLP)", "ppo-lstm": "PPO (LSTM)", "atla-ppo-lstm": "ATLA-PPO (LSTM)",
-    "atla-ppo-lstm-sa": "ATLA-PPO (LSTM) +SA Reg", "wocar-ppo": "WocaR-PPO",
-    "pa-atla-ppo": "PA-ATLA-PPO",
-}
-_METHOD_RANK = {m: i for i, m in enumerate(METHOD_NAMES)}
+#: Row order of the methods: the paper's Table 2, then the later baselines.
+METHOD_ORDER = ("ppo", "sa-ppo", "pattanaik", "atla-ppo", "ppo-lstm", "atla-ppo-lstm",
+                "atla-ppo-lstm-sa", "wocar-ppo", "pa-atla-ppo")
+#: Row labels: each registered method's ``label`` (:mod:`samdp.deep.methods`), and those of the
+#: published methods that are not registered (unknown methods are shown by their name).
+METHOD_NAMES = {**{"pa-atla-ppo": "PA-ATLA-PPO"},
+                **{m: get_method(m).label for m in method_names()}}
+_METHOD_RANK = {m: i for i, m in enumerate(METHOD_ORDER)}
 #: Row order of the environments: the paper's.
 _ENV_RANK = {e: i for i, e in enumerate(("Hopper", "Walker2d", "HalfCheetah", "Ant"))}
 

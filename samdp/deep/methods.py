@@ -37,12 +37,19 @@ class MethodSpec:
         Config values this method fixes before presets apply (e.g. ``{"network": "lstm"}``).
     description : str
         One line for ``--help``.
+    label : str
+        Its name in tables and figures (the paper's row label); default ``name``.
     """
 
     name: str
     trainer: str
     overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.label:
+            object.__setattr__(self, "label", self.name)
 
     def load_trainer(self) -> type:
         mod, cls = self.trainer.split(":")
@@ -51,28 +58,33 @@ class MethodSpec:
 
 BUILTIN: dict[str, MethodSpec] = {
     "ppo": MethodSpec("ppo", "samdp.deep.ppo:PPOTrainer", {"network": "mlp"},
-                      "PPO, 64-64 tanh MLP policy and value"),
+                      "PPO, 64-64 tanh MLP policy and value", label="PPO (vanilla)"),
     "ppo-lstm": MethodSpec("ppo-lstm", "samdp.deep.ppo:PPOTrainer", {"network": "lstm"},
-                           "PPO, LSTM policy and value (truncated BPTT)"),
+                           "PPO, LSTM policy and value (truncated BPTT)", label="PPO (LSTM)"),
     # robust training (samdp/deep/atla.py, sa_ppo.py, pattanaik.py)
     "atla-ppo": MethodSpec("atla-ppo", "samdp.deep.atla:ATLATrainer",
                            {"network": "mlp", "kappa": 0.0},
-                           "ATLA: PPO agent alternating with a learned PPO adversary (MLP)"),
+                           "ATLA: PPO agent alternating with a learned PPO adversary (MLP)",
+                           label="ATLA-PPO (MLP)"),
     "atla-ppo-lstm": MethodSpec("atla-ppo-lstm", "samdp.deep.atla:ATLATrainer",
                                 {"network": "lstm", "kappa": 0.0},
-                                "ATLA with LSTM agent and LSTM adversary"),
+                                "ATLA with LSTM agent and LSTM adversary", label="ATLA-PPO (LSTM)"),
     "atla-ppo-lstm-sa": MethodSpec("atla-ppo-lstm-sa", "samdp.deep.atla:ATLATrainer",
                                    {"network": "lstm", "kappa": 0.3, "sa_method": "sgld",
                                     "sa_sgld_steps": 2},
-                                   "ATLA (LSTM) + SA regulariser by SGLD"),
+                                   "ATLA (LSTM) + SA regulariser by SGLD",
+                                   label="ATLA-PPO (LSTM) +SA Reg"),
     "sa-ppo": MethodSpec("sa-ppo", "samdp.deep.sa_ppo:SAPPOTrainer",
                          {"network": "mlp", "sa_method": "convex"},
-                         "SA-PPO: PPO + SA regulariser by convex (CROWN-IBP) bounds (MLP)"),
+                         "SA-PPO: PPO + SA regulariser by convex (CROWN-IBP) bounds (MLP)",
+                         label="SA-PPO"),
     "pattanaik": MethodSpec("pattanaik", "samdp.deep.pattanaik:PattanaikTrainer",
                             {"network": "mlp"},
-                            "adversarial training on critic-attack observations (Pattanaik+18)"),
+                            "adversarial training on critic-attack observations (Pattanaik+18)",
+                            label="Pattanaik et al."),
     "wocar-ppo": MethodSpec("wocar-ppo", "samdp.deep.wocar:WocaRTrainer", {"network": "mlp"},
-                            "WocaR-PPO: PPO + worst-attack critic in the advantage + SA regulariser"),
+                            "WocaR-PPO: PPO + worst-attack critic in the advantage + SA regulariser",
+                            label="WocaR-PPO"),
 }
 
 _REGISTRY: dict[str, MethodSpec] = dict(BUILTIN)
