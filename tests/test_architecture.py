@@ -1,0 +1,56 @@
+"""ARCHITECTURE.md's import rules, read from the source of every module (not from what a test
+happens to import): the exact theory never imports torch or Gymnasium, and the library never
+imports the experiment folders or the tests."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LIBRARY = ROOT / "samdp"
+#: the deep half and the user-input layer that reports on it
+DEEP = (LIBRARY / "deep",)
+EXPERIMENTS = ("gridworld", "paper_figs", "bench", "tests")
+
+
+def imported_modules(path: Path, root: Path = ROOT) -> set[str]:
+    """Top-level names of every module ``path`` imports, anywhere in the file (function-local
+    imports included); relative imports are resolved against its package below ``root``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    pkg = path.relative_to(root).with_suffix("").parts[:-1]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg[:len(pkg) - node.level + 1]
+                out.add(base[0] if base else "")
+            elif node.module:
+                out.add(node.module.split(".")[0])
+    return out
+
+
+def library_files() -> list[Path]:
+    return sorted(LIBRARY.rglob("*.py"))
+
+
+def test_the_scan_sees_every_kind_of_import(tmp_path):
+    f = tmp_path / "samdp" / "sub" / "probe.py"
+    f.parent.mkdir(parents=True)
+    f.write_text("import os.path\nfrom .. import mdp\n\ndef g():\n    import torch\n"
+                 "    from gymnasium import spaces\n")
+    assert imported_modules(f, tmp_path) == {"os", "samdp", "torch", "gymnasium"}
+
+
+@pytest.mark.parametrize("path", [p for p in library_files()
+                                  if not any(d in p.parents for d in DEEP)],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_exact_theory_never_imports_torch_or_gymnasium(path):
+    assert not imported_modules(path) & {"torch", "gymnasium", "stable_baselines3"}
+
+
+@pytest.mark.parametrize("path", library_files(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_library_never_imports_an_experiment_or_a_test(path):
+    assert not imported_modules(path) & set(EXPERIMENTS)
