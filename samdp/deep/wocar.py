@@ -199,8 +199,8 @@ def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50,
     per-dimension radius ``(upper - lower) / 2`` around its centre); returns the last iterate or
     the centre, whichever has the lower ``q_fn``. On a :class:`WorstCaseQNet` the steps run in
     float32 numpy on a copy of its weights (:func:`samdp.deep.attacks.base.pgd_linf_np`, the
-    observations' part of the first layer computed once): the same algorithm, about 1.5x faster
-    at a batch of 2048 (``numpy=False`` forces autograd, ``True`` requires the numpy path).
+    observations' part of the first layer computed once): the same algorithm, faster
+    (``bench/RESULTS.md``; ``numpy=False`` forces autograd, ``True`` requires the numpy path).
 
     Parameters
     ----------

@@ -32,12 +32,9 @@ rates", but that adversary hardly learns, and the reference code's own scan (its
 ``configs/attack_ppo_hopper_scan.py``, not part of this package: policy and value lr in {3e-4,
 1e-3, 3e-3} against a victim trained at 3e-4) reaches 10x. Our base is therefore
 :data:`PLAIN_VICTIM_LR_FACTOR` (10) times the victim's own rates, so that a default learned attack
-is a strong one (a weak attack over-states robustness). Measured on the shipped Hopper-v5 PPO agent
-(natural ~2700; 200k adversary steps, eps 0.075, best snapshot scored every 20 iterations on 8
-held-out episodes): the victim's own rates (3e-4 / 2.5e-4) at 3x gave 1637 at best, with std 0.37
-at the start (``init_log_std=-1``) 1768, while 10x (3e-3 / 2.5e-3) drove the victim to ~45 (it
-falls within ~15 steps) from 80k steps on. Pass ``lr_scale=0.1`` (and ``value_lr_scale=0.1``) for
-the paper's literal 1x.
+is a strong one (a weak attack over-states robustness; the measurement behind the factor is in
+``bench/RESULTS.md``, "Attacks on a Hopper PPO agent"). Pass ``lr_scale=0.1`` (and
+``value_lr_scale=0.1``) for the paper's literal 1x.
 """
 
 from __future__ import annotations
