@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -123,12 +123,14 @@ class SAMDP:
         return adversary_mdp(self, policy)
 
     def optimal_adversary(
-        self, policy: np.ndarray, method: str = "policy_iteration"
+        self, policy: np.ndarray, method: str = "policy_iteration", **solver_kwargs: Any
     ) -> AdversaryResult:
-        """The exact optimal (worst-case) deterministic adversary for ``policy``."""
+        """The exact optimal (worst-case) deterministic adversary for ``policy``: Lemma 1's MDP
+        solved by :func:`samdp.adversary.optimal_adversary` (``solver_kwargs``, e.g. ``tol`` for
+        value iteration, go to the solver)."""
         from .adversary import optimal_adversary
 
-        return optimal_adversary(self, policy, method=method)
+        return optimal_adversary(self, policy, method=method, **solver_kwargs)
 
     def agent_pomdp(self, adversary: np.ndarray, initial_belief: np.ndarray | None = None) -> AgentPOMDP:
         """Lemma 2: the agent's POMDP for a fixed adversary (see :mod:`samdp.pomdp.lemma2`)."""

@@ -117,3 +117,11 @@ def test_masked_adversary_cannot_pick_outside_even_if_tempting():
     nat = policy_iteration(mdp)
     assert np.isclose(res.agent_values[0], 10.0)
     assert nat.values[0] >= res.agent_values[0]
+
+
+def test_the_method_passes_solver_arguments_through():
+    m = random_samdp(4, 2, gamma=0.9, seed=3)
+    pol = random_policy(4, 2, seed=4)
+    loose = m.optimal_adversary(pol, method="value_iteration", tol=1e-2, max_iter=3)
+    tight = m.optimal_adversary(pol, method="value_iteration", tol=1e-12)
+    assert loose.solver.iterations <= 3 < tight.solver.iterations
