@@ -90,10 +90,10 @@ Method = Literal["ibp", "crown-ibp", "crown"]
 BOUND_METHODS: tuple[str, ...] = ("ibp", "crown-ibp", "crown")
 
 _SUPPORTED = (nn.Linear, nn.Tanh, nn.ReLU, nn.Identity)
-_DEGENERATE_WIDTH = 1e-6  # below this interval width, tanh uses constant lines
-# table of CROWN tanh tangent points d*(l) on l in [-40, 0] (see _tangent_table)
-_TABLE_LMIN = -40.0
-_TABLE_STEP = 1.0 / 256.0
+DEGENERATE_WIDTH = 1e-6  # below this interval width, tanh uses constant lines
+# table of CROWN tanh tangent points d*(l) on l in [-40, 0] (see tangent_table)
+TABLE_LMIN = -40.0
+TABLE_STEP = 1.0 / 256.0
 _D_TABLES: dict[tuple[torch.device, torch.dtype], Tensor] = {}
 
 
@@ -261,8 +261,8 @@ class _Relaxation:
     c_u: Tensor
 
 
-def _tangent_table(device: torch.device, dtype: torch.dtype = torch.float64) -> Tensor:
-    """``d*(l)`` on the grid ``l_i = _TABLE_LMIN + i * _TABLE_STEP`` (cached per device, dtype).
+def tangent_table(device: torch.device, dtype: torch.dtype = torch.float64) -> Tensor:
+    """``d*(l)`` on the grid ``l_i = TABLE_LMIN + i * TABLE_STEP`` (cached per device, dtype).
 
     ``d*(l) > 0`` is the point whose tangent to tanh passes through ``(l, tanh l)``. It solves
     ``phi(d) = tanh d + tanh'(d) (l - d) - tanh l = 0``; ``phi`` increases in ``d > 0`` from
@@ -271,14 +271,14 @@ def _tangent_table(device: torch.device, dtype: torch.dtype = torch.float64) -> 
     """
     table = _D_TABLES.get((device, dtype))
     if table is None and dtype != torch.float64:
-        t64 = _tangent_table(device)
+        t64 = tangent_table(device)
         table = t64.to(dtype)
         table = torch.where(table.double() < t64, torch.nextafter(table, torch.full_like(
             table, float("inf"))), table)
         _D_TABLES[(device, dtype)] = table
     if table is None:
-        n = round(-_TABLE_LMIN / _TABLE_STEP)
-        l = _TABLE_LMIN + _TABLE_STEP * torch.arange(n + 1, dtype=torch.float64, device=device)
+        n = round(-TABLE_LMIN / TABLE_STEP)
+        l = TABLE_LMIN + TABLE_STEP * torch.arange(n + 1, dtype=torch.float64, device=device)
         l[-1] = 0.0
         tl = torch.tanh(l)
         lo, hi = torch.zeros_like(l), torch.full_like(l, 50.0)
@@ -302,8 +302,8 @@ def _tangent_point(l: Tensor, u: Tensor) -> Tensor:
     """
     with torch.no_grad():
         ld, ud = l.detach(), u.detach()
-        table = _tangent_table(ld.device, ld.dtype)
-        pos = (ld - _TABLE_LMIN) / _TABLE_STEP - 1e-2  # margin: never round up past l
+        table = tangent_table(ld.device, ld.dtype)
+        pos = (ld - TABLE_LMIN) / TABLE_STEP - 1e-2  # margin: never round up past l
         idx = torch.floor(pos).clamp(0, table.numel() - 1).long()
         d = torch.minimum(table[idx], ud)
         return torch.where(pos < 0, ud, d)
@@ -317,7 +317,7 @@ def _tanh_upper_line(l: Tensor, u: Tensor) -> tuple[Tensor, Tensor]:
     """
     tl, tu = torch.tanh(l), torch.tanh(u)
     width = u - l
-    degenerate = width < _DEGENERATE_WIDTH
+    degenerate = width < DEGENERATE_WIDTH
     k = (tu - tl) / torch.where(degenerate, torch.ones_like(width), width)
     chord = (l < 0) & ((u <= 0) | (1 - tu * tu >= k))
     p = torch.where(l >= 0, 0.5 * (l + u), _tangent_point(l, u))

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..pomdp.fsc import FiniteStateController
-from ..robust.controllers import _controller_tables
+from ..robust.controllers import controller_tables
 from ..samdp import SAMDP
 from .bridge import SAMDPEnv, damage_ratio, env_factory
 
@@ -126,7 +126,7 @@ class FSCVictim:
         if env.victim is not None:
             raise ValueError("FSCVictim needs the agent's env (SAMDPEnv with victim=None)")
         sm = env.samdp
-        self.psi, self.eta, known = _controller_tables(fsc, sm.n_states, sm.n_actions,
+        self.psi, self.eta, known = controller_tables(fsc, sm.n_states, sm.n_actions,
                                                        observation_states, unseen)
         if unseen == "error" and not known[sm.allowed.any(axis=0)].all():
             t = int(np.flatnonzero(sm.allowed.any(axis=0) & ~known)[0])

@@ -244,7 +244,7 @@ def mlp_snapshot(net: MLPPolicyNet | MLPValueNet):
     return f
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
+def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (np.tanh(0.5 * x) + 1.0)
 
 
@@ -275,7 +275,7 @@ def _cell_step(w_x: np.ndarray, b_x: np.ndarray, whh: np.ndarray, H: int):
     """``(x, h, c) -> (h, c)`` of an LSTM cell whose sigmoid-gate weights are pre-halved
     (:func:`_half_gates`): ``sigmoid(g) = (tanh(g / 2) + 1) / 2`` with the halving folded into the
     weights (exactly: a power of two), so one ``tanh`` covers all gates. The same float32 values as
-    :func:`_sigmoid` on the unscaled pre-activations (bit for bit, tested)."""
+    :func:`sigmoid` on the unscaled pre-activations (bit for bit, tested)."""
 
     def step(x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.tanh(np.asarray(x, dtype=np.float32) @ w_x + b_x + h @ whh)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .bounds import _DEGENERATE_WIDTH, _TABLE_LMIN, _TABLE_STEP, _tangent_table
+from .bounds import DEGENERATE_WIDTH, TABLE_LMIN, TABLE_STEP, tangent_table
 
 __all__ = ["convex_regularizer", "ConvexParts", "NUMPY_BOUNDS"]
 
@@ -44,7 +44,7 @@ _TABLE: np.ndarray | None = None
 def _table() -> np.ndarray:
     global _TABLE
     if _TABLE is None:
-        _TABLE = _tangent_table(torch.device("cpu"), torch.float32).numpy()
+        _TABLE = tangent_table(torch.device("cpu"), torch.float32).numpy()
     return _TABLE
 
 
@@ -70,7 +70,7 @@ class _TanhLines:
         tL = np.concatenate([tl, -tu])  # tanh is odd
         # width, chord slope and tanh' are the same numbers in both halves (negation is exact)
         width = u - l
-        deg1 = width < _DEGENERATE_WIDTH
+        deg1 = width < DEGENERATE_WIDTH
         any_deg = bool(deg1.any())
         w1 = np.where(deg1, f32(1.0), width) if any_deg else width
         k1 = (tu - tl) / w1
@@ -80,7 +80,7 @@ class _TanhLines:
         deg = np.concatenate([deg1, deg1]) if any_deg else None
         chord = (L < 0) & ((U <= 0) | (dtU >= k))
         mid = L >= 0
-        pos = (L - f32(_TABLE_LMIN)) / f32(_TABLE_STEP) - f32(1e-2)
+        pos = (L - f32(TABLE_LMIN)) / f32(TABLE_STEP) - f32(1e-2)
         # floor(pos) clipped to the table (truncation is floor where pos >= 0; d is U elsewhere)
         looked_up = _table().take(pos.astype(np.intp), mode="clip")
         d = np.where(pos < 0, U, np.minimum(looked_up, U))  # no gradient flows through d

@@ -15,7 +15,7 @@ from samdp.pomdp.fsc import FiniteStateController
 from samdp.pomdp.lemma2 import validate_initial_belief
 from samdp.samdp import SAMDP
 
-from .controllers import _controller_tables, _moore_classes
+from .controllers import controller_tables, moore_classes
 
 if TYPE_CHECKING:
     from .worst_case import FSCWorstCase
@@ -72,7 +72,7 @@ class FiniteStateAdversary:
         if not self.deterministic:
             return self
         nxt = self.next_memory.argmax(axis=2)  # (Z, S)
-        cls = _moore_classes(self.show, nxt)
+        cls = moore_classes(self.show, nxt)
         n = int(cls.max()) + 1
         rep = np.zeros(n, dtype=np.int64)
         rep[cls[::-1]] = np.arange(self.n_memories)[::-1]
@@ -113,7 +113,7 @@ class FiniteStateAdversary:
         agent's and it is weaker.
         """
         S = samdp.n_states
-        _, eta, _ = _controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
+        _, eta, _ = controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
         N = fsc.n_nodes
         show = worst.adversary
         nxt = np.zeros((N + 1, S, N + 1))
@@ -187,7 +187,7 @@ def evaluate_fsc(
         as_policy_matrix(nu, S, S, allowed=samdp.allowed, what="adversary",
                          action_word="perturbed state")
         adversary = FiniteStateAdversary.from_states(nu)
-    psi, eta, _ = _controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
+    psi, eta, _ = controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
     b0 = validate_initial_belief(initial_belief, S)
     Pc, r = _adversary_chain(samdp, fsc, adversary, psi, eta)
     n = Pc.shape[0]

@@ -19,7 +19,7 @@ def memoryless_controller(policy: np.ndarray) -> FiniteStateController:
     return FiniteStateController.memoryless(np.asarray(policy))
 
 
-def _moore_classes(outputs: np.ndarray, successors: np.ndarray) -> np.ndarray:
+def moore_classes(outputs: np.ndarray, successors: np.ndarray) -> np.ndarray:
     """Coarsest partition of a deterministic Moore machine's states (rows) into classes with the
     same output row and, input by input, successors in the same classes (partition refinement).
 
@@ -44,7 +44,7 @@ def minimize_controller(fsc: FiniteStateController) -> FiniteStateController:
     """
     if not fsc.deterministic:
         return fsc
-    cls = _moore_classes(fsc.actions[:, None], fsc.transitions)
+    cls = moore_classes(fsc.actions[:, None], fsc.transitions)
     n = int(cls.max()) + 1
     rep = np.zeros(n, dtype=np.int64)
     rep[cls[::-1]] = np.arange(fsc.n_nodes)[::-1]  # first node of each class
@@ -57,7 +57,7 @@ def minimize_controller(fsc: FiniteStateController) -> FiniteStateController:
     return FiniteStateController(fsc.actions[rep], cls[fsc.transitions[rep]], start, sfo).prune()
 
 
-def _controller_tables(
+def controller_tables(
     fsc: FiniteStateController,
     n_states: int,
     n_actions: int,

@@ -38,7 +38,7 @@ from samdp.pomdp.fsc import FiniteStateController
 from samdp.pomdp.lemma2 import validate_initial_belief
 from samdp.samdp import SAMDP
 
-from .controllers import _controller_tables
+from .controllers import controller_tables
 
 __all__ = ["FSCWorstCase", "fsc_worst_case"]
 
@@ -147,7 +147,7 @@ def fsc_worst_case(
     built densely per memory (``(N, S, S)`` intermediate), solved by policy iteration.
     """
     S = samdp.n_states
-    psi, eta, _ = _controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
+    psi, eta, _ = controller_tables(fsc, S, samdp.n_actions, observation_states, unseen)
     b0 = validate_initial_belief(initial_belief, S)
     joint = _joint_adversary_mdp(samdp, psi, eta)
     res = policy_iteration(joint)

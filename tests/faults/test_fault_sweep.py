@@ -134,7 +134,7 @@ def test_damaged_done_json_is_set_aside_and_the_trial_rerun(tmp_path, capsys, da
 
 
 def _deep_train_trial(tmp_path):
-    from samdp.deep.sweep.runner import _payload, _prepare
+    from samdp.deep.sweep.runner import _payload, prepare_trial_dir
 
     spec = parse_spec({
         "name": "resume", "kind": "deep",
@@ -145,7 +145,7 @@ def _deep_train_trial(tmp_path):
                                 "checkpoint_every": 1}},
         "attacks": {"episodes": 1, "suite": ["random"]}})
     (t,) = train_trials(spec)
-    _prepare(tmp_path, t)
+    prepare_trial_dir(tmp_path, t)
     return _payload(tmp_path, t)
 
 

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from ..env_ids import env_family
-from ..networks import LSTMState, _sigmoid, lstm_numpy_weights
+from ..networks import LSTMState, lstm_numpy_weights, sigmoid
 from .projection import clamp_box, linf_bounds, project_linf
 
 __all__ = [
@@ -626,9 +626,9 @@ class NumpyLSTMStep:
         (``hw``: ``h @ w_hh`` when already computed, the same value)."""
         H = self.H
         g = xw + (h @ self.w_hh if hw is None else hw)
-        i_f = _sigmoid(g[:, :2 * H])  # elementwise: the same values as two calls
+        i_f = sigmoid(g[:, :2 * H])  # elementwise: the same values as two calls
         i, f = i_f[:, :H], i_f[:, H:]
-        gg, o = np.tanh(g[:, 2 * H:3 * H]), _sigmoid(g[:, 3 * H:])
+        gg, o = np.tanh(g[:, 2 * H:3 * H]), sigmoid(g[:, 3 * H:])
         if c.shape != i.shape:
             c = np.broadcast_to(c, i.shape)
         c_new = f * c + i * gg

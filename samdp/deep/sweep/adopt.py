@@ -131,7 +131,7 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     """
 
     from ..policy import load_agent
-    from .runner import _prepare
+    from .runner import prepare_trial_dir
 
     trial = _find_trial(spec, env, method, seed)
     tdir = out / "trials" / trial.id
@@ -147,7 +147,7 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
         raise ValueError(f"{run_dir}/agent.pt holds {steps} steps, the trial needs "
                          f"{trial.params['steps']}: finish the run first (--resume)")
     out.mkdir(parents=True, exist_ok=True)
-    _prepare(out, trial)
+    prepare_trial_dir(out, trial)
     _copy_run(run_dir, tdir)
     set_threads(1)
     t0 = time.time()
@@ -380,14 +380,14 @@ def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, wha
                   dry_run: bool, log: Any, **more_origin: str) -> None:
     """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
     its ``adopted_from`` naming the results file, the record's id and ``more_origin``."""
-    from .runner import _prepare
+    from .runner import prepare_trial_dir
 
     dest = out / "trials" / trial.id
     if not _to_write(dest, what, dry_run, log):
         return
     if dest.exists() and trial.params.get("type") == "attack":  # an unfinished attempt
         shutil.rmtree(dest)
-    _prepare(out, trial)
+    prepare_trial_dir(out, trial)
     write_json_atomic(dest / "done.json", {**rec, "adopted_from": {
         "results": origin, "id": rec["id"], **more_origin}}, fsync=True)
 
@@ -416,7 +416,7 @@ def _finished(trial_dir: Path) -> dict[str, Any] | None:
 
 def _adopt_trial(source: Path, out: Path, old_id: str, rec: dict[str, Any], new: Trial,
                  dry_run: bool, log: Any) -> None:
-    from .runner import _prepare
+    from .runner import prepare_trial_dir
 
     what = f"{old_id} -> {new.id} ({new.stage} {new.params['setup']}" + (
         f" {new.params['attack']})" if new.params.get("type") == "attack" else
@@ -429,7 +429,7 @@ def _adopt_trial(source: Path, out: Path, old_id: str, rec: dict[str, Any], new:
     shutil.copytree(source / "trials" / old_id, dest, symlinks=True)
     (dest / "spec.json").unlink(missing_ok=True)
     (dest / LOCK).unlink(missing_ok=True)
-    _prepare(out, new)
+    prepare_trial_dir(out, new)
     record = {**rec, "id": new.id, "params": new.params,
               "adopted_from": {"sweep": str(source.resolve()), "id": old_id}}
     write_json_atomic(dest / "done.json", record, fsync=True)

@@ -197,7 +197,7 @@ def _payload(out: Path, t: Trial) -> dict[str, Any]:
             "kind_module": KIND_MODULES.get(t.params["kind"])}
 
 
-def _prepare(out: Path, t: Trial) -> None:
+def prepare_trial_dir(out: Path, t: Trial) -> None:
     d = out / "trials" / t.id
     d.mkdir(parents=True, exist_ok=True)
     spec = {"id": t.id, "stage": t.stage, "deps": list(t.deps), "params": t.params}
@@ -283,7 +283,7 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
     records: dict[str, dict[str, Any]] = {}
     todo = []
     for t in trials:
-        _prepare(out, t)
+        prepare_trial_dir(out, t)
         rec = read_done(out / "trials" / t.id)
         if rec is not None:
             records[t.id] = rec
