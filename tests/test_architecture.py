@@ -54,3 +54,22 @@ def test_the_exact_theory_never_imports_torch_or_gymnasium(path):
 @pytest.mark.parametrize("path", library_files(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_library_never_imports_an_experiment_or_a_test(path):
     assert not imported_modules(path) & set(EXPERIMENTS)
+
+
+def private_imports(path: Path) -> list[str]:
+    """``module:name`` of every private (``_x``, not dunder) name ``path`` imports from the
+    package."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith(
+                "samdp")):
+            out += [f"{'.' * node.level}{node.module or ''}:{a.name}" for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+@pytest.mark.parametrize("path", [p for p in library_files()
+                                  if LIBRARY / "pomdp" not in p.parents],  # its solvers: to do
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_private_name_is_imported_across_modules(path):
+    assert private_imports(path) == []
