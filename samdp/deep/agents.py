@@ -50,6 +50,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from .attacks.capabilities import (
+    Capabilities,
+    MissingCapability,
+    capabilities_of,
+    describe_victim,
+    require,
+    supported_attacks,
+)
+
 __all__ = ["Capabilities", "MissingCapability", "capabilities_of", "require",
            "supported_attacks", "ObsNormalization", "OutsideVictim", "AgentVictim", "as_victim",
            "from_sb3", "from_module", "from_callable", "load_victim", "victim_record", "eps_sentence",
@@ -58,79 +67,6 @@ __all__ = ["Capabilities", "MissingCapability", "capabilities_of", "require",
 #: hidden sizes of the imitator (snooping) and adversary networks a learned attack builds against
 #: an outside victim (the ATLA paper's 64-64 MLP).
 DEFAULT_ATTACKER_HIDDEN = (64, 64)
-
-
-@dataclass(frozen=True)
-class Capabilities:
-    """What a victim offers the attacks.
-
-    Attributes
-    ----------
-    action_gradients : bool
-        ``policy_mean`` is a differentiable torch function of the observation.
-    value_function : bool
-        ``value`` is a differentiable torch value function of the observation.
-    recurrent : bool
-        The policy keeps a recurrent state (``initial_state`` is not None).
-    stochastic : bool
-        A Gaussian policy with a state-independent std (``policy_std``); without it ``policy_std``
-        returns ones (MAD then weighs the action dimensions equally).
-    """
-
-    action_gradients: bool
-    value_function: bool
-    recurrent: bool
-    stochastic: bool
-
-
-_WORDS = {"action_gradients": "gradients of the action with respect to the observation "
-                              "(a differentiable torch policy)",
-          "value_function": "a differentiable value function V(s)",
-          "stochastic": "a stochastic Gaussian policy with a state-independent std (to sample "
-                        "the transitions it learns from)",
-          "recurrent": "a recurrent state"}
-
-#: what each attack needs from its victim (names of :class:`Capabilities` fields)
-
-
-class MissingCapability(ValueError):
-    """An attack was asked to run on a victim that lacks what it needs."""
-
-
-def capabilities_of(victim: Any) -> Capabilities:
-    """``victim.capabilities``; an object without one (our :class:`~samdp.deep.policy.Agent`, or any
-    object with the Agent's interface) is a white box: gradients, value, Gaussian std."""
-    caps = getattr(victim, "capabilities", None)
-    if isinstance(caps, Capabilities):
-        return caps
-    return Capabilities(True, True, bool(getattr(victim, "recurrent", False)), True)
-
-
-def _describe(victim: Any) -> str:
-    return str((getattr(victim, "meta", None) or {}).get("source") or type(victim).__name__)
-
-
-def supported_attacks(victim: Any) -> list[str]:
-    """Names of the registered attacks (registry order) whose needs ``victim`` meets."""
-    from .attacks import attack_names, get_attack
-
-    caps = capabilities_of(victim)
-    return [n for n in attack_names() if all(getattr(caps, c) for c in get_attack(n).needs)]
-
-
-def require(victim: Any, attack_name: str) -> None:
-    """Raise :class:`MissingCapability` (a ``ValueError``) if ``victim`` lacks what attack
-    ``attack_name`` needs (its registry entry's ``needs``); the message names the attack, what is
-    missing, and the attacks the victim does support."""
-    from .attacks import get_attack
-
-    caps = capabilities_of(victim)
-    missing = [c for c in get_attack(attack_name).needs if not getattr(caps, c)]
-    if missing:
-        raise MissingCapability(
-            f"attack {attack_name!r} needs {' and '.join(_WORDS[c] for c in missing)}, which the "
-            f"victim ({_describe(victim)}) does not offer; attacks it supports: "
-            f"{', '.join(supported_attacks(victim))}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -668,7 +604,7 @@ def eps_sentence(victim: Any) -> str:
     units = getattr(victim, "eps_units", "normalised")
     norm = (getattr(victim, "meta", None) or {}).get("normalization")
     if units == "raw":
-        return (f"eps is in RAW observation units: the victim ({_describe(victim)}) has no "
+        return (f"eps is in RAW observation units: the victim ({describe_victim(victim)}) has no "
                 "observation normalisation")
     how = f" ({norm})" if norm else " (the agent's own normaliser)"
     return f"eps is in normalised observation units{how}, as in the ATLA paper"
@@ -677,7 +613,7 @@ def eps_sentence(victim: Any) -> str:
 def victim_record(victim: Any) -> dict[str, Any]:
     """``{"victim": {"source", "eps_units", "normalization", "capabilities"}}`` for results."""
     meta = getattr(victim, "meta", None) or {}
-    return {"victim": {"source": _describe(victim),
+    return {"victim": {"source": describe_victim(victim),
                        "eps_units": getattr(victim, "eps_units", "normalised"),
                        "normalization": meta.get("normalization"),
                        "capabilities": asdict(capabilities_of(victim))}}

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..agents import require
 from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
+from .capabilities import require
 from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["MADSettings", "MADAttack", "mad_objective"]

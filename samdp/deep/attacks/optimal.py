@@ -50,9 +50,9 @@ from typing import Any
 
 import numpy as np
 
-from ..agents import require
 from .adversary_env import adversary_env_fn, env_label
 from .base import BaseAttack, memory_view, numpy_victim, observes_memory
+from .capabilities import require
 from .projection import project_linf
 from .registry import AttackEntry, BuildContext, register_attack
 

@@ -63,7 +63,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..agents import require
 from .base import (
     AgentTarget,
     BaseAttack,
@@ -75,6 +74,7 @@ from .base import (
     pgd_linf_np,
     uniform,
 )
+from .capabilities import require
 from .registry import AttackEntry, register_attack
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",

@@ -139,7 +139,7 @@ class AttackEntry:
         if self.budget_field is not None and self.budget_field not in known:
             raise ValueError(f"attack {self.name!r}: budget_field {self.budget_field!r} is not a "
                              f"settings field ({', '.join(known) or 'no settings'})")
-        from ..agents import Capabilities
+        from .capabilities import Capabilities
 
         unknown = sorted(set(self.needs) - {f.name for f in fields(Capabilities)})
         if unknown:

@@ -34,11 +34,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..agents import require
 from ..bounds import compute_bounds
 from ..networks import MLPValueNet
 from ..normalize import RewardScaler
 from .base import AgentTarget, BaseAttack, NumpyMLP, pgd_linf, pgd_linf_np, step_size, uniform
+from .capabilities import require
 from .registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["SarsaData", "RSSettings", "RS_GRID", "collect_sarsa_data", "td_targets",
