@@ -86,7 +86,7 @@ class AttackResult:
         d["episodes"] = list(self.episodes)
         d["lengths"] = list(self.lengths)
         d["grid"] = [{"settings": s, "mean": m} for s, m in self.grid]
-        return _jsonable(d)
+        return jsonable(d)
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> AttackResult:
@@ -113,11 +113,13 @@ class AttackResult:
         return f"AttackResult({self.summary()})"
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """A JSON-able copy of ``x``: mapping keys as strings, tuples as lists, numpy scalars as
+    numbers, non-finite floats as None (JSON has no NaN)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.generic):
         return x.item()
     if isinstance(x, float) and not math.isfinite(x):
@@ -157,7 +159,7 @@ def _request(digest: str, name: str, eps: float, episodes: int, seed: int, steps
              overrides: dict | None) -> dict[str, Any]:
     """:func:`attack_request` for an agent whose digest is known."""
     st = get_attack(name).make_settings(overrides, steps)
-    return _jsonable({"attack": name, "agent_digest": digest, "eps": float(eps),
+    return jsonable({"attack": name, "agent_digest": digest, "eps": float(eps),
                       "episodes": int(episodes), "seed": int(seed),
                       "settings": asdict(st) if st is not None else {}})
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from samdp.checks import check_values
 
-__all__ = ["EVAL_SEED", "EpisodeBatch", "run_episodes", "raw_env_steps_per_s"]
+__all__ = ["EVAL_SEED", "EpisodeBatch", "run_episodes", "perturbed", "raw_env_steps_per_s"]
 
 #: Default seed of evaluation episodes (episode ``k`` resets with ``EVAL_SEED + k``).
 EVAL_SEED = 10_000
@@ -176,14 +176,7 @@ def run_episodes(agent: Any, attack: Any = None, episodes: int = 50, seed: int =
                 attack.reset(n, seed=seed + k0)
             while active.any():
                 o = agent.normalize(obs)
-                if attack is not None:
-                    o_hat = attack.perturb(o)
-                    dev = float(np.abs(o_hat - o).max())
-                    if not dev <= eps + 1e-5:
-                        raise RuntimeError(f"attack {attack!r} left the ball: "
-                                           f"|s_hat - s|_inf = {dev} > eps = {eps}")
-                else:
-                    o_hat = o
+                o_hat = o if attack is None else perturbed(attack, o, eps)
                 a, state = agent.act_normalized(o_hat, state, deterministic=deterministic)
                 for i in np.flatnonzero(active):
                     ob, r, term, trunc, _ = envs[i].step(a[i])
@@ -203,6 +196,17 @@ def run_episodes(agent: Any, attack: Any = None, episodes: int = 50, seed: int =
     name = "none" if attack is None else str(getattr(attack, "name", type(attack).__name__))
     return EpisodeBatch(tuple(float(x) for x in returns), tuple(int(x) for x in lengths), steps,
                         time.perf_counter() - t0, env_id, int(seed), bool(deterministic), name)
+
+
+def perturbed(attack: Any, obs: np.ndarray, eps: float) -> np.ndarray:
+    """``attack.perturb(obs)``, checked to stay in the l_inf ball of radius ``eps`` around
+    ``obs`` (normalised units, float tolerance 1e-5); ``RuntimeError`` naming the attack if not."""
+    o_hat = attack.perturb(obs)
+    dev = float(np.abs(o_hat - obs).max())
+    if not dev <= eps + 1e-5:
+        raise RuntimeError(f"attack {attack!r} left the ball: |s_hat - s|_inf = {dev} > "
+                           f"eps = {eps}")
+    return o_hat
 
 
 def raw_env_steps_per_s(env_id: str, steps: int = 5000, seed: int = 0) -> float:

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from .episodes import EVAL_SEED
+from .episodes import EVAL_SEED, perturbed
 
 __all__ = ["RenderUnavailable", "check_gl", "Episode", "FrameRenderer", "RenderResult", "run_episode",
            "video_steps", "make_attack", "load_trained_attack", "draw_frames", "annotate",
@@ -216,14 +216,7 @@ def run_episode(agent: Any, attack: Any = None, seed: int = EVAL_SEED, *,
         t = 0
         while True:
             o = agent.normalize(obs)
-            if attack is not None:
-                o_hat = attack.perturb(o)
-                dev = float(np.abs(o_hat - o).max())
-                if not dev <= eps + 1e-5:
-                    raise RuntimeError(f"attack {attack!r} left the ball: |s_hat - s|_inf = "
-                                       f"{dev} > eps = {eps}")
-            else:
-                o_hat = o
+            o_hat = o if attack is None else perturbed(attack, o, eps)
             d = np.asarray(o_hat, np.float64) - np.asarray(o, np.float64)
             a, state = agent.act_normalized(o_hat, state, deterministic=True)
             ob, r, term, trunc, _ = env.step(a[0])
@@ -808,6 +801,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     from samdp.outputs import check_dir, claim_dir
 
     from .agents import load_victim
+    from .attack_run import jsonable
 
     out = Path(out)
     check_dir(out, overwrite=overwrite, resume_option=None, what="render's output folder")
@@ -876,7 +870,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
               "natural": episode_record(nat), "attacked": episode_record(adv),
               "seconds": {"simulate": round(t1 - t0, 3), "draw": round(t2 - t1, 3),
                           "encode": round(t3 - t2, 3)}}
-    record = _jsonable(record)
+    record = jsonable(record)
     path = out / "episode.json"
     path.write_text(json.dumps(record, indent=1) + "\n")
     files["episode.json"] = path
@@ -894,18 +888,6 @@ def shrink(frames: np.ndarray, scale: float) -> np.ndarray:
     size = (max(2, round(w * scale)), max(2, round(h * scale)))
     return np.stack([np.asarray(Image.fromarray(f).resize(size, Image.Resampling.LANCZOS))
                      for f in frames])
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def main(argv: list[str] | None = None) -> int:
