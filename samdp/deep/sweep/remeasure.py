@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -42,11 +41,11 @@ from typing import Any
 from ..cli_args import plain_text
 from .kinds import load_kind
 from .trials import (
-    SUPERSEDED_PREFIX,
-    attempt_outputs,
     attempts,
     code_digest,
     read_done,
+    result_versions,
+    set_trial_aside,
     write_json_atomic,
 )
 
@@ -76,15 +75,6 @@ class RemeasureReport:
     current: int = 0
 
 
-def result_versions(kind: Any, versions: dict[str, str] | None) -> dict[str, str] | None:
-    """The part of ``versions`` that decides a result of ``kind`` (its ``RESULT_PACKAGES``;
-    every package when it declares none), or None when nothing was recorded."""
-    if not versions:
-        return None
-    pkgs = getattr(kind, "RESULT_PACKAGES", None)
-    return dict(versions) if pkgs is None else {k: versions.get(k, "absent") for k in pkgs}
-
-
 def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
     """The versions of the attempts that trained the agent, as far as the attempt log tells: the
     logged versions of each attempt, and the result's for attempts that logged none (the
@@ -100,24 +90,6 @@ def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
         if v and v not in out:
             out.append(v)
     return out or ([res["versions"]] if res.get("versions") else None)
-
-
-def set_trial_aside(d: Path) -> Path:
-    """Move ``done.json`` and the outputs of trial ``d`` into ``d/superseded-<UTC time>/`` (the
-    next run of the sweep runs the trial again; nothing is deleted); returns that folder."""
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    dest, k = d / f"{SUPERSEDED_PREFIX}{stamp}", 1
-    while dest.exists():
-        k += 1
-        dest = d / f"{SUPERSEDED_PREFIX}{stamp}-{k}"
-    outputs = sorted(attempt_outputs(d), key=lambda p: p.name == "done.json")  # done.json last
-    dest.mkdir()
-    for p in outputs:
-        shutil.move(str(p), str(dest / p.name))
-    return dest
-
-
-_set_aside = set_trial_aside
 
 
 def remeasure_sweep(out: str | Path, dry_run: bool = False,
@@ -200,7 +172,7 @@ def remeasure_sweep(out: str | Path, dry_run: bool = False,
             if dry_run:
                 log(f"would set aside: {tid} ({p['setup']} {p['attack']}), measured under {was}")
                 continue
-            entry["into"] = str(_set_aside(d))
+            entry["into"] = str(set_trial_aside(d))
             log(f"set aside: {tid} ({p['setup']} {p['attack']}) into {entry['into']}")
     return report
 

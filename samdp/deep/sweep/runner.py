@@ -255,7 +255,7 @@ def damaged_dependency(out: Path, t: Trial, error: str) -> str | None:
 
 def redo_trials(out: Path, ids: Sequence[str], log: Any = None) -> list[Path]:
     """Set the finished trials ``ids`` of the sweep in ``out`` aside
-    (:func:`~samdp.deep.sweep.remeasure.set_trial_aside`), so that the sweep runs them again;
+    (:func:`~samdp.deep.sweep.trials.set_trial_aside`), so that the sweep runs them again;
     returns the folders their files went to.
 
     Raises
@@ -264,7 +264,7 @@ def redo_trials(out: Path, ids: Sequence[str], log: Any = None) -> list[Path]:
         An id names no trial folder under ``out/trials/``; checked for every id before anything
         is moved.
     """
-    from .remeasure import set_trial_aside
+    from .trials import set_trial_aside
 
     unknown = [i for i in ids if not (out / "trials" / i).is_dir()]
     if unknown:
@@ -717,7 +717,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
     are several (else empty; :mod:`samdp.deep.sweep.remeasure` puts them right).
     """
     from .kinds import load_kind
-    from .remeasure import result_versions
+    from .trials import result_versions
 
     kind = load_kind(spec.kind)
     by_agent: dict[str, list[Trial]] = {}

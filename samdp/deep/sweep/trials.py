@@ -52,7 +52,8 @@ from ..atomic_io import DamagedFileError, read_json_checked, write_json_atomic
 from .kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
-           "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs"]
+           "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs",
+           "result_versions", "set_trial_aside"]
 
 #: Environment variables that pin BLAS/OpenMP pools to one thread per worker.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -336,3 +337,27 @@ def episode_stats(returns: list[float] | np.ndarray) -> dict[str, Any]:
     r = np.asarray(returns, dtype=np.float64)
     return {"mean": float(r.mean()), "std": float(r.std()), "min": float(r.min()),
             "max": float(r.max()), "episodes": int(r.size), "returns": [float(x) for x in r]}
+
+
+def result_versions(kind: Any, versions: dict[str, str] | None) -> dict[str, str] | None:
+    """The part of ``versions`` that decides a result of ``kind`` (its ``RESULT_PACKAGES``;
+    every package when it declares none), or None when nothing was recorded."""
+    if not versions:
+        return None
+    pkgs = getattr(kind, "RESULT_PACKAGES", None)
+    return dict(versions) if pkgs is None else {k: versions.get(k, "absent") for k in pkgs}
+
+
+def set_trial_aside(d: Path) -> Path:
+    """Move ``done.json`` and the outputs of trial ``d`` into ``d/superseded-<UTC time>/`` (the
+    next run of the sweep runs the trial again; nothing is deleted); returns that folder."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    dest, k = d / f"{SUPERSEDED_PREFIX}{stamp}", 1
+    while dest.exists():
+        k += 1
+        dest = d / f"{SUPERSEDED_PREFIX}{stamp}-{k}"
+    outputs = sorted(attempt_outputs(d), key=lambda p: p.name == "done.json")  # done.json last
+    dest.mkdir()
+    for p in outputs:
+        shutil.move(str(p), str(dest / p.name))
+    return dest
