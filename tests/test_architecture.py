@@ -1,6 +1,7 @@
 """ARCHITECTURE.md's import rules, read from the source of every module (not from what a test
-happens to import): the exact theory never imports torch or Gymnasium, and the library never
-imports the experiment folders or the tests."""
+happens to import): the exact theory never imports torch or Gymnasium, the library never imports
+the experiment folders or the tests, no private name crosses modules, and no two modules import
+each other at import time."""
 
 import ast
 from pathlib import Path
@@ -73,3 +74,57 @@ def private_imports(path: Path) -> list[str]:
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_private_name_is_imported_across_modules(path):
     assert private_imports(path) == []
+
+
+def module_import_graph(root: Path = ROOT):
+    """``networkx.DiGraph`` of the package's modules, an edge ``a -> b`` where ``a`` imports
+    ``b`` when it is itself imported (module-level statements; importing ``p.q.m`` runs the
+    packages ``p`` and ``p.q`` too). Function-local imports, which run later, are left out."""
+    import networkx as nx
+
+    g = nx.DiGraph()
+    files = sorted((root / "samdp").rglob("*.py"))
+
+    def name(p: Path) -> str:
+        parts = list(p.relative_to(root).with_suffix("").parts)
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+    mods = {name(f): f for f in files}
+    for m, f in mods.items():
+        pkg = m.split(".") if f.name == "__init__.py" else m.split(".")[:-1]
+        ancestors = {".".join(m.split(".")[:i]) for i in range(1, m.count(".") + 2)}
+        for node in ast.parse(f.read_text()).body:
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = (".".join(pkg[:len(pkg) - node.level + 1] + ([node.module] if node.module
+                                                                        else []))
+                        if node.level else node.module or "")
+                targets = [base, *(f"{base}.{a.name}" for a in node.names)]
+            else:
+                continue
+            for t in targets:
+                parts = t.split(".")
+                for i in range(1, len(parts) + 1):
+                    dep = ".".join(parts[:i])
+                    if dep in mods and dep not in ancestors:
+                        g.add_edge(m, dep)
+    return g
+
+
+def test_the_graph_sees_a_circle(tmp_path):
+    import networkx as nx
+
+    (tmp_path / "samdp").mkdir()
+    (tmp_path / "samdp" / "__init__.py").write_text("")
+    (tmp_path / "samdp" / "a.py").write_text("from . import b\n")
+    (tmp_path / "samdp" / "b.py").write_text("from .a import x\n\ndef f():\n    import samdp.c\n")
+    (tmp_path / "samdp" / "c.py").write_text("import samdp.a\n")
+    g = module_import_graph(tmp_path)
+    assert sorted(map(sorted, nx.simple_cycles(g))) == [["samdp.a", "samdp.b"]]
+
+
+def test_no_module_level_import_circle():
+    import networkx as nx
+
+    assert list(nx.simple_cycles(module_import_graph())) == []
