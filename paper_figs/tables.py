@@ -214,7 +214,7 @@ def absent_cell(setup: dict[str, Any], attack: str) -> str:
     attack on an agent without memory (it equals that attack there), else "n/a"."""
     if attack not in setup.get("skipped", {}):
         return "n/a"
-    same = getattr(REGISTRY.get(attack), "memoryless_equivalent", None)
+    same = getattr(REGISTRY.get(attack, None), "memoryless_equivalent", None)
     return f"= {attack_label(same)}" if same else "skipped"
 
 

@@ -18,9 +18,9 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
-from samdp.checks import did_you_mean
+from samdp.registry import Registry
 
-__all__ = ["MethodSpec", "BUILTIN", "register_method", "get_method", "method_names"]
+__all__ = ["MethodSpec", "BUILTIN", "METHODS", "register_method", "get_method", "method_names"]
 
 
 @dataclass(frozen=True)
@@ -87,23 +87,20 @@ BUILTIN: dict[str, MethodSpec] = {
                             label="WocaR-PPO"),
 }
 
-_REGISTRY: dict[str, MethodSpec] = dict(BUILTIN)
+#: name -> :class:`MethodSpec` of every method, the built-in ones first (a
+#: :class:`samdp.registry.Registry`; messages list the names sorted)
+METHODS: Registry = Registry("method", BUILTIN.items(), listed=lambda: sorted(METHODS))
 
 
-def register_method(spec: MethodSpec, replace: bool = False) -> None:
-    """Add a method; ``ValueError`` if the name exists and ``replace`` is False."""
-    if spec.name in _REGISTRY and not replace:
-        raise ValueError(f"method {spec.name!r} is already registered")
-    _REGISTRY[spec.name] = spec
+def register_method(spec: MethodSpec, replace: bool = False) -> MethodSpec:
+    """Add a method and return it; ``ValueError`` if the name exists and ``replace`` is False."""
+    return METHODS.register(spec.name, spec, replace)
 
 
 def method_names() -> list[str]:
-    return sorted(_REGISTRY)
+    return sorted(METHODS)
 
 
 def get_method(name: str) -> MethodSpec:
-    """The registered method ``name``; ``ValueError`` listing the known ones otherwise."""
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown method {name!r}{did_you_mean(name, method_names())} "
-                         f"(known methods: {', '.join(method_names())})")
-    return _REGISTRY[name]
+    """The registered method ``name``; ``ValueError`` with the closest and the known ones."""
+    return METHODS.get(name)

@@ -697,7 +697,7 @@ def test_trial_kinds_are_looked_up_by_name_or_file(tmp_path):
     assert load_kind("deep") is deep_trials
     assert load_kind("toy").train.__module__ == load_kind("toy", str(sweep_toy.PATH)).__name__
     assert KIND_MODULES["toy"] == str(sweep_toy.PATH)
-    with pytest.raises(ValueError, match="unknown sweep kind 'gpu'; known: deep, toy"):
+    with pytest.raises(ValueError, match=r"unknown sweep kind 'gpu' \(known: deep, toy\)"):
         load_kind("gpu")
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from samdp.checks import did_you_mean
+from samdp.registry import Registry
 
 __all__ = ["TRAINING", "AttackEntry", "BuildContext", "REGISTRY", "register_attack", "get_attack",
            "attack_names", "parse_attacks", "did_you_mean"]
@@ -208,8 +209,9 @@ class AttackEntry:
         return [pts[i] for i in idx]
 
 
-#: name -> entry, in registration order (:func:`attack_names` gives the column order).
-REGISTRY: dict[str, AttackEntry] = {}
+#: name -> entry, in registration order (:func:`attack_names` gives the column order; a
+#: :class:`samdp.registry.Registry`).
+REGISTRY: Registry = Registry("attack", listed=lambda: attack_names())
 
 
 def register_attack(entry: AttackEntry, replace: bool = False) -> AttackEntry:
@@ -217,20 +219,12 @@ def register_attack(entry: AttackEntry, replace: bool = False) -> AttackEntry:
     ``replace=True`` to redefine an attack)."""
     if not isinstance(entry, AttackEntry):
         raise ValueError(f"register_attack needs an AttackEntry, got {type(entry).__name__}")
-    if entry.name in REGISTRY and not replace:
-        raise ValueError(f"attack {entry.name!r} is already registered (replace=True redefines "
-                         f"it)")
-    REGISTRY[entry.name] = entry
-    return entry
+    return REGISTRY.register(entry.name, entry, replace)
 
 
 def get_attack(name: str) -> AttackEntry:
     """The entry of attack ``name``; ``ValueError`` with the closest names if unknown."""
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown attack {name!r}{did_you_mean(str(name), list(REGISTRY))} "
-                         f"(known: {', '.join(attack_names())})") from None
+    return REGISTRY.get(name)
 
 
 def attack_names(trained: bool | str | None = None) -> tuple[str, ...]:

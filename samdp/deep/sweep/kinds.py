@@ -31,15 +31,19 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from samdp.registry import Registry
+
 __all__ = ["KIND_MODULES", "register_kind", "load_kind"]
 
-#: Kind name -> module name or ``.py`` path of its module.
-KIND_MODULES: dict[str, str] = {"deep": "samdp.deep.sweep.deep_trials"}
+#: Kind name -> module name or ``.py`` path of its module (a :class:`samdp.registry.Registry`).
+KIND_MODULES: Registry = Registry("sweep kind", {"deep": "samdp.deep.sweep.deep_trials"}.items(),
+                                  listed=lambda: sorted(KIND_MODULES))
 
 
-def register_kind(name: str, module: str | Path) -> None:
-    """Register trial kind ``name``, implemented by ``module`` (a module name or a ``.py`` path)."""
-    KIND_MODULES[name] = str(module)
+def register_kind(name: str, module: str | Path) -> str:
+    """Register trial kind ``name``, implemented by ``module`` (a module name or a ``.py`` path;
+    registering a name again points it at the new module); returns the module."""
+    return KIND_MODULES.register(name, str(module), replace=True)
 
 
 def load_kind(name: str, module: str | None = None) -> ModuleType:
@@ -51,8 +55,6 @@ def load_kind(name: str, module: str | None = None) -> ModuleType:
         For a kind that is neither given nor registered.
     """
     where = module or KIND_MODULES.get(name)
-    if where is None:
-        raise ValueError(f"unknown sweep kind {name!r}; known: {', '.join(sorted(KIND_MODULES))}")
     if not where.endswith(".py"):
         return importlib.import_module(where)
     key = f"_samdp_sweep_kind_{name}"

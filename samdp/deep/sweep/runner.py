@@ -194,7 +194,7 @@ def _alive(pid: int) -> bool:
 def _payload(out: Path, t: Trial) -> dict[str, Any]:
     return {"id": t.id, "dir": str((out / "trials" / t.id).resolve()), "params": t.params,
             "deps": {dep: str((out / "trials" / dep).resolve()) for dep in t.deps},
-            "kind_module": KIND_MODULES.get(t.params["kind"])}
+            "kind_module": KIND_MODULES.get(t.params["kind"], None)}
 
 
 def prepare_trial_dir(out: Path, t: Trial) -> None:
