@@ -70,25 +70,15 @@ def test_attacks_on_another_env_are_refused_too(tmp_path, capsys):
             ["Walker2d-v5", "HalfCheetah-v5", "--allow-other-env"], [tmp_path])
 
 
-def test_allow_other_env_scores_it_and_records_both_ids(tmp_path, capsys):
+@pytest.mark.parametrize("extra", [["--max-steps", "3"], ["--attacks", "random"]],
+                         ids=["natural", "with-attacks"])
+def test_allow_other_env_scores_it_and_records_both_ids(tmp_path, capsys, extra):
     from samdp.deep import evaluate
 
     out = tmp_path / "e.json"
     code, text = run_main(evaluate.main, ["--agent", "pretrained:walker2d-ppo", "--env",
                                           "HalfCheetah-v5", "--allow-other-env", "--episodes",
-                                          "1", "--max-steps", "3", "--out", str(out)], capsys)
-    assert code == 0, text
-    d = json.loads(out.read_text())
-    assert d["env_id"] == "HalfCheetah-v5" and d["agent_env_id"] == "Walker2d-v5"
-
-
-def test_allow_other_env_with_attacks_records_both_ids(tmp_path, capsys):
-    from samdp.deep import evaluate
-
-    out = tmp_path / "suite.json"
-    code, text = run_main(evaluate.main, ["--agent", "pretrained:walker2d-ppo", "--env",
-                                          "HalfCheetah-v5", "--allow-other-env", "--attacks",
-                                          "random", "--episodes", "1", "--out", str(out)], capsys)
+                                          "1", *extra, "--out", str(out)], capsys)
     assert code == 0, text
     d = json.loads(out.read_text())
     assert d["env_id"] == "HalfCheetah-v5" and d["agent_env_id"] == "Walker2d-v5"
