@@ -50,7 +50,7 @@ import numpy as np
 import torch
 
 RELEASED = "/work/shared/released-agents/atla/SAPPO/model-sappo-convex-hopper.model"
-OURS = "bench/campaign/live/hopper_v5-singles/trials/8d461cfb68ca049d/run"
+OURS = "bench/campaign/live/hopper_v5_seeds/trials/8d461cfb68ca049d/run"  # seed 0, adopted
 PPO = "pretrained:hopper-ppo"
 ENV = "Hopper-v5"
 EVAL_SEED = 10_000
