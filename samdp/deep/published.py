@@ -231,14 +231,16 @@ def _layout(path: Path, sd: dict[str, torch.Tensor], what: str) -> str:
 def _policy_state(sd: dict[str, torch.Tensor], kind: str) -> dict[str, torch.Tensor]:
     """Our policy net's state dict from the authors' policy state dict."""
     if kind == "mlp":
-        return {"mean_net.0.weight": sd["affine_layers.0.weight"],
-                "mean_net.0.bias": sd["affine_layers.0.bias"],
-                "mean_net.2.weight": sd["affine_layers.1.weight"],
-                "mean_net.2.bias": sd["affine_layers.1.bias"],
-                "mean_net.4.weight": sd["final_mean.weight"],
-                "mean_net.4.bias": sd["final_mean.bias"], "log_std": sd["log_stdev"]}
+        return {**_mlp_state(sd, "mean_net", "final_mean"), "log_std": sd["log_stdev"]}
     return {**_lstm_core_state(sd), "head.weight": sd["output_layer.weight"],
             "head.bias": sd["output_layer.bias"], "log_std": sd["log_stdev"]}
+
+
+def _mlp_state(sd: dict[str, torch.Tensor], ours: str, head: str) -> dict[str, torch.Tensor]:
+    """The authors' tanh MLP (``affine_layers.0/1``, then ``head``) as our ``ours.0/2/4``."""
+    layers = ("affine_layers.0", "affine_layers.1", head)
+    return {f"{ours}.{2 * i}.{k}": sd[f"{theirs}.{k}"] for i, theirs in enumerate(layers)
+            for k in ("weight", "bias")}
 
 
 def _lstm_core_state(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -250,11 +252,7 @@ def _lstm_core_state(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 def _value_state(sd: dict[str, torch.Tensor], kind: str) -> dict[str, torch.Tensor]:
     if kind == "mlp":
-        return {"net.0.weight": sd["affine_layers.0.weight"],
-                "net.0.bias": sd["affine_layers.0.bias"],
-                "net.2.weight": sd["affine_layers.1.weight"],
-                "net.2.bias": sd["affine_layers.1.bias"],
-                "net.4.weight": sd["final.weight"], "net.4.bias": sd["final.bias"]}
+        return _mlp_state(sd, "net", "final")
     return {**_lstm_core_state(sd), "head.weight": sd["final.weight"],
             "head.bias": sd["final.bias"]}
 
