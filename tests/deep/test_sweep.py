@@ -464,7 +464,10 @@ def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, caps
 def test_example_specs_parse():
     files = sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")])
+    released = REPO.parent / "shared" / "released-agents"
     for p in files:
+        if "released-agents" in p.read_text() and not released.is_dir():
+            continue  # lists the authors' released files, which are not beside this checkout
         assert train_trials(load_spec(p)), p
     assert len(files) >= 3  # tiny, toy, toy_kappa at least
 
