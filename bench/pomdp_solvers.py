@@ -53,7 +53,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from samdp.pomdp.fileformat import read_pomdp, write_pomdp  # noqa: E402
+from samdp.pomdp import read_pomdp, write_pomdp  # noqa: E402
 from samdp.pomdp.generators import noisy_maze, rocksample, tag  # noqa: E402
 from samdp.pomdp.solvers import solve  # noqa: E402
 from samdp.random_models import random_pomdp  # noqa: E402

@@ -69,9 +69,7 @@ def private_imports(path: Path) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("path", [p for p in library_files()
-                                  if LIBRARY / "pomdp" not in p.parents],  # its solvers: to do
-                         ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize("path", library_files(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_private_name_is_imported_across_modules(path):
     assert private_imports(path) == []
 

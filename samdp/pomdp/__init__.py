@@ -14,18 +14,12 @@ from samdp.pomdp.bounds import (
     qmdp_bound,
     sawtooth,
 )
-from samdp.pomdp.fileformat import (
-    PomdpFormatError,
-    PomdpFormatWarning,
-    format_pomdp,
-    parse_pomdp,
-    read_pomdp,
-    write_pomdp,
-)
+from samdp.pomdp.fileformat import PomdpFormatError, PomdpFormatWarning, parse_pomdp, read_pomdp
 from samdp.pomdp.fsc import FiniteStateController, SimulationResult
 from samdp.pomdp.hsvi import HSVIOptions
 from samdp.pomdp.lemma2 import AgentPOMDP, agent_pomdp, mixture_agent_pomdp
 from samdp.pomdp.model import PomdpNames, TabularPOMDP
+from samdp.pomdp.pomdp_writer import format_pomdp, write_pomdp
 from samdp.pomdp.solvers import SOLVERS, PlanGraph, SolveResult, solve
 
 __all__ = [

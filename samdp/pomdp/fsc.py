@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .bounds import _kernel, _plan_backup
+from .compiled import compile_pomdp, plan_backup
 from .lemma2 import AgentPOMDP
 from .linsolve import DENSE_MAX, solve_discounted
 
@@ -210,7 +210,7 @@ class FiniteStateController:
             :class:`samdp.pomdp.linsolve.EvaluationError` (a ValueError) when the system cannot
             be solved to the certified tolerance (its message says what was tried).
         """
-        k = _kernel(_standard(pomdp))
+        k = compile_pomdp(_standard(pomdp))
         self._check(k)
         if not k.gamma < 1.0:
             raise ValueError("FSC evaluation needs gamma < 1 (infinite horizon)")
@@ -277,14 +277,14 @@ class FiniteStateController:
         ``first_observation_matrix`` and the controller needs ``start_from_observation``.
         """
         pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
-        k = _kernel(pomdp)
+        k = compile_pomdp(pomdp)
         W = self.evaluate(pomdp)
         return float(k.b0 @ self._state_values(k, W, first_observation_matrix))
 
     def state_values(self, pomdp, first_observation_matrix=None) -> np.ndarray:
         """Value per initial state (S,), under the controller's start rule (see :meth:`value`)."""
         pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
-        k = _kernel(pomdp)
+        k = compile_pomdp(pomdp)
         return self._state_values(k, self.evaluate(pomdp), first_observation_matrix)
 
     def _lemma2_args(self, pomdp, F):
@@ -348,7 +348,7 @@ class FiniteStateController:
             See :meth:`value`; only used with ``start_from_observation``.
         """
         pomdp, first_observation_matrix = self._lemma2_args(pomdp, first_observation_matrix)
-        k = _kernel(pomdp)
+        k = compile_pomdp(pomdp)
         self._check(k)
         rng = _as_rng(rng)
         n, S, A = int(n_episodes), k.n_states, k.n_actions
@@ -512,7 +512,7 @@ class FiniteStateController:
         closest to best). Zero-probability observations go to the best vector at ``b @ T[a]``.
         Start = best vector at b0. The value is *not* guaranteed to reach the vectors' values.
         """
-        k = _kernel(pomdp)
+        k = compile_pomdp(pomdp)
         V = np.asarray(vectors, dtype=float)
         act = np.asarray(actions, dtype=np.int64)
         B = np.atleast_2d(np.asarray(beliefs, dtype=float))
@@ -606,7 +606,7 @@ def _deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarra
     at a time, without building the whole ``(N*S, N*S)`` system.
 
     Components are solved from the sinks up, a whole level of the condensation at once: a node
-    whose successors are all solved is one plan backup (:func:`samdp.pomdp.bounds._plan_backup`,
+    whose successors are all solved is one plan backup (:func:`samdp.pomdp.compiled.plan_backup`,
     no solve at all); a node that loops only to itself solves the (S, S) system
     ``(I - gamma T[a] diag(z)) w = rhs`` (z the observation mass of the self-loops; batched
     dense LU up to ``DENSE_MAX`` states, else ``solve_discounted``); a larger component builds
@@ -638,7 +638,7 @@ def _deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarra
     res = 0.0
     for a in np.unique(acts):
         sel = np.nonzero(acts == a)[0]
-        res = max(res, float(np.abs(_plan_backup(k, int(a), X, succ[sel]) - X[sel]).max()))
+        res = max(res, float(np.abs(plan_backup(k, int(a), X, succ[sel]) - X[sel]).max()))
     return X if np.isfinite(res) and np.isfinite(X).all() else None
 
 
@@ -648,7 +648,7 @@ def _solve_level(k, acts, succ, inside, lab, size, nodes, X) -> None:
     S, gamma = k.n_states, k.gamma
     for a in np.unique(acts[nodes]):
         g = nodes[acts[nodes] == a]
-        X[g] = _plan_backup(k, int(a), X, succ[g], keep=~inside[g])
+        X[g] = plan_backup(k, int(a), X, succ[g], keep=~inside[g])
     cyc = nodes[inside[nodes].any(axis=1)]
     if cyc.size == 0:
         return

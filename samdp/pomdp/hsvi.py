@@ -1,6 +1,6 @@
 """Heuristic search value iteration (HSVI2-style) with a sawtooth upper bound.
 
-Lower bound: alpha vectors (conditional plans, see :mod:`samdp.pomdp.pointbased`), started from
+Lower bound: alpha vectors (conditional plans, see :mod:`samdp.pomdp.alphas`), started from
 the blind policies. Upper bound: the minimum of the fast informed bound and a sawtooth
 interpolation over the beliefs visited, corner values from the FIB. Trials go down from the
 initial belief, choosing the action with the best upper Q value and the observation with the
@@ -39,24 +39,22 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .bounds import _Kernel, _UpperBound, fast_informed_bound
-from .pointbased import (
-    _CALL,
-    _SPARSE_COST,
-    WORK_PER_SECOND,
-    _Alphas,
-    _Backup,
-    _backup,
-    _Clock,
-    _init_alphas,
-    _lower_at_b0,
-    _next_beliefs,
-    _pg_due,
-    _policy_graph_step,
-    _sparse_rows,
-    _successors_sparse,
-    collect_beliefs,
+from .alphas import (
+    AlphaArchive,
+    Backup,
+    backup,
+    init_alphas,
+    lower_at_b0,
+    next_beliefs,
+    sparse_rows,
+    successors_sparse,
 )
+from .beliefs import collect_beliefs
+from .bounds import fast_informed_bound
+from .compiled import CompiledPOMDP
+from .policy_graph import policy_graph_step
+from .upper_bound import SawtoothUpperBound
+from .work import CALL_WORK, SPARSE_COST, WORK_PER_SECOND, Clock, policy_graph_due
 
 __all__ = ["HSVIOptions", "trial_depth"]
 
@@ -73,7 +71,7 @@ class HSVIOptions:
     and 0.999); ``bench/pomdp_solvers.py`` runs both sets. The generated problems are outside
     the set the defaults were chosen on. The speed paths that depend on size (dense linear
     solves up to ``samdp.pomdp.linsolve.DENSE_MAX`` unknowns; sparse beliefs on models with at
-    least 1,024 states, see ``samdp.pomdp.pointbased``) change what a step costs, not what it
+    least 1,024 states, see ``samdp.pomdp.alphas``) change what a step costs, not what it
     computes.
 
     Attributes
@@ -101,7 +99,7 @@ class HSVIOptions:
         (point-based policy iteration step) after a trial.
     policy_graph_share : float
         At most this fraction of the counted work (multiply-adds, see
-        ``samdp.pomdp.pointbased.WORK_PER_SECOND``) is spent in those evaluations, once about a
+        ``samdp.pomdp.work.WORK_PER_SECOND``) is spent in those evaluations, once about a
         second's worth of work is done (before it, every affordable one runs). Counted work, not
         the clock, so that the schedule does not depend on machine load.
     burst_beliefs, burst_rounds : int
@@ -156,7 +154,7 @@ class HSVIOptions:
     cycle_tol: float = 0.01
 
 
-def trial_depth(k: _Kernel, eps: float, opts: HSVIOptions) -> int:
+def trial_depth(k: CompiledPOMDP, eps: float, opts: HSVIOptions) -> int:
     """Depth cap of a trial at precision ``eps`` (reward units): ``opts.max_depth``, or when
     None the smaller of HSVI's depth bound ``ceil(log(W / eps) / log(1 / gamma))``, ``W =
     (R_max - R_min) / (1 - gamma)`` the widest possible gap, and ``trial_memory / (8 A O S)``
@@ -178,13 +176,13 @@ class _Children:
 
 
 class _HSVI:
-    def __init__(self, k: _Kernel, opts: HSVIOptions, clock: _Clock | None = None) -> None:
+    def __init__(self, k: CompiledPOMDP, opts: HSVIOptions, clock: Clock | None = None) -> None:
         self.k = k
         self.o = opts
         self.clock = clock
         fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
-        self.ub = _UpperBound(fib.vectors)
-        self.al: _Alphas = _init_alphas(k)
+        self.ub = SawtoothUpperBound(fib.vectors)
+        self.al: AlphaArchive = init_alphas(k)
         self.Bstore = [k.b0.copy()]
         self.Bkeys = {np.round(k.b0, 10).tobytes()}
         self.n_prune_alpha = self.al.active.size
@@ -202,12 +200,12 @@ class _HSVI:
         """
         nnz_max = 0 if not saw else (self.o.trial_saw_nnz if cheap else None)
         if sp.issparse(B):  # FIB and corners by nonzeros; sawtooth only for wide supports
-            self.al.work += _SPARSE_COST * B.nnz * (self.ub.fib.shape[0] + 1) + 4 * _CALL
+            self.al.work += SPARSE_COST * B.nnz * (self.ub.fib.shape[0] + 1) + 4 * CALL_WORK
         else:
-            self.al.work += B.shape[0] * (self.ub.fib.shape[0] + 1) * self.k.n_states + _CALL
+            self.al.work += B.shape[0] * (self.ub.fib.shape[0] + 1) * self.k.n_states + CALL_WORK
         w0 = self.ub.work
         out = self.ub.value(B, nnz_max)
-        self.al.work += self.ub.work - w0 + (3 * _CALL if nnz_max != 0 and self.ub.m else 0)
+        self.al.work += self.ub.work - w0 + (3 * CALL_WORK if nnz_max != 0 and self.ub.m else 0)
         return out
 
     def lb_value(self, B: np.ndarray) -> np.ndarray:
@@ -227,7 +225,7 @@ class _HSVI:
         nb = bt[aa] * k.Z[aa, :, oo] / pr[:, None]
         c = _Children()
         c.p, c.aa, c.oo, c.nb = pr, aa, oo, nb
-        self.al.work += A * S * (k.n_observations + 1) + 2 * _CALL  # successor beliefs
+        self.al.work += A * S * (k.n_observations + 1) + 2 * CALL_WORK  # successor beliefs
         c.U = self.ub_value(nb, saw=False)
         c.sharp = np.zeros(A, dtype=bool)
         c.L = self.lb_value(nb)
@@ -269,7 +267,7 @@ class _HSVI:
         u_old = float(self.ub_value(b[None])[0])
         if u_new < u_old - 1e-12:
             self.ub.add(b, u_new)
-        bk = _backup(self.k, self.al, b[None])
+        bk = backup(self.k, self.al, b[None])
         l_old = float(self.lb_value(b[None])[0])
         new_id = -1
         if bk.value[0] > l_old + 1e-12:
@@ -280,7 +278,7 @@ class _HSVI:
                 self.al.set_active(act[act != replaces])
         return min(u_new, u_old), max(l_old, float(bk.value[0])), new_id
 
-    def add_backup(self, bk: _Backup, B: np.ndarray | None = None) -> np.ndarray:
+    def add_backup(self, bk: Backup, B: np.ndarray | None = None) -> np.ndarray:
         """Add backed-up vectors that improve their belief's lower bound; returns their ids."""
         if B is not None:
             cur = self.lb_value(B)
@@ -299,7 +297,7 @@ class _HSVI:
             return
         for lo in range(0, B.shape[0], self.o.batch):
             Bb = B[lo : lo + self.o.batch]
-            self.add_backup(_backup(self.k, self.al, Bb), Bb)
+            self.add_backup(backup(self.k, self.al, Bb), Bb)
 
     def maybe_prune(self) -> None:
         al = self.al
@@ -308,7 +306,7 @@ class _HSVI:
             al.prune_at(B)
             self.n_prune_alpha = al.active.size
         if self.ub.m > self.o.prune_growth * self.n_prune_ub + 16:
-            al.work += self.ub.m * (2 * self.ub.nnz + self.k.n_states) + 4 * _CALL  # dominance tests
+            al.work += self.ub.m * (2 * self.ub.nnz + self.k.n_states) + 4 * CALL_WORK  # dominance tests
             self.ub.prune()
             self.n_prune_ub = max(1, self.ub.m)
 
@@ -417,20 +415,20 @@ class _HSVI:
         """Upper-bound backups at the beliefs B (n, S), in chunks; improved values are added.
 
         Sparse beliefs on large models (e.g. the corners) get their successors in CSR form
-        (:func:`samdp.pomdp.pointbased._successors_sparse`)."""
+        (:func:`samdp.pomdp.alphas.successors_sparse`)."""
         k = self.k
         step = max(1, 4096 // (k.n_actions * k.n_observations))
         for lo in range(0, B.shape[0], step):
             Bb = B[lo : lo + step]
-            Bs = _sparse_rows(Bb)
+            Bs = sparse_rows(Bb)
             if Bs is None:
-                BT, p = _next_beliefs(k, Bb)
+                BT, p = next_beliefs(k, Bb)
                 ii, aa, oo = np.nonzero(p > 1e-15)
                 pr = p[ii, aa, oo]
                 nb = BT[aa, :, ii] * k.Z[aa, :, oo] / pr[:, None]
             else:
-                nb, ii, aa, oo, pr = _successors_sparse(k, Bs)
-                self.al.work += _SPARSE_COST * 2 * nb.nnz * k.n_observations + 8 * _CALL
+                nb, ii, aa, oo, pr = successors_sparse(k, Bs)
+                self.al.work += SPARSE_COST * 2 * nb.nnz * k.n_observations + 8 * CALL_WORK
             U = self.ub_value(nb, cheap=True)
             q = Bb @ k.R
             np.add.at(q, (ii, aa), k.gamma * pr * U)
@@ -440,7 +438,7 @@ class _HSVI:
                 self.ub.add(Bb[j], float(new[j]))
 
 
-def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: int, opts):
+def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_iter: int, opts):
     h = _HSVI(k, opts, clock)
     U, L = h.bounds_at(k.b0[None])
     hist = [(clock.elapsed, float(L[0]), float(U[0]))]
@@ -457,8 +455,8 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
                 break
             h.batch_update(Bb)
             if h.al.active.size * k.n_states <= opts.policy_graph_max:
-                _policy_graph_step(k, h.al, Bb)
-            lo = _lower_at_b0(k, h.al)
+                policy_graph_step(k, h.al, Bb)
+            lo = lower_at_b0(k, h.al)
             stalls = stalls + 1 if lo <= hist[-1][1] + 1e-9 * (1.0 + abs(lo)) else 0
             hist.append((clock.elapsed, max(lo, hist[-1][1]), hist[-1][2]))
             if progress is not None:
@@ -478,9 +476,9 @@ def _run_hsvi(k: _Kernel, clock: _Clock, target_gap: float, progress, max_iter: 
         depth = h.trial(eps)
         if opts.sweep_every and (it + 1) % opts.sweep_every == 0:
             h.sweep()
-        if _pg_due(k, h.al, pg_work, opts.policy_graph_share, opts.policy_graph_max):
+        if policy_graph_due(k, h.al, pg_work, opts.policy_graph_share, opts.policy_graph_max):
             w0 = h.al.work
-            _policy_graph_step(k, h.al, np.asarray(h.Bstore))
+            policy_graph_step(k, h.al, np.asarray(h.Bstore))
             pg_work += h.al.work - w0
         h.maybe_prune()
         U, L = h.bounds_at(k.b0[None])

@@ -44,11 +44,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bounds import _kernel, _require_discounted, fast_informed_bound
+from .bounds import fast_informed_bound
+from .certified import certified_bounds
+from .compiled import compile_pomdp, require_discounted
 from .lemma2 import AgentPOMDP
 from .linsolve import SPLU_MAX
 from .model import TabularPOMDP
-from .pointbased import _Clock, _run_pointbased, certified_bounds
+from .pointbased import run_pointbased
+from .work import Clock
 
 __all__ = ["SolveResult", "PlanGraph", "solve", "SOLVERS"]
 
@@ -84,10 +87,10 @@ def blas_thread_limit(n: int | None) -> Iterator[None]:
 
 
 def _hsvi(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
-    from .hsvi import HSVIOptions, _run_hsvi
+    from .hsvi import HSVIOptions, run_hsvi
 
     opts = options if options is not None else HSVIOptions()
-    al, hist, converged, msg, B, _ = _run_hsvi(k, clock, target_gap, progress, max_iter, opts)
+    al, hist, converged, msg, B, _ = run_hsvi(k, clock, target_gap, progress, max_iter, opts)
     return al, hist, converged, msg, B
 
 
@@ -95,7 +98,7 @@ def _point_based(method: str):
     def run(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
         fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
         upper = float(fib.value(k.b0))
-        return _run_pointbased(
+        return run_pointbased(
             k, method, clock, target_gap, upper, progress, max_iter, n_beliefs, batch, seed
         )
 
@@ -167,7 +170,7 @@ class SolveResult:
     work : float or None
         Counted work: multiply-adds of the dominant products plus a fixed amount per vectorised
         call (the solver schedules its steps by it; about
-        ``samdp.pomdp.pointbased.WORK_PER_SECOND`` per CPU second). Machine-independent: equal
+        ``samdp.pomdp.work.WORK_PER_SECOND`` per CPU second). Machine-independent: equal
         for equal arguments unless the time limit stopped the solve. None for finite horizons.
     timing : {"standard", "lemma2"}
         "lemma2" when the problem was an ``AgentPOMDP``: bounds, ``history``, :meth:`value` and
@@ -406,12 +409,12 @@ def _solve_standard(
         raise ValueError(f"time_limit must be > 0 seconds, got {time_limit}")
     if not target_gap >= 0:
         raise ValueError(f"target_gap must be >= 0, got {target_gap}")
-    clock = _Clock(timer, float(time_limit))  # started first: model compilation counts
-    k = _kernel(pomdp, fresh=True)
+    clock = Clock(timer, float(time_limit))  # started first: model compilation counts
+    k = compile_pomdp(pomdp, fresh=True)
     if horizon is not None:
-        from .pointbased import _finite_horizon
+        from .finite_horizon import finite_horizon
 
-        vecs, acts, lo, up, exact, B = _finite_horizon(k, int(horizon), n_beliefs, seed)
+        vecs, acts, lo, up, exact, B = finite_horizon(k, int(horizon), n_beliefs, seed)
         t = clock.elapsed
         return SolveResult(
             method=method,
@@ -430,7 +433,7 @@ def _solve_standard(
             _b0=k.b0.copy(),
             _model=k,
         )
-    _require_discounted(k, f"solve(method={method!r})")
+    require_discounted(k, f"solve(method={method!r})")
 
     al, hist, converged, msg, B = SOLVERS[method](
         k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options

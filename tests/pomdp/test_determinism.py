@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from samdp import random_models
-from samdp.pomdp import pointbased
+from samdp.pomdp import pointbased, work
 from samdp.pomdp.solvers import solve
 
 TIME_LIMIT = 1.0e4  # seconds: never reached, by the real clock or by the erratic one below
@@ -77,7 +77,7 @@ def test_result_does_not_depend_on_the_clock(monkeypatch, method, model_seed, sh
                                              free_work):
     if free_work == "none":
         # no free work: the work-share rule decides every policy-graph step from the start
-        monkeypatch.setattr(pointbased, "PG_FREE_WORK", 0.0)
+        monkeypatch.setattr(work, "PG_FREE_WORK", 0.0)
     pomdp = _pomdp(model_seed, *shape)
     ref = solve(pomdp, method=method, time_limit=TIME_LIMIT, timer=time.perf_counter, **kw)
     assert "time" not in ref.message
@@ -91,15 +91,15 @@ def test_result_does_not_depend_on_the_clock(monkeypatch, method, model_seed, sh
 def test_work_share_rule_skips_some_policy_graph_steps(monkeypatch):
     """The share rule is exercised (without free work, some policy-graph steps are skipped),
     so the test above covers both of its outcomes."""
-    monkeypatch.setattr(pointbased, "PG_FREE_WORK", 0.0)
+    monkeypatch.setattr(work, "PG_FREE_WORK", 0.0)
     calls = []
-    orig = pointbased._policy_graph_step
+    orig = pointbased.policy_graph_step
 
     def counting(k, al, B):
         calls.append(al.work)
         return orig(k, al, B)
 
-    monkeypatch.setattr(pointbased, "_policy_graph_step", counting)
+    monkeypatch.setattr(pointbased, "policy_graph_step", counting)
     res = solve(_pomdp(4, 5, 3, 3), method="perseus", time_limit=TIME_LIMIT, max_iter=12,
                 n_beliefs=120)
     assert 0 < len(calls) < res.iterations

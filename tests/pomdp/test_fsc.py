@@ -257,7 +257,7 @@ def test_plan_graph_evaluation_by_components_equals_the_whole_solve(seed):
     succ = np.array([rng.integers(max(1, n), size=O) for n in range(N)])
     succ[:6] = rng.integers(6, size=(6, O))  # a strongly connected start, like policy-graph nodes
     fsc = FiniteStateController(rng.integers(A, size=N), succ, N - 1)
-    k = fsc_mod._kernel(p)
+    k = fsc_mod.compile_pomdp(p)
     blocks = fsc.evaluate(p)
     whole = fsc.evaluate(p, method="splu")
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-7)

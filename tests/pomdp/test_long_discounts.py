@@ -15,7 +15,7 @@ from brute import brute_optimal_values
 from samdp import random_models
 from samdp.mdp import TabularMDP
 from samdp.pomdp import hsvi
-from samdp.pomdp.bounds import _kernel
+from samdp.pomdp.compiled import compile_pomdp
 from samdp.pomdp.hsvi import HSVIOptions, trial_depth
 from samdp.pomdp.model import TabularPOMDP
 from samdp.pomdp.solvers import solve
@@ -43,7 +43,7 @@ def _fully_observable(seed: int, S: int, A: int, gamma: float, scale: float):
 
 def test_trial_depth_is_hsvi_bound_from_discount_and_reward_range():
     for gamma in (0.5, 0.95, 0.999):
-        k = _kernel(_scaled(0, 4, 2, 3, gamma, 100.0))
+        k = compile_pomdp(_scaled(0, 4, 2, 3, gamma, 100.0))
         width = float(k.R.max() - k.R.min()) / (1 - gamma)
         for eps in (1e-3, 1.0, 0.3 * width):
             d = trial_depth(k, eps, HSVIOptions())
@@ -52,7 +52,7 @@ def test_trial_depth_is_hsvi_bound_from_discount_and_reward_range():
             assert d == t
             assert width * gamma**d <= eps * (1 + 1e-9)
             assert d == 1 or width * gamma ** (d - 2) > eps
-    k = _kernel(_scaled(0, 4, 2, 3, 0.999, 100.0))
+    k = compile_pomdp(_scaled(0, 4, 2, 3, 0.999, 100.0))
     assert trial_depth(k, 1e-3, HSVIOptions()) > 250  # the former fixed cap
     assert trial_depth(k, 1e-3, HSVIOptions(max_depth=7)) == 7
     # the memory cap: depth * A * O * S * 8 bytes of successor beliefs
@@ -60,7 +60,7 @@ def test_trial_depth_is_hsvi_bound_from_discount_and_reward_range():
     assert trial_depth(k, 10 * float(k.R.max() - k.R.min()) / 1e-3, HSVIOptions()) == 1
     flat = TabularPOMDP(np.full((2, 1, 2), 0.5), np.full((2, 1, 1), 1.0), np.ones((2, 1)), 0.999,
                         np.array([0.5, 0.5]))
-    assert trial_depth(_kernel(flat), 1e-3, HSVIOptions()) == 1  # no gap to close
+    assert trial_depth(compile_pomdp(flat), 1e-3, HSVIOptions()) == 1  # no gap to close
 
 
 @pytest.mark.parametrize("seed", range(4))

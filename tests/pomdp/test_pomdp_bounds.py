@@ -9,14 +9,14 @@ from brute import pomdp_value_interval
 
 from samdp import random_models
 from samdp.pomdp.bounds import (
-    _kernel,
-    _UpperBound,
     blind_lower_bound,
     fast_informed_bound,
     qmdp_bound,
     sawtooth,
 )
+from samdp.pomdp.compiled import compile_pomdp
 from samdp.pomdp.model import TabularPOMDP
+from samdp.pomdp.upper_bound import SawtoothUpperBound
 
 
 def random_pomdp(seed: int, S=4, A=3, O=3, gamma=0.8) -> TabularPOMDP:
@@ -143,7 +143,7 @@ def test_internal_upper_bound_matches_public_sawtooth(dense):
     rng = np.random.default_rng(7)
     S = 6
     fib = rng.normal(size=(2, S)) + 5.0
-    ub = _UpperBound(fib, capacity=2)
+    ub = SawtoothUpperBound(fib, capacity=2)
     corners = fib.max(axis=0)
     pts, vals = [], []
     for _ in range(30):
@@ -177,7 +177,7 @@ def test_internal_upper_bound_matches_public_sawtooth(dense):
 
 def test_kernel_layout():
     p = random_pomdp(0, S=5, A=2, O=3)
-    k = _kernel(p)
+    k = compile_pomdp(p)
     T = p.transitions_dense()
     for a in range(2):
         np.testing.assert_allclose(k.T[a].toarray(), T[:, a, :])

@@ -14,10 +14,11 @@ import pytest
 from test_fsc import dense_fsc_values, random_pomdp
 
 import samdp.pomdp.fsc as fsc_mod
-from samdp.pomdp.bounds import _kernel
+from samdp.pomdp.beliefs import collect_beliefs
+from samdp.pomdp.compiled import compile_pomdp
 from samdp.pomdp.fsc import FiniteStateController
 from samdp.pomdp.hsvi import _HSVI, HSVIOptions
-from samdp.pomdp.pointbased import _Clock, collect_beliefs
+from samdp.pomdp.work import Clock
 
 
 def plan_like(rng, N: int, A: int, O: int, loops: int, self_loops: float) -> FiniteStateController:
@@ -37,7 +38,7 @@ def test_block_evaluation_equals_the_whole_system(seed, gamma):
     S, A, O, N = 7, 3, 3, 80
     p = random_pomdp(seed, S=S, A=A, O=O, gamma=gamma)
     fsc = plan_like(rng, N, A, O, loops=5, self_loops=0.2)
-    k = _kernel(p)
+    k = compile_pomdp(p)
     W = fsc_mod._deterministic_by_blocks(k, fsc.actions, fsc.transitions)
     assert W is not None  # the fast path ran (a few small components)
     whole = FiniteStateController(fsc.actions, fsc.transitions, N - 1).evaluate(p, method="splu")
@@ -51,7 +52,7 @@ def test_block_evaluation_by_brute_force(seed):
     rng = np.random.default_rng(seed)
     p = random_pomdp(seed, S=3, A=2, O=2, gamma=0.95)
     fsc = plan_like(rng, 12, 2, 2, loops=2, self_loops=0.3)
-    W = fsc_mod._deterministic_by_blocks(_kernel(p), fsc.actions, fsc.transitions)
+    W = fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
     np.testing.assert_allclose(W, dense_fsc_values(p, fsc), rtol=0, atol=1e-9)
 
 
@@ -63,7 +64,7 @@ def test_block_evaluation_on_many_states_uses_sparse_self_loops():
     S = fsc_mod.DENSE_MAX + 20
     p = random_models.random_pomdp(S, 2, 2, gamma=0.99, sparsity=0.99, seed=5)
     fsc = plan_like(rng, 6, 2, 2, loops=1, self_loops=0.4)
-    W = fsc_mod._deterministic_by_blocks(_kernel(p), fsc.actions, fsc.transitions)
+    W = fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
     whole = FiniteStateController(fsc.actions, fsc.transitions, 5).evaluate(p, method="splu")
     np.testing.assert_allclose(W, whole, rtol=0, atol=1e-7)
 
@@ -73,7 +74,7 @@ def test_one_large_component_falls_back():
     p = random_pomdp(0, S=4, A=2, O=2, gamma=0.9)
     fsc = FiniteStateController(rng.integers(2, size=10), (np.arange(10)[:, None] + 1) % 10
                                 * np.ones((1, 2), dtype=np.int64), 0)
-    assert fsc_mod._deterministic_by_blocks(_kernel(p), fsc.actions, fsc.transitions) is None
+    assert fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions) is None
     np.testing.assert_allclose(fsc.evaluate(p), dense_fsc_values(p, fsc), atol=1e-9)
 
 
@@ -82,8 +83,8 @@ def test_lazy_sawtooth_picks_the_fully_sharpened_action(seed):
     """After a few trials (sawtooth points present), the lazily sharpened children give the
     action and upper Q value of the children with every action sharpened."""
     p = random_pomdp(seed, S=6, A=4, O=3, gamma=0.95)
-    k = _kernel(p)
-    h = _HSVI(k, HSVIOptions(), _Clock(lambda: 0.0, 1e9))
+    k = compile_pomdp(p)
+    h = _HSVI(k, HSVIOptions(), Clock(lambda: 0.0, 1e9))
     for _ in range(6):
         h.trial(0.01)
     assert h.ub.m > 0
@@ -113,12 +114,12 @@ def test_candidate_sawtooth_equals_the_sawtooth_over_its_points(seed, nnz_max):
     uncapped it is the sawtooth over all points. A batch of beliefs is bounded at least as
     tightly as with the newest points up to ``nnz_max`` nonzeros, and no tighter than with all
     points."""
-    from samdp.pomdp.bounds import _UpperBound
+    from samdp.pomdp.upper_bound import SawtoothUpperBound
 
     rng = np.random.default_rng(seed)
     S, m = 9, 25
     fib = rng.normal(size=(2, S)) + 5.0
-    ub = _UpperBound(fib, capacity=2)
+    ub = SawtoothUpperBound(fib, capacity=2)
     pts = []
     for _ in range(m):
         p = rng.random(S) * (rng.random(S) < 0.5)

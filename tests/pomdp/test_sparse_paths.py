@@ -12,8 +12,9 @@ from brute import pomdp_value_interval
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import samdp.pomdp.pointbased as pb
-from samdp.pomdp.bounds import _kernel
+import samdp.pomdp.alphas as pb
+from samdp.pomdp.beliefs import collect_beliefs
+from samdp.pomdp.compiled import compile_pomdp
 from samdp.pomdp.model import TabularPOMDP
 from samdp.pomdp.solvers import solve
 
@@ -38,19 +39,19 @@ def sparse_pomdp(seed: int, S: int = 30, A: int = 3, O: int = 3, gamma: float = 
 
 def sparse_beliefs(k, n: int, seed: int) -> np.ndarray:
     """Random-walk beliefs from the (sparse) initial belief: sparse supports."""
-    return pb.collect_beliefs(k, n, seed=seed)
+    return collect_beliefs(k, n, seed=seed)
 
 
 @pytest.fixture
 def force_sparse(monkeypatch):
-    monkeypatch.setattr(pb, "_SPARSE_MIN_STATES", 1)
-    monkeypatch.setattr(pb, "_SPARSE_MAX_FILL", 1.0)
+    monkeypatch.setattr(pb, "SPARSE_MIN_STATES", 1)
+    monkeypatch.setattr(pb, "SPARSE_MAX_FILL", 1.0)
 
 
-def _archive(k, seed: int, K: int) -> pb._Alphas:
+def _archive(k, seed: int, K: int) -> pb.AlphaArchive:
     """Blind vectors plus K random vectors (their plan structure is irrelevant here)."""
     rng = np.random.default_rng(seed)
-    al = pb._init_alphas(k)
+    al = pb.init_alphas(k)
     V = rng.normal(size=(K, k.n_states))
     al.activate(al.add(V, rng.integers(k.n_actions, size=K),
                        rng.integers(al.n, size=(K, k.n_observations))))
@@ -61,15 +62,15 @@ def _archive(k, seed: int, K: int) -> pb._Alphas:
 @given(seed=st.integers(0, 10_000), S=st.integers(5, 40), A=st.integers(1, 4),
        O=st.integers(1, 4), K=st.integers(0, 12))
 def test_sparse_backup_equals_dense_backup(seed, S, A, O, K):
-    k = _kernel(sparse_pomdp(seed, S, A, O))
+    k = compile_pomdp(sparse_pomdp(seed, S, A, O))
     B = sparse_beliefs(k, 20, seed)
     al = _archive(k, seed, K)
-    dense = pb._backup(k, al, B)  # S < _SPARSE_MIN_STATES: the dense path
+    dense = pb.backup(k, al, B)  # S < SPARSE_MIN_STATES: the dense path
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(pb, "_SPARSE_MIN_STATES", 1)
-        mp.setattr(pb, "_SPARSE_MAX_FILL", 1.0)
-        assert pb._sparse_rows(B) is not None
-        sparse = pb._backup(k, al, B)
+        mp.setattr(pb, "SPARSE_MIN_STATES", 1)
+        mp.setattr(pb, "SPARSE_MAX_FILL", 1.0)
+        assert pb.sparse_rows(B) is not None
+        sparse = pb.backup(k, al, B)
         sc_sparse = al.scores(B)
     # same Q values and backed-up values; the chosen vectors can differ only on exact ties
     np.testing.assert_allclose(sparse.q, dense.q, rtol=0, atol=1e-10)
@@ -91,7 +92,7 @@ def test_solve_with_sparse_beliefs_is_certified(seed, force_sparse):
     p = sparse_pomdp(seed, S=6, A=2, O=2, gamma=0.6)
     res = solve(p, time_limit=60.0, max_iter=40)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(pb, "_SPARSE_MIN_STATES", 10**9)
+        mp.setattr(pb, "SPARSE_MIN_STATES", 10**9)
         ref = solve(p, time_limit=60.0, max_iter=40)
     lo, hi = pomdp_value_interval(p, H=8)
     assert res.lower_bound <= hi + 1e-9 and res.upper_bound >= lo - 1e-9
@@ -108,19 +109,20 @@ def test_sparse_successors_and_upper_bound_equal_dense(seed, S, A, O):
     beliefs equals its dense evaluation (points and beliefs of small, overlapping supports)."""
     import scipy.sparse as sp
 
-    from samdp.pomdp.bounds import _UpperBound, fast_informed_bound
+    from samdp.pomdp.bounds import fast_informed_bound
+    from samdp.pomdp.upper_bound import SawtoothUpperBound
 
-    k = _kernel(sparse_pomdp(seed, S, A, O))
+    k = compile_pomdp(sparse_pomdp(seed, S, A, O))
     B = sparse_beliefs(k, 15, seed)
-    nb, ii, aa, oo, pr = pb._successors_sparse(k, sp.csr_matrix(B))
-    BT, p = pb._next_beliefs(k, B)
+    nb, ii, aa, oo, pr = pb.successors_sparse(k, sp.csr_matrix(B))
+    BT, p = pb.next_beliefs(k, B)
     di, da, do = np.nonzero(p > 1e-15)
     dense = BT[da, :, di] * k.Z[da, :, do] / p[di, da, do][:, None]
     order = np.lexsort((oo, aa, ii))  # dense order: belief, then action, then observation
     np.testing.assert_array_equal(np.stack([ii, aa, oo])[:, order], np.stack([di, da, do]))
     np.testing.assert_allclose(nb.toarray()[order], dense, rtol=0, atol=1e-13)
     np.testing.assert_allclose(pr[order], p[di, da, do], rtol=0, atol=1e-15)
-    ub = _UpperBound(fast_informed_bound(k).vectors)
+    ub = SawtoothUpperBound(fast_informed_bound(k).vectors)
     rng = np.random.default_rng(seed)
     for b in np.concatenate([B, dense])[: 40]:  # valid or not, the evaluation is what is compared
         ub.add(b, float(ub.value(b[None])[0]) - rng.random())
