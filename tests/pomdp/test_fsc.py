@@ -250,6 +250,7 @@ def test_plan_graph_evaluation_by_components_equals_the_whole_solve(seed):
     """A plan-like controller (each node continues with older nodes, plus a few loops among
     the first ones) is evaluated block by block; the values equal the one-system LU's."""
     import samdp.pomdp.fsc as fsc_mod
+    import samdp.pomdp.fsc_blocks as fsc_blocks
 
     rng = np.random.default_rng(seed)
     S, A, O, N = 8, 3, 3, 90
@@ -261,7 +262,7 @@ def test_plan_graph_evaluation_by_components_equals_the_whole_solve(seed):
     blocks = fsc.evaluate(p)
     whole = fsc.evaluate(p, method="splu")
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-7)
-    assert fsc_mod._by_components(*_system_of(fsc, k), fsc.n_nodes, S) is not None
+    assert fsc_blocks.solve_by_components(*_system_of(fsc, k), fsc.n_nodes, S) is not None
 
 
 def _system_of(fsc, k):

@@ -1,8 +1,8 @@
 """Fast paths of controller evaluation and of HSVI's trial steps against their references.
 
 - Deterministic controllers are evaluated block by block over the condensation of their node
-  graph (``samdp.pomdp.fsc._deterministic_by_blocks``); the reference is the sparse LU of the
-  whole (N*S, N*S) system and, on tiny models, a loop-built dense solve.
+  graph (``samdp.pomdp.fsc_blocks.deterministic_by_blocks``); the reference is the sparse LU of
+  the whole (N*S, N*S) system and, on tiny models, a loop-built dense solve.
 - HSVI's children get the sawtooth lazily (best upper Q value first); the reference is every
   child sharpened: the chosen action and its upper Q value must be the same.
 """
@@ -14,6 +14,7 @@ import pytest
 from test_fsc import dense_fsc_values, random_pomdp
 
 import samdp.pomdp.fsc as fsc_mod
+import samdp.pomdp.fsc_blocks as fsc_blocks
 from samdp.pomdp.beliefs import collect_beliefs
 from samdp.pomdp.compiled import compile_pomdp
 from samdp.pomdp.fsc import FiniteStateController
@@ -39,7 +40,7 @@ def test_block_evaluation_equals_the_whole_system(seed, gamma):
     p = random_pomdp(seed, S=S, A=A, O=O, gamma=gamma)
     fsc = plan_like(rng, N, A, O, loops=5, self_loops=0.2)
     k = compile_pomdp(p)
-    W = fsc_mod._deterministic_by_blocks(k, fsc.actions, fsc.transitions)
+    W = fsc_blocks.deterministic_by_blocks(k, fsc.actions, fsc.transitions)
     assert W is not None  # the fast path ran (a few small components)
     whole = FiniteStateController(fsc.actions, fsc.transitions, N - 1).evaluate(p, method="splu")
     np.testing.assert_allclose(W, whole, rtol=0, atol=1e-9 / (1 - gamma))
@@ -52,7 +53,7 @@ def test_block_evaluation_by_brute_force(seed):
     rng = np.random.default_rng(seed)
     p = random_pomdp(seed, S=3, A=2, O=2, gamma=0.95)
     fsc = plan_like(rng, 12, 2, 2, loops=2, self_loops=0.3)
-    W = fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
+    W = fsc_blocks.deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
     np.testing.assert_allclose(W, dense_fsc_values(p, fsc), rtol=0, atol=1e-9)
 
 
@@ -64,7 +65,7 @@ def test_block_evaluation_on_many_states_uses_sparse_self_loops():
     S = fsc_mod.DENSE_MAX + 20
     p = random_models.random_pomdp(S, 2, 2, gamma=0.99, sparsity=0.99, seed=5)
     fsc = plan_like(rng, 6, 2, 2, loops=1, self_loops=0.4)
-    W = fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
+    W = fsc_blocks.deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions)
     whole = FiniteStateController(fsc.actions, fsc.transitions, 5).evaluate(p, method="splu")
     np.testing.assert_allclose(W, whole, rtol=0, atol=1e-7)
 
@@ -74,7 +75,7 @@ def test_one_large_component_falls_back():
     p = random_pomdp(0, S=4, A=2, O=2, gamma=0.9)
     fsc = FiniteStateController(rng.integers(2, size=10), (np.arange(10)[:, None] + 1) % 10
                                 * np.ones((1, 2), dtype=np.int64), 0)
-    assert fsc_mod._deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions) is None
+    assert fsc_blocks.deterministic_by_blocks(compile_pomdp(p), fsc.actions, fsc.transitions) is None
     np.testing.assert_allclose(fsc.evaluate(p), dense_fsc_values(p, fsc), atol=1e-9)
 
 
@@ -167,7 +168,7 @@ def test_candidate_sawtooth_equals_the_sawtooth_over_its_points(seed, nnz_max):
 def test_auto_controller_skips_a_witness_graph_too_large_to_evaluate(monkeypatch):
     """Above ``SPLU_MAX`` (vectors x states) "auto" returns the plan graph without building the
     witness graph; its exact value still reaches the lower bound."""
-    import samdp.pomdp.solvers as solvers_mod
+    import samdp.pomdp.solver_api as solver_api
     from samdp.pomdp.solvers import solve
 
     p = random_pomdp(2, S=5, A=3, O=3, gamma=0.9)
@@ -176,7 +177,7 @@ def test_auto_controller_skips_a_witness_graph_too_large_to_evaluate(monkeypatch
     def no_witness(*args, **kw):
         raise AssertionError("the witness graph was built")
 
-    monkeypatch.setattr(solvers_mod, "SPLU_MAX", 1)
+    monkeypatch.setattr(solver_api, "SPLU_MAX", 1)
     monkeypatch.setattr(FiniteStateController, "from_alpha_vectors", no_witness)
     f = res.fsc()
     assert f.n_nodes == res.fsc("plans").n_nodes
