@@ -11,11 +11,13 @@ outside B(s) are masked (``action_mask``): no solver can choose them.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
+from .checks import did_you_mean
 from .dynamic_programming import MDPSolveResult, policy_iteration, value_iteration
 from .mdp import TabularMDP
 from .policy import as_policy_matrix
@@ -96,15 +98,20 @@ def optimal_adversary(
     ----------
     method : {"policy_iteration", "value_iteration"}
     solver_kwargs
-        Passed to the solver (e.g. ``tol`` for value iteration).
+        Passed to the solver (e.g. ``tol`` for value iteration); one it does not take is
+        refused (``ValueError``, naming the ones it takes).
     """
-    adv = adversary_mdp(samdp, policy)
-    if method == "policy_iteration":
-        res = policy_iteration(adv, **solver_kwargs)
-    elif method == "value_iteration":
-        res = value_iteration(adv, **solver_kwargs)
-    else:
+    solvers = {"policy_iteration": policy_iteration, "value_iteration": value_iteration}
+    if method not in solvers:
         raise ValueError(f"method must be 'policy_iteration' or 'value_iteration'; got {method!r}")
+    solver = solvers[method]
+    takes = [n for n in inspect.signature(solver).parameters if n != "mdp"]
+    for key in solver_kwargs:
+        if key not in takes:
+            raise ValueError(f"{method} takes no argument {key!r}{did_you_mean(key, takes)}; "
+                             f"its arguments: {', '.join(takes)}")
+    adv = adversary_mdp(samdp, policy)
+    res = solver(adv, **solver_kwargs)
     nu = res.policy
     agent_values = samdp.evaluate(policy, nu)
     return AdversaryResult(nu, agent_values, res.values, adv, res)

@@ -85,6 +85,27 @@ class MDPSolveResult:
     error_bound: float
     status: Status
 
+    def to_json(self) -> dict:
+        """The result as JSON-able values, with the basic fields of every solver result
+        (``status``, ``converged``, ``message``, ``iterations``, ``elapsed``, as
+        :meth:`samdp.pomdp.SolveResult.to_json`), the certificate and the values and policy
+        (lists); non-finite numbers as None."""
+        def num(x: float) -> float | None:
+            x = float(x)
+            return x if np.isfinite(x) else None
+
+        return {
+            "status": self.status,
+            "converged": bool(self.converged),
+            "message": self.message,
+            "iterations": int(self.iterations),
+            "elapsed": num(self.elapsed),
+            "residual": num(self.residual),
+            "error_bound": num(self.error_bound),
+            "values": [num(v) for v in self.values],
+            "policy": [int(a) for a in self.policy],
+        }
+
     def __repr__(self) -> str:
         S, A = self.q_values.shape
         return (

@@ -1,4 +1,5 @@
-"""One shape for every registry of the package: training methods, attacks, sweep trial kinds.
+"""One shape for every registry of the package: training methods, attacks, sweep trial kinds,
+POMDP solvers.
 
 A :class:`Registry` is a ``dict`` from name to thing with three more methods: ``register(name,
 thing)`` (refusing a taken name unless ``replace``), ``get(name)`` (the thing, or a

@@ -122,15 +122,14 @@ class SAMDP:
 
         return adversary_mdp(self, policy)
 
-    def optimal_adversary(
-        self, policy: np.ndarray, method: str = "policy_iteration", **solver_kwargs: Any
-    ) -> AdversaryResult:
+    def optimal_adversary(self, policy: np.ndarray, **kwargs: Any) -> AdversaryResult:
         """The exact optimal (worst-case) deterministic adversary for ``policy``: Lemma 1's MDP
-        solved by :func:`samdp.adversary.optimal_adversary` (``solver_kwargs``, e.g. ``tol`` for
-        value iteration, go to the solver)."""
+        solved by :func:`samdp.adversary.optimal_adversary`, whose arguments (``method``, the
+        solver's own such as ``tol`` and ``max_iter``) and defaults ``kwargs`` are: one place
+        for them."""
         from .adversary import optimal_adversary
 
-        return optimal_adversary(self, policy, method=method, **solver_kwargs)
+        return optimal_adversary(self, policy, **kwargs)
 
     def agent_pomdp(self, adversary: np.ndarray, initial_belief: np.ndarray | None = None) -> AgentPOMDP:
         """Lemma 2: the agent's POMDP for a fixed adversary (see :mod:`samdp.pomdp.lemma2`)."""

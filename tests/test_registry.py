@@ -43,3 +43,12 @@ def test_a_toy_method_is_one_registration():
             register_method(spec)
     finally:
         METHODS.pop("toy-ppo", None)
+
+
+def test_the_pomdp_solvers_share_the_shape():
+    from samdp.pomdp import HSVI, SOLVERS
+
+    assert isinstance(SOLVERS, Registry) and "hsvi" in SOLVERS.names()
+    assert SOLVERS.get("hsvi") is HSVI
+    with pytest.raises(ValueError, match="unknown solver 'persues'; did you mean perseus"):
+        SOLVERS.get("persues")

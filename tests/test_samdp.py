@@ -1,6 +1,7 @@
 """SA-MDP evaluation and Lemma 1 against brute force over all deterministic adversaries."""
 
 import numpy as np
+import pytest
 from brute import brute_attacked_values, dense_model
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -125,3 +126,18 @@ def test_the_method_passes_solver_arguments_through():
     loose = m.optimal_adversary(pol, method="value_iteration", tol=1e-2, max_iter=3)
     tight = m.optimal_adversary(pol, method="value_iteration", tol=1e-12)
     assert loose.solver.iterations <= 3 < tight.solver.iterations
+
+
+def test_a_solver_argument_that_does_not_fit_is_refused():
+    m = random_samdp(3, 2, gamma=0.9, seed=1)
+    pol = random_policy(3, 2, seed=2)
+    with pytest.raises(ValueError, match="policy_iteration takes no argument 'tol'.*its "
+                                         "arguments: policy0, max_iter"):
+        m.optimal_adversary(pol, tol=1e-3)
+    with pytest.raises(ValueError, match="did you mean max_iter"):
+        m.optimal_adversary(pol, method="value_iteration", max_itr=3)
+    # the defaults live in samdp.adversary.optimal_adversary alone
+    from samdp.adversary import optimal_adversary
+
+    a, b = m.optimal_adversary(pol), optimal_adversary(m, pol)
+    assert np.array_equal(a.adversary, b.adversary) and a.solver.message == b.solver.message

@@ -124,3 +124,14 @@ def test_iterative_evaluation_matches_direct(monkeypatch, n_successors):
     iterative = evaluate_policy(mdp, pol)
     scale = np.abs(mdp.expected_rewards).max() / (1 - mdp.gamma)
     assert np.abs(direct - iterative).max() <= 1e-11 * scale
+
+
+def test_to_json_has_the_basic_fields_of_every_solver_result():
+    import json
+
+    mdp = random_mdp(5, 2, gamma=0.9, seed=3)
+    for res in (value_iteration(mdp), policy_iteration(mdp)):
+        d = json.loads(json.dumps(res.to_json(), allow_nan=False))
+        assert {"status", "converged", "message", "iterations", "elapsed"} <= set(d)
+        assert d["status"] == res.status and d["values"] == res.values.tolist()
+        assert d["policy"] == res.policy.tolist() and d["error_bound"] == res.error_bound

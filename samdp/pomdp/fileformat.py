@@ -902,7 +902,8 @@ def read_pomdp(path: str | os.PathLike, repair: bool = False) -> TabularPOMDP:
         ``transitions_dense()`` / ``observations_dense()`` give the dense arrays of small
         problems); rewards reduced to the expectation ``R[s, a]`` (module docstring); names when
         the file gives names. The reader keeps only the entries the file sets, so its memory
-        follows the file's nonzeros (a 12,545-state RockSample file reads in about 15 s).
+        follows the file's nonzeros (its speed on a 12,545-state RockSample file:
+        bench/RESULTS.md).
 
     Raises
     ------

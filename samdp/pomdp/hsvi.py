@@ -29,12 +29,13 @@ Departures from the papers, each for speed in numpy:
   on the way up, so the children of a belief met again are computed once per trial, and on the
   way up each new vector at a belief replaces the one added there earlier in the same trial
   (the way up is then value iteration round the cycle, with one vector per belief); rounds
-  that no longer change the bounds are skipped (``HSVIOptions.cycle_tol``).
+  that no longer change the bounds are skipped (``HSVI.cycle_tol``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -53,15 +54,16 @@ from .beliefs import collect_beliefs
 from .bounds import fast_informed_bound
 from .compiled import CompiledPOMDP
 from .policy_graph import policy_graph_step
+from .solver_api import SolveContext, SolveResult
 from .upper_bound import SawtoothUpperBound
 from .work import CALL_WORK, SPARSE_COST, WORK_PER_SECOND, Clock, policy_graph_due
 
-__all__ = ["HSVIOptions", "trial_depth"]
+__all__ = ["HSVI", "HSVIOptions", "run_hsvi", "trial_depth"]
 
 
 @dataclass(frozen=True)
-class HSVIOptions:
-    """Settings of the heuristic-search solver.
+class HSVI:
+    """The heuristic-search solver and its settings: ``solve(problem, HSVI(...))``.
 
     One set of defaults for every problem. They were chosen on 13 public Cassandra benchmark
     files (1d, 4x3.95, 4x4.95, cheese.95, hallway, hallway2, mini-hall2, network, shuttle.95,
@@ -76,6 +78,8 @@ class HSVIOptions:
 
     Attributes
     ----------
+    max_iter : int
+        At most this many trials.
     zeta : float
         Trial precision relative to the current gap at b0: ``eps = max(target_gap, zeta * gap)``.
     max_depth : int or None
@@ -84,10 +88,9 @@ class HSVIOptions:
         the gap at its belief is at most ``eps * gamma^-t``, and no gap exceeds
         ``(R_max - R_min) / (1 - gamma)``, so no trial needs more than
         ``log((R_max - R_min) / ((1 - gamma) eps)) / log(1 / gamma)`` steps; capped so that a
-        trial's successor beliefs stay within ``trial_memory`` bytes. At discount 0.95 this is
-        about the former fixed cap of 250; at 0.999 it is thousands of steps (a fixed 250 cut
-        machine maintenance's trials at a quarter of the horizon ``1 / (1 - gamma)``, and its
-        lower bound stalled).
+        trial's successor beliefs stay within ``trial_memory`` bytes. The bound grows like
+        ``1 / (1 - gamma)``: a fixed cap cuts trials short at discounts near 1 (why it replaced
+        one: bench/RESULTS.md, "POMDP solvers at long discounts").
     sweep_every : int
         Every this many trials, back up all stored beliefs in batches (0: never).
     batch : int
@@ -122,7 +125,7 @@ class HSVIOptions:
         binds); all points are used at b0 and at the belief being backed up.
         Any subset of the points is a valid bound; with dense beliefs (noisy sensors) the full
         sawtooth made a trial step cost ``A * O * nnz(points)`` and starved the lower bound
-        (on mit, 204 states at discount 0.99: 8 trials in 20 s).
+        (measured on ``mit``: bench/RESULTS.md, "POMDP solvers: long horizons").
     trial_memory : int
         Bytes of successor beliefs a trial may hold (``depth * A * O * S * 8`` dense), the
         depth cap when ``max_depth`` is None.
@@ -138,6 +141,9 @@ class HSVIOptions:
         through this budget and the time-limit stop).
     """
 
+    name: ClassVar[str] = "hsvi"
+
+    max_iter: int = 1_000_000
     zeta: float = 0.5
     max_depth: int | None = None
     sweep_every: int = 4
@@ -153,8 +159,19 @@ class HSVIOptions:
     trial_memory: int = 1 << 28
     cycle_tol: float = 0.01
 
+    def solve(self, model: CompiledPOMDP, ctx: SolveContext) -> SolveResult:
+        """Run HSVI on ``model`` under ``ctx``'s time limit and target gap."""
+        al, hist, status, msg, B, _ = run_hsvi(model, ctx.clock, ctx.target_gap, ctx.report,
+                                               self.max_iter, self)
+        return SolveResult.from_archive(model, al, hist, method=self.name, status=status,
+                                        message=msg, beliefs=B, clock=ctx.clock, solver=self)
 
-def trial_depth(k: CompiledPOMDP, eps: float, opts: HSVIOptions) -> int:
+
+#: The former name of :class:`HSVI`'s settings (``solve(p, "hsvi", options=HSVIOptions(...))``).
+HSVIOptions = HSVI
+
+
+def trial_depth(k: CompiledPOMDP, eps: float, opts: HSVI) -> int:
     """Depth cap of a trial at precision ``eps`` (reward units): ``opts.max_depth``, or when
     None the smaller of HSVI's depth bound ``ceil(log(W / eps) / log(1 / gamma))``, ``W =
     (R_max - R_min) / (1 - gamma)`` the widest possible gap, and ``trial_memory / (8 A O S)``
@@ -176,7 +193,7 @@ class _Children:
 
 
 class _HSVI:
-    def __init__(self, k: CompiledPOMDP, opts: HSVIOptions, clock: Clock | None = None) -> None:
+    def __init__(self, k: CompiledPOMDP, opts: HSVI, clock: Clock | None = None) -> None:
         self.k = k
         self.o = opts
         self.clock = clock
@@ -438,11 +455,15 @@ class _HSVI:
                 self.ub.add(Bb[j], float(new[j]))
 
 
-def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_iter: int, opts):
+def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_iter: int,
+             opts: HSVI):
+    """The HSVI loop: the burst, then trials until the gap, ``max_iter``, the time limit or a
+    trial with nothing to refine. ``progress(row)`` after each round. Returns ``(alphas,
+    history, status, message, beliefs, solver state)``."""
     h = _HSVI(k, opts, clock)
     U, L = h.bounds_at(k.b0[None])
     hist = [(clock.elapsed, float(L[0]), float(U[0]))]
-    converged, msg = False, "iteration limit reached"
+    status, msg = "max_iter", "iteration limit reached"
     pg_work = 0.0
     per = k.n_actions * k.n_observations
     n_burst = min(opts.burst_beliefs, max(1, opts.burst_successors // per))
@@ -467,10 +488,10 @@ def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_it
     for it in range(max_iter):
         gap = hist[-1][2] - hist[-1][1]
         if gap <= target_gap:
-            converged, msg = True, f"gap {gap:.3g} <= target_gap"
+            status, msg = "converged", f"gap {gap:.3g} <= target_gap"
             break
         if clock.out:
-            msg = "time limit reached"
+            status, msg = "time_limit", "time limit reached"
             break
         eps = max(target_gap, opts.zeta * gap)
         depth = h.trial(eps)
@@ -489,7 +510,7 @@ def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_it
         if progress is not None:
             progress(hist[-1])
         if depth == 0 and gap > target_gap and eps <= target_gap:
-            msg = "trial found nothing to refine"
+            status, msg = "stalled", "trial found nothing to refine"
             break
-    return h.al, hist, converged, msg, np.asarray(h.Bstore), h
+    return h.al, hist, status, msg, np.asarray(h.Bstore), h
 

@@ -14,15 +14,97 @@ References
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
 from .alphas import SCORE_CHUNK, AlphaArchive, backup, init_alphas, lower_at_b0
 from .beliefs import collect_beliefs, step_beliefs
+from .bounds import fast_informed_bound
 from .compiled import CompiledPOMDP
 from .policy_graph import policy_graph_step
+from .solver_api import SolveContext, SolveResult
 from .work import CALL_WORK, Clock, policy_graph_due
 
-__all__ = ["run_pointbased"]
+__all__ = ["N_BELIEFS", "PBVI", "Perseus", "run_pointbased"]
+
+#: Default size of a belief set (PBVI's cap, Perseus's random walks, finite-horizon sampling).
+N_BELIEFS = 2000
+
+
+def _fib_upper(k: CompiledPOMDP) -> float:
+    """The fast informed bound at b0: the (fixed) upper bound of PBVI and Perseus."""
+    fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
+    return float(fib.value(k.b0))
+
+
+@dataclass(frozen=True)
+class PBVI:
+    """Point-based value iteration (Pineau et al. 2003): ``solve(problem, PBVI(...))``.
+
+    Backups of the whole belief set, which grows by PBVI's explorative one-step simulation every
+    third sweep; upper bound: the fast informed bound (fixed).
+
+    Attributes
+    ----------
+    max_iter : int
+        At most this many backup sweeps.
+    n_beliefs : int
+        Cap on the belief set's size.
+    seed : int
+        Seed of the belief expansion's simulation.
+    """
+
+    name: ClassVar[str] = "pbvi"
+
+    max_iter: int = 1_000_000
+    n_beliefs: int = N_BELIEFS
+    seed: int = 0
+
+    def solve(self, model: CompiledPOMDP, ctx: SolveContext) -> SolveResult:
+        """Run PBVI on ``model`` under ``ctx``'s time limit and target gap."""
+        return _solve(self, model, ctx, batch=0)
+
+
+@dataclass(frozen=True)
+class Perseus:
+    """Perseus (Spaan & Vlassis 2005): ``solve(problem, Perseus(...))``.
+
+    Randomised backup stages over a fixed random-walk belief set; upper bound: the fast
+    informed bound (fixed).
+
+    Attributes
+    ----------
+    max_iter : int
+        At most this many stages.
+    n_beliefs : int
+        Beliefs collected by random walks from b0.
+    batch : int
+        Beliefs per batched backup.
+    seed : int
+        Seed of the random walks and of the stages' order.
+    """
+
+    name: ClassVar[str] = "perseus"
+
+    max_iter: int = 1_000_000
+    n_beliefs: int = N_BELIEFS
+    batch: int = 64
+    seed: int = 0
+
+    def solve(self, model: CompiledPOMDP, ctx: SolveContext) -> SolveResult:
+        """Run Perseus on ``model`` under ``ctx``'s time limit and target gap."""
+        return _solve(self, model, ctx, batch=self.batch)
+
+
+def _solve(solver: PBVI | Perseus, k: CompiledPOMDP, ctx: SolveContext, batch: int) -> SolveResult:
+    al, hist, status, msg, B = run_pointbased(
+        k, solver.name, ctx.clock, ctx.target_gap, _fib_upper(k), ctx.report, solver.max_iter,
+        solver.n_beliefs, batch, solver.seed
+    )
+    return SolveResult.from_archive(k, al, hist, method=solver.name, status=status, message=msg,
+                                    beliefs=B, clock=ctx.clock, solver=solver)
 
 
 def _perseus_stage(
@@ -74,7 +156,7 @@ def run_pointbased(
     batch: int,
     seed: int,
 ):
-    """Shared loop of PBVI and Perseus. Returns (alphas, history, converged, message, beliefs)."""
+    """Shared loop of PBVI and Perseus. Returns (alphas, history, status, message, beliefs)."""
     rng = np.random.default_rng(seed)
     al = init_alphas(k)
     hist = [(clock.elapsed, lower_at_b0(k, al), upper)]
@@ -83,8 +165,7 @@ def run_pointbased(
     else:
         B = k.b0[None].copy()
     V, _ = al.values(B)
-    msg = "iteration limit reached"
-    converged = False
+    status, msg = "max_iter", "iteration limit reached"
     pg_work = 0.0
     for it in range(max_iter):
         if method == "perseus":
@@ -108,12 +189,12 @@ def run_pointbased(
         if progress is not None:
             progress(hist[-1])
         if upper - lb <= target_gap:
-            converged, msg = True, f"gap {upper - lb:.3g} <= target_gap"
+            status, msg = "converged", f"gap {upper - lb:.3g} <= target_gap"
             break
         if clock.out:
-            msg = "time limit reached"
+            status, msg = "time_limit", "time limit reached"
             break
-    return al, hist, converged, msg, B
+    return al, hist, status, msg, B
 
 
 def _pbvi_expand(k: CompiledPOMDP, B: np.ndarray, rng, n_max: int, al: AlphaArchive) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""One entry point for the POMDP solvers: ``solve(problem, method=...)`` -> :class:`SolveResult`.
+"""One entry point for the POMDP solvers: ``solve(problem, solver)`` -> :class:`SolveResult`.
 
 ``problem`` is a :class:`~samdp.pomdp.model.TabularPOMDP` (standard timing: act, then observe) or
 an :class:`~samdp.pomdp.lemma2.AgentPOMDP` (Lemma 2 timing: observe the perturbed state, then
@@ -6,15 +6,24 @@ act). For an ``AgentPOMDP`` the solver runs on its prestep POMDP and the result 
 Lemma-2 units: bounds on the Lemma-2 value, ``res.fsc()`` a Lemma-2 controller whose
 ``value(agent_pomdp)`` is that value (:mod:`samdp.pomdp.lemma2`).
 
-Methods, the registry :data:`SOLVERS` (all infinite-horizon ones need ``gamma < 1``):
+Solvers are settings objects (frozen dataclasses), registered by name in :data:`SOLVERS` (a
+:class:`samdp.registry.Registry`; all infinite-horizon ones need ``gamma < 1``). Either form
+works: ``solve(p, HSVI(zeta=0.3))`` or ``solve(p, "hsvi", zeta=0.3)`` (settings by keyword; a
+keyword the solver does not take is refused, with the settings it does take):
 
-- ``"hsvi"``: heuristic search with lower alpha vectors and a sawtooth/FIB upper bound
-  (:mod:`samdp.pomdp.hsvi`). The reported upper bound tightens over time.
-- ``"pbvi"``: point-based value iteration with PBVI's belief expansion
-  (:mod:`samdp.pomdp.pointbased`); upper bound = the fast informed bound (fixed).
-- ``"perseus"``: randomised point-based backups over a random-walk belief set; upper bound = FIB.
-- ``horizon=H``: finite-horizon value (``gamma <= 1``, ``gamma = 1`` allowed): exact by belief-tree
-  enumeration when the tree is small, else point-based lower / finite-horizon FIB upper bound.
+- :class:`~samdp.pomdp.hsvi.HSVI` (``"hsvi"``): heuristic search with lower alpha vectors and a
+  sawtooth/FIB upper bound. The reported upper bound tightens over time.
+- :class:`~samdp.pomdp.pointbased.PBVI` (``"pbvi"``): point-based value iteration with PBVI's
+  belief expansion; upper bound = the fast informed bound (fixed).
+- :class:`~samdp.pomdp.pointbased.Perseus` (``"perseus"``): randomised point-based backups over
+  a random-walk belief set; upper bound = FIB.
+- ``horizon=H``: finite-horizon value (``gamma <= 1``, ``gamma = 1`` allowed), whatever the
+  solver: exact by belief-tree enumeration when the tree is small, else point-based lower /
+  finite-horizon FIB upper bound on sampled beliefs (``n_beliefs`` and ``seed``: keywords, or
+  the solver's own settings of those names).
+
+A new solver is a settings class with a ``name`` and ``solve(model, ctx) -> SolveResult``
+(:mod:`samdp.pomdp.solver_api`) and one ``SOLVERS.register(name, cls)``.
 
 Both bounds are valid at the initial belief: the lower bound is the exact value of a policy (the
 alpha vectors are conditional plans), the upper bound is a Bellman-monotone bound from above.
@@ -38,22 +47,27 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import sys
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
-from .bounds import fast_informed_bound
-from .certified import certified_bounds
+from samdp.checks import did_you_mean
+from samdp.registry import Registry
+
 from .compiled import compile_pomdp, require_discounted
+from .finite_horizon import finite_horizon
+from .hsvi import HSVI
 from .lemma2 import AgentPOMDP
-from .linsolve import SPLU_MAX
 from .model import TabularPOMDP
-from .pointbased import run_pointbased
+from .pointbased import N_BELIEFS, PBVI, Perseus
+from .solver_api import PlanGraph, ProgressRecord, SolveContext, Solver, SolveResult
 from .work import Clock
 
-__all__ = ["SolveResult", "PlanGraph", "solve", "SOLVERS"]
+__all__ = ["SolveResult", "PlanGraph", "solve", "SOLVERS", "Solver", "SolveContext",
+           "ProgressRecord", "HSVI", "PBVI", "Perseus"]
 
 _THREADPOOLS: list = []  # the threadpoolctl controller, made on the first solve (it scans libraries)
 
@@ -86,221 +100,98 @@ def blas_thread_limit(n: int | None) -> Iterator[None]:
         yield
 
 
-def _hsvi(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
-    from .hsvi import HSVIOptions, run_hsvi
+SOLVERS = Registry("solver")
+"""The infinite-horizon solvers: name -> settings class (called with no arguments: the
+defaults). ``SOLVERS.register(name, cls)`` adds one (:mod:`samdp.pomdp.solver_api`)."""
+SOLVERS.register("hsvi", HSVI)
+SOLVERS.register("pbvi", PBVI)
+SOLVERS.register("perseus", Perseus)
 
-    opts = options if options is not None else HSVIOptions()
-    al, hist, converged, msg, B, _ = run_hsvi(k, clock, target_gap, progress, max_iter, opts)
-    return al, hist, converged, msg, B
-
-
-def _point_based(method: str):
-    def run(k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options):
-        fib = fast_informed_bound(k, tol=1e-6 * max(1.0, float(np.abs(k.R).max())))
-        upper = float(fib.value(k.b0))
-        return run_pointbased(
-            k, method, clock, target_gap, upper, progress, max_iter, n_beliefs, batch, seed
-        )
-
-    return run
+#: Settings of the finite-horizon backup (``horizon=H``) and their defaults; a solver's own
+#: settings of these names are used when it has them.
+FINITE_HORIZON_SETTINGS = {"n_beliefs": N_BELIEFS, "seed": 0}
 
 
-SOLVERS: dict[str, Callable] = {
-    "hsvi": _hsvi,
-    "pbvi": _point_based("pbvi"),
-    "perseus": _point_based("perseus"),
-}
-"""Registry of the infinite-horizon solvers: method name -> runner (internal signature)."""
+def settings_of(solver: Any) -> tuple[str, ...]:
+    """The names of a solver's settings (its dataclass fields)."""
+    return tuple(f.name for f in dataclasses.fields(solver)) if dataclasses.is_dataclass(
+        solver) else ()
 
 
-@dataclass(frozen=True, eq=False, repr=False)
-class PlanGraph:
-    """The conditional plans behind a solver's alpha vectors.
+def make_solver(method: str | Solver, options: Any = None, horizon: int | None = None,
+                **settings: Any) -> tuple[Solver, dict]:
+    """The solver ``solve`` runs, and the finite-horizon settings taken from ``settings``.
 
-    Node i plays ``actions[i]`` and, after observation o, continues as node ``successors[i, o]``;
-    its exact value is ``vectors[i]`` (S,). ``active`` are the ids forming the value function.
-
-    Attributes
-    ----------
-    vectors : ndarray (M, S)
-    actions : ndarray (M,) int
-    successors : ndarray (M, O) int
-    active : ndarray (K,) int
+    ``method``: a registered name (its class's defaults) or a solver object; ``options``
+    (with a name): an object of that solver's class, or a mapping of its settings, to start
+    from; ``settings``: settings to change. ``ValueError`` for an unknown name (with the
+    closest ones), an ``options`` of another solver, or a setting the solver does not take.
     """
-
-    vectors: np.ndarray
-    actions: np.ndarray
-    successors: np.ndarray
-    active: np.ndarray
-
-    def __repr__(self) -> str:
-        M, S = self.vectors.shape
-        return f"PlanGraph({M} plans over {S} states, {self.active.size} active)"
-
-
-@dataclass(frozen=True, eq=False, repr=False)
-class SolveResult:
-    """Outcome of :func:`solve`.
-
-    Attributes
-    ----------
-    method : str
-    lower_bound, upper_bound : float
-        Valid bounds on the optimal value at the initial belief (``lower <= V*(b0) <= upper``);
-        for an ``AgentPOMDP`` on its Lemma-2 value (observe, then act).
-    alpha_vectors : ndarray (K, S)
-        Lower-bound value function ``V(b) = max_k alpha_vectors[k] @ b`` (standard timing: about
-        to act; for an ``AgentPOMDP`` over its hidden states, see :meth:`value`).
-    actions : ndarray (K,) int
-        Action of each alpha vector.
-    elapsed : float
-        Seconds spent (by ``timer``).
-    history : ndarray (n, 3)
-        Rows ``(time, lower, upper)``, one per iteration (trial / stage / sweep), time from start.
-    converged : bool
-        ``upper - lower <= target_gap``.
-    message : str
-        Why the solver stopped.
-    iterations : int
-    beliefs : ndarray (n, S)
-        The belief points the solver used (witness beliefs for policy-graph extraction).
-    plans : PlanGraph or None
-        Plan structure of the vectors (None for finite-horizon results).
-    horizon : int or None
-    work : float or None
-        Counted work: multiply-adds of the dominant products plus a fixed amount per vectorised
-        call (the solver schedules its steps by it; about
-        ``samdp.pomdp.work.WORK_PER_SECOND`` per CPU second). Machine-independent: equal
-        for equal arguments unless the time limit stopped the solve. None for finite horizons.
-    timing : {"standard", "lemma2"}
-        "lemma2" when the problem was an ``AgentPOMDP``: bounds, ``history``, :meth:`value` and
-        :meth:`fsc` are then in Lemma-2 timing; ``alpha_vectors`` and ``beliefs`` are over its
-        hidden states (the prestep state dropped), ``plans`` stay those of its prestep POMDP.
-    """
-
-    method: str
-    lower_bound: float
-    upper_bound: float
-    alpha_vectors: np.ndarray
-    actions: np.ndarray
-    elapsed: float
-    history: np.ndarray
-    converged: bool
-    message: str
-    iterations: int
-    beliefs: np.ndarray
-    plans: PlanGraph | None = None
-    horizon: int | None = None
-    work: float | None = None
-    timing: str = "standard"
-    _b0: np.ndarray = field(default=None, repr=False)
-    _model: object = field(default=None, repr=False)
-    _prestep: SolveResult | None = field(default=None, repr=False)
-    _agent: AgentPOMDP | None = field(default=None, repr=False)
-
-    @property
-    def gap(self) -> float:
-        """``upper_bound - lower_bound``."""
-        return self.upper_bound - self.lower_bound
-
-    def __repr__(self) -> str:
-        state = "converged" if self.converged else "not converged"
-        size = f"{self.alpha_vectors.shape[0]} alpha vectors over {self.alpha_vectors.shape[1]} states"
-        what = "Lemma-2 value (observe, then act)" if self.timing == "lemma2" else "value"
-        hz = "" if self.horizon is None else f", horizon {self.horizon}"
-        return (
-            f"SolveResult({self.method}{hz}: {what} in [{self.lower_bound:.6g}, "
-            f"{self.upper_bound:.6g}], gap {self.gap:.3g}, {state}; {self.iterations} iterations, "
-            f"{size}, {self.elapsed:.3g} s; {self.message})"
-        )
-
-    def value(self, belief: np.ndarray) -> np.ndarray:
-        """Lower-bound value at ``belief`` (S,) or (n, S).
-
-        For an ``AgentPOMDP`` (``timing == "lemma2"``), ``belief`` is over its hidden states
-        before the first observation, and the value is the Lemma-2 one:
-        ``sum_o max_k alpha_k @ (b * first_observation_matrix[:, o])``.
-        """
-        b = np.asarray(belief, dtype=np.float64)
-        if self.timing == "lemma2":
-            joint = b[..., :, None] * self._agent.first_observation_matrix  # (..., H, O)
-            scores = np.einsum("...ho,kh->...ok", joint, self.alpha_vectors)
-            return scores.max(axis=-1).sum(axis=-1)
-        return (b @ self.alpha_vectors.T).max(axis=-1)
-
-    def fsc(self, kind: str = "auto", pomdp=None):
-        """Extract a finite-state controller.
-
-        Parameters
-        ----------
-        kind : {"auto", "plans", "witness"}
-            ``"plans"``: nodes are the conditional plans reachable from the best vector at b0; the
-            controller's exact value at b0 equals ``lower_bound`` (up to round-off), but it can
-            have many nodes (one per backup along the plan's depth).
-            ``"witness"``: the standard policy-graph extraction (one node per alpha vector, edge
-            per observation = best vector at the updated witness belief); small, but its value is
-            not guaranteed to reach the lower bound.
-            ``"auto"`` (default): the witness graph when its exact value is at least
-            ``lower_bound`` (within 1e-9 relative), else the plan graph; the plan graph
-            directly when the witness graph's system could exceed
-            ``samdp.pomdp.linsolve.SPLU_MAX`` unknowns (alpha vectors x states: its
-            extraction and Krylov evaluation would cost more than the solve's end game, e.g.
-            12 s on RockSample(7, 8), and the plan graph reaches ``lower_bound`` anyway).
-        pomdp : TabularPOMDP, optional
-            Not needed (the result keeps its compiled model); accepted for clarity.
-
-        Returns
-        -------
-        FiniteStateController (unreachable nodes pruned); for an ``AgentPOMDP``, in Lemma-2
-        timing (its start node is chosen by the first observation), from the controller of the
-        prestep POMDP (:meth:`FiniteStateController.from_prestep`).
-        """
-        from .fsc import FiniteStateController
-
-        if self.timing == "lemma2":
-            return FiniteStateController.from_prestep(self._prestep.fsc(kind))
-
-        if self.horizon is not None:
+    if isinstance(method, str):
+        cls = SOLVERS.get(method)
+        if options is None:
+            solver = cls()
+        elif isinstance(options, Mapping):
+            settings = {**options, **settings}
+            solver = cls()
+        elif isinstance(options, cls):
+            solver = options
+        else:
+            raise ValueError(f"options={options!r} are not settings of solver {method!r}: pass "
+                             f"a {cls.__name__}(...) or a dict of its settings "
+                             f"({', '.join(settings_of(cls)) or 'none'})")
+    else:
+        if options is not None:
+            raise ValueError("options= goes with a solver's name; a solver object carries its "
+                             f"own settings: pass {type(method).__name__}(...) alone")
+        if not callable(getattr(method, "solve", None)) or not isinstance(
+                getattr(method, "name", None), str):
+            raise ValueError(f"a solver is a registered name ({', '.join(SOLVERS.names())}) or "
+                             f"an object with a name and solve(model, ctx); got {method!r}")
+        solver = method
+    fh = {}
+    if horizon is not None:  # n_beliefs, seed: the finite-horizon backup's
+        fh = {k: settings.pop(k, getattr(solver, k, d)) for k, d in FINITE_HORIZON_SETTINGS.items()}
+    known = settings_of(solver)
+    for key in settings:
+        if key not in known:
+            also = f" (with horizon=H also: {', '.join(FINITE_HORIZON_SETTINGS)})" if horizon is None else ""
             raise ValueError(
-                "a finite-horizon solution is not a stationary controller; solve with "
-                "horizon=None (gamma < 1) to extract an FSC"
-            )
-        if kind == "plans":
-            if self.plans is None:
-                raise ValueError("this result carries no plan graph")
-            pl = self.plans
-            start = int(pl.active[int((pl.vectors[pl.active] @ self._b0).argmax())])
-            return FiniteStateController.from_plans(pl.actions, pl.successors, start)
-        model = pomdp if pomdp is not None else self._model
-        if kind == "auto" and self.plans is not None and self.alpha_vectors.size > SPLU_MAX:
-            return self.fsc("plans")
-        if kind in ("witness", "auto"):
-            w = FiniteStateController.from_alpha_vectors(
-                model, self.alpha_vectors, self.actions, self.beliefs
-            )
-            if kind == "witness":
-                return w
-            if w.value(model) >= self.lower_bound - 1e-9 * (1.0 + abs(self.lower_bound)):
-                return w
-            return self.fsc("plans")
-        raise ValueError(f'kind must be "auto", "plans" or "witness", got {kind!r}')
+                f"solver {solver.name!r} takes no setting {key!r}{did_you_mean(key, known)}; its "
+                f"settings: {', '.join(known) or 'none'}{also}")
+    if settings:
+        solver = dataclasses.replace(solver, **settings)
+    return solver, fh
+
+
+def progress_reporter(progress: bool | Callable | None, name: str = "solve"
+                      ) -> Callable[[ProgressRecord], None] | None:
+    """The package-wide ``progress`` rule: a callable receives each record; True prints each to
+    stderr (one line: time, bounds, gap); False or None reports nothing."""
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        def show(r: ProgressRecord) -> None:
+            print(f"{name}: {r.time:8.2f} s  lower {r.lower:.6g}  upper {r.upper:.6g}  gap "
+                  f"{r.upper - r.lower:.3g}", file=sys.stderr, flush=True)
+        return show
+    if callable(progress):
+        return progress
+    raise ValueError(f"progress must be a bool or a callable, got {progress!r}")
 
 
 def solve(
     problem: TabularPOMDP | AgentPOMDP,
-    method: str = "hsvi",
+    method: str | Solver = "hsvi",
     time_limit: float = 60.0,
     target_gap: float = 1e-3,
-    progress: Callable[[tuple[float, float, float]], None] | None = None,
+    progress: bool | Callable[[ProgressRecord], None] | None = None,
     horizon: int | None = None,
     *,
-    max_iter: int = 1_000_000,
-    n_beliefs: int = 2000,
-    batch: int = 64,
-    seed: int = 0,
     timer: Callable[[], float] = time.perf_counter,
-    options=None,
+    options: Any = None,
     blas_threads: int | None = 1,
+    **settings: Any,
 ) -> SolveResult:
     """Solve a POMDP for its value at the initial belief, with valid lower and upper bounds.
 
@@ -310,34 +201,34 @@ def solve(
         A standard-timing POMDP, or Lemma 2's POMDP (``SAMDP.agent_pomdp(nu)``): then the
         bounds, ``target_gap``, ``progress`` and the controller are in Lemma-2 timing
         (module docstring); needs gamma > 0.
-    method : {"hsvi", "pbvi", "perseus"}
-        A key of :data:`SOLVERS`.
+    method : str or solver
+        A solver object (``HSVI(...)``, ``PBVI(...)``, ``Perseus(...)``, or any registered
+        kind) or the name of one in :data:`SOLVERS` (its defaults, changed by ``settings``).
     time_limit : float
         Wall-clock budget in seconds (by ``timer``); checked between iterations. The only
         decision that reads the clock: a solve it stops depends on machine load, one that stops
         otherwise does not. (HSVI's initial burst gets a work budget of ``burst_share *
-        time_limit`` nominal seconds, see :class:`~samdp.pomdp.hsvi.HSVIOptions`.)
+        time_limit`` nominal seconds, see :class:`~samdp.pomdp.hsvi.HSVI`.)
     target_gap : float
         Stop when ``upper - lower <= target_gap`` (absolute, in reward units).
-    progress : callable, optional
-        Called with ``(time, lower, upper)`` after each iteration.
+    progress : bool or callable, optional
+        A callable receives a :class:`~samdp.pomdp.solver_api.ProgressRecord` ``(time, lower,
+        upper)`` (a tuple) after each iteration; True prints them to stderr; False or None:
+        silent.
     horizon : int, optional
         Finite-horizon problem with H steps (allows gamma = 1); see the module docstring.
-    max_iter : int
-        Trials (hsvi), stages (perseus) or backup sweeps (pbvi).
-    n_beliefs : int
-        Belief-set size for perseus (random walks) and pbvi (cap of the expansion).
-    batch : int
-        Beliefs per batched backup (perseus).
-    seed : int
-        Seed of all randomness (belief collection, Perseus's order).
     timer : callable
         Clock, ``time.perf_counter`` by default (``time.process_time`` for CPU seconds).
-    options : HSVIOptions, optional
-        Settings of the heuristic-search solver.
+    options : solver settings or dict, optional
+        With a solver's name: settings to start from, an object of its class (e.g.
+        ``HSVIOptions(...)``, the former name of :class:`~samdp.pomdp.hsvi.HSVI`) or a dict.
     blas_threads : int or None
         BLAS threads during the solve (default 1; see the module docstring); None keeps the
         process's setting.
+    **settings
+        The solver's settings by name, e.g. ``max_iter`` (trials of hsvi, backup sweeps of
+        pbvi, stages of perseus), ``n_beliefs``, ``batch``, ``seed`` (see each solver's class);
+        with ``horizon``, ``n_beliefs`` and ``seed`` of the finite-horizon backup.
 
     Returns
     -------
@@ -346,16 +237,15 @@ def solve(
     Raises
     ------
     ValueError
-        Unknown method, bad limits, gamma = 1 without a horizon, or gamma = 0 for an
-        ``AgentPOMDP``.
+        Unknown solver or setting (a setting the solver does not take included), bad limits,
+        gamma = 1 without a horizon, or gamma = 0 for an ``AgentPOMDP``.
     """
-    if method not in SOLVERS:
-        raise ValueError(f"method must be one of {tuple(SOLVERS)}, got {method!r}")
+    solver, fh = make_solver(method, options, horizon, **settings)
+    report = progress_reporter(progress, solver.name)
     if blas_threads is not None and not int(blas_threads) >= 1:
         raise ValueError(f"blas_threads must be None or >= 1, got {blas_threads}")
-    kw = dict(method=method, time_limit=time_limit, target_gap=target_gap, progress=progress,
-              horizon=horizon, max_iter=max_iter, n_beliefs=n_beliefs, batch=batch, seed=seed,
-              timer=timer, options=options)
+    kw = dict(solver=solver, time_limit=time_limit, target_gap=target_gap, progress=report,
+              horizon=horizon, finite=fh, timer=timer)
     with blas_thread_limit(blas_threads):
         if isinstance(problem, AgentPOMDP):
             return _solve_lemma2(problem, **kw)
@@ -372,7 +262,7 @@ def _solve_lemma2(agent: AgentPOMDP, *, target_gap, progress, horizon, **kw) -> 
 
     def scaled(row):
         t, lo, up = row
-        progress((t, lo / g, up / g))
+        progress(ProgressRecord(t, lo / g, up / g))
 
     res = _solve_standard(
         agent.prestep_pomdp(),
@@ -401,10 +291,8 @@ def _solve_lemma2(agent: AgentPOMDP, *, target_gap, progress, horizon, **kw) -> 
     )
 
 
-def _solve_standard(
-    pomdp, *, method, time_limit, target_gap, progress, horizon, max_iter, n_beliefs, batch, seed,
-    timer, options,
-) -> SolveResult:
+def _solve_standard(pomdp, *, solver, time_limit, target_gap, progress, horizon, finite, timer
+                    ) -> SolveResult:
     if not time_limit > 0:
         raise ValueError(f"time_limit must be > 0 seconds, got {time_limit}")
     if not target_gap >= 0:
@@ -412,12 +300,11 @@ def _solve_standard(
     clock = Clock(timer, float(time_limit))  # started first: model compilation counts
     k = compile_pomdp(pomdp, fresh=True)
     if horizon is not None:
-        from .finite_horizon import finite_horizon
-
-        vecs, acts, lo, up, exact, B = finite_horizon(k, int(horizon), n_beliefs, seed)
+        vecs, acts, lo, up, exact, B = finite_horizon(k, int(horizon), finite["n_beliefs"],
+                                                      finite["seed"])
         t = clock.elapsed
         return SolveResult(
-            method=method,
+            method=solver.name,
             lower_bound=lo,
             upper_bound=up,
             alpha_vectors=vecs,
@@ -428,35 +315,15 @@ def _solve_standard(
             message="exact belief-tree backup" if exact else "sampled beliefs, FIB upper bound",
             iterations=int(horizon),
             beliefs=B,
+            status="converged" if up - lo <= target_gap else "stalled",
             plans=None,
             horizon=int(horizon),
+            solver=solver,
             _b0=k.b0.copy(),
             _model=k,
         )
-    require_discounted(k, f"solve(method={method!r})")
-
-    al, hist, converged, msg, B = SOLVERS[method](
-        k, clock, target_gap, progress, max_iter, n_beliefs, batch, seed, options
-    )
-    H = np.asarray(hist, dtype=float)
-    vecs = al.matrix.copy()
-    n = al.n
-    plans = PlanGraph(al.vec[:n].copy(), al.act[:n].copy(), al.succ[:n].copy(), al.active.copy())
-    lb, ub = certified_bounds(k, al, float(H[-1, 2]))  # true in floating point
-    return SolveResult(
-        method=method,
-        lower_bound=lb,
-        upper_bound=ub,
-        alpha_vectors=vecs,
-        actions=al.act[al.active].copy(),
-        elapsed=clock.elapsed,
-        history=H,
-        converged=converged,
-        message=msg,
-        iterations=len(hist) - 1,
-        beliefs=B,
-        plans=plans,
-        work=float(al.work),
-        _b0=k.b0.copy(),
-        _model=k,
-    )
+    require_discounted(k, f"solve(method={solver.name!r})")
+    res = solver.solve(k, SolveContext(clock, float(target_gap), progress))
+    if not isinstance(res, SolveResult):
+        raise TypeError(f"solver {solver.name!r} returned {type(res).__name__}, not a SolveResult")
+    return res

@@ -113,7 +113,7 @@ def test_gamma_one_needs_a_horizon():
 
 
 def test_bad_arguments():
-    with pytest.raises(ValueError, match="method"):
+    with pytest.raises(ValueError, match="unknown solver 'sarsop-ish'"):
         solve(tiger(), method="sarsop-ish")
     with pytest.raises(ValueError, match="time_limit"):
         solve(tiger(), time_limit=0)
