@@ -60,7 +60,7 @@ __all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",
            "AdversaryTrainingResult", "train_adversary", "adversary_grid", "OptimalAttack",
            "victim_lrs", "adversary_lrs", "PLAIN_VICTIM_LR_FACTOR", "build_learned_attack",
            "write_training_history", "ADVERSARY_GRID_KEYS", "ADVERSARY_GRID",
-           "load_trained_adversary"]
+           "load_trained_adversary", "check_trained_as"]
 
 PLAIN_VICTIM_LR_FACTOR = 10.0
 """Base adversary rates against an agent trained without an adversary, in multiples of its own
@@ -124,10 +124,12 @@ class AdversarySettings:
         setting differ only here, which is how a best-of-several protocol is run.
     adversary_file : str or None
         Apply a trained adversary instead of training one: a finished attack's folder (its
-        ``adversary.pt``, or ``director.pt`` for PA-AD), such a file itself, or, for the optimal
+        ``adversary.pt``, or ``director.pt`` for PA-AD), such a file itself, ``pretrained:NAME``
+        (the strongest learned adversary shipped beside that agent), or, for the optimal
         attack, a released ``attack-*.model`` file (the authors' own adversary,
         :func:`samdp.deep.published.load_published_adversary`). The training settings are then
-        unused.
+        unused; a file trained for another attack, environment or eps is refused
+        (:func:`check_trained_as`).
     """
 
     steps: int = 1_000_000
@@ -433,11 +435,14 @@ def _progress_callback(ctx: BuildContext, name: str, total: int
 
 def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -> Any:
     """A trained adversary (``mode="state"``) or PA-AD director (``"direction"``) from ``path``:
-    an attack's output folder (its ``adversary.pt`` / ``director.pt``), such a file, or (state
-    mode) a released ``attack-*.model`` file. ``ValueError`` naming the path otherwise."""
-    from ..policy import load_agent
+    an attack's output folder (its ``adversary.pt`` / ``director.pt``), such a file,
+    ``pretrained:NAME`` (the ``worst_adversary.pt`` shipped beside that agent), or (state mode) a
+    released ``attack-*.model`` file. ``ValueError`` naming the path otherwise."""
+    from ..policy import PRETRAINED_DIR, load_agent
 
     p = Path(str(path).removeprefix("published:"))
+    if str(path).startswith("pretrained:"):  # the shipped agent's strongest learned adversary
+        p = PRETRAINED_DIR / str(path).removeprefix("pretrained:") / "worst_adversary.pt"
     if p.is_dir():
         p = p / ("adversary.pt" if mode == "state" else "director.pt")
     if not p.exists():
@@ -452,6 +457,38 @@ def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -
     return load_agent(p)
 
 
+def check_trained_as(adversary: Any, ctx: BuildContext, name: str, mode: str) -> None:
+    """``ValueError`` unless a saved adversary (or director) was trained as attack ``name`` runs
+    now: the same kind (state adversary or PA-AD director), memory view and actor objective (as
+    far as they matter for ``ctx.agent``), environment and eps. A file without that record (a
+    released ``.model`` file) is checked by its sizes only."""
+    meta = adversary.meta or {}
+    if "attack_mode" not in meta:
+        return
+    s, t, rec = ctx.settings, dict(meta.get("adversary_settings") or {}), ctx.agent.recurrent
+
+    def objective(o: str) -> str:  # "memory" is "projection" on a memoryless victim
+        return "projection" if o == "memory" and not rec else o
+
+    then, wrong = objective(t.get("actor_objective", "cos+norm")), []
+    if meta["attack_mode"] != mode:
+        wrong.append("a state adversary" if meta["attack_mode"] == "state" else "a director")
+    elif mode == "direction" and objective(s.actor_objective) != then:
+        wrong.append(f"actor_objective={then}")
+    if rec and bool(t.get("observe_memory")) != s.observe_memory:
+        wrong.append(f"observe_memory={bool(t.get('observe_memory'))}")
+    if ctx.env_id and meta.get("victim_env_id") not in (None, ctx.env_id):
+        wrong.append(f"env {meta['victim_env_id']}")
+    if "eps" in meta and not math.isclose(meta["eps"], ctx.eps):
+        wrong.append(f"eps {meta['eps']:g}")
+    if wrong:
+        was = ("optimal" if meta["attack_mode"] == "state" else "paad") + (
+            "-memory" if rec and t.get("observe_memory") else "")
+        raise ValueError(f"adversary_file={s.adversary_file} was trained as {was} "
+                         f"({', '.join(wrong)}): not for {name} on {ctx.env_id} at eps "
+                         f"{ctx.eps:g}; run it as it was trained")
+
+
 def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
     """Train an adversary (``mode="state"``, the optimal attack) or a PA-AD director
     (``"direction"``) against ``ctx.agent`` and wrap it as an attack; with ``ctx.out_dir`` the
@@ -462,6 +499,7 @@ def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
     s = ctx.settings
     if s.adversary_file:
         adversary = load_trained_adversary(s.adversary_file, ctx.agent, mode)
+        check_trained_as(adversary, ctx, name, mode)
         ctx.log(f"{name}: applying the adversary of {s.adversary_file} (no training)")
         if mode == "state":
             return OptimalAttack(ctx.agent, adversary, ctx.eps, ctx.seed)
