@@ -72,11 +72,11 @@ def main() -> int:
     overrides = attack_overrides(args.set)
     import torch
 
-    from samdp.deep import attack_suite as S
-    from samdp.deep.agents import from_sb3
+    from samdp.deep.agents.agent import load_agent
+    from samdp.deep.agents.outside import from_sb3
     from samdp.deep.atomic_io import write_json_atomic
-    from samdp.deep.policy import load_agent
-    from samdp.deep.robustness import plan_attacks, run_robustness
+    from samdp.deep.runs import attack_suite as S
+    from samdp.deep.runs.robustness_eval import plan_attacks, run_robustness
 
     torch.set_num_threads(max(1, args.threads))
     out = Path(args.out)

@@ -15,9 +15,9 @@ import time
 
 import torch
 
-from samdp.deep.bounds import BOUND_METHODS, compute_bounds
-from samdp.deep.networks import MLPPolicyNet
-from samdp.deep.sa_reg import sa_regularizer_convex, sa_regularizer_sgld
+from samdp.deep.engine.networks import MLPPolicyNet
+from samdp.deep.methods.crown import BOUND_METHODS, compute_bounds
+from samdp.deep.methods.sa_reg import sa_regularizer_convex, sa_regularizer_sgld
 
 
 def _time(fn, reps: int) -> str:

@@ -19,11 +19,11 @@ every finished training is saved to ``--out`` as it ends (``--resume`` continues
 Both learned attacks use the paper's adversary settings (``AdversarySettings()`` defaults; the
 final adversary is read off) for ``--steps`` adversary steps each: "optimal" (the learned
 state-space adversary, ``train_adversary``) and "paad" (a PA-AD director with the exact tabular
-actor, see ``samdp.deep.bridge``). The peer is the exact optimum (Lemma 1, policy iteration) on the
+actor, see ``samdp.deep.tabular.samdp_env``). The peer is the exact optimum (Lemma 1, policy iteration) on the
 same problem: the damage ratio is ``(natural - learned) / (natural - exact)``, the learned
 adversary's value computed exactly from its greedy choice per state.
 
-``--atla``: deep ATLA (``samdp.deep.bridge_atla.deep_atla_vs_tabular``: atla-ppo, MLP agent,
+``--atla``: deep ATLA (``samdp.deep.tabular.deep_vs_tabular_atla.deep_atla_vs_tabular``: atla-ppo, MLP agent,
 ``--steps`` agent steps and as many adversary steps, the adversary's perturbations snapped to
 B(s) in both phases) on the gridworld, then on seeded random SA-MDPs of tabular ATLA's figure
 (``gridworld.atla_figure``: seed i, 6 states, 2 actions, 2 successors, |B(s)| = 2 with s in B(s),
@@ -35,7 +35,8 @@ gridworld an upper bound: the best memoryless policy against one adversary, ``<=
 
 ``--fsc``: the learned memory-aware attack (``optimal-memory``: the adversary observes the true
 state and the controller's node) and the state-only one (``optimal``) against finite-state
-controller victims (``samdp.deep.bridge_fsc.learned_vs_exact_fsc``): the gridworld's controller
+controller victims (``samdp.deep.tabular.controller_victims.learned_vs_exact_fsc``): the
+gridworld's controller
 of Figure 1 (Lemma 2's POMDP against the natural-optimal policy's optimal adversary, solved by
 HSVI for 5 s; shown states it has no observation for leave its node unchanged), then random
 controllers (3 nodes, deterministic) on random SA-MDPs (seed i, S = 8 + 2 i, 3 actions,
@@ -53,11 +54,11 @@ import numpy as np
 
 from samdp import policy_iteration
 from samdp.deep.atomic_io import read_json_checked, write_json_atomic
-from samdp.deep.bridge import learned_vs_exact
+from samdp.deep.tabular.samdp_env import learned_vs_exact
 from samdp.random_models import random_samdp
 
 N_RANDOM = 20
-#: What a saved row keeps of :func:`samdp.deep.bridge.learned_vs_exact`'s result.
+#: What a saved row keeps of :func:`samdp.deep.tabular.samdp_env.learned_vs_exact`'s result.
 ROW_KEYS = ("attack", "natural_value", "exact_adversary_value", "learned_adversary_value",
             "damage_ratio", "steps", "seconds")
 ATLA_PROBLEMS = 6
@@ -141,7 +142,7 @@ def fsc_problems(n: int) -> list[dict]:
 
 def run_atla(a: argparse.Namespace) -> None:
     """The ``--atla`` table."""
-    from samdp.deep.bridge_atla import deep_atla_vs_tabular
+    from samdp.deep.tabular.deep_vs_tabular_atla import deep_atla_vs_tabular
 
     print("| problem | S | V* | natural-optimal worst | deep natural | deep worst | deep vs own "
           "adversary | best memoryless worst | tabular ATLA worst (nodes) | deep s | tabular s |")
@@ -163,7 +164,7 @@ def run_atla(a: argparse.Namespace) -> None:
 
 def run_fsc(a: argparse.Namespace) -> None:
     """The ``--fsc`` table."""
-    from samdp.deep.bridge_fsc import learned_vs_exact_fsc
+    from samdp.deep.tabular.controller_victims import learned_vs_exact_fsc
 
     attacks = ("optimal-memory", "optimal")
     print("| problem | S | nodes | natural | exact (node-aware) |" + "".join(

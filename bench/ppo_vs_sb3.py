@@ -10,7 +10,7 @@ and IBP weight ramp over the first 75% of the iterations, so the CROWN-IBP share
 about the full run's; its first iteration, at radius 0, has no regulariser, 1 of N iterations here
 against 1 of 976 in a 2M-step run); ATLA's time includes its adversary's training.
 ``sa-ppo-torch-reg`` is SA-PPO with its convex regulariser through torch autograd inside the numpy
-PPO step (the path before the numpy regulariser, :mod:`samdp.deep.numpy_convex`), and
+PPO step (the path before the numpy regulariser, :mod:`samdp.deep.methods.numpy_convex`), and
 ``wocar-ppo-torch-critic`` WocaR-PPO with its critic's TD steps in torch (before the numpy ones),
 ``atla-ppo-lstm-sa-own-forward`` ATLA-PPO-LSTM+SA whose regulariser runs its own LSTM forward at
 the SGLD maximiser (the reference path) instead of reusing the search's last forward.
@@ -56,7 +56,7 @@ LINES = ("ppo", "ppo-lstm", "sa-ppo", "sa-ppo-torch-reg", "wocar-ppo", "wocar-pp
          "atla-ppo-lstm-sa", "atla-ppo-lstm-sa-own-forward", "sb3")
 #: lines that run a samdp method with its Hopper preset: line -> (registry name, trainer
 #: attributes); ``sa-ppo-torch-reg`` computes the convex regulariser through torch autograd
-#: inside the numpy PPO step, the path before :mod:`samdp.deep.numpy_convex`;
+#: inside the numpy PPO step, the path before :mod:`samdp.deep.methods.numpy_convex`;
 #: ``wocar-ppo-torch-critic`` takes the critic's TD steps in torch, the path before the numpy ones;
 #: ``atla-ppo-lstm-sa-own-forward`` runs the LSTM regulariser's forward at the SGLD maximiser
 #: itself instead of reusing the search's last one
@@ -93,7 +93,7 @@ def make_trainer(steps: int, seed: int = 0, method: str = "ppo",
                  attrs: dict[str, object] | None = None) -> Any:
     """A trainer of samdp ``method`` on Hopper-v5 with its preset for ``steps`` agent steps, the
     trainer's attributes ``attrs`` set."""
-    from samdp.deep.config import config_from_dict, load_config_file, preset_path
+    from samdp.deep.engine.config import config_from_dict, load_config_file, preset_path
     from samdp.deep.methods import get_method
 
     spec = get_method(method)
@@ -197,8 +197,8 @@ def threads_check(threads: list[int], repeats: int = 3) -> dict[int, float]:
 
     import torch
 
-    from samdp.deep.config import PPOConfig
-    from samdp.deep.ppo import PPOTrainer
+    from samdp.deep.engine.config import PPOConfig
+    from samdp.deep.engine.ppo import PPOTrainer
 
     tr = PPOTrainer(PPOConfig(env_id="Hopper-v5", tensorboard=False, checkpoint_every=0))
     buf, _ = tr.collect()

@@ -51,7 +51,7 @@ SWEEP_FILES = ("results.jsonl", "sweep.json")
 def authors_adversary_runs(spec_name: str) -> list[tuple[str, str, str, float]]:
     """``(agent spec, env, adversary file, eps)`` for every agent of sweep ``spec_name`` that
     has an adversary of its authors beside it, in the sweep's order."""
-    from samdp.deep.published import authors_adversary_file
+    from samdp.deep.agents.published import authors_adversary_file
 
     spec = load_spec(SPECS / f"{spec_name}.yaml")
     out = []
@@ -67,9 +67,9 @@ def run_authors_adversary(agent_spec: str, env: str, adversary: str, eps: float,
                           episodes: int = 50, seed: int = 0) -> dict[str, Any]:
     """One agent under its authors' adversary: the record written to ``out`` (skipped, and read
     back, when ``out`` holds the same request already)."""
-    from samdp.deep.agents import load_victim
-    from samdp.deep.attack_run import run_attack
-    from samdp.deep.published import published_key
+    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.published import published_key
+    from samdp.deep.runs.attack_run import run_attack
     from samdp.deep.sweep.deep_trials import versions
 
     request = {"agent": published_key(agent_spec.partition(":")[2]),

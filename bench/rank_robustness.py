@@ -16,9 +16,9 @@ from pathlib import Path
 
 import torch
 
-from samdp.deep.attack_run import evaluate_attack, run_attack
+from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks import get_attack
-from samdp.deep.policy import load_agent
+from samdp.deep.runs.attack_run import evaluate_attack, run_attack
 from samdp.deep.sweep.selection import AgentScore, select_median
 
 CHEAP = ("random", "critic", "mad", "rs")

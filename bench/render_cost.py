@@ -37,8 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="JSON output (default: printed only)")
     args = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from samdp.deep.engine.threads import set_threads
     from samdp.deep.render import raw_frame_seconds, render
-    from samdp.deep.threads import set_threads
 
     set_threads(1)
     doc: dict = {"env": args.env, "agent": args.agent, "steps": args.steps, "size": [320, 240],

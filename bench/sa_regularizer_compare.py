@@ -5,7 +5,7 @@ same states, what SA-PPO's training minimises: the SA regulariser
 
     R = E_s [ max_{|s' - s|_inf <= eps} sum_j ((mu_j(s') - mu_j(s)) / sigma_j)^2 ]
 
-by the convex bounds the training uses (:func:`samdp.deep.sa_reg.sa_regularizer_convex`: IBP,
+by the convex bounds the training uses (:func:`samdp.deep.methods.sa_reg.sa_regularizer_convex`: IBP,
 which the training's mix reaches at the end of its ramp (IBP weight 1), CROWN-IBP, and the
 tighter CROWN) and by SGLD (10 steps, a lower estimate of the max), at the attack radius
 (Hopper 0.075, in each agent's own normalised units), for each agent:
@@ -60,7 +60,7 @@ BOUNDS = ("ibp", "crown-ibp", "crown")
 def load(spec: str) -> Any:
     """An agent from ``published:PATH`` / a ``.model`` file, a run folder, ``agent.pt`` or
     ``pretrained:NAME``."""
-    from samdp.deep.agents import load_victim
+    from samdp.deep.agents.outside import load_victim
 
     if spec.endswith(".model") and not spec.startswith("published:"):
         spec = f"published:{spec}"
@@ -104,7 +104,7 @@ def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None =
 def regulariser(agent: Any, raw: np.ndarray, eps: float, seed: int = 0) -> dict[str, Any]:
     """Per-state regulariser values of ``agent`` on raw states ``raw`` (its own normalisation):
     one array per bound and ``sgld``."""
-    from samdp.deep.sa_reg import sa_regularizer_convex, sa_regularizer_sgld
+    from samdp.deep.methods.sa_reg import sa_regularizer_convex, sa_regularizer_sgld
 
     net = agent.policy_net
     x = torch.from_numpy(agent.normalize(raw))
@@ -124,7 +124,7 @@ def log_tail(spec: str, rows: int = 5) -> list[dict[str, str]]:
     """The last ``rows`` rows of a run folder's training log (``log.csv`` or ``log.csv.gz``)."""
     p = Path(spec)
     if spec.startswith("pretrained:"):
-        from samdp.deep.policy import PRETRAINED_DIR
+        from samdp.deep.agents.agent import PRETRAINED_DIR
 
         p = Path(PRETRAINED_DIR) / spec.split(":", 1)[1]
     if p.is_file():

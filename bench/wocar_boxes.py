@@ -4,7 +4,7 @@
     python bench/wocar_boxes.py pretrained:hopper-ppo --eps 0.01 0.075
 
 For the states of one deterministic episode of the agent (normalised observations), prints the
-mean width of the box of policy means over the l_inf ball (samdp.deep.wocar.action_box) for IBP,
+mean width of the box of policy means over the l_inf ball (samdp.deep.methods.wocar.action_box) for IBP,
 CROWN-IBP and CROWN, next to the sampled range (min / max over 400 points of the ball per state:
 uniform points and vertices), which is a lower bound of the true range that every sound box
 contains; and the CPU time of each box on 2048 states.
@@ -19,9 +19,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from samdp.deep.bounds import BOUND_METHODS
-from samdp.deep.policy import load_agent
-from samdp.deep.wocar import action_box
+from samdp.deep.agents.agent import load_agent
+from samdp.deep.methods.crown import BOUND_METHODS
+from samdp.deep.methods.wocar import action_box
 
 
 def episode_states(agent, env_id: str, seed: int = 0, max_steps: int = 1000) -> torch.Tensor:

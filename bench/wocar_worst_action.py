@@ -4,7 +4,7 @@
 
 One iteration's batch of the env's WocaR-PPO preset (2048 successor observations from a rollout
 of an untrained agent, their action boxes by the preset's bound and radius, the critic at its
-initialisation), then :func:`samdp.deep.wocar.worst_action` with the preset's PGD steps, numpy
+initialisation), then :func:`samdp.deep.methods.wocar.worst_action` with the preset's PGD steps, numpy
 and autograd alternately. Prints the median seconds of each, their ratio, and the fraction of
 action coordinates on which the two paths agree exactly.
 """
@@ -18,9 +18,9 @@ import time
 import torch
 
 from samdp.deep import resolve_config
+from samdp.deep.engine.threads import set_threads
 from samdp.deep.methods import get_method
-from samdp.deep.threads import set_threads
-from samdp.deep.wocar import action_box, worst_action
+from samdp.deep.methods.wocar import action_box, worst_action
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -124,9 +124,9 @@ def adversary_dir(rec: dict[str, Any], agent_spec: str,
     out = ADVERSARIES / rec["id"]
     if (out / "reproduced.json").exists():
         return out, True
-    from samdp.deep.attack_run import build_attack
-    from samdp.deep.policy import agent_digest, load_agent
-    from samdp.deep.threads import set_threads
+    from samdp.deep.agents.agent import agent_digest, load_agent
+    from samdp.deep.engine.threads import set_threads
+    from samdp.deep.runs.attack_run import build_attack
 
     p = rec["params"]
     set_threads(1)
@@ -153,7 +153,7 @@ def panel_trials(env: str, records: dict[str, dict[str, Any]] | None = None
                  ) -> dict[str, dict[str, Any]]:
     """``{"rs": record, "learned": record}``: the strongest RS and learned-attack trials on the
     shipped agent of ``env`` (``"Ant"`` or ``"HalfCheetah"``)."""
-    from samdp.deep.policy import PRETRAINED_DIR
+    from samdp.deep.agents.agent import PRETRAINED_DIR
 
     records = sweep_records() if records is None else records
     src = json.loads((Path(PRETRAINED_DIR) / AGENTS[env] / "source.json").read_text())
@@ -190,7 +190,7 @@ def panel_episodes(env: str, records: dict[str, dict[str, Any]],
     """The three episodes of ``env``'s panel, ``{"natural", "rs", "learned"}`` -> ``(Episode,
     info)``: the shipped agent from ``reset(seed=SEED)``, natural and under each trial's trained
     attack (loaded, not trained: :func:`adversary_dir` has put it on disk)."""
-    from samdp.deep.policy import agent_digest, load_agent
+    from samdp.deep.agents.agent import agent_digest, load_agent
     from samdp.deep.render import load_trained_attack, run_episode
 
     spec = f"pretrained:{AGENTS[env]}"
@@ -282,9 +282,9 @@ def remeasure(envs: tuple[str, ...], which: tuple[str, ...] = ("rs", "learned"))
     """Score each trained-again adversary as its trial was scored (50 episodes from
     ``reset(seed=0 + k)``, in lockstep) and record the mean in its ``reproduced.json``
     (``remeasured_mean``), beside the sweep's."""
-    from samdp.deep.episodes import run_episodes
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
     from samdp.deep.render import load_trained_attack
+    from samdp.deep.runs.episodes import run_episodes
 
     records = sweep_records()
     for env in envs:
@@ -351,6 +351,7 @@ def _main(args: argparse.Namespace) -> int:
     if args.remeasure:
         remeasure(envs, tuple(args.which or ("rs", "learned")))
         return 0
+    from samdp.deep.engine.threads import set_threads
     from samdp.deep.render import (
         FrameRenderer,
         annotate,
@@ -362,7 +363,6 @@ def _main(args: argparse.Namespace) -> int:
         write_trajectory_plot,
         write_video,
     )
-    from samdp.deep.threads import set_threads
     from samdp.outputs import staged_files
 
     fig_path, json_path, files = outputs(envs, not args.no_video)

@@ -31,7 +31,7 @@ from typing import Any
 
 import figure2
 
-from samdp.deep.env_ids import env_family
+from samdp.deep.envs.ids import env_family
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "gallery"
@@ -58,9 +58,9 @@ def gif_name(env_id: str) -> str:
 def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: dict,
                log: Callable[[str], None] = print) -> tuple[Any, dict]:
     """``(attack object, record)``: the sweep trial's adversary, or Robust Sarsa trained here."""
-    from samdp.deep.attack_run import build_attack
     from samdp.deep.attacks import default_eps
     from samdp.deep.render import load_trained_attack
+    from samdp.deep.runs.attack_run import build_attack
 
     if trial is None:
         eps = default_eps(agent.meta["env_id"])
@@ -71,7 +71,7 @@ def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: d
         log(f"{name}: training {attack} (default settings) into {folder}")
         return (build_attack(attack, agent, eps, seed=0, out_dir=folder, log=log),
                 {"adversary": str(folder.relative_to(HERE.parent)), "eps": eps})
-    from samdp.deep.policy import PRETRAINED_DIR
+    from samdp.deep.agents.agent import PRETRAINED_DIR
 
     rec = records[trial]
     source = json.loads((Path(PRETRAINED_DIR) / name / "source.json").read_text())
@@ -88,7 +88,7 @@ def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: d
 def make_gif(env_id: str, records: dict, path: Path,
              log: Callable[[str], None] = print) -> dict:
     """Write ``env_id``'s GIF to ``path`` and return its record."""
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
     from samdp.deep.render import (
         FrameRenderer,
         annotate,
@@ -136,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from samdp.deep.engine.threads import set_threads
     from samdp.deep.render import check_gl
-    from samdp.deep.threads import set_threads
     from samdp.outputs import staged_files
 
     envs = args.env or list(PAIRS)

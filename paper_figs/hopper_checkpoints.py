@@ -30,8 +30,8 @@ from hopper_curves import NAMES, OVERWRITE_HELP, ROOT, run_dirs
 
 from samdp.checks import check_value
 from samdp.cli import report_errors
-from samdp.deep.episodes import run_episodes
-from samdp.deep.policy import load_agent
+from samdp.deep.agents.agent import load_agent
+from samdp.deep.runs.episodes import run_episodes
 from samdp.outputs import REPLACED_MARK, OutputExistsError, staged_files
 
 matplotlib.use("Agg")

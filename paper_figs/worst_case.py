@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tables  # noqa: E402
 
-from samdp.deep.env_ids import env_family  # noqa: E402
+from samdp.deep.envs.ids import env_family  # noqa: E402
 
 __all__ = ["worst_case_data", "plot_worst_case", "write_figure", "main"]
 

@@ -34,7 +34,7 @@ def test_the_package_registries_share_the_shape():
 def test_a_toy_method_is_one_registration():
     from samdp.deep.methods import METHODS, MethodSpec, get_method, method_names, register_method
 
-    spec = MethodSpec("toy-ppo", "samdp.deep.ppo:PPOTrainer", {"network": "mlp"}, "a toy")
+    spec = MethodSpec("toy-ppo", "samdp.deep.engine.ppo:PPOTrainer", {"network": "mlp"}, "a toy")
     try:
         assert register_method(spec) is spec
         assert get_method("toy-ppo") is spec and "toy-ppo" in method_names()

@@ -29,7 +29,7 @@ PAPER_FIGS = ROOT / "paper_figs"
 sys.path.insert(0, str(PAPER_FIGS))
 import tables  # noqa: E402  (paper_figs/tables.py: a folder of scripts, not a package)
 
-from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources  # noqa: E402
+from samdp.deep.agents.agent import PRETRAINED_DIR, pretrained_sources  # noqa: E402
 from samdp.deep.sweep.runner import read_results  # noqa: E402
 
 BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
@@ -72,7 +72,7 @@ def check_identity(agent_dir: Path, sweep_dir: Path, trial: str,
     """ValueError unless the agent in ``agent_dir`` is the one training trial ``trial`` of
     ``sweep_dir`` recorded (its ``agent_digest``, a hash of the weights and normaliser); the
     sweep's results from ``records`` where given, else read from ``sweep_dir``."""
-    from samdp.deep.policy import agent_digest, load_agent
+    from samdp.deep.agents.agent import agent_digest, load_agent
 
     rec = (read_results(sweep_dir) if records is None else records).get(trial)
     want = None if rec is None else rec["result"].get("agent_digest")

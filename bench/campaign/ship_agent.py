@@ -42,9 +42,9 @@ def write_gzipped(src: Path, dest: Path) -> None:
 
 def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     """Copy the selected agent of ``setup`` into ``pretrained/name`` and evaluate it there."""
+    from samdp.deep.agents.agent import PRETRAINED_DIR
+    from samdp.deep.engine.threads import set_threads
     from samdp.deep.evaluate import natural_evaluation, write_evaluation
-    from samdp.deep.policy import PRETRAINED_DIR
-    from samdp.deep.threads import set_threads
 
     summary = json.loads((Path(sweep_dir) / "summary.json").read_text())
     st = next((s for s in summary["setups"] if s["setup"] == setup), None)

@@ -1,6 +1,6 @@
 """Attack one agent: ``python -m samdp.deep.attack --agent DIR_OR_PRETRAINED --attack NAME --out DIR``.
 
-A thin layer over :func:`samdp.deep.attack_run.run_attack` (``from samdp.deep import
+A thin layer over :func:`samdp.deep.runs.attack_run.run_attack` (``from samdp.deep import
 run_attack``): checks the attack name and settings, runs ``--episodes`` natural episodes (for
 ``natural_mean``), trains what the attack needs (Robust Sarsa's Q function, the Snooping imitator,
 the learned adversary or PA-AD director; saved in ``DIR``), evaluates ``--episodes``
@@ -27,10 +27,9 @@ from typing import Any
 
 from samdp.checks import check_values
 from samdp.cli import report_errors
-
-from .atomic_io import write_text_atomic
-from .cli_args import add_set_argument, coerce_fields, split_assignments
-from .threads import set_threads
+from samdp.deep.atomic_io import write_text_atomic
+from samdp.deep.cli_args import add_set_argument, coerce_fields, split_assignments
+from samdp.deep.engine.threads import set_threads
 
 __all__ = ["main", "build_parser", "parse_overrides", "check_overrides", "list_settings"]
 
@@ -56,7 +55,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 def check_overrides(attack: str, overrides: dict[str, Any]) -> dict[str, Any]:
     """``overrides`` checked against the settings of ``attack`` (names and types, by
     :func:`samdp.deep.cli_args.coerce_fields`): ``ValueError`` before any work starts."""
-    from .attacks import get_attack
+    from samdp.deep.attacks import get_attack
 
     cls = get_attack(attack).settings
     if cls is None:
@@ -94,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=None,
                    help="episode i resets with seed+i (default: the evaluation seed "
-                        "samdp.deep.episodes.EVAL_SEED, as samdp.deep.evaluate)")
+                        "samdp.deep.runs.episodes.EVAL_SEED, as samdp.deep.evaluate)")
     p.add_argument("--batch", type=int, default=None,
                    help="episodes run in lockstep (default min(episodes, 50))")
     add_set_argument(p, "attack settings (fields of the attack's settings dataclass)")
@@ -122,8 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
 def list_settings(attack: str, overrides: dict[str, Any] | None = None) -> str:
     """The settings of ``attack`` (its defaults, ``overrides`` applied) with what each means, as
     text (:func:`samdp.deep.settings_doc.format_settings`); ``ValueError`` for a bad override."""
-    from .attacks import get_attack
-    from .settings_doc import describe_settings, format_settings
+    from samdp.deep.attacks import get_attack
+    from samdp.deep.settings_doc import describe_settings, format_settings
 
     cls = get_attack(attack).settings
     if cls is None:
@@ -140,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from .attacks import get_attack
+    from samdp.deep.attacks import get_attack
 
     get_attack(args.attack)  # an unknown name: the registered ones, with the closest
     if args.list_settings:
@@ -150,7 +149,7 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if missing:
         parser.error(f"the following arguments are required: {', '.join(missing)}")
     if args.seed is None:
-        from .episodes import EVAL_SEED
+        from samdp.deep.runs.episodes import EVAL_SEED
 
         args.seed = EVAL_SEED
     check_values({"--episodes": args.episodes, "--seed": args.seed, "--steps": args.steps,
@@ -159,7 +158,7 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.resume and args.overwrite:
         raise ValueError("--resume continues what --out holds and --overwrite sets it aside: "
                          "give one of them")
-    from .attack_run import check_attack, run_attack
+    from samdp.deep.runs.attack_run import check_attack, run_attack
 
     set_threads(args.threads)
 

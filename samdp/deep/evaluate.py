@@ -7,7 +7,7 @@ returns are those of every other command of the package for the same agent and s
 a shipped agent, those of its eval.json).
 
 With --attacks NAMES|all (plus --eps, --steps, --grid) the natural run is followed by each
-attack (the attack suite, samdp.deep.attack_suite) and --out receives the suite's JSON (the
+attack (the attack suite, samdp.deep.runs.attack_suite) and --out receives the suite's JSON (the
 trained attacks go into the folder of that name without .json).
 
 Outputs: nothing is written without --out (the summary is printed); an existing --out is
@@ -30,13 +30,12 @@ from pathlib import Path
 
 from samdp.checks import check_values
 from samdp.cli import report_errors
+from samdp.deep.atomic_io import write_text_atomic
+from samdp.deep.cli_args import add_set_argument, plain_text
+from samdp.deep.engine.threads import set_threads
+from samdp.deep.runs.episodes import EVAL_SEED, EpisodeBatch, run_episodes
+from samdp.deep.runs.table import Table, cell, to_text
 from samdp.outputs import check_dir, check_file, claim_file
-
-from .atomic_io import write_text_atomic
-from .cli_args import add_set_argument, plain_text
-from .episodes import EVAL_SEED, EpisodeBatch, run_episodes
-from .table import Table, cell, to_text
-from .threads import set_threads
 
 __all__ = ["format_table", "main", "build_parser", "run_episodes", "natural_evaluation",
            "write_evaluation"]
@@ -58,18 +57,18 @@ def natural_evaluation(agent: str, episodes: int = 50, seed: int = EVAL_SEED,
                        allow_other_env: bool = False) -> tuple[EpisodeBatch, dict]:
     """Episodes of ``agent`` without attack and the record a shipped ``eval.json`` holds.
 
-    ``agent`` is anything :func:`samdp.deep.agents.load_victim` loads (a run dir, an
+    ``agent`` is anything :func:`samdp.deep.agents.outside.load_victim` loads (a run dir, an
     ``agent.pt``, ``pretrained:NAME``, an outside policy with ``env``); episode ``k`` starts from
     ``reset(seed=seed + k)``. The record is the batch's :meth:`EpisodeBatch.to_dict` (returns,
     lengths, statistics, in true reward units, ``env_id``: where the episodes ran) plus ``agent``
     (as given), ``agent_env_id`` (where the agent was trained, None for an outside policy),
     ``agent_steps``, ``method`` and ``wall_s`` (seconds). Every value is checked first
     (:func:`samdp.checks.check_values`); an ``env`` other than the one the agent records is
-    refused unless ``allow_other_env`` (:func:`samdp.deep.agent_env.scoring_env`). Raises
+    refused unless ``allow_other_env`` (:func:`samdp.deep.envs.agent_env.scoring_env`). Raises
     ValueError for these, and when the agent names no environment and ``env`` is None.
     """
-    from .agent_env import recorded_env, scoring_env
-    from .agents import load_victim
+    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.envs.agent_env import recorded_env, scoring_env
 
     check_values({"episodes": episodes, "seed": seed, "max_steps": max_steps})
     victim = load_victim(agent, env)
@@ -162,8 +161,8 @@ def _main(args: argparse.Namespace) -> int:
 def attack_overrides(items: list[str]) -> dict[str, dict]:
     """``["mad.steps=20", ...]`` -> ``{"mad": {"steps": 20}}``, each attack's settings checked
     (names, with suggestions, and types) by :func:`samdp.deep.attack.check_overrides`."""
-    from .attack import check_overrides, parse_overrides
-    from .cli_args import split_assignments
+    from samdp.deep.attack import check_overrides, parse_overrides
+    from samdp.deep.cli_args import split_assignments
 
     by_attack: dict[str, list[str]] = {}
     for key, value in split_assignments(items).items():
@@ -175,11 +174,11 @@ def attack_overrides(items: list[str]) -> dict[str, dict]:
 
 
 def _attack_main(args: argparse.Namespace) -> int:
-    """--attacks: natural run plus each attack, via samdp.deep.robustness.run_robustness
+    """--attacks: natural run plus each attack, via samdp.deep.runs.robustness_eval.run_robustness
     (the attack suite on our agent or an outside policy)."""
-    from .agents import load_victim
-    from .attack_suite import format_latex, format_markdown
-    from .robustness import run_robustness
+    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.runs.attack_suite import format_latex, format_markdown
+    from samdp.deep.runs.robustness_eval import run_robustness
 
     if args.stochastic or args.max_steps is not None:
         raise ValueError("--stochastic and --max-steps apply to a natural evaluation only, "

@@ -15,7 +15,7 @@ under ``--out``:
 - ``episode.json``: each episode's return, length, rewards, x-positions, actions and
   perturbation norms (see :func:`episode_record`).
 
-The episodes are those of :func:`samdp.deep.episodes.run_episodes` (one episode, batch 1): the
+The episodes are those of :func:`samdp.deep.runs.episodes.run_episodes` (one episode, batch 1): the
 same agent, attack and seed give the same returns here and in every command of the package. The
 simulation runs without rendering and records the MuJoCo state (``qpos``, ``qvel``) of every
 step; one offscreen renderer (one GL context, one model) then draws the states a video or a
@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from .episodes import EVAL_SEED, perturbed
+from samdp.deep.runs.episodes import EVAL_SEED, perturbed
 
 __all__ = ["RenderUnavailable", "check_gl", "Episode", "FrameRenderer", "RenderResult", "run_episode",
            "video_steps", "make_attack", "load_trained_attack", "draw_frames", "annotate",
@@ -186,13 +186,13 @@ def run_episode(agent: Any, attack: Any = None, seed: int = EVAL_SEED, *,
     """One deterministic episode of ``agent`` from ``reset(seed=seed)``, perturbed by ``attack``
     (None: natural), recording the MuJoCo state of every step.
 
-    The loop is :func:`samdp.deep.episodes.run_episodes` with one episode: the same
+    The loop is :func:`samdp.deep.runs.episodes.run_episodes` with one episode: the same
     ``normalize``, ``attack.reset(1, seed=seed)``, ``attack.perturb``, ``act_normalized`` and
     ``step`` in the same order, so the return equals ``run_episodes(agent, attack, 1, seed)``'s.
     """
     import gymnasium as gym
 
-    from .envs import check_env_id
+    from samdp.deep.envs.vector import check_env_id
 
     env_id = env_id or agent.meta.get("env_id")
     if not env_id:
@@ -251,7 +251,7 @@ def make_attack(name: str, agent: Any, eps: float | None = None, *, adversary: s
 
     With ``adversary`` (a finished attack run's folder or a saved file) a trained attack is
     loaded (:func:`load_trained_attack`); otherwise it is built by
-    :func:`samdp.deep.attack_run.build_attack`, which trains what the attack needs first (saved in
+    :func:`samdp.deep.runs.attack_run.build_attack`, which trains what the attack needs first (saved in
     ``out_dir`` when given). ``eps`` defaults to the environment's radius
     (:func:`samdp.deep.attacks.default_eps`), normalised units.
     """
@@ -259,8 +259,8 @@ def make_attack(name: str, agent: Any, eps: float | None = None, *, adversary: s
         if adversary is not None or overrides:
             raise ValueError("--attack none takes no adversary and no settings")
         return None
-    from .attack_run import build_attack, check_attack
-    from .attacks import default_eps, get_attack
+    from samdp.deep.attacks import default_eps, get_attack
+    from samdp.deep.runs.attack_run import build_attack, check_attack
 
     entry = get_attack(name)
     check_attack(name, overrides, steps)
@@ -316,7 +316,7 @@ def load_trained_attack(name: str, agent: Any, eps: float, source: str | Path, *
     """
     import torch
 
-    from .policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     if name not in _PIECES:
         raise ValueError(f"attack {name!r}: loading a saved adversary is supported for "
@@ -328,8 +328,8 @@ def load_trained_attack(name: str, agent: Any, eps: float, source: str | Path, *
         path = _strongest_point(path, name)
     log(f"{name}: adversary from {path}")
     if name == "rs":
-        from .attacks.robust_sarsa import RSAttack
-        from .networks import MLPValueNet
+        from samdp.deep.attacks.robust_sarsa import RSAttack
+        from samdp.deep.engine.networks import MLPValueNet
 
         d = torch.load(path, map_location="cpu", weights_only=False)
         sd, st = d["state_dict"], dict(d.get("settings") or {})
@@ -346,10 +346,10 @@ def load_trained_attack(name: str, agent: Any, eps: float, source: str | Path, *
     if trained_eps is not None and not math.isclose(float(trained_eps), eps):
         log(f"{name}: the adversary was trained at eps {trained_eps:g}, attacking at eps {eps:g}")
     if name.startswith("optimal"):
-        from .attacks.optimal import OptimalAttack
+        from samdp.deep.attacks.optimal import OptimalAttack
 
         return OptimalAttack(agent, adv, eps, seed)
-    from .attacks.paad import PAADAttack
+    from samdp.deep.attacks.paad import PAADAttack
 
     att = PAADAttack(agent, adv, eps, seed=seed)
     att.name = name
@@ -756,7 +756,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     Parameters
     ----------
     agent : Agent, victim or str
-        Anything :func:`samdp.deep.agents.load_victim` loads (a spec string is loaded with
+        Anything :func:`samdp.deep.agents.outside.load_victim` loads (a spec string is loaded with
         ``env_id``), or a loaded agent / victim.
     attack : str
         ``"none"`` or a registered attack name.
@@ -798,10 +798,9 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     log : callable
         Progress messages.
     """
+    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.runs.attack_run import jsonable
     from samdp.outputs import check_dir, claim_dir
-
-    from .agents import load_victim
-    from .attack_run import jsonable
 
     out = Path(out)
     check_dir(out, overwrite=overwrite, resume_option=None, what="render's output folder")
@@ -895,10 +894,10 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
-    from .attack import parse_overrides
-    from .attacks import attack_names
-    from .cli_args import add_set_argument, plain_text
-    from .threads import set_threads
+    from samdp.deep.attack import parse_overrides
+    from samdp.deep.attacks import attack_names
+    from samdp.deep.cli_args import add_set_argument, plain_text
+    from samdp.deep.engine.threads import set_threads
 
     p = argparse.ArgumentParser(prog="python -m samdp.deep.render", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -949,7 +948,7 @@ def main(argv: list[str] | None = None) -> int:
         set_threads(args.threads)
         overrides = parse_overrides(args.set) if args.set else None
         if overrides and args.attack != "none":
-            from .attack import check_overrides
+            from samdp.deep.attack import check_overrides
 
             overrides = check_overrides(args.attack, overrides)
         res = render(args.agent, args.attack, args.out, env_id=args.env, eps=args.eps,

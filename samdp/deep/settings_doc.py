@@ -1,6 +1,6 @@
 """What each field of a settings dataclass means: its numpydoc ``Attributes`` entries, as text.
 
-Training configs (:class:`samdp.deep.config.PPOConfig` and the methods' subclasses) and attack
+Training configs (:class:`samdp.deep.engine.config.PPOConfig` and the methods' subclasses) and attack
 settings (e.g. :class:`samdp.deep.attacks.optimal.AdversarySettings`) document every field in
 their class docstring. :func:`field_docs` reads those entries (a subclass's entry wins over its
 base's), :func:`describe_settings` pairs them with the values of one instance and
@@ -16,7 +16,7 @@ import re
 import textwrap
 from typing import Any, NamedTuple
 
-from .cli_args import plain_text
+from samdp.deep.cli_args import plain_text
 
 __all__ = ["SettingDoc", "field_docs", "describe_settings", "format_settings"]
 

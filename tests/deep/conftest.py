@@ -18,7 +18,7 @@ def _one_thread():
 
 def tiny_config(**kw):
     """A seconds-long PPO config on Pendulum-v1 (no termination, 200-step time limit)."""
-    from samdp.deep.config import PPOConfig
+    from samdp.deep.engine.config import PPOConfig
 
     base = dict(env_id="Pendulum-v1", total_steps=10_000, num_steps=64, num_minibatches=4,
                 epochs=2, tensorboard=False, checkpoint_every=0)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from samdp.deep.atla import ADVERSARY, AGENT, ATLAConfig, ATLATrainer
+from samdp.deep.agents.agent import load_agent
+from samdp.deep.engine.networks import lstm_snapshot, mlp_snapshot
+from samdp.deep.engine.normalize import ObsNormalizer
 from samdp.deep.methods import get_method
-from samdp.deep.networks import lstm_snapshot, mlp_snapshot
-from samdp.deep.normalize import ObsNormalizer
-from samdp.deep.policy import load_agent
+from samdp.deep.methods.atla_ppo import ADVERSARY, AGENT, ATLAConfig, ATLATrainer
 
 EPS = 0.1
 
@@ -74,7 +74,7 @@ def test_schedule_truncates_last_round_to_the_agent_budget():
 def _record_env_obs(tr, monkeypatch):
     """Record the raw observation the agent acts on at every step (from the vector env), and the
     true final observations of episodes that end: ``finals[(t, n)]``."""
-    import samdp.deep.ppo as ppo
+    import samdp.deep.engine.ppo as ppo
 
     acted, finals = [], {}
     cur = {"obs": tr._obs.copy()}
@@ -322,7 +322,7 @@ def test_config_validation():
 def test_adversary_config_is_the_agents_with_its_own_settings():
     import dataclasses
 
-    from samdp.deep.config import PPOConfig
+    from samdp.deep.engine.config import PPOConfig
 
     cfg = atla_config(network="lstm", gamma=0.95, clip_value=True, adv_policy_lr=1e-2,
                       adv_value_lr=2e-2, adv_clip_eps=0.3, adv_entropy_coef=0.01,

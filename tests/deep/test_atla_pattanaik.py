@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from samdp.deep.engine.normalize import ObsNormalizer
 from samdp.deep.methods import get_method
-from samdp.deep.normalize import ObsNormalizer
-from samdp.deep.pattanaik import PattanaikConfig, PattanaikTrainer
+from samdp.deep.methods.pattanaik import PattanaikConfig, PattanaikTrainer
 
 EPS = 0.1
 

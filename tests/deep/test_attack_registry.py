@@ -18,10 +18,8 @@ pytest.importorskip("gymnasium")
 
 from test_attacks import tiny_agent  # noqa: E402  (pytest puts tests/deep on sys.path)
 
-from samdp.deep import attack_run  # noqa: E402
+from samdp.deep.agents.agent import PRETRAINED, load_agent, save_agent  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
-from samdp.deep.attack_run import check_attack, run_attack  # noqa: E402
-from samdp.deep.attack_suite import format_markdown, run_attack_suite  # noqa: E402
 from samdp.deep.attacks import (  # noqa: E402
     REGISTRY,
     AttackEntry,
@@ -32,9 +30,11 @@ from samdp.deep.attacks import (  # noqa: E402
     parse_attacks,
     register_attack,
 )
-from samdp.deep.episodes import run_episodes  # noqa: E402
 from samdp.deep.evaluate import main as evaluate_main  # noqa: E402
-from samdp.deep.policy import PRETRAINED, load_agent, save_agent  # noqa: E402
+from samdp.deep.runs import attack_run  # noqa: E402
+from samdp.deep.runs.attack_run import check_attack, run_attack  # noqa: E402
+from samdp.deep.runs.attack_suite import format_markdown, run_attack_suite  # noqa: E402
+from samdp.deep.runs.episodes import run_episodes  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = ("critic", "random", "mad", "snooping", "rs", "optimal", "optimal-memory", "paad",

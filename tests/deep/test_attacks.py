@@ -14,6 +14,7 @@ gym = pytest.importorskip("gymnasium")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+from samdp.deep.agents.agent import Agent  # noqa: E402
 from samdp.deep.attacks import (  # noqa: E402
     AdversaryEnv,
     CriticAttack,
@@ -36,9 +37,8 @@ from samdp.deep.attacks.robust_sarsa import (  # noqa: E402
     minibatch_indices,
     td_targets,
 )
-from samdp.deep.networks import MLPPolicyNet, MLPValueNet, make_networks  # noqa: E402
-from samdp.deep.normalize import ObsNormalizer  # noqa: E402
-from samdp.deep.policy import Agent  # noqa: E402
+from samdp.deep.engine.networks import MLPPolicyNet, MLPValueNet, make_networks  # noqa: E402
+from samdp.deep.engine.normalize import ObsNormalizer  # noqa: E402
 
 D, A = 11, 3  # Hopper
 
@@ -479,7 +479,7 @@ def test_adversary_env_direction_mode_uses_the_chosen_actor_objective():
 def test_train_adversary_with_project_ppo(agents):
     """A few hundred steps of the real PPO on the adversary MDP: the pipeline runs, the adversary
     acts on the victim's state space, and the recorded victim return is minus PPO's return."""
-    pytest.importorskip("samdp.deep.ppo")
+    pytest.importorskip("samdp.deep.engine.ppo")
     from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
 
     victim = agents["mlp"]
@@ -524,7 +524,7 @@ def test_adversary_env_runs_a_victim_without_numpy_copies_exactly_and_registers_
 @pytest.mark.parametrize("kind,setting,expect", [("lstm", None, 1), ("mlp", None, 32),
                                                   ("lstm", 4, 4)])
 def test_adversary_minibatches_default_by_family_and_can_be_set(agents, kind, setting, expect):
-    pytest.importorskip("samdp.deep.ppo")
+    pytest.importorskip("samdp.deep.engine.ppo")
     from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
 
     res = train_adversary(agents[kind], 0.075, AdversarySettings(steps=128, num_steps=128,
@@ -536,7 +536,7 @@ def test_adversary_minibatches_default_by_family_and_can_be_set(agents, kind, se
 def test_adversary_train_seed_replaces_the_attack_seed(agents):
     """``train_seed`` alone decides the adversary: same train_seed, different call seeds ->
     identical parameters; another train_seed -> different ones."""
-    pytest.importorskip("samdp.deep.ppo")
+    pytest.importorskip("samdp.deep.engine.ppo")
     import torch
 
     from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
@@ -625,7 +625,7 @@ def test_numpy_mlp_forward_and_vjp_match_torch(agents):
 def test_numpy_lstm_step_forward_and_vjp_match_torch():
     """One LSTM policy step from a non-zero state: same mean action and input gradient."""
     from samdp.deep.attacks.base import NumpyLSTMStep
-    from samdp.deep.networks import LSTMState
+    from samdp.deep.engine.networks import LSTMState
 
     agent = tiny_agent("lstm", seed=4)
     rng = np.random.default_rng(4)
@@ -666,7 +666,7 @@ def test_paad_on_lstm_victim_numpy_path_equals_torch_path():
 def test_paad_objective_gradient_through_lstm_step_matches_autograd(objective):
     from samdp.deep.attacks.base import NumpyLSTMStep
     from samdp.deep.attacks.paad import paad_objective, paad_objective_grad_np
-    from samdp.deep.networks import LSTMState
+    from samdp.deep.engine.networks import LSTMState
 
     agent = tiny_agent("lstm", seed=7)
     rng = np.random.default_rng(7)

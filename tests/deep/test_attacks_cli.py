@@ -12,12 +12,12 @@ pytest.importorskip("gymnasium")
 
 from test_attacks import tiny_agent  # noqa: E402  (pytest puts tests/deep on sys.path)
 
-from samdp.deep import attack_suite as S  # noqa: E402
+from samdp.deep.agents.agent import load_agent, save_agent  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
 from samdp.deep.attack import parse_overrides  # noqa: E402
 from samdp.deep.attacks import RandomAttack, attack_names, parse_attacks  # noqa: E402
-from samdp.deep.episodes import run_episodes  # noqa: E402
-from samdp.deep.policy import load_agent, save_agent  # noqa: E402
+from samdp.deep.runs import attack_suite as S  # noqa: E402
+from samdp.deep.runs.episodes import run_episodes  # noqa: E402
 
 KEYS = {"attack", "eps", "episodes", "mean", "std", "min", "max", "natural_mean", "settings"}
 
@@ -130,7 +130,7 @@ def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path, capsys):
 
 def test_evaluate_set_gives_each_attack_its_settings_checked_before_any_episode(agent_dir, tmp_path,
                                                                                 capsys, monkeypatch):
-    from samdp.deep import agents
+    from samdp.deep.agents.outside import outside as agents
     from samdp.deep.evaluate import main as evaluate_main
 
     calls = []

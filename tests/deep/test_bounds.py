@@ -1,4 +1,4 @@
-"""Soundness and exactness of the IBP / CROWN bounds (samdp.deep.bounds).
+"""Soundness and exactness of the IBP / CROWN bounds (samdp.deep.methods.crown).
 
 Soundness is checked by brute force: 1000 points of each ball (all or many corners, then uniform
 points) pushed through the network must lie inside the bounds. In float64 the tolerance is 1e-9
@@ -14,7 +14,7 @@ import pytest
 torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
-from samdp.deep.bounds import (  # noqa: E402
+from samdp.deep.methods.crown import (  # noqa: E402
     BOUND_METHODS,
     Bounds,
     _relu_relaxation,
@@ -259,7 +259,7 @@ class _Wrapper(nn.Module):
 
 
 def test_accepted_networks():
-    from samdp.deep.networks import MLPPolicyNet, MLPValueNet
+    from samdp.deep.engine.networks import MLPPolicyNet, MLPValueNet
 
     w = _Wrapper()
     x0 = torch.randn(3, 4)

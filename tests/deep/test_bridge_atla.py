@@ -1,4 +1,4 @@
-"""Deep ATLA on an SA-MDP's env (samdp.deep.bridge_atla): the snap hook, the read-off, the
+"""Deep ATLA on an SA-MDP's env (samdp.deep.tabular.deep_vs_tabular_atla): the snap hook, the read-off, the
 comparison with tabular ATLA (tiny budgets: invariants, not learning)."""
 
 import numpy as np
@@ -6,14 +6,14 @@ import pytest
 from bridge_rollouts import assert_follows_table
 
 from samdp import SAMDP, TabularMDP
-from samdp.deep.atla import ATLATrainer
-from samdp.deep.bridge import SAMDPEnv, env_factory
-from samdp.deep.bridge_atla import (
+from samdp.deep.methods.atla_ppo import ATLATrainer
+from samdp.deep.tabular.deep_vs_tabular_atla import (
     best_memoryless_worst_case,
     bridge_atla_config,
     deep_atla_vs_tabular,
     greedy_policy,
 )
+from samdp.deep.tabular.samdp_env import SAMDPEnv, env_factory
 from samdp.random_models import random_samdp
 
 TINY = {"num_steps": 64, "num_minibatches": 4}

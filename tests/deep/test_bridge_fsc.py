@@ -1,5 +1,5 @@
 """A finite-state controller as a victim of the learned memory-aware attack
-(samdp.deep.bridge_fsc), checked against exact values and brute force."""
+(samdp.deep.tabular.controller_victims), checked against exact values and brute force."""
 
 import itertools
 
@@ -8,8 +8,8 @@ import pytest
 
 from samdp.deep.attacks.adversary_env import AdversaryEnv
 from samdp.deep.attacks.optimal import AdversarySettings, MemoryAdversarySettings
-from samdp.deep.bridge import SAMDPEnv, env_factory
-from samdp.deep.bridge_fsc import FSCVictim, learned_vs_exact_fsc, node_aware_value
+from samdp.deep.tabular.controller_victims import FSCVictim, learned_vs_exact_fsc, node_aware_value
+from samdp.deep.tabular.samdp_env import SAMDPEnv, env_factory
 from samdp.pomdp.fsc import FiniteStateController
 from samdp.random_models import random_samdp
 from samdp.robust import fsc_worst_case

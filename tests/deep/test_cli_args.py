@@ -7,7 +7,7 @@ from conftest import train_fails
 
 from samdp.deep import resolve_config, train_agent
 from samdp.deep.cli_args import coerce_fields, load_yaml
-from samdp.deep.config import PPOConfig, load_config_file
+from samdp.deep.engine.config import PPOConfig, load_config_file
 
 TINY = ["--env", "Pendulum-v1", "--steps", "128", "--seed", "1", "--set", "num_steps=64",
         "num_minibatches=2", "--set", "epochs=1", "tensorboard=false", "--no-progress"]
@@ -159,6 +159,6 @@ def test_help_texts_show_no_rest_markup(module, capsys):
 def test_plain_text():
     from samdp.deep.cli_args import plain_text
 
-    assert plain_text("see :func:`samdp.deep.train_agent`, :class:`~samdp.deep.ppo.PPOTrainer` "
+    assert plain_text("see :func:`samdp.deep.train_agent`, :class:`~samdp.deep.engine.ppo.PPOTrainer` "
                       "and ``--set``::\n") == \
         "see samdp.deep.train_agent, PPOTrainer and --set:\n"

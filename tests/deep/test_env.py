@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from samdp.deep.envs import make_env, make_vec_env
+from samdp.deep.envs.vector import make_env, make_vec_env
 
 
 def test_unknown_and_discrete_envs_rejected():
@@ -38,8 +38,8 @@ def test_hopper_v5_spaces():
 def test_trainer_accepts_env_fn():
     import gymnasium as gym
 
-    from samdp.deep.config import PPOConfig
-    from samdp.deep.ppo import PPOTrainer
+    from samdp.deep.engine.config import PPOConfig
+    from samdp.deep.engine.ppo import PPOTrainer
 
     made = []
 

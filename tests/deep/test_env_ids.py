@@ -3,8 +3,8 @@
 import pytest
 
 from samdp.deep.attacks.base import default_eps
-from samdp.deep.config import preset_path
-from samdp.deep.env_ids import env_family
+from samdp.deep.engine.config import preset_path
+from samdp.deep.envs.ids import env_family
 
 
 @pytest.mark.parametrize("env_id, family", [

@@ -24,10 +24,10 @@ import pytest
 import torch
 from conftest import tiny_config
 
-from samdp.deep.envs import make_vec_env
-from samdp.deep.networks import LSTMPolicyNet, LSTMValueNet, lstm_pair_snapshot, lstm_snapshot
-from samdp.deep.ppo import PPOTrainer, step_vec_env
-from samdp.deep.sa_ppo import SAPPOConfig, SAPPOTrainer
+from samdp.deep.engine.networks import LSTMPolicyNet, LSTMValueNet, lstm_pair_snapshot, lstm_snapshot
+from samdp.deep.engine.ppo import PPOTrainer, step_vec_env
+from samdp.deep.envs.vector import make_vec_env
+from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
 
 
 def flat_params(tr: PPOTrainer) -> torch.Tensor:
@@ -144,7 +144,7 @@ def test_numpy_update_with_sa_regulariser_hook_equals_torch():
 
 @pytest.mark.parametrize("detach_std", [False, True])
 def test_numpy_update_with_sgld_regulariser_equals_torch(detach_std):
-    """The SGLD regulariser in numpy (samdp.deep.numpy_sa): the same draws from the trainer's
+    """The SGLD regulariser in numpy (samdp.deep.methods.numpy_sa): the same draws from the trainer's
     generator, the same regulariser values and the same update as the torch path."""
     out, start = _sa_updates_both_backends(scale_mean=50.0, eps=0.2, sa_method="sgld",
                                            sa_sgld_steps=5, sa_detach_std=detach_std)
@@ -158,9 +158,9 @@ def test_numpy_update_with_sgld_regulariser_equals_torch(detach_std):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_numpy_sgld_regulariser_equals_autograd(seed):
-    from samdp.deep.networks import MLPPolicyNet
-    from samdp.deep.numpy_sa import sgld_regularizer
-    from samdp.deep.sa_reg import sa_regularizer_sgld
+    from samdp.deep.engine.networks import MLPPolicyNet
+    from samdp.deep.methods.numpy_sa import sgld_regularizer
+    from samdp.deep.methods.sa_reg import sa_regularizer_sgld
 
     rng = np.random.default_rng(seed)
     d, a, b = int(rng.integers(2, 12)), int(rng.integers(1, 5)), int(rng.integers(1, 40))
@@ -327,7 +327,7 @@ def test_lstm_one_pass_update_equals_chunk_states_then_forward():
 
 
 def test_lstm_one_pass_update_with_sgld_regulariser_equals_reference():
-    from samdp.deep.atla import ATLAConfig, ATLATrainer
+    from samdp.deep.methods.atla_ppo import ATLAConfig, ATLATrainer
 
     tr = ATLATrainer(ATLAConfig(env_id="Pendulum-v1", network="lstm", kappa=0.3,
                                 sa_method="sgld", sa_sgld_steps=2, eps=0.1, hidden=(16,),
@@ -371,7 +371,7 @@ def test_frozen_normaliser_without_statistics_is_its_clip_bit_for_bit():
     """A frozen observation normaliser with no statistics (ATLA's adversary) on float32 input:
     the clip alone, against the float64 formula, over a sweep of float32 bit patterns (NaN stays
     NaN, whatever its payload); float64 input, statistics, or not frozen take the formula."""
-    from samdp.deep.normalize import ObsNormalizer
+    from samdp.deep.engine.normalize import ObsNormalizer
 
     norm = ObsNormalizer(7)
     norm.frozen = True
@@ -395,7 +395,7 @@ def test_frozen_normaliser_without_statistics_is_its_clip_bit_for_bit():
 def test_reward_scaler_one_env_float_path_equals_array_path_bit_for_bit():
     """One environment: Python-float reward scaling against the array formula (running return,
     RunningMeanStd's Welford step and std, clip, reset at episode ends), bit for bit."""
-    from samdp.deep.normalize import RewardScaler, RunningMeanStd
+    from samdp.deep.engine.normalize import RewardScaler, RunningMeanStd
 
     rng = np.random.default_rng(3)
     fast = RewardScaler(1, 0.99, clip=3.0)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import load_script
 
-from samdp.deep.policy import pretrained_sources
+from samdp.deep.agents.agent import pretrained_sources
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "paper_figs"))

@@ -15,6 +15,7 @@ gym = pytest.importorskip("gymnasium")
 
 from test_attacks import A, D, tiny_agent  # noqa: E402  (pytest puts tests/deep on sys.path)
 
+from samdp.deep.agents.agent import load_agent, save_agent  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
 from samdp.deep.attacks import (  # noqa: E402
     AdversaryEnv,
@@ -35,8 +36,7 @@ from samdp.deep.attacks.paad import (  # noqa: E402
     paad_objective,
     paad_objective_grad_np,
 )
-from samdp.deep.networks import LSTMState, lstm_snapshot  # noqa: E402
-from samdp.deep.policy import load_agent, save_agent  # noqa: E402
+from samdp.deep.engine.networks import LSTMState, lstm_snapshot  # noqa: E402
 
 EPS = 0.075
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from samdp.deep.networks import (
+from samdp.deep.engine.networks import (
     LSTMPolicyNet,
     LSTMValueNet,
     MLPPolicyNet,

@@ -1,6 +1,6 @@
-"""The convex SA regulariser in numpy (samdp.deep.numpy_convex) against the torch reference.
+"""The convex SA regulariser in numpy (samdp.deep.methods.numpy_convex) against the torch reference.
 
-The reference is :func:`samdp.deep.sa_reg.sa_regularizer_convex` with autograd; the numpy path
+The reference is :func:`samdp.deep.methods.sa_reg.sa_regularizer_convex` with autograd; the numpy path
 evaluates the same float32 expressions in another order, so values and gradients agree to
 rounding: the tolerance, 1e-4 of the largest gradient entry, is far below what a wrong sign or a
 missing term would give (1e-2 of it or more).
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import torch
 
-from samdp.deep.networks import MLPPolicyNet
-from samdp.deep.numpy_convex import convex_regularizer
-from samdp.deep.sa_ppo import SAPPOConfig, SAPPOTrainer
-from samdp.deep.sa_reg import sa_regularizer_convex
+from samdp.deep.engine.networks import MLPPolicyNet
+from samdp.deep.methods.numpy_convex import convex_regularizer
+from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
+from samdp.deep.methods.sa_reg import sa_regularizer_convex
 
 CASES = [("crown-ibp", 0.0), ("crown-ibp", 0.37), ("crown-ibp", 1.0), ("ibp", 0.2)]
 

@@ -1,4 +1,4 @@
-"""Outside policies as victims (samdp.deep.agents, ObservationAttack, evaluate_robustness): an SB3
+"""Outside policies as victims (samdp.deep.agents.outside, ObservationAttack, evaluate_robustness): an SB3
 PPO model trained for a few hundred steps on Pendulum-v1, a torch module, a black-box callable,
 and our own agent through the adapter (bit-identical to the native path). Tiny budgets."""
 
@@ -16,8 +16,7 @@ gym = pytest.importorskip("gymnasium")
 
 from test_attacks import all_attacks, tiny_agent  # noqa: E402  (tests/deep is on sys.path)
 
-from samdp.deep import attack_suite as S  # noqa: E402
-from samdp.deep.agents import (  # noqa: E402
+from samdp.deep.agents.outside import (  # noqa: E402
     AgentVictim,
     MissingCapability,
     ObsNormalization,
@@ -28,11 +27,12 @@ from samdp.deep.agents import (  # noqa: E402
     require,
     supported_attacks,
 )
-from samdp.deep.attack_run import run_attack  # noqa: E402
 from samdp.deep.attacks import REGISTRY, CriticAttack, MADAttack, PAADAttack, RandomAttack, attack_names  # noqa: E402
-from samdp.deep.episodes import run_episodes  # noqa: E402
-from samdp.deep.robustness import evaluate_robustness, plan_attacks  # noqa: E402
-from samdp.deep.wrappers import ObservationAttack  # noqa: E402
+from samdp.deep.runs import attack_suite as S  # noqa: E402
+from samdp.deep.runs.attack_run import run_attack  # noqa: E402
+from samdp.deep.runs.episodes import run_episodes  # noqa: E402
+from samdp.deep.runs.robustness_eval import evaluate_robustness, plan_attacks  # noqa: E402
+from samdp.deep.runs.wrappers import ObservationAttack  # noqa: E402
 
 ENV = "Pendulum-v1"
 EPS = 0.1

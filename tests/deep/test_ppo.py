@@ -5,10 +5,10 @@ import pytest
 import torch
 from conftest import tiny_config
 
-from samdp.deep.normalize import ObsNormalizer, RewardScaler, RunningMeanStd
-from samdp.deep.policy import load_agent, save_agent
-from samdp.deep.ppo import PPOTrainer
-from samdp.deep.rollout import build_sequence_layout, compute_gae
+from samdp.deep.agents.agent import load_agent, save_agent
+from samdp.deep.engine.normalize import ObsNormalizer, RewardScaler, RunningMeanStd
+from samdp.deep.engine.ppo import PPOTrainer
+from samdp.deep.engine.rollout import build_sequence_layout, compute_gae
 
 
 def test_gae_hand_computed_with_truncation_and_termination():
@@ -218,7 +218,7 @@ def test_save_load_identical_actions(tmp_path, network):
 
 def test_agent_normaliser_is_frozen_during_evaluation():
     from samdp.deep.attacks import BaseAttack
-    from samdp.deep.episodes import run_episodes
+    from samdp.deep.runs.episodes import run_episodes
 
     tr = PPOTrainer(tiny_config())
     tr.iterate()

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from samdp.deep.policy import PRETRAINED, load_agent
+from samdp.deep.agents.agent import PRETRAINED, load_agent
 
 PRE = Path(__file__).resolve().parents[2] / "samdp" / "deep" / "pretrained"
 
@@ -36,7 +36,7 @@ def test_pretrained_loads_and_acts(name):
     env.close()
     a, state = agent.act(np.zeros(agent.obs_dim), None, deterministic=True)
     assert a.shape == (agent.act_dim,) and np.all(np.abs(a) <= 1.0)
-    from samdp.deep.episodes import run_episodes
+    from samdp.deep.runs.episodes import run_episodes
 
     res = run_episodes(agent, None, episodes=1, seed=0, max_steps=50)
     assert np.isfinite(res.mean)

@@ -9,8 +9,13 @@ import pytest
 import torch
 from released_files import reference_filter, reference_lstm, reference_mlp, write_released
 
-from samdp.deep.published import PublishedFormatError, load_published, load_published_adversary, published_key
-from samdp.deep.safe_unpickle import UnsafePickleError
+from samdp.deep.agents.published import (
+    PublishedFormatError,
+    load_published,
+    load_published_adversary,
+    published_key,
+)
+from samdp.deep.agents.safe_unpickle import UnsafePickleError
 
 RELEASED = Path(os.environ.get("SAMDP_SHARED", Path(__file__).resolve().parents[3] / "shared")
                 ) / "released-agents"
@@ -164,7 +169,7 @@ def test_released_adversary_perturbs_as_the_authors_attack(tmp_path, kind):
 
 
 def test_adversary_file_setting_applies_a_released_adversary(tmp_path):
-    from samdp.deep.attack_run import run_attack
+    from samdp.deep.runs.attack_run import run_attack
 
     f = tmp_path / "attack-ppo-hopper.model"
     write_released(f, adversary=True, seed=3)
@@ -176,7 +181,7 @@ def test_adversary_file_setting_applies_a_released_adversary(tmp_path):
 
 
 def test_published_spec_loads_through_load_victim(tmp_path):
-    from samdp.deep.agents import as_victim, load_victim
+    from samdp.deep.agents.outside import as_victim, load_victim
 
     f = tmp_path / "model-ppo-hopper.model"
     write_released(f)
@@ -208,8 +213,8 @@ def test_every_released_file_loads():
 
 
 def test_release_layout_names_method_and_adversary(tmp_path):
+    from samdp.deep.agents.published import RELEASED_METHODS, authors_adversary_file, released_method
     from samdp.deep.methods import method_names
-    from samdp.deep.published import RELEASED_METHODS, authors_adversary_file, released_method
 
     assert released_method("atla/SAPPO/model-sappo-convex-hopper") == "sa-ppo"
     assert released_method("atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-ant") == "atla-ppo-lstm-sa"
@@ -226,7 +231,7 @@ def test_release_layout_names_method_and_adversary(tmp_path):
 
 
 def test_load_agent_takes_the_published_spec(tmp_path):
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     f = tmp_path / "model-ppo-hopper.model"
     write_released(f)

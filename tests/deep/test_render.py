@@ -125,10 +125,10 @@ def test_side_by_side_video(side):
 
 
 def test_attacked_json_returns_equal_evaluate(side):
-    from samdp.deep.attack_run import build_attack
+    from samdp.deep.agents.agent import load_agent
     from samdp.deep.attacks import default_eps
     from samdp.deep.evaluate import run_episodes
-    from samdp.deep.policy import load_agent
+    from samdp.deep.runs.attack_run import build_attack
 
     rec = json.loads((side / "episode.json").read_text())
     agent = load_agent(AGENT)
@@ -196,7 +196,7 @@ def test_render_failure_is_render_unavailable(monkeypatch):
 
 
 def test_trained_attack_takes_adversary_only_when_trained():
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     agent = load_agent(AGENT)
     with pytest.raises(ValueError, match="trains nothing"):
@@ -210,7 +210,7 @@ def test_trained_attack_takes_adversary_only_when_trained():
 def test_renderers_of_several_envs_after_simulating(gl):
     # a GL context freed, then another model simulated and drawn, gave black frames: scenes
     # are kept and shared instead
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     for env_id, name in (("Hopper-v5", "hopper-ppo"), ("Walker2d-v5", "walker2d-ppo"),
                          ("Hopper-v5", "hopper-ppo")):

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from conftest import load_script
 
-from samdp.deep.policy import PRETRAINED_DIR, pretrained_sources
+from samdp.deep.agents.agent import PRETRAINED_DIR, pretrained_sources
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -3,8 +3,8 @@
 import numpy as np
 from conftest import tiny_config
 
-from samdp.deep.atla import PerturbedRolloutsMixin
-from samdp.deep.ppo import ObsRole, PPOTrainer
+from samdp.deep.engine.ppo import ObsRole, PPOTrainer
+from samdp.deep.methods.atla_ppo import PerturbedRolloutsMixin
 
 OFFSET = {ObsRole.ACT: 0.0, ObsRole.FINAL: 100.0, ObsRole.NEXT: 1000.0}
 

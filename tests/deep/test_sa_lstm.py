@@ -1,5 +1,5 @@
 """The SA regulariser of an LSTM policy over the real steps of padded BPTT chunks
-(:func:`samdp.deep.sa_ppo.sa_regularizer_lstm`): equal to an independent per-chunk SGLD at each
+(:func:`samdp.deep.methods.sa_ppo.sa_regularizer_lstm`): equal to an independent per-chunk SGLD at each
 chunk's real length with the same noise, blind to the padding (value and gradient), and a seeded
 ATLA-LSTM+SA training with it is deterministic."""
 
@@ -8,10 +8,10 @@ import math
 import pytest
 import torch
 
-from samdp.deep.atla import ATLAConfig, ATLATrainer
-from samdp.deep.networks import LSTMPolicyNet, LSTMState
-from samdp.deep.sa_ppo import sa_regularizer_lstm
-from samdp.deep.sa_reg import sa_regularizer_sgld
+from samdp.deep.engine.networks import LSTMPolicyNet, LSTMState
+from samdp.deep.methods.atla_ppo import ATLAConfig, ATLATrainer
+from samdp.deep.methods.sa_ppo import sa_regularizer_lstm
+from samdp.deep.methods.sa_reg import sa_regularizer_sgld
 
 NOISE = 1e-5  # sgld_max_deviation's default noise scale
 
@@ -180,7 +180,7 @@ def test_sgld_output_graph_only_when_the_last_iterate_wins_everywhere():
     """:attr:`SGLDResult.output` is the forward at the result where the last iterate is the
     maximiser of every sequence, else None (radius 10: an overshoot on some sequence); the
     search is the same (float32 rounding of the LSTM kernels with and without gradient apart)."""
-    from samdp.deep.sa_reg import sgld_max_deviation
+    from samdp.deep.methods.sa_reg import sgld_max_deviation
 
     seen = set()
     for seed in range(12):

@@ -9,12 +9,12 @@ import pytest
 import torch
 from conftest import tiny_config
 
-from samdp.deep.atla import ATLAConfig, ATLATrainer
+from samdp.deep.engine.networks import LSTMState
+from samdp.deep.engine.ppo import PPOTrainer
 from samdp.deep.methods import get_method
-from samdp.deep.networks import LSTMState
-from samdp.deep.ppo import PPOTrainer
-from samdp.deep.sa_ppo import SAPPOConfig, SAPPOTrainer
-from samdp.deep.sa_reg import linear_ramp, sa_regularizer_convex
+from samdp.deep.methods.atla_ppo import ATLAConfig, ATLATrainer
+from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
+from samdp.deep.methods.sa_reg import linear_ramp, sa_regularizer_convex
 
 EPS = 0.1
 

@@ -1,4 +1,4 @@
-"""The SA regulariser (samdp.deep.sa_reg): the convex bound is an upper bound, SGLD a lower
+"""The SA regulariser (samdp.deep.methods.sa_reg): the convex bound is an upper bound, SGLD a lower
 estimate that beats random perturbations and stays in the ball, gradients flow, the eps ramp."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from samdp.deep.attacks.projection import project_linf  # noqa: E402
-from samdp.deep.bounds import BOUND_METHODS  # noqa: E402
-from samdp.deep.sa_reg import (  # noqa: E402
+from samdp.deep.methods.crown import BOUND_METHODS  # noqa: E402
+from samdp.deep.methods.sa_reg import (  # noqa: E402
     deviation,
     linear_ramp,
     sa_regularizer_convex,
@@ -158,7 +158,7 @@ def test_gradients_flow_to_the_policy(kind):
 
 
 def test_detach_options_and_log_std_from_module():
-    from samdp.deep.networks import MLPPolicyNet
+    from samdp.deep.engine.networks import MLPPolicyNet
 
     torch.manual_seed(6)
     pol = MLPPolicyNet(4, 2, (16, 16))

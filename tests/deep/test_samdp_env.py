@@ -1,4 +1,4 @@
-"""The bridge from tabular SA-MDPs to the learned attacks (samdp.deep.bridge)."""
+"""The bridge from tabular SA-MDPs to the learned attacks (samdp.deep.tabular.samdp_env)."""
 
 import itertools
 
@@ -8,7 +8,7 @@ from bridge_rollouts import assert_follows_table
 
 from samdp import SAMDP, TabularMDP, policy_iteration
 from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
-from samdp.deep.bridge import (
+from samdp.deep.tabular.samdp_env import (
     SAMDPEnv,
     ball_radius,
     damage_ratio,

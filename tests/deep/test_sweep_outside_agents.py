@@ -8,7 +8,7 @@ import pytest
 import torch
 from released_files import write_released
 
-from samdp.deep.published import load_published
+from samdp.deep.agents.published import load_published
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import learned_trials, train_trials
 from samdp.deep.sweep.runner import run_sweep
@@ -65,7 +65,7 @@ def test_sweep_saves_the_agent_and_attacks_it(tmp_path):
     assert setup["setup"] == "Hopper-v5/published:model-ppo-hopper"
     assert set(setup["attacks"]) == {"random", "optimal"}
     (t,) = train_trials(spec)
-    from samdp.deep.policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     saved = load_agent(tmp_path / "out" / "trials" / t.id / "run" / "agent.pt")
     direct = load_published(tmp_path / "agents" / "model-ppo-hopper.model")

@@ -1,4 +1,4 @@
-"""samdp.deep.threads.set_threads: torch and the BLAS/OpenMP pools set together, by the trainers
+"""samdp.deep.engine.threads.set_threads: torch and the BLAS/OpenMP pools set together, by the trainers
 and the command lines."""
 
 import pytest
@@ -6,8 +6,8 @@ import torch
 from conftest import tiny_config
 from threadpoolctl import threadpool_info
 
-from samdp.deep.ppo import PPOTrainer
-from samdp.deep.threads import set_threads
+from samdp.deep.engine.ppo import PPOTrainer
+from samdp.deep.engine.threads import set_threads
 
 
 def pool_threads() -> set[int]:

@@ -88,7 +88,7 @@ def test_ctrl_c_saves_checkpoint_then_resume(tmp_path, monkeypatch, capsys):
     import os
     import signal
 
-    from samdp.deep.ppo import PPOTrainer
+    from samdp.deep.engine.ppo import PPOTrainer
 
     real = PPOTrainer.iterate
     calls = {"n": 0}

@@ -11,12 +11,12 @@ import pytest
 import torch
 from torch import nn
 
-from samdp.deep.bounds import Bounds
+from samdp.deep.engine.networks import MLPPolicyNet
+from samdp.deep.engine.ppo import PPOTrainer
 from samdp.deep.methods import get_method
-from samdp.deep.networks import MLPPolicyNet
-from samdp.deep.ppo import PPOTrainer
-from samdp.deep.sa_reg import linear_ramp
-from samdp.deep.wocar import (
+from samdp.deep.methods.crown import Bounds
+from samdp.deep.methods.sa_reg import linear_ramp
+from samdp.deep.methods.wocar import (
     WocaRConfig,
     WocaRTrainer,
     WorstCaseQNet,

@@ -66,7 +66,7 @@ def test_evaluate_without_out_writes_nothing_into_the_agents_folder(run_copy, ca
 
 
 def test_evaluate_without_out_on_a_shipped_agent_leaves_its_eval_json(capsys):
-    from samdp.deep.policy import PRETRAINED_DIR
+    from samdp.deep.agents.agent import PRETRAINED_DIR
 
     _, _, evaluate = _mains()
     shipped = PRETRAINED_DIR / "hopper-ppo"
@@ -142,7 +142,7 @@ def test_evaluate_attacks_out_refused_when_its_attack_folder_is_not_empty(tiny_r
 
 def test_library_train_agent_refuses_and_sets_aside(run_copy, tmp_path):
     from samdp.deep import train_agent
-    from samdp.deep.training import run_config
+    from samdp.deep.runs.training import run_config
     from samdp.outputs import OutputExistsError
 
     cfg = run_config(run_copy)

@@ -53,7 +53,7 @@ def test_resume_with_fewer_steps_than_trained_is_refused(run_copy, capsys):
 def test_evaluate_on_another_env_with_the_same_shapes_is_refused(tmp_path, capsys):
     """Walker2d-v5 and HalfCheetah-v5 share observation and action shapes."""
     from samdp.deep import evaluate
-    from samdp.deep.policy import PRETRAINED_DIR
+    from samdp.deep.agents.agent import PRETRAINED_DIR
 
     refused(evaluate.main, ["--agent", "pretrained:walker2d-ppo", "--env", "HalfCheetah-v5",
                             "--episodes", "1", "--out", str(tmp_path / "e.json")], capsys,
@@ -98,7 +98,7 @@ def test_the_recorded_env_is_the_default_and_the_same_env_passes(tmp_path, capsy
 
 def test_library_scoring_env_refuses_another_env():
     from samdp.deep import load_agent
-    from samdp.deep.agent_env import scoring_env
+    from samdp.deep.envs.agent_env import scoring_env
 
     agent = load_agent("pretrained:walker2d-ppo")
     with pytest.raises(ValueError, match="trained on Walker2d-v5, not on --env HalfCheetah-v5"):
@@ -110,7 +110,7 @@ def test_library_scoring_env_refuses_another_env():
 def test_library_evaluate_robustness_refuses_another_env(tmp_path):
     from samdp.deep import load_agent
     from samdp.deep.evaluate import natural_evaluation
-    from samdp.deep.robustness import evaluate_robustness
+    from samdp.deep.runs.robustness_eval import evaluate_robustness
 
     agent = load_agent("pretrained:walker2d-ppo")
     with pytest.raises(ValueError, match="--allow-other-env"):

@@ -10,25 +10,25 @@ attacks: ``random`` (:mod:`.random_noise`), ``critic``, ``mad``, ``rs`` (:mod:`.
 versions against agents with memory, ``optimal-memory`` and ``paad-memory`` (the adversary sees
 the agent's LSTM state; :mod:`.adversary_env`).
 
-Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.attack_run`);
-every attack on one agent: :mod:`samdp.deep.attack_suite`.
+Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.runs.attack_run`);
+every attack on one agent: :mod:`samdp.deep.runs.attack_suite`.
 """
 
-from .adversary_env import AdversaryEnv, adversary_env_fn
-from .base import DEFAULT_EPS, Attack, BaseAttack, default_eps
-from .critic import CriticAttack, CriticSettings
-from .mad import MADAttack, MADSettings
-from .optimal import (
+from samdp.deep.attacks.adversary_env import AdversaryEnv, adversary_env_fn
+from samdp.deep.attacks.base import DEFAULT_EPS, Attack, BaseAttack, default_eps
+from samdp.deep.attacks.critic import CriticAttack, CriticSettings
+from samdp.deep.attacks.mad import MADAttack, MADSettings
+from samdp.deep.attacks.optimal import (
     AdversarySettings,
     AdversaryTrainingResult,
     OptimalAttack,
     adversary_grid,
     train_adversary,
 )
-from .paad import PAADAttack, paad_actor
-from .projection import project_linf
-from .random_noise import RandomAttack
-from .registry import (
+from samdp.deep.attacks.paad import PAADAttack, paad_actor
+from samdp.deep.attacks.projection import project_linf
+from samdp.deep.attacks.random_noise import RandomAttack
+from samdp.deep.attacks.registry import (
     REGISTRY,
     TRAINING,
     AttackEntry,
@@ -38,8 +38,14 @@ from .registry import (
     parse_attacks,
     register_attack,
 )
-from .robust_sarsa import RS_GRID, RSAttack, RSSettings, collect_sarsa_data, train_robust_sarsa
-from .snooping import SnoopingAttack, SnoopingSettings, fit_imitator, record_episodes
+from samdp.deep.attacks.robust_sarsa import (
+    RS_GRID,
+    RSAttack,
+    RSSettings,
+    collect_sarsa_data,
+    train_robust_sarsa,
+)
+from samdp.deep.attacks.snooping import SnoopingAttack, SnoopingSettings, fit_imitator, record_episodes
 
 __all__ = [
     "REGISTRY", "TRAINING", "AttackEntry", "BuildContext", "attack_names", "get_attack",

@@ -34,31 +34,32 @@ Without the option (the default) an LSTM victim's adversary sees ``s`` only and 
 the option changes nothing there.
 
 **Observation projection (hook).** An environment whose observations may only be perturbed
-within a set narrower than the l_inf ball (a tabular SA-MDP's B(s), :class:`samdp.deep.bridge.SAMDPEnv`)
+within a set narrower than the l_inf ball (a tabular SA-MDP's B(s),
+:class:`samdp.deep.tabular.samdp_env.SAMDPEnv`)
 offers ``project_observation(shown, clean, normalize) -> shown'`` (``shown``, ``clean``
 ``(M, D)`` in the caller's normalised units, ``normalize`` its raw -> normalised map). Where the
 underlying environment has it (:func:`observation_projector`), :meth:`AdversaryEnv.perturbed`
 applies it after the l_inf projection, and so does ATLA's agent phase
-(:class:`samdp.deep.atla.ATLATrainer`): every observation a victim sees then lies in the
+(:class:`samdp.deep.methods.atla_ppo.ATLATrainer`): every observation a victim sees then lies in the
 environment's own perturbation set.
 
 The victim's environment is a Gymnasium id or a factory ``() -> gym.Env`` (an environment that
-is not registered, e.g. a :class:`samdp.deep.bridge.SAMDPEnv` built around an SA-MDP).
+is not registered, e.g. a :class:`samdp.deep.tabular.samdp_env.SAMDPEnv` built around an SA-MDP).
 
 Episodes end when the underlying environment's do (termination and the time limit, as
 ``terminated``/``truncated``). The recurrent state of an LSTM victim is reset at every episode
 start. Train the adversary with the project's PPO: :func:`adversary_env_fn` gives the factory that
-:class:`samdp.deep.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
+:class:`samdp.deep.engine.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
 copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 
 The victim's policy runs as a numpy copy with its memory (:class:`~.base.NumpyVictim`, over
-:func:`samdp.deep.networks.mlp_snapshot` / :func:`~samdp.deep.networks.lstm_snapshot`) and the
+:func:`samdp.deep.engine.networks.mlp_snapshot` / :func:`~samdp.deep.engine.networks.lstm_snapshot`) and the
 PA-AD actor's gradients through :class:`~samdp.deep.attacks.base.NumpyMLP` /
 :class:`~samdp.deep.attacks.base.NumpyLSTMStep`; every network
-:func:`samdp.deep.networks.make_networks` builds has these copies. A victim of another kind (a
+:func:`samdp.deep.engine.networks.make_networks` builds has these copies. A victim of another kind (a
 tabular finite-state controller, say) brings its own copy by defining ``numpy_victim()``
 (:func:`~.base.numpy_victim`); its memory is then what the memory view shows. Any other victim
-(an outside policy, :mod:`samdp.deep.agents`) acts through its own torch ``policy_mean``
+(an outside policy, :mod:`samdp.deep.agents.outside`) acts through its own torch ``policy_mean``
 (:class:`~.base.TorchVictim`), which also gives the PA-AD actor its gradients.
 """
 
@@ -71,8 +72,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from .base import memory_size, memory_view, numpy_victim
-from .projection import clamp_box, linf_bounds
+from samdp.deep.attacks.base import memory_size, memory_view, numpy_victim
+from samdp.deep.attacks.projection import clamp_box, linf_bounds
 
 __all__ = ["AdversaryEnv", "adversary_env_fn", "observation_projector", "env_label", "MODES"]
 
@@ -119,7 +120,7 @@ class AdversaryEnv(gym.Env):
     ----------
     env_id : str or callable
         The victim's Gymnasium environment (e.g. "Hopper-v5"), or a factory ``() -> gym.Env``.
-    victim : samdp.deep.policy.Agent
+    victim : samdp.deep.agents.agent.Agent
         The attacked agent (kept by reference).
     eps : float
         l_inf radius, normalised units.
@@ -148,7 +149,7 @@ class AdversaryEnv(gym.Env):
                  victim_deterministic: bool = True, actor_steps: int = 10, seed: int = 0,
                  actor_objective: str = "projection", observe_memory: bool = False,
                  memory_horizon: int = 4) -> None:
-        from .paad import check_actor_objective, check_memory_horizon
+        from samdp.deep.attacks.paad import check_actor_objective, check_memory_horizon
 
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -191,7 +192,7 @@ class AdversaryEnv(gym.Env):
                 (self.observe_memory and memory_size(victim) != self._memory) or \
                 (self.mode == "direction" and victim.act_dim != self.action_space.shape[0]):
             raise ValueError("the new victim has other observation/action/memory dimensions")
-        from .base import NumpyLSTMStep, NumpyMLP
+        from samdp.deep.attacks.base import NumpyLSTMStep, NumpyMLP
 
         net = getattr(victim, "policy_net", None)
         # numpy copies of the frozen victim: its forward pass with its memory, and the PA-AD
@@ -206,7 +207,7 @@ class AdversaryEnv(gym.Env):
         if (np_mean is None and self.mode == "direction" and self.actor_objective == "memory"
                 and victim.recurrent):
             raise ValueError("actor_objective='memory' needs a numpy copy of the victim's LSTM "
-                             "(a network built by samdp.deep.networks.make_networks)")
+                             "(a network built by samdp.deep.engine.networks.make_networks)")
         self.victim = victim
         self._victim_std: np.ndarray | None = None  # computed at its first use
         self._np_mean = np_mean
@@ -234,14 +235,14 @@ class AdversaryEnv(gym.Env):
         if self.mode == "state":
             x = s + self.eps * a
         elif self._np_mean is not None:
-            from .paad import paad_actor_np
+            from samdp.deep.attacks.paad import paad_actor_np
 
             if self.victim.recurrent:  # the state before this step
                 self._np_mean.bind(self._victim_np.h, self._victim_np.c)
             x = paad_actor_np(self._np_mean, s[None], a[None], self.eps, self.actor_steps,
                               self._rng, self.actor_objective, self.memory_horizon)[0]
         else:
-            from .paad import paad_actor
+            from samdp.deep.attacks.paad import paad_actor
 
             st = self._victim_np.state  # the torch state before this step
 
@@ -297,7 +298,7 @@ def adversary_env_fn(env_id: EnvSpec, victim: Any, eps: float, mode: str = "stat
                      **kwargs: Any) -> Callable[[], gym.Env]:
     """``() -> AdversaryEnv(env_id, victim, eps, mode, **kwargs)`` (``env_id``: an id or a
     factory of the victim's environment), the ``env_fn`` of
-    :class:`samdp.deep.ppo.PPOTrainer`; the closure holds the victim by reference.
+    :class:`samdp.deep.engine.ppo.PPOTrainer`; the closure holds the victim by reference.
     ``max_episode_steps`` (steps; None or 0: none beyond the environment's own) adds a
     ``TimeLimit`` around it, as ``gym.make`` would."""
 

@@ -30,9 +30,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from ..env_ids import env_family
-from ..networks import LSTMState, lstm_numpy_weights, sigmoid
-from .projection import clamp_box, linf_bounds, project_linf
+from samdp.deep.attacks.projection import clamp_box, linf_bounds, project_linf
+from samdp.deep.engine.networks import LSTMState, lstm_numpy_weights, sigmoid
+from samdp.deep.envs.ids import env_family
 
 __all__ = [
     "Attack",
@@ -111,7 +111,7 @@ class NumpyVictim:
     how the adversary's MDP (:class:`~.adversary_env.AdversaryEnv`) and the memory-observing
     "optimal" attack run the victim.
 
-    Built from a network of :func:`samdp.deep.networks.make_networks` (an MLP: no memory; an
+    Built from a network of :func:`samdp.deep.engine.networks.make_networks` (an MLP: no memory; an
     LSTM of width ``H``: memory ``[h, c]``, ``2 H`` numbers, zeros at an episode start). A victim
     of another kind (e.g. a tabular finite-state controller wrapped for the deep attacks) takes
     part by defining ``numpy_victim()``, which returns an object with this class's interface
@@ -120,7 +120,7 @@ class NumpyVictim:
     """
 
     def __init__(self, agent: Any) -> None:
-        from ..networks import lstm_snapshot, mlp_snapshot
+        from samdp.deep.engine.networks import lstm_snapshot, mlp_snapshot
 
         net = agent.policy_net
         self.recurrent = bool(agent.recurrent)
@@ -152,7 +152,7 @@ class NumpyVictim:
 class TorchVictim:
     """:class:`NumpyVictim`'s interface over a victim's own torch ``policy_mean`` (no gradients),
     for a victim whose network has no exact numpy copy (an outside policy,
-    :mod:`samdp.deep.agents`). Its recurrent state, if any, is opaque: ``memory_size`` 0, and
+    :mod:`samdp.deep.agents.outside`). Its recurrent state, if any, is opaque: ``memory_size`` 0, and
     ``state`` is the torch state before the next :meth:`step` (the PA-AD actor reads it)."""
 
     memory_size = 0
@@ -272,7 +272,7 @@ class GradientTarget(Protocol):
 
 
 class AgentTarget:
-    """:class:`GradientTarget` view of a :class:`samdp.deep.policy.Agent`.
+    """:class:`GradientTarget` view of a :class:`samdp.deep.agents.agent.Agent`.
 
     ``mean(x)`` and ``value(x)`` evaluate one step from the mirrored state (never advancing it);
     ``advance(x_hat)`` moves the mirrored policy and value states one step on what the agent saw.
@@ -320,7 +320,7 @@ class AgentTarget:
 
 class StatefulTarget:
     """:class:`GradientTarget` for a bare policy network (an imitator): ``policy_net`` is an
-    :class:`~samdp.deep.networks.MLPPolicyNet` or :class:`~samdp.deep.networks.LSTMPolicyNet`;
+    :class:`~samdp.deep.engine.networks.MLPPolicyNet` or :class:`~samdp.deep.engine.networks.LSTMPolicyNet`;
     no value function."""
 
     def __init__(self, policy_net: torch.nn.Module) -> None:
@@ -568,7 +568,7 @@ class NumpyMLP:
 
 
 class NumpyLSTMStep:
-    """Float32 numpy copy of ONE step of an LSTM policy (:class:`~samdp.deep.networks.LSTMPolicyNet`:
+    """Float32 numpy copy of ONE step of an LSTM policy (:class:`~samdp.deep.engine.networks.LSTMPolicyNet`:
     linear embedding -> LSTM cell -> linear head) from a fixed recurrent state, with a hand-written
     vector-Jacobian product w.r.t. the step's input.
 

@@ -2,7 +2,7 @@
 
 Every attack declares its needs in its registry entry (``AttackEntry.needs``: names of
 :class:`Capabilities` fields) and calls :func:`require` on its victim; the victims
-(:mod:`samdp.deep.agents`, :class:`samdp.deep.policy.Agent`) describe themselves with a
+(:mod:`samdp.deep.agents.outside`, :class:`samdp.deep.agents.agent.Agent`) describe themselves with a
 ``capabilities`` attribute. The protocol lives with the attacks, so that the attacks do not
 import the victims' module.
 """
@@ -51,7 +51,7 @@ class MissingCapability(ValueError):
 
 
 def capabilities_of(victim: Any) -> Capabilities:
-    """``victim.capabilities``; an object without one (our :class:`~samdp.deep.policy.Agent`, or any
+    """``victim.capabilities``; an object without one (our :class:`~samdp.deep.agents.agent.Agent`, or any
     object with the Agent's interface) is a white box: gradients, value, Gaussian std."""
     caps = getattr(victim, "capabilities", None)
     if isinstance(caps, Capabilities):
@@ -66,7 +66,7 @@ def describe_victim(victim: Any) -> str:
 
 def supported_attacks(victim: Any) -> list[str]:
     """Names of the registered attacks (registry order) whose needs ``victim`` meets."""
-    from .registry import attack_names, get_attack
+    from samdp.deep.attacks.registry import attack_names, get_attack
 
     caps = capabilities_of(victim)
     return [n for n in attack_names() if all(getattr(caps, c) for c in get_attack(n).needs)]
@@ -76,7 +76,7 @@ def require(victim: Any, attack_name: str) -> None:
     """Raise :class:`MissingCapability` (a ``ValueError``) if ``victim`` lacks what attack
     ``attack_name`` needs (its registry entry's ``needs``); the message names the attack, what is
     missing, and the attacks the victim does support."""
-    from .registry import get_attack
+    from samdp.deep.attacks.registry import get_attack
 
     caps = capabilities_of(victim)
     missing = [c for c in get_attack(attack_name).needs if not getattr(caps, c)]

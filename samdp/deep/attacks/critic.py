@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, uniform
-from .capabilities import require
-from .registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.attacks.base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, uniform
+from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["CriticSettings", "CriticAttack"]
 
@@ -41,7 +41,7 @@ class CriticAttack(IterativeAttack):
 
     Parameters
     ----------
-    agent : samdp.deep.policy.Agent
+    agent : samdp.deep.agents.agent.Agent
         The attacked agent (its value net is the critic).
     eps : float
         l_inf radius, normalised units.

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
-from .capabilities import require
-from .registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.attacks.base import AgentTarget, IterativeAttack, pgd_linf, pgd_linf_np, randn
+from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["MADSettings", "MADAttack", "mad_objective"]
 
@@ -65,7 +65,7 @@ class MADAttack(IterativeAttack):
 
     Parameters
     ----------
-    agent : samdp.deep.policy.Agent or None
+    agent : samdp.deep.agents.agent.Agent or None
         The attacked agent. Pass ``target`` instead to attack another policy (an imitator).
     eps : float
         l_inf radius, normalised units.

@@ -2,9 +2,9 @@
 
 Training: :func:`train_adversary` builds an :class:`~.adversary_env.AdversaryEnv` (observation =
 the victim's clean normalised state, action ``a`` with ``s_hat = s + eps * hardtanh(a)``, reward
-``-r``) and runs :class:`samdp.deep.ppo.PPOTrainer` on it, with the network family of the victim
+``-r``) and runs :class:`samdp.deep.engine.ppo.PPOTrainer` on it, with the network family of the victim
 (MLP victim -> MLP adversary, LSTM -> LSTM), initial std 1, and by default the base learning
-rates of :func:`victim_lrs` (below). The adversary is a :class:`samdp.deep.policy.Agent` (with
+rates of :func:`victim_lrs` (below). The adversary is a :class:`samdp.deep.agents.agent.Agent` (with
 its own observation normaliser, which PPO fits on the adversary's inputs).
 
 Black box and white box against a victim with memory. By default an LSTM victim's adversary sees
@@ -50,11 +50,11 @@ from typing import Any
 
 import numpy as np
 
-from .adversary_env import adversary_env_fn, env_label
-from .base import BaseAttack, memory_view, numpy_victim, observes_memory
-from .capabilities import require
-from .projection import project_linf
-from .registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.attacks.adversary_env import adversary_env_fn, env_label
+from samdp.deep.attacks.base import BaseAttack, memory_view, numpy_victim, observes_memory
+from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.projection import project_linf
+from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",
            "AdversaryTrainingResult", "train_adversary", "adversary_grid", "OptimalAttack",
@@ -127,7 +127,7 @@ class AdversarySettings:
         ``adversary.pt``, or ``director.pt`` for PA-AD), such a file itself, ``pretrained:NAME``
         (the strongest learned adversary shipped beside that agent), or, for the optimal
         attack, a released ``attack-*.model`` file (the authors' own adversary,
-        :func:`samdp.deep.published.load_published_adversary`). The training settings are then
+        :func:`samdp.deep.agents.published.load_published_adversary`). The training settings are then
         unused; a file trained for another attack, environment or eps is refused
         (:func:`check_trained_as`).
     """
@@ -155,7 +155,7 @@ class AdversarySettings:
     adversary_file: str | None = None
 
     def __post_init__(self) -> None:
-        from .paad import check_actor_objective, check_memory_horizon
+        from samdp.deep.attacks.paad import check_actor_objective, check_memory_horizon
 
         check_actor_objective(self.actor_objective)
         check_memory_horizon(self.memory_horizon)
@@ -192,11 +192,11 @@ class AdversaryTrainingResult:
 
 def adversary_ppo_config(settings: AdversarySettings, *, env_id: str, lstm: bool, seed: int,
                          lrs: tuple[float, float], hidden: Any) -> Any:
-    """The :class:`~samdp.deep.config.PPOConfig` that trains an adversary (or a PA-AD director)
+    """The :class:`~samdp.deep.engine.config.PPOConfig` that trains an adversary (or a PA-AD director)
     with ``settings``: budget, rollout, minibatches (default 32, 1 for an LSTM), the (policy,
     value) rates ``lrs``, annealing, entropy, clip, initial std and hidden widths; no value
     clipping, checkpoints or TensorBoard."""
-    from ..config import PPOConfig
+    from samdp.deep.engine.config import PPOConfig
 
     s = settings
     return PPOConfig(env_id=env_id, method="ppo-lstm" if lstm else "ppo",
@@ -239,7 +239,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
 
     Parameters
     ----------
-    victim : samdp.deep.policy.Agent
+    victim : samdp.deep.agents.agent.Agent
     eps : float
         l_inf radius, normalised units.
     settings : AdversarySettings, optional
@@ -252,7 +252,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     callback : callable, optional
         Called with each iteration's stats dict.
     """
-    from ..ppo import PPOTrainer
+    from samdp.deep.engine.ppo import PPOTrainer
 
     require(victim, "optimal" if mode == "state" else "paad")
     s = settings or AdversarySettings()
@@ -285,7 +285,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     best, best_mean = None, math.inf
 
     def select() -> tuple[Any, float]:
-        from ..episodes import run_episodes
+        from samdp.deep.runs.episodes import run_episodes
 
         cand = trainer.agent()
         att = (OptimalAttack(victim, cand, eps) if mode == "state" else
@@ -318,7 +318,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
 
 def _paad(victim: Any, director: Any, eps: float, s: AdversarySettings,
           seed: int = 0) -> BaseAttack:
-    from .paad import PAADAttack
+    from samdp.deep.attacks.paad import PAADAttack
 
     return PAADAttack(victim, director, eps, s.actor_steps, seed, actor_objective=s.actor_objective,
                       memory_horizon=s.memory_horizon)
@@ -343,9 +343,9 @@ class OptimalAttack(BaseAttack):
 
     Parameters
     ----------
-    victim : samdp.deep.policy.Agent
+    victim : samdp.deep.agents.agent.Agent
         The attacked agent (for its observation dimension, and its memory).
-    adversary : samdp.deep.policy.Agent
+    adversary : samdp.deep.agents.agent.Agent
         From :func:`train_adversary` (``mode="state"``); acts on the victim's normalised state,
         or (trained with ``observe_memory``, told apart by its input size) on
         :func:`~.base.memory_view` of it and the victim's LSTM state, which the attack mirrors
@@ -402,7 +402,7 @@ def write_training_history(res: AdversaryTrainingResult, path: str | Path) -> No
     doc = {"seconds": float(res.seconds),
            "selected_at_steps": res.adversary.meta.get("selected_at_steps"),
            "history": [{k: clean(v) for k, v in rec.items()} for rec in res.history]}
-    from ..atomic_io import write_text_atomic
+    from samdp.deep.atomic_io import write_text_atomic
 
     write_text_atomic(path, json.dumps(doc, allow_nan=False))
 
@@ -438,7 +438,7 @@ def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -
     an attack's output folder (its ``adversary.pt`` / ``director.pt``), such a file,
     ``pretrained:NAME`` (the ``worst_adversary.pt`` shipped beside that agent), or (state mode) a
     released ``attack-*.model`` file. ``ValueError`` naming the path otherwise."""
-    from ..policy import PRETRAINED_DIR, load_agent
+    from samdp.deep.agents.agent import PRETRAINED_DIR, load_agent
 
     p = Path(str(path).removeprefix("published:"))
     if str(path).startswith("pretrained:"):  # the shipped agent's strongest learned adversary
@@ -451,7 +451,7 @@ def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -
         if mode != "state":
             raise ValueError(f"adversary_file={path}: a released file holds a state adversary "
                              "(the optimal attack), not a PA-AD director")
-        from ..published import load_published_adversary
+        from samdp.deep.agents.published import load_published_adversary
 
         return load_published_adversary(p, victim)
     return load_agent(p)
@@ -494,7 +494,7 @@ def build_learned_attack(ctx: BuildContext, name: str, mode: str) -> BaseAttack:
     (``"direction"``) against ``ctx.agent`` and wrap it as an attack; with ``ctx.out_dir`` the
     adversary and its training curve are saved (``adversary.pt`` / ``director.pt`` and
     ``*_history.json``)."""
-    from ..policy import save_agent
+    from samdp.deep.agents.agent import save_agent
 
     s = ctx.settings
     if s.adversary_file:

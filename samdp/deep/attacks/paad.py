@@ -63,7 +63,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .base import (
+from samdp.deep.attacks.base import (
     AgentTarget,
     BaseAttack,
     NumpyLSTMStep,
@@ -74,8 +74,8 @@ from .base import (
     pgd_linf_np,
     uniform,
 )
-from .capabilities import require
-from .registry import AttackEntry, register_attack
+from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.registry import AttackEntry, register_attack
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",
            "ACTOR_OBJECTIVES", "check_actor_objective", "check_memory_horizon", "memory_rollout"]
@@ -102,7 +102,7 @@ def memory_rollout(step_fn, state: Any, x_next: torch.Tensor, horizon: int):
     ``x_adv`` from ``state`` and then ``horizon`` more steps on ``x_next`` ``(B, D)`` (held
     fixed), the torch form of :meth:`~.base.NumpyLSTMStep.rollout` for the ``"memory"``
     objective. ``step_fn(x, state) -> (mu (B, A), new_state)``, e.g.
-    :meth:`samdp.deep.policy.Agent.policy_mean`."""
+    :meth:`samdp.deep.agents.agent.Agent.policy_mean`."""
     def f(x_adv: torch.Tensor) -> torch.Tensor:
         mu, st = step_fn(x_adv, state)
         mus = [mu]
@@ -241,8 +241,8 @@ class PAADAttack(BaseAttack):
 
     Parameters
     ----------
-    victim : samdp.deep.policy.Agent
-    director : samdp.deep.policy.Agent
+    victim : samdp.deep.agents.agent.Agent
+    director : samdp.deep.agents.agent.Agent
         From ``train_adversary(..., mode="direction")``: acts on the victim's normalised state
         (or, a director trained with ``observe_memory``, on
         :func:`~.adversary_env.memory_view` of it and the victim's mirrored LSTM state: told
@@ -316,7 +316,12 @@ class PAADAttack(BaseAttack):
 
 
 def _register() -> None:
-    from .optimal import ADVERSARY_GRID, AdversarySettings, MemoryPAADSettings, build_learned_attack
+    from samdp.deep.attacks.optimal import (
+        ADVERSARY_GRID,
+        AdversarySettings,
+        MemoryPAADSettings,
+        build_learned_attack,
+    )
 
     register_attack(AttackEntry(
         name="paad", label="PA-AD", settings=AdversarySettings, training="rl",

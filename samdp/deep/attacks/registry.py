@@ -42,7 +42,7 @@ class BuildContext:
 
     Attributes
     ----------
-    agent : samdp.deep.policy.Agent
+    agent : samdp.deep.agents.agent.Agent
         The attacked agent.
     eps : float
         l_inf radius, normalised units.
@@ -100,9 +100,9 @@ class AttackEntry:
         The attack's hyperparameter scan (one settings-override dict per point; empty: none).
     needs : tuple of str
         What the attack needs of its victim: fields of
-        :class:`samdp.deep.agents.Capabilities` (``"action_gradients"``, ``"value_function"``,
+        :class:`samdp.deep.agents.outside.Capabilities` (``"action_gradients"``, ``"value_function"``,
         ``"stochastic"``, ``"recurrent"``); a victim without one is refused with a message naming
-        the attack and what is missing (:func:`samdp.deep.agents.require`).
+        the attack and what is missing (:func:`samdp.deep.agents.outside.require`).
     memoryless_equivalent : str or None
         The attack this one equals on a victim without recurrent state (a memory-aware variant's
         base attack): ``"all"`` then runs only the base attack on such a victim.
@@ -140,7 +140,7 @@ class AttackEntry:
         if self.budget_field is not None and self.budget_field not in known:
             raise ValueError(f"attack {self.name!r}: budget_field {self.budget_field!r} is not a "
                              f"settings field ({', '.join(known) or 'no settings'})")
-        from .capabilities import Capabilities
+        from samdp.deep.attacks.capabilities import Capabilities
 
         unknown = sorted(set(self.needs) - {f.name for f in fields(Capabilities)})
         if unknown:

@@ -5,7 +5,7 @@
    steps (10 epochs of 32 minibatches each), with a robustness regulariser
    ``reg * mean(max(ub - Q, Q - lb)^2)`` where ``[lb, ub]`` bound ``Q`` over the l_inf ball of
    radius ``sarsa_eps`` around the input (interval bound propagation,
-   :func:`samdp.deep.bounds.compute_bounds`; ``sarsa_eps`` ramps linearly from 0 over training).
+   :func:`samdp.deep.methods.crown.compute_bounds`; ``sarsa_eps`` ramps linearly from 0 over training).
 2. Attack: minimise ``Q(s, mu(s_hat))`` over ``s_hat`` in the ball by PGD (10 steps of ``eps/10``
    from a random start), ``s`` the clean state.
 
@@ -34,12 +34,20 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..bounds import compute_bounds
-from ..networks import MLPValueNet
-from ..normalize import RewardScaler
-from .base import AgentTarget, BaseAttack, NumpyMLP, pgd_linf, pgd_linf_np, step_size, uniform
-from .capabilities import require
-from .registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.attacks.base import (
+    AgentTarget,
+    BaseAttack,
+    NumpyMLP,
+    pgd_linf,
+    pgd_linf_np,
+    step_size,
+    uniform,
+)
+from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.engine.networks import MLPValueNet
+from samdp.deep.engine.normalize import RewardScaler
+from samdp.deep.methods.crown import compute_bounds
 
 __all__ = ["SarsaData", "RSSettings", "RS_GRID", "collect_sarsa_data", "td_targets",
            "minibatch_indices", "train_robust_sarsa", "RSAttack"]
@@ -152,7 +160,7 @@ class RSSettings:
     gamma : float
         Discount (0.99).
     bound_method : str
-        "ibp" (interval bounds), "crown-ibp" or "crown" (:mod:`samdp.deep.bounds`).
+        "ibp" (interval bounds), "crown-ibp" or "crown" (:mod:`samdp.deep.methods.crown`).
     attack_steps : int
         PGD steps at attack time (step ``eps / attack_steps``).
     """
@@ -221,7 +229,7 @@ class RSAttack(BaseAttack):
 
     Parameters
     ----------
-    agent : samdp.deep.policy.Agent
+    agent : samdp.deep.agents.agent.Agent
     q_net : torch.nn.Module
         ``[s, a] (B, D + A) -> Q (B,)`` from :func:`train_robust_sarsa`.
     eps : float

@@ -18,11 +18,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..episodes import EVAL_SEED
-from ..networks import LSTMPolicyNet, MLPPolicyNet
-from .base import StatefulTarget
-from .mad import MADAttack, MADSettings
-from .registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.attacks.base import StatefulTarget
+from samdp.deep.attacks.mad import MADAttack, MADSettings
+from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
+from samdp.deep.engine.networks import LSTMPolicyNet, MLPPolicyNet
+from samdp.deep.runs.episodes import EVAL_SEED
 
 __all__ = ["SnoopingSettings", "record_episodes", "fit_imitator", "SnoopingAttack"]
 

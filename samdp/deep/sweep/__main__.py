@@ -2,6 +2,6 @@
 
 import sys
 
-from .runner import main
+from samdp.deep.sweep.runner import main
 
 sys.exit(main())

@@ -60,13 +60,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..atomic_io import DamagedFileError, read_json_checked
-from ..cli_args import plain_text
-from ..threads import set_threads
-from .deep_trials import train_result, trial_config
-from .plan import Trial, attack_trials, learned_trials, train_trials, trial_id
-from .spec import SpecError, SweepSpec, load_spec
-from .trials import LOCK, code_digest, read_done, write_json_atomic
+from samdp.deep.atomic_io import DamagedFileError, read_json_checked
+from samdp.deep.cli_args import plain_text
+from samdp.deep.engine.threads import set_threads
+from samdp.deep.sweep.deep_trials import train_result, trial_config
+from samdp.deep.sweep.plan import Trial, attack_trials, learned_trials, train_trials, trial_id
+from samdp.deep.sweep.spec import SpecError, SweepSpec, load_spec
+from samdp.deep.sweep.trials import LOCK, code_digest, read_done, write_json_atomic
 
 __all__ = ["adopt_run", "adopt_sweep", "adopt_results", "expected_config", "LOGGING_FIELDS",
            "RUN_FILES", "main"]
@@ -130,8 +130,8 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     SpecError if no unique trial matches.
     """
 
-    from ..policy import load_agent
-    from .runner import prepare_trial_dir
+    from samdp.deep.agents.agent import load_agent
+    from samdp.deep.sweep.runner import prepare_trial_dir
 
     trial = _find_trial(spec, env, method, seed)
     tdir = out / "trials" / trial.id
@@ -200,7 +200,7 @@ def adopt_sweep(spec: SweepSpec, out: Path, source: Path, dry_run: bool = False,
     RuntimeError
         If a sweep is running in either directory.
     """
-    from .runner import SweepLock
+    from samdp.deep.sweep.runner import SweepLock
 
     out, source = Path(out), Path(source)
     if not (source / "trials").is_dir():
@@ -299,7 +299,7 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
     RuntimeError
         If a sweep is running in ``out``.
     """
-    from .runner import SweepLock, read_results
+    from samdp.deep.sweep.runner import SweepLock, read_results
 
     out, source = Path(out), Path(source)
     records = read_results(source)
@@ -328,7 +328,7 @@ def _recorded_agents(spec: SweepSpec, out: Path, records: dict[str, Any],
                      log: Any) -> list[Trial]:
     """The training trials of ``spec`` recorded in ``records`` whose agents ``out`` holds
     (checked) or a run of ``runs`` gives (adopted with their records)."""
-    from ..policy import agent_digest, load_agent
+    from samdp.deep.agents.agent import agent_digest, load_agent
 
     trains = {t.id: t for t in train_trials(spec)}
     agents = []
@@ -380,7 +380,7 @@ def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, wha
                   dry_run: bool, log: Any, **more_origin: str) -> None:
     """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
     its ``adopted_from`` naming the results file, the record's id and ``more_origin``."""
-    from .runner import prepare_trial_dir
+    from samdp.deep.sweep.runner import prepare_trial_dir
 
     dest = out / "trials" / trial.id
     if not _to_write(dest, what, dry_run, log):
@@ -416,7 +416,7 @@ def _finished(trial_dir: Path) -> dict[str, Any] | None:
 
 def _adopt_trial(source: Path, out: Path, old_id: str, rec: dict[str, Any], new: Trial,
                  dry_run: bool, log: Any) -> None:
-    from .runner import prepare_trial_dir
+    from samdp.deep.sweep.runner import prepare_trial_dir
 
     what = f"{old_id} -> {new.id} ({new.stage} {new.params['setup']}" + (
         f" {new.params['attack']})" if new.params.get("type") == "attack" else
@@ -445,7 +445,7 @@ def _parse_run(s: str) -> tuple[str, int, Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .runner import default_out
+    from samdp.deep.sweep.runner import default_out
 
     p = argparse.ArgumentParser(prog="python -m samdp.deep.sweep.adopt", description=plain_text(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -28,7 +28,7 @@ from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
-from .trials import THREAD_ENV, execute_trial, limit_threads
+from samdp.deep.sweep.trials import THREAD_ENV, execute_trial, limit_threads
 
 __all__ = ["Backend", "InlineBackend", "LocalBackend", "RayBackend", "make_backend", "BACKENDS"]
 

@@ -3,7 +3,7 @@
 A training trial calls :func:`samdp.deep.train_agent` on the config that
 :func:`samdp.deep.resolve_config` builds from the trial's parameters (the sweep's defaults
 :data:`SWEEP_TRAIN_DEFAULTS`, then the spec's overrides), then evaluates the agent without attack;
-an attack trial runs :func:`samdp.deep.attack_suite.run_attack` on a trained agent.
+an attack trial runs :func:`samdp.deep.runs.attack_suite.run_attack` on a trained agent.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from ..threads import set_threads
-from .spec import GRID_KEY, SpecError
-from .trials import episode_stats
+from samdp.deep.engine.threads import set_threads
+from samdp.deep.sweep.spec import GRID_KEY, SpecError
+from samdp.deep.sweep.trials import episode_stats
 
 __all__ = ["train", "attack", "natural", "versions", "known_methods", "known_attacks", "check_envs",
            "check_overrides", "paper_eps", "SWEEP_TRAIN_DEFAULTS", "RESULT_PACKAGES",
@@ -55,10 +55,10 @@ def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[
     """Deterministic (mean-action) episodes without attack, by the one episode loop.
 
     Episode ``k`` starts from ``reset(seed=seed + k)``, as every attack's episode ``k``
-    (:func:`samdp.deep.episodes.run_episodes`), so natural and attacked returns of an agent
+    (:func:`samdp.deep.runs.episodes.run_episodes`), so natural and attacked returns of an agent
     are measured from the same initial states.
     """
-    from ..episodes import run_episodes
+    from samdp.deep.runs.episodes import run_episodes
 
     return episode_stats(run_episodes(agent, None, episodes, seed, env_id=env_id).returns)
 
@@ -66,7 +66,7 @@ def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[
 def trial_config(params: dict[str, Any]) -> Any:
     """The resolved training config of a training trial: :func:`samdp.deep.resolve_config` with
     the sweep's defaults, then the trial's overrides."""
-    from ..training import resolve_config
+    from samdp.deep.runs.training import resolve_config
 
     return resolve_config(params["env"], params["method"], steps=params["steps"],
                           seed=params["seed"],
@@ -84,12 +84,12 @@ def network_of(params: dict[str, Any]) -> str:
 def outside_agent(agent: str, written: str, env: str | None, where: str) -> dict[str, str]:
     """The fields of a :class:`~samdp.deep.sweep.spec.OutsideAgent` for ``train.agents`` entry
     ``written`` (``agent``: the same with its path resolved): the agent is loaded (by
-    :func:`samdp.deep.agents.load_victim`), its environment (``env``, default the one it
+    :func:`samdp.deep.agents.outside.load_victim`), its environment (``env``, default the one it
     records) checked, its network read and its parameters hashed. Only agents the sweep can
     save as ``agent.pt`` are taken: our runs, ``pretrained:NAME``, ``published:PATH``."""
-    from ..agents import load_victim
-    from ..envs import check_env_id
-    from ..policy import Agent, agent_digest
+    from samdp.deep.agents.agent import Agent, agent_digest
+    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.envs.vector import check_env_id
 
     kind = written.partition(":")[0]
     if kind in ("sb3", "module"):
@@ -111,7 +111,7 @@ def outside_agent(agent: str, written: str, env: str | None, where: str) -> dict
         raise SpecError(f"{where}: {written} records no environment; give it as "
                         f"{{agent: {written}, env: ENV_ID}}")
     if kind == "published":
-        from ..published import published_key
+        from samdp.deep.agents.published import published_key
 
         label = f"published:{published_key(agent.partition(':')[2])}"
     else:
@@ -124,7 +124,7 @@ def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ..
     """Why attack ``attack`` would repeat another of ``attacks`` on the agent of training trial
     ``params``, or None: a memory-aware attack on an agent without memory equals its memoryless
     equivalent (``AttackEntry.memoryless_equivalent``) when that one runs too."""
-    from ..attacks import get_attack
+    from samdp.deep.attacks import get_attack
 
     same = get_attack(attack).memoryless_equivalent
     if same is None or same not in attacks or network_of(params) == "lstm":
@@ -134,7 +134,7 @@ def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ..
 
 def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
     """A training trial's result: the natural evaluation of ``agent`` and its identity."""
-    from ..policy import agent_digest
+    from samdp.deep.agents.agent import agent_digest
 
     natural = evaluate_natural(agent, params["env"], params["eval_episodes"],
                                params["eval_seed"])
@@ -150,7 +150,7 @@ def keep_between_attempts(params: dict[str, Any]) -> tuple[str, ...]:
 
 def _resumable(run: Path, cfg: Any) -> bool:
     """``run`` holds a checkpoint of a run with exactly the config ``cfg``."""
-    from ..training import resume_config
+    from samdp.deep.runs.training import resume_config
 
     if not (run / "checkpoint.pt").exists():
         return False
@@ -166,8 +166,8 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     by an attempt that was stopped continues from its last checkpoint (bit-identical to an
     uninterrupted run) when its config is the trial's; otherwise it is started again."""
 
-    from ..atomic_io import DamagedFileError
-    from ..training import train_agent
+    from samdp.deep.atomic_io import DamagedFileError
+    from samdp.deep.runs.training import train_agent
 
     set_threads(1)
     if "outside" in params:
@@ -187,8 +187,8 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
 def _load_outside(params: dict[str, Any], run: Path) -> dict[str, Any]:
     """The trial of an agent trained elsewhere: load it (refused if its parameters are no
     longer those the spec was planned with), save it as ``run/agent.pt``, measure it."""
-    from ..agents import load_victim
-    from ..policy import agent_digest, save_agent
+    from samdp.deep.agents.agent import agent_digest, save_agent
+    from samdp.deep.agents.outside import load_victim
 
     o = params["outside"]
     agent = load_victim(params["agent_path"], params["env"])
@@ -203,7 +203,7 @@ def _load_outside(params: dict[str, Any], run: Path) -> dict[str, Any]:
 def natural(params: dict[str, Any], d: Path) -> dict[str, Any]:
     """The natural evaluation of finished training trial ``d`` measured again, exactly as
     :func:`train_result` measures it (for :mod:`samdp.deep.sweep.remeasure`)."""
-    from ..policy import load_agent
+    from samdp.deep.agents.agent import load_agent
 
     set_threads(1)
     agent = load_agent(d / "run" / "agent.pt")
@@ -214,8 +214,8 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
     """One attack (one setting, or a whole grid in one trial) on one agent, by
     :func:`samdp.deep.run_attack`; trained pieces are saved in ``attack/``."""
 
-    from ..attack_run import run_attack
-    from ..policy import load_agent
+    from samdp.deep.agents.agent import load_agent
+    from samdp.deep.runs.attack_run import run_attack
 
     set_threads(1)
     agent = load_agent(Path(deps[params["agent"]]) / "run" / "agent.pt")
@@ -254,21 +254,21 @@ def _plain(x: Any) -> Any:
 
 def known_methods() -> list[str]:
     """The registered training methods (:func:`samdp.deep.methods.method_names`)."""
-    from ..methods import method_names
+    from samdp.deep.methods import method_names
 
     return method_names()
 
 
 def known_attacks() -> tuple[str, ...]:
     """The attack names a deep spec may use: those of :data:`samdp.deep.attacks.REGISTRY`."""
-    from ..attacks import attack_names
+    from samdp.deep.attacks import attack_names
 
     return tuple(attack_names())
 
 
 def check_envs(envs: tuple[str, ...], where: str) -> None:
     """``SpecError`` for an environment id the library does not know."""
-    from ..envs import check_env_id
+    from samdp.deep.envs.vector import check_env_id
 
     for e in envs:
         try:
@@ -282,8 +282,8 @@ def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
     worker: checked by :func:`samdp.deep.cli_args.coerce_fields`, as ``--set`` is."""
     if not d:
         return
-    from ..cli_args import coerce_fields
-    from ..methods import get_method
+    from samdp.deep.cli_args import coerce_fields
+    from samdp.deep.methods import get_method
 
     for m in methods:
         try:
@@ -300,7 +300,7 @@ def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
 
 def paper_eps(env_id: str, where: str) -> float:
     """The paper's radius for ``env_id`` (from the attack library) when the spec gives none."""
-    from ..attacks.base import default_eps
+    from samdp.deep.attacks.base import default_eps
 
     try:
         return float(default_eps(env_id))

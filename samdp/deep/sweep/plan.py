@@ -12,8 +12,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from .kinds import load_kind
-from .spec import GRID_KEY, AttackSpec, OutsideAgent, SweepSpec, product
+from samdp.deep.sweep.kinds import load_kind
+from samdp.deep.sweep.spec import GRID_KEY, AttackSpec, OutsideAgent, SweepSpec, product
 
 __all__ = ["SWEEP_FORMAT", "Trial", "canonical_json", "trial_id", "setup_key", "train_trials",
            "outside_trial", "attack_trials", "learned_trials", "more_seed_values", "skipped_attacks"]

@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..cli_args import plain_text
-from .kinds import load_kind
-from .trials import (
+from samdp.deep.cli_args import plain_text
+from samdp.deep.sweep.kinds import load_kind
+from samdp.deep.sweep.trials import (
     attempts,
     code_digest,
     read_done,
@@ -107,7 +107,7 @@ def remeasure_sweep(out: str | Path, dry_run: bool = False,
     ValueError
         When a training trial's kind cannot measure its natural return again (no ``natural``).
     """
-    from .runner import SweepLock
+    from samdp.deep.sweep.runner import SweepLock
 
     out = Path(out)
     if not (out / "trials").is_dir():

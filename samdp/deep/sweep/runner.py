@@ -72,13 +72,11 @@ from typing import Any
 
 from samdp.checks import check_value, did_you_mean
 from samdp.cli import report_errors
-from samdp.outputs import check_dir, is_empty_dir, set_aside
-
-from ..atomic_io import DamagedFileError, read_json_checked, write_text_atomic
-from ..cli_args import plain_text
-from .backends import BACKENDS, Backend, make_backend
-from .kinds import KIND_MODULES
-from .plan import (
+from samdp.deep.atomic_io import DamagedFileError, read_json_checked, write_text_atomic
+from samdp.deep.cli_args import plain_text
+from samdp.deep.sweep.backends import BACKENDS, Backend, make_backend
+from samdp.deep.sweep.kinds import KIND_MODULES
+from samdp.deep.sweep.plan import (
     SWEEP_FORMAT,
     Trial,
     attack_trials,
@@ -87,9 +85,10 @@ from .plan import (
     skipped_attacks,
     train_trials,
 )
-from .selection import score_agents, select_median
-from .spec import SpecError, SweepSpec, load_spec
-from .trials import read_done, write_json_atomic
+from samdp.deep.sweep.selection import score_agents, select_median
+from samdp.deep.sweep.spec import SpecError, SweepSpec, load_spec
+from samdp.deep.sweep.trials import read_done, write_json_atomic
+from samdp.outputs import check_dir, is_empty_dir, set_aside
 
 __all__ = ["SweepResult", "SweepLock", "SweepBusyError", "run_sweep", "select_setups", "summarize",
            "summary_from_results", "read_results", "sweep_progress", "stop_on_sigint", "main",
@@ -264,7 +263,7 @@ def redo_trials(out: Path, ids: Sequence[str], log: Any = None) -> list[Path]:
         An id names no trial folder under ``out/trials/``; checked for every id before anything
         is moved.
     """
-    from .trials import set_trial_aside
+    from samdp.deep.sweep.trials import set_trial_aside
 
     unknown = [i for i in ids if not (out / "trials" / i).is_dir()]
     if unknown:
@@ -353,7 +352,7 @@ def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
     """A training record with ``train_time_s``, the seconds of training in its run's log (all
     the parts of a resumed or adopted run; None without a log), kept out of ``result`` so that
     results stay identical across backends and reruns; in memory only."""
-    from ..training import logged_training_time
+    from samdp.deep.runs.training import logged_training_time
 
     return {**rec, "train_time_s": logged_training_time(out / "trials" / rec["id"] / "run")}
 
@@ -716,8 +715,8 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
     of the kind's ``RESULT_PACKAGES`` that the setup's results were measured under, when there
     are several (else empty; :mod:`samdp.deep.sweep.remeasure` puts them right).
     """
-    from .kinds import load_kind
-    from .trials import result_versions
+    from samdp.deep.sweep.kinds import load_kind
+    from samdp.deep.sweep.trials import result_versions
 
     kind = load_kind(spec.kind)
     by_agent: dict[str, list[Trial]] = {}
@@ -804,9 +803,9 @@ def _distinct(versions: Any) -> list[dict[str, str]]:
 
 
 def format_table(summary: dict[str, Any]) -> str:
-    """Plain-text table of a summary (:func:`samdp.deep.table.to_text`): one row per setup (its
+    """Plain-text table of a summary (:func:`samdp.deep.runs.table.to_text`): one row per setup (its
     selected agent), the natural return, each attack, and the strongest attack."""
-    from ..table import Table, cell, to_text
+    from samdp.deep.runs.table import Table, cell, to_text
 
     def stat(a: dict[str, Any] | None) -> dict[str, Any]:
         return cell("-") if a is None else cell(value=(a["mean"], a["std"]))

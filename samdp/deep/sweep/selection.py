@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .plan import Trial
+from samdp.deep.sweep.plan import Trial
 
 __all__ = ["AgentScore", "score_agents", "select_median"]
 

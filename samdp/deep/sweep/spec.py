@@ -59,9 +59,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...checks import did_you_mean
-from ..cli_args import load_yaml
-from .kinds import KIND_MODULES, load_kind
+from samdp.checks import did_you_mean
+from samdp.deep.cli_args import load_yaml
+from samdp.deep.sweep.kinds import KIND_MODULES, load_kind
 
 __all__ = [
     "OutsideAgent",
@@ -183,7 +183,7 @@ class OutsideAgent:
     network : str
         ``"mlp"`` or ``"lstm"`` (memory-aware attacks run on ``"lstm"`` agents only).
     digest : str
-        :func:`samdp.deep.policy.agent_digest` of the loaded agent: with ``label`` and ``env``
+        :func:`samdp.deep.agents.agent.agent_digest` of the loaded agent: with ``label`` and ``env``
         its trials' identity (a moved file keeps its trials, a changed one gets new ones).
     """
 

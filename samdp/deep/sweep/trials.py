@@ -48,8 +48,8 @@ from typing import Any
 
 import numpy as np
 
-from ..atomic_io import DamagedFileError, read_json_checked, write_json_atomic
-from .kinds import load_kind
+from samdp.deep.atomic_io import DamagedFileError, read_json_checked, write_json_atomic
+from samdp.deep.sweep.kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
            "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs",
@@ -89,12 +89,12 @@ def code_digest() -> str:
 
 def limit_threads() -> None:
     """One thread per worker: set the BLAS/OpenMP variables (for pools started later and for
-    child processes) and limit the pools already loaded (:func:`samdp.deep.threads.set_threads`
+    child processes) and limit the pools already loaded (:func:`samdp.deep.engine.threads.set_threads`
     where torch is loaded, else the BLAS/OpenMP pools only)."""
     for k, v in THREAD_ENV.items():
         os.environ[k] = v
     if "torch" in sys.modules:
-        from ..threads import set_threads
+        from samdp.deep.engine.threads import set_threads
 
         set_threads(1)
     else:
