@@ -130,7 +130,7 @@ def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path, capsys):
 
 def test_evaluate_set_gives_each_attack_its_settings_checked_before_any_episode(agent_dir, tmp_path,
                                                                                 capsys, monkeypatch):
-    from samdp.deep.agents.outside import outside as agents
+    from samdp.deep.agents import outside as agents
     from samdp.deep.evaluate import main as evaluate_main
 
     calls = []

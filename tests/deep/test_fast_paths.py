@@ -25,8 +25,8 @@ import torch
 from conftest import tiny_config
 
 from samdp.deep.engine.networks import LSTMPolicyNet, LSTMValueNet, lstm_pair_snapshot, lstm_snapshot
-from samdp.deep.engine.ppo import PPOTrainer, step_vec_env
-from samdp.deep.envs.vector import make_vec_env
+from samdp.deep.engine.ppo import PPOTrainer
+from samdp.deep.envs.vector import make_vec_env, step_vec_env
 from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
 
 

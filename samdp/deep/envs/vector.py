@@ -10,13 +10,15 @@ would instead insert a dummy transition after every episode end.
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
 from samdp.checks import did_you_mean
 
-__all__ = ["check_env_id", "make_env", "make_vec_env", "vec_env_from_fn", "VECTORIZATIONS",
+__all__ = ["step_vec_env", "check_env_id", "make_env", "make_vec_env", "vec_env_from_fn", "VECTORIZATIONS",
            "V2_MODEL_IDS"]
 
 VECTORIZATIONS = ("sync", "async")
@@ -99,3 +101,31 @@ def vec_env_from_fn(env_fn, num_envs: int = 1) -> gym.vector.VectorEnv:
 def action_bounds(space: gym.spaces.Box) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` float32 arrays of a (single or batched) Box action space."""
     return space.low.astype(np.float32), space.high.astype(np.float32)
+
+
+def step_vec_env(env: Any, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray, dict[str, Any]]:
+    """``env.step(actions)``, for a SAME_STEP ``SyncVectorEnv`` without its per-step info batching.
+
+    Steps and resets the sub-environments exactly as ``SyncVectorEnv.step`` does (same calls, same
+    order, same observations, rewards and flags); the returned info holds only ``final_obs`` (an
+    object array, None for the environments that did not end), the one entry the rollout reads.
+    Any other environment is stepped through its own ``step``.
+    """
+    if type(env) is not SyncVectorEnv or env.autoreset_mode != AutoresetMode.SAME_STEP:
+        return env.step(actions)
+    N = len(env.envs)
+    obs = np.empty((N, *env.single_observation_space.shape), env.single_observation_space.dtype)
+    rew = np.zeros(N)
+    term, trunc = np.zeros(N, bool), np.zeros(N, bool)
+    info: dict[str, Any] = {}
+    for i, e in enumerate(env.envs):
+        o, rew[i], term[i], trunc[i], _ = e.step(actions[i])
+        if term[i] or trunc[i]:
+            if "final_obs" not in info:
+                info["final_obs"] = np.full(N, None, dtype=object)
+            info["final_obs"][i] = o
+            o, _ = e.reset()
+        obs[i] = o
+    env._autoreset_envs = term | trunc
+    return obs, rew, term, trunc, info

@@ -39,9 +39,10 @@ import numpy as np
 import torch
 
 from samdp.deep.engine.config import PPOConfig
+from samdp.deep.engine.lstm_update import forward_trimmed
 from samdp.deep.engine.networks import LSTMState
 from samdp.deep.engine.numpy_ppo import NumpyMLPStep
-from samdp.deep.engine.ppo import PPOTrainer, forward_trimmed
+from samdp.deep.engine.ppo import PPOTrainer
 from samdp.deep.methods.numpy_convex import NUMPY_BOUNDS, convex_regularizer
 from samdp.deep.methods.numpy_sa import sgld_regularizer
 from samdp.deep.methods.sa_reg import linear_ramp, sa_regularizer_convex, sa_regularizer_sgld
@@ -81,8 +82,8 @@ def sa_regularizer_lstm(net: torch.nn.Module, x: torch.Tensor, state: LSTMState,
     reference's SGLD). Padded slots (after an episode's end, or a rollout's) are neither perturbed
     nor counted; the LSTM being causal, they cannot change the real steps' values, so every
     forward runs the chunks in groups of similar real length cut after their longest real step
-    (:func:`samdp.deep.engine.ppo.forward_trimmed`), with the same values on the real steps as the whole
-    padded chunks.
+    (:func:`samdp.deep.engine.lstm_update.forward_trimmed`), with the same values on the real
+    steps as the whole padded chunks.
 
     Parameters
     ----------
