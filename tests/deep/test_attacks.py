@@ -30,13 +30,13 @@ from samdp.deep.attacks import (  # noqa: E402
     paad_actor,
     project_linf,
 )
-from samdp.deep.attacks.base import memory_size  # noqa: E402
 from samdp.deep.attacks.robust_sarsa import (  # noqa: E402
     SarsaData,
     collect_sarsa_data,
     minibatch_indices,
     td_targets,
 )
+from samdp.deep.attacks.victims import memory_size  # noqa: E402
 from samdp.deep.engine.networks import MLPPolicyNet, MLPValueNet, make_networks  # noqa: E402
 from samdp.deep.engine.normalize import ObsNormalizer  # noqa: E402
 
@@ -144,7 +144,7 @@ def test_every_attack_stays_in_the_ball(agents, kind, scale, seed, eps):
 
 def test_perturbation_not_reclipped_at_normaliser_clip(agents):
     """The ball is centred on the CLIPPED observation and s_hat is not clipped again: on saturated
-    components s_hat may leave [-10, 10] by up to eps (documented in attacks/base.py)."""
+    components s_hat may leave [-10, 10] by up to eps (documented in attacks/protocol.py)."""
     agent = agents["mlp"]
     s = agent.normalize(np.full((64, D), 1e6))
     assert np.allclose(s, agent.normalizer.clip)
@@ -349,7 +349,7 @@ def test_paad_projection_actor_reaches_the_support_vertex(numpy_path):
 
 @pytest.mark.parametrize("objective", ["cos+norm", "projection"])
 def test_paad_numpy_objective_gradient_matches_autograd(agents, objective):
-    from samdp.deep.attacks.base import NumpyMLP
+    from samdp.deep.attacks.numpy_nets import NumpyMLP
     from samdp.deep.attacks.paad import paad_objective, paad_objective_grad_np
 
     agent = agents["mlp"]
@@ -377,7 +377,7 @@ def test_paad_numpy_actor_equals_step_by_step_reference_bit_for_bit(agents, obje
     projection computed once per call) gives exactly the iterates of the plain loop: the
     objective's gradient by forward + vjp (rollout + rollout_vjp) and project_linf at every
     step."""
-    from samdp.deep.attacks.base import NumpyLSTMStep, NumpyMLP
+    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
     from samdp.deep.attacks.paad import paad_actor_np, paad_objective_grad_np
     from samdp.deep.attacks.projection import project_linf
 
@@ -505,7 +505,7 @@ def test_adversary_env_runs_a_victim_without_numpy_copies_exactly_and_registers_
 
     victim = tiny_agent("mlp", seed=9)
     victim.policy_net.mean_net.append(torch.nn.ReLU())  # not the Linear/Tanh family
-    from samdp.deep.attacks.base import TorchVictim
+    from samdp.deep.attacks.victims import TorchVictim
 
     env = AdversaryEnv("Hopper-v5", victim, eps=0.075)
     assert isinstance(env._victim_np, TorchVictim)
@@ -605,7 +605,7 @@ def test_td_targets_pair_true_successors_across_shuffling():
 
 
 def test_numpy_mlp_forward_and_vjp_match_torch(agents):
-    from samdp.deep.attacks.base import NumpyMLP
+    from samdp.deep.attacks.numpy_nets import NumpyMLP
 
     agent = agents["mlp"]
     rng = np.random.default_rng(0)
@@ -624,7 +624,7 @@ def test_numpy_mlp_forward_and_vjp_match_torch(agents):
 
 def test_numpy_lstm_step_forward_and_vjp_match_torch():
     """One LSTM policy step from a non-zero state: same mean action and input gradient."""
-    from samdp.deep.attacks.base import NumpyLSTMStep
+    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
     from samdp.deep.engine.networks import LSTMState
 
     agent = tiny_agent("lstm", seed=4)
@@ -664,7 +664,7 @@ def test_paad_on_lstm_victim_numpy_path_equals_torch_path():
 
 @pytest.mark.parametrize("objective", ["cos+norm", "projection"])
 def test_paad_objective_gradient_through_lstm_step_matches_autograd(objective):
-    from samdp.deep.attacks.base import NumpyLSTMStep
+    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
     from samdp.deep.attacks.paad import paad_objective, paad_objective_grad_np
     from samdp.deep.engine.networks import LSTMState
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from samdp.deep.attacks.base import default_eps
+from samdp.deep.attacks.protocol import default_eps
 from samdp.deep.engine.config import preset_path
 from samdp.deep.envs.ids import env_family
 

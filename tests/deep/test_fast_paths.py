@@ -346,7 +346,7 @@ def test_lstm_one_pass_update_with_sgld_regulariser_equals_reference():
 def test_lstm_snapshot_equals_reference_cell_bit_for_bit():
     """The one-tanh acting step (sigmoid gates through pre-halved weights) against the plain
     sigmoid cell of the attacks' numpy LSTM (:class:`NumpyLSTMStep`): identical float32 values."""
-    from samdp.deep.attacks.base import NumpyLSTMStep
+    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
 
     torch.manual_seed(0)
     pol = LSTMPolicyNet(11, 3, hidden=64)

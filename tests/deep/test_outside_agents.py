@@ -92,7 +92,7 @@ def test_sb3_adapter_is_the_models_own_policy(sb3_files):
     assert v.capabilities.stochastic and not v.capabilities.recurrent
     assert v.eps_units == "normalised" and supported_attacks(v) == list(attack_names())
     # the attacks' numpy fast path sees the same MLP (mean action and value)
-    from samdp.deep.attacks.base import AgentTarget
+    from samdp.deep.attacks.victims import AgentTarget
 
     t = AgentTarget(v)
     assert t.np_mean is not None and t.np_value is not None

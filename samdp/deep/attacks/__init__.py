@@ -15,7 +15,6 @@ every attack on one agent: :mod:`samdp.deep.runs.attack_suite`.
 """
 
 from samdp.deep.attacks.adversary_env import AdversaryEnv, adversary_env_fn
-from samdp.deep.attacks.base import DEFAULT_EPS, Attack, BaseAttack, default_eps
 from samdp.deep.attacks.critic import CriticAttack, CriticSettings
 from samdp.deep.attacks.mad import MADAttack, MADSettings
 from samdp.deep.attacks.optimal import (
@@ -27,6 +26,7 @@ from samdp.deep.attacks.optimal import (
 )
 from samdp.deep.attacks.paad import PAADAttack, paad_actor
 from samdp.deep.attacks.projection import project_linf
+from samdp.deep.attacks.protocol import DEFAULT_EPS, Attack, BaseAttack, default_eps
 from samdp.deep.attacks.random_noise import RandomAttack
 from samdp.deep.attacks.registry import (
     REGISTRY,

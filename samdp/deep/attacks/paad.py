@@ -63,19 +63,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from samdp.deep.attacks.base import (
-    AgentTarget,
-    BaseAttack,
-    NumpyLSTMStep,
-    NumpyMLP,
-    memory_input,
-    observes_memory,
-    pgd_linf,
-    pgd_linf_np,
-    uniform,
-)
 from samdp.deep.attacks.capabilities import require
+from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
+from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np, uniform
+from samdp.deep.attacks.protocol import BaseAttack
 from samdp.deep.attacks.registry import AttackEntry, register_attack
+from samdp.deep.attacks.victims import AgentTarget, memory_input, observes_memory
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",
            "ACTOR_OBJECTIVES", "check_actor_objective", "check_memory_horizon", "memory_rollout"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from samdp.deep.attacks.base import BaseAttack
+from samdp.deep.attacks.protocol import BaseAttack
 from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["RandomAttack"]

@@ -2,7 +2,7 @@
 
 ``env_family("Hopper-v5") == env_family("Hopper-v2") == env_family("v2model/Hopper-v5") ==
 "Hopper"``: the family ties a ``-v5`` id to the paper's ``-v2`` numbers, the attack radius of
-:data:`samdp.deep.attacks.base.DEFAULT_EPS`, the preset files of :mod:`samdp.deep.engine.config` and the
+:data:`samdp.deep.attacks.protocol.DEFAULT_EPS`, the preset files of :mod:`samdp.deep.engine.config` and the
 rows of the tables.
 """
 

@@ -60,7 +60,7 @@ def resolve_eps(eps: float, env_id: str) -> float:
     """
     if eps >= 0:
         return float(eps)
-    from samdp.deep.attacks.base import default_eps
+    from samdp.deep.attacks.protocol import default_eps
 
     try:
         return default_eps(env_id)

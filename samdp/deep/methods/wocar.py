@@ -54,7 +54,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from samdp.deep.attacks.base import NumpyMLP, pgd_linf, pgd_linf_np
+from samdp.deep.attacks.numpy_nets import NumpyMLP
+from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np
 from samdp.deep.engine.networks import MLPValueNet
 from samdp.deep.engine.numpy_ppo import adam_state_in, adam_state_out, layers_backward, layers_forward
 from samdp.deep.engine.ppo import PPOTrainer
@@ -195,10 +196,10 @@ def worst_action(q_fn: QFn, obs: Tensor, box: Bounds, steps: int = 50,
     """Approximate ``argmin_{a in box} q_fn(obs, a)`` by signed-gradient PGD.
 
     ``steps`` steps of length ``(upper - lower) / steps`` per action dimension from the box centre
-    (:func:`samdp.deep.attacks.base.pgd_linf` in descent mode, the box being the l_inf ball of
+    (:func:`samdp.deep.attacks.pgd.pgd_linf` in descent mode, the box being the l_inf ball of
     per-dimension radius ``(upper - lower) / 2`` around its centre); returns the last iterate or
     the centre, whichever has the lower ``q_fn``. On a :class:`WorstCaseQNet` the steps run in
-    float32 numpy on a copy of its weights (:func:`samdp.deep.attacks.base.pgd_linf_np`, the
+    float32 numpy on a copy of its weights (:func:`samdp.deep.attacks.pgd.pgd_linf_np`, the
     observations' part of the first layer computed once): the same algorithm, faster
     (``bench/RESULTS.md``; ``numpy=False`` forces autograd, ``True`` requires the numpy path).
 

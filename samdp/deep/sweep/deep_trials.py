@@ -300,7 +300,7 @@ def check_overrides(methods: tuple[str, ...], d: dict, where: str) -> None:
 
 def paper_eps(env_id: str, where: str) -> float:
     """The paper's radius for ``env_id`` (from the attack library) when the spec gives none."""
-    from samdp.deep.attacks.base import default_eps
+    from samdp.deep.attacks.protocol import default_eps
 
     try:
         return float(default_eps(env_id))

@@ -4,11 +4,11 @@ exactly against :func:`samdp.robust.fsc_worst_case`.
 :class:`FSCVictim` wraps a :class:`~samdp.pomdp.fsc.FiniteStateController` as a deep victim of
 the agent's env of an SA-MDP (:class:`~samdp.deep.tabular.samdp_env.SAMDPEnv` with ``victim=None``): it
 observes features, outputs ``A`` action scores (+1 for its action, -1 for the others), and
-brings its own numpy copy (``numpy_victim()``, :func:`samdp.deep.attacks.base.numpy_victim`)
+brings its own numpy copy (``numpy_victim()``, :func:`samdp.deep.attacks.victims.numpy_victim`)
 whose memory is the controller's node, one-hot over ``N + 1`` entries (entry N: ``START``,
 before the first step). The timing is :func:`samdp.robust.fsc_worst_case`'s: at adversary state
 (m, s) the victim, shown s_hat, moves to ``n ~ eta(. | m, s_hat)`` and acts ``a ~ psi(. | n)``;
-the memory the adversary observes (:func:`~samdp.deep.attacks.base.memory_view`, taken before
+the memory the adversary observes (:func:`~samdp.deep.attacks.victims.memory_view`, taken before
 the victim consumes this step's observation) is m. The shown observation is the features of a
 state of B(s) because :class:`~samdp.deep.attacks.adversary_env.AdversaryEnv` passes it through
 the env's ``project_observation``; the controller reads that state off the features.
@@ -40,7 +40,7 @@ FSC_ATTACKS = ("optimal-memory", "optimal")
 
 class FSCMemory:
     """The numpy copy of an :class:`FSCVictim` (the interface of
-    :class:`~samdp.deep.attacks.base.NumpyVictim`): its memory is the controller's node.
+    :class:`~samdp.deep.attacks.victims.NumpyVictim`): its memory is the controller's node.
 
     Parameters
     ----------
@@ -176,7 +176,7 @@ def read_off_node_aware(adv_env: Any, adversary: Any, n_memories: int) -> np.nda
     :class:`~samdp.deep.attacks.adversary_env.AdversaryEnv` on the SA-MDP's env) shows for its
     mean action at the view ``[phi(s), onehot(m)]``. A state-only adversary (input ``D``) gives
     the same row for every m."""
-    from samdp.deep.attacks.base import memory_view
+    from samdp.deep.attacks.victims import memory_view
 
     env = adv_env.env.unwrapped
     phi = env.features.astype(np.float32)
