@@ -60,7 +60,7 @@ from samdp.deep.runs.table import Table, to_latex, to_markdown
 from samdp.deep.runs.table import cell as _cell
 from samdp.deep.runs.training import logged_training_time
 from samdp.deep.settings_doc import field_docs
-from samdp.deep.sweep.runner import read_results
+from samdp.deep.sweep.records import read_results
 from samdp.outputs import staged_files
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
@@ -355,7 +355,7 @@ def _shipped_time(agent: dict[str, Any], shipped: dict[str, tuple[float, str]]
 
 def sweep_records(dirs: list[str | Path]) -> dict[str, dict[str, Any]]:
     """Every trial record of the sweeps in ``dirs``, by trial id, read from their
-    ``results.jsonl`` (:func:`samdp.deep.sweep.runner.read_results`; trial ids are
+    ``results.jsonl`` (:func:`samdp.deep.sweep.records.read_results`; trial ids are
     content-addressed, so the sweeps' results merge). A directory without ``results.jsonl``
     adds nothing."""
     records: dict[str, dict[str, Any]] = {}

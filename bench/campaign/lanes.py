@@ -30,8 +30,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 from samdp.deep.sweep.backends import make_backend
+from samdp.deep.sweep.command import stop_on_sigint
 from samdp.deep.sweep.plan import train_trials
-from samdp.deep.sweep.runner import remaining_trials, run_sweep, select_setups, stop_on_sigint, sweep_progress
+from samdp.deep.sweep.progress import remaining_trials, sweep_progress
+from samdp.deep.sweep.runner import run_sweep
+from samdp.deep.sweep.setups import select_setups
 from samdp.deep.sweep.spec import SpecError, load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -180,7 +183,7 @@ def _to_be_adopted(item: Item) -> dict[str, dict]:
     """The records (trial id -> record) of the trials ``item`` adopts rather than runs: those
     recorded in its ``adopt_results`` folder, less the training trials whose run folder is not
     there (:func:`adopt_into` cannot adopt those)."""
-    from samdp.deep.sweep.runner import read_results
+    from samdp.deep.sweep.records import read_results
 
     res = PAPER_FIGS / item.adopt_results
     if not item.adopt_results or not (res / "results.jsonl").exists():

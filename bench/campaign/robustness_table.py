@@ -30,7 +30,7 @@ sys.path.insert(0, str(PAPER_FIGS))
 import tables  # noqa: E402  (paper_figs/tables.py: a folder of scripts, not a package)
 
 from samdp.deep.agents.agent import PRETRAINED_DIR, pretrained_sources  # noqa: E402
-from samdp.deep.sweep.runner import read_results  # noqa: E402
+from samdp.deep.sweep.records import read_results  # noqa: E402
 
 BEGIN = ("<!-- robustness table: written by `python bench/campaign/robustness_table.py --write` "
          "from the shipped sweep results; not edited by hand -->")

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.kinds import register_kind
-from samdp.deep.sweep.runner import read_results, run_sweep
+from samdp.deep.sweep.records import read_results
+from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.spec import load_spec
 
 REPO = Path(__file__).resolve().parents[2]

@@ -33,7 +33,7 @@ RESULT_PACKAGES = ("toysim",)
 PATH = Path(__file__).resolve()
 #: ``[sys.executable, "-c", CLI, SPEC, ...]`` runs the sweep CLI with this kind registered.
 CLI = ("import sys; from samdp.deep.sweep.kinds import register_kind; "
-       f"register_kind('toy', {str(PATH)!r}); from samdp.deep.sweep.runner import main; "
+       f"register_kind('toy', {str(PATH)!r}); from samdp.deep.sweep.command import main; "
        "sys.exit(main(sys.argv[1:]))")
 
 

@@ -17,10 +17,14 @@ import yaml
 from conftest import load_script
 
 from samdp.deep.sweep.backends import InlineBackend, LocalBackend, make_backend
+from samdp.deep.sweep.command import main
 from samdp.deep.sweep.plan import Trial, train_trials
-from samdp.deep.sweep.runner import main, read_results, run_sweep, summary_from_results, sweep_progress
+from samdp.deep.sweep.progress import sweep_progress
+from samdp.deep.sweep.records import read_results
+from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
+from samdp.deep.sweep.summary import summary_from_results
 from samdp.deep.sweep.trials import attempts, cpu_description
 
 REPO = Path(__file__).resolve().parents[2]
@@ -410,7 +414,7 @@ def test_progress_counts_the_finished_trials_of_each_stage(tmp_path):
 def test_remaining_trials_are_the_unfinished_ones_of_each_stage(tmp_path):
     from collections import Counter
 
-    from samdp.deep.sweep.runner import remaining_trials
+    from samdp.deep.sweep.progress import remaining_trials
 
     spec = parse_spec(toy_spec())
 

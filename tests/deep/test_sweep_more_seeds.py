@@ -12,15 +12,12 @@ import sweep_toy
 from test_sweep import toy_spec
 
 from samdp.deep.sweep.backends import InlineBackend
+from samdp.deep.sweep.command import main
 from samdp.deep.sweep.plan import Trial, more_seed_values
-from samdp.deep.sweep.runner import (
-    main,
-    remaining_trials,
-    run_sweep,
-    summary_from_results,
-    sweep_progress,
-)
+from samdp.deep.sweep.progress import remaining_trials, sweep_progress
+from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.spec import AttackSpec, MoreSeeds, SpecError, parse_spec
+from samdp.deep.sweep.summary import summary_from_results
 
 BASE, EXTRA = [1, 2], [3, 4, 5]
 
@@ -118,7 +115,7 @@ def test_progress_counts_extra_seeds_once_called_for_and_resumes_them(tmp_path):
 def test_remaining_trials_counts_records_from_elsewhere_as_finished(tmp_path):
     """Records to be adopted (a results.jsonl) count as finished in an empty folder, and the
     extra seeds they call for are planned from them: the work left before adopting them."""
-    from samdp.deep.sweep.runner import read_results
+    from samdp.deep.sweep.records import read_results
 
     spec = parse_spec(seeded_spec(1e-9))
     run_sweep(spec, tmp_path / "ran", InlineBackend(), progress=False)

@@ -26,7 +26,7 @@ def toy_spec_file(tmp_path):
 
 
 def _sweep():
-    from samdp.deep.sweep.runner import main
+    from samdp.deep.sweep.command import main
 
     return main
 

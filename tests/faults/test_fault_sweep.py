@@ -16,9 +16,10 @@ from samdp.deep import train_agent
 from samdp.deep.atomic_io import FAULT_ENV
 from samdp.deep.sweep import trials as trials_mod
 from samdp.deep.sweep.backends import InlineBackend
+from samdp.deep.sweep.command import main
 from samdp.deep.sweep.kinds import KIND_MODULES
 from samdp.deep.sweep.plan import train_trials
-from samdp.deep.sweep.runner import main, run_sweep
+from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.spec import parse_spec
 from samdp.deep.sweep.trials import attempts, execute_trial, read_done, trial_lock
 
@@ -134,7 +135,7 @@ def test_damaged_done_json_is_set_aside_and_the_trial_rerun(tmp_path, capsys, da
 
 
 def _deep_train_trial(tmp_path):
-    from samdp.deep.sweep.runner import _payload, prepare_trial_dir
+    from samdp.deep.sweep.records import prepare_trial_dir, trial_payload
 
     spec = parse_spec({
         "name": "resume", "kind": "deep",
@@ -146,7 +147,7 @@ def _deep_train_trial(tmp_path):
         "attacks": {"episodes": 1, "suite": ["random"]}})
     (t,) = train_trials(spec)
     prepare_trial_dir(tmp_path, t)
-    return _payload(tmp_path, t)
+    return trial_payload(tmp_path, t)
 
 
 def test_a_killed_training_trial_resumes_from_its_checkpoint(tmp_path):

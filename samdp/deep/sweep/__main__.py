@@ -1,7 +1,7 @@
-"""``python -m samdp.deep.sweep SPEC.yaml ...``: see :mod:`samdp.deep.sweep.runner`."""
+"""``python -m samdp.deep.sweep SPEC.yaml ...``: see :mod:`samdp.deep.sweep.command`."""
 
 import sys
 
-from samdp.deep.sweep.runner import main
+from samdp.deep.sweep.command import main
 
 sys.exit(main())

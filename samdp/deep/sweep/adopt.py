@@ -131,7 +131,7 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     """
 
     from samdp.deep.agents.agent import load_agent
-    from samdp.deep.sweep.runner import prepare_trial_dir
+    from samdp.deep.sweep.records import prepare_trial_dir
 
     trial = _find_trial(spec, env, method, seed)
     tdir = out / "trials" / trial.id
@@ -200,7 +200,7 @@ def adopt_sweep(spec: SweepSpec, out: Path, source: Path, dry_run: bool = False,
     RuntimeError
         If a sweep is running in either directory.
     """
-    from samdp.deep.sweep.runner import SweepLock
+    from samdp.deep.sweep.lock import SweepLock
 
     out, source = Path(out), Path(source)
     if not (source / "trials").is_dir():
@@ -299,7 +299,8 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
     RuntimeError
         If a sweep is running in ``out``.
     """
-    from samdp.deep.sweep.runner import SweepLock, read_results
+    from samdp.deep.sweep.lock import SweepLock
+    from samdp.deep.sweep.records import read_results
 
     out, source = Path(out), Path(source)
     records = read_results(source)
@@ -380,7 +381,7 @@ def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, wha
                   dry_run: bool, log: Any, **more_origin: str) -> None:
     """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
     its ``adopted_from`` naming the results file, the record's id and ``more_origin``."""
-    from samdp.deep.sweep.runner import prepare_trial_dir
+    from samdp.deep.sweep.records import prepare_trial_dir
 
     dest = out / "trials" / trial.id
     if not _to_write(dest, what, dry_run, log):
@@ -416,7 +417,7 @@ def _finished(trial_dir: Path) -> dict[str, Any] | None:
 
 def _adopt_trial(source: Path, out: Path, old_id: str, rec: dict[str, Any], new: Trial,
                  dry_run: bool, log: Any) -> None:
-    from samdp.deep.sweep.runner import prepare_trial_dir
+    from samdp.deep.sweep.records import prepare_trial_dir
 
     what = f"{old_id} -> {new.id} ({new.stage} {new.params['setup']}" + (
         f" {new.params['attack']})" if new.params.get("type") == "attack" else

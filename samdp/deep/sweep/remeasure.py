@@ -107,7 +107,7 @@ def remeasure_sweep(out: str | Path, dry_run: bool = False,
     ValueError
         When a training trial's kind cannot measure its natural return again (no ``natural``).
     """
-    from samdp.deep.sweep.runner import SweepLock
+    from samdp.deep.sweep.lock import SweepLock
 
     out = Path(out)
     if not (out / "trials").is_dir():
