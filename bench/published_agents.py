@@ -37,7 +37,7 @@ from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.progress import sweep_progress
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import load_spec
+from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.summary import summary_from_results
 from samdp.deep.sweep.trials import episode_stats, write_json_atomic
 

@@ -35,7 +35,8 @@ from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.progress import remaining_trials, sweep_progress
 from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.setups import select_setups
-from samdp.deep.sweep.spec import SpecError, load_spec
+from samdp.deep.sweep.spec import SpecError
+from samdp.deep.sweep.spec_parse import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 SPECS = ROOT / "bench" / "sweeps"

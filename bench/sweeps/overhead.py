@@ -19,7 +19,7 @@ from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.kinds import register_kind
 from samdp.deep.sweep.records import read_results
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import load_spec
+from samdp.deep.sweep.spec_parse import load_spec
 
 REPO = Path(__file__).resolve().parents[2]
 TESTS = REPO / "tests" / "deep"

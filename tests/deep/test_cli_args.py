@@ -98,7 +98,8 @@ def test_booleans_read_alike_from_set_config_and_python(tmp_path):
 
 
 def test_one_check_for_library_overrides_and_sweep_specs():
-    from samdp.deep.sweep.spec import SpecError, parse_spec
+    from samdp.deep.sweep.spec import SpecError
+    from samdp.deep.sweep.spec_parse import parse_spec
 
     with pytest.raises(ValueError, match="overrides: epochs=2.5 is not an integer"):
         resolve_config("Pendulum-v1", "ppo", overrides={"epochs": 2.5})

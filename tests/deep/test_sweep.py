@@ -23,7 +23,8 @@ from samdp.deep.sweep.progress import sweep_progress
 from samdp.deep.sweep.records import read_results
 from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
-from samdp.deep.sweep.spec import SpecError, load_spec, parse_spec
+from samdp.deep.sweep.spec import SpecError
+from samdp.deep.sweep.spec_parse import load_spec, parse_spec
 from samdp.deep.sweep.summary import summary_from_results
 from samdp.deep.sweep.trials import attempts, cpu_description
 

@@ -9,7 +9,8 @@ from samdp.deep.sweep.adopt import adopt_run, main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import SpecError, load_spec
+from samdp.deep.sweep.spec import SpecError
+from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.trials import execute_trial, read_done
 from samdp.deep.train import main as train_main
 

@@ -16,7 +16,7 @@ from samdp.deep.sweep.adopt import adopt_results, main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.records import read_results
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import load_spec, parse_spec
+from samdp.deep.sweep.spec_parse import load_spec, parse_spec
 
 TINY = Path(__file__).resolve().parents[2] / "bench" / "sweeps" / "tiny.yaml"
 

@@ -11,7 +11,7 @@ from samdp.deep.sweep.adopt import adopt_sweep, main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import parse_spec
+from samdp.deep.sweep.spec_parse import parse_spec
 from samdp.deep.sweep.trials import read_done
 
 REPO = Path(__file__).resolve().parents[2]

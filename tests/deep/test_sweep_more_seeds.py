@@ -16,7 +16,8 @@ from samdp.deep.sweep.command import main
 from samdp.deep.sweep.plan import Trial, more_seed_values
 from samdp.deep.sweep.progress import remaining_trials, sweep_progress
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import AttackSpec, MoreSeeds, SpecError, parse_spec
+from samdp.deep.sweep.spec import AttackSpec, MoreSeeds, SpecError
+from samdp.deep.sweep.spec_parse import parse_spec
 from samdp.deep.sweep.summary import summary_from_results
 
 BASE, EXTRA = [1, 2], [3, 4, 5]

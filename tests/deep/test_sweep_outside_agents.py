@@ -12,7 +12,8 @@ from samdp.deep.agents.published import load_published
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import learned_trials, train_trials
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import SpecError, load_spec
+from samdp.deep.sweep.spec import SpecError
+from samdp.deep.sweep.spec_parse import load_spec
 
 SPEC = """
 name: outside

@@ -17,7 +17,7 @@ ray = pytest.importorskip("ray")
 
 from samdp.deep.sweep.backends import LocalBackend, RayBackend  # noqa: E402
 from samdp.deep.sweep.runner import run_sweep  # noqa: E402
-from samdp.deep.sweep.spec import load_spec, parse_spec  # noqa: E402
+from samdp.deep.sweep.spec_parse import load_spec, parse_spec  # noqa: E402
 from samdp.deep.sweep.trials import attempts  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]

@@ -15,7 +15,7 @@ from samdp.deep.sweep import deep_trials
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.remeasure import main, remeasure_sweep
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import load_spec, parse_spec
+from samdp.deep.sweep.spec_parse import load_spec, parse_spec
 from samdp.deep.sweep.trials import attempts, read_done
 
 REPO = Path(__file__).resolve().parents[2]

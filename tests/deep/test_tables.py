@@ -8,7 +8,7 @@ import pytest
 
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import load_spec
+from samdp.deep.sweep.spec_parse import load_spec
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "paper_figs"))

@@ -82,7 +82,7 @@ def test_kappa_sweep_a_differing_csv_refused(tmp_path, capsys):
     from samdp.deep.sweep.backends import InlineBackend
     from samdp.deep.sweep.kinds import register_kind
     from samdp.deep.sweep.runner import run_sweep
-    from samdp.deep.sweep.spec import load_spec
+    from samdp.deep.sweep.spec_parse import load_spec
 
     register_kind("toy", ROOT / "tests" / "deep" / "sweep_toy.py")
     out = tmp_path / "k"

@@ -20,7 +20,7 @@ from samdp.deep.sweep.command import main
 from samdp.deep.sweep.kinds import KIND_MODULES
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import run_sweep
-from samdp.deep.sweep.spec import parse_spec
+from samdp.deep.sweep.spec_parse import parse_spec
 from samdp.deep.sweep.trials import attempts, execute_trial, read_done, trial_lock
 
 

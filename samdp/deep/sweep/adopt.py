@@ -65,7 +65,8 @@ from samdp.deep.cli_args import plain_text
 from samdp.deep.engine.threads import set_threads
 from samdp.deep.sweep.deep_trials import train_result, trial_config
 from samdp.deep.sweep.plan import Trial, attack_trials, learned_trials, train_trials, trial_id
-from samdp.deep.sweep.spec import SpecError, SweepSpec, load_spec
+from samdp.deep.sweep.spec import SpecError, SweepSpec
+from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.trials import LOCK, code_digest, read_done, write_json_atomic
 
 __all__ = ["adopt_run", "adopt_sweep", "adopt_results", "expected_config", "LOGGING_FIELDS",

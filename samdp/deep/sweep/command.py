@@ -20,7 +20,8 @@ from samdp.deep.sweep.lock import SweepBusyError
 from samdp.deep.sweep.progress import sweep_progress
 from samdp.deep.sweep.runner import check_sweep_out, default_out, run_sweep
 from samdp.deep.sweep.setups import group_by_setup, of_setups, plan_trials, select_setups
-from samdp.deep.sweep.spec import SpecError, SweepSpec, load_spec
+from samdp.deep.sweep.spec import SpecError, SweepSpec
+from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.summary import format_table, summary_from_results
 from samdp.deep.sweep.trials import write_json_atomic
 

@@ -245,7 +245,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool
     Parameters
     ----------
     spec : SweepSpec
-        From :func:`samdp.deep.sweep.spec.load_spec`.
+        From :func:`samdp.deep.sweep.spec_parse.load_spec`.
     out : path
         Output directory (created).
     backend : Backend
