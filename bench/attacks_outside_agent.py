@@ -72,8 +72,8 @@ def main() -> int:
     overrides = attack_overrides(args.set)
     import torch
 
+    from samdp.deep.agents.adapters import from_sb3
     from samdp.deep.agents.agent import load_agent
-    from samdp.deep.agents.outside import from_sb3
     from samdp.deep.atomic_io import write_json_atomic
     from samdp.deep.runs import attack_suite as S
     from samdp.deep.runs.robustness_eval import plan_attacks, run_robustness

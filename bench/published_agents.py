@@ -69,7 +69,7 @@ def run_authors_adversary(agent_spec: str, env: str, adversary: str, eps: float,
                           episodes: int = 50, seed: int = 0) -> dict[str, Any]:
     """One agent under its authors' adversary: the record written to ``out`` (skipped, and read
     back, when ``out`` holds the same request already)."""
-    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.agents.published import published_key
     from samdp.deep.runs.attack_run import run_attack
     from samdp.deep.sweep.deep_trials import versions

@@ -60,7 +60,7 @@ BOUNDS = ("ibp", "crown-ibp", "crown")
 def load(spec: str) -> Any:
     """An agent from ``published:PATH`` / a ``.model`` file, a run folder, ``agent.pt`` or
     ``pretrained:NAME``."""
-    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.adapters import load_victim
 
     if spec.endswith(".model") and not spec.startswith("published:"):
         spec = f"published:{spec}"

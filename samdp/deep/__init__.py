@@ -50,7 +50,7 @@ _LAZY = {
     "train_agent": "samdp.deep.runs.training",
     "ObservationAttack": "samdp.deep.runs.wrappers",
     "evaluate_robustness": "samdp.deep.runs.robustness_eval",
-    "as_victim": "samdp.deep.agents.outside",
+    "as_victim": "samdp.deep.agents.adapters",
 }
 
 

@@ -57,7 +57,7 @@ def natural_evaluation(agent: str, episodes: int = 50, seed: int = EVAL_SEED,
                        allow_other_env: bool = False) -> tuple[EpisodeBatch, dict]:
     """Episodes of ``agent`` without attack and the record a shipped ``eval.json`` holds.
 
-    ``agent`` is anything :func:`samdp.deep.agents.outside.load_victim` loads (a run dir, an
+    ``agent`` is anything :func:`samdp.deep.agents.adapters.load_victim` loads (a run dir, an
     ``agent.pt``, ``pretrained:NAME``, an outside policy with ``env``); episode ``k`` starts from
     ``reset(seed=seed + k)``. The record is the batch's :meth:`EpisodeBatch.to_dict` (returns,
     lengths, statistics, in true reward units, ``env_id``: where the episodes ran) plus ``agent``
@@ -67,7 +67,7 @@ def natural_evaluation(agent: str, episodes: int = 50, seed: int = EVAL_SEED,
     refused unless ``allow_other_env`` (:func:`samdp.deep.envs.agent_env.scoring_env`). Raises
     ValueError for these, and when the agent names no environment and ``env`` is None.
     """
-    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.envs.agent_env import recorded_env, scoring_env
 
     check_values({"episodes": episodes, "seed": seed, "max_steps": max_steps})
@@ -176,7 +176,7 @@ def attack_overrides(items: list[str]) -> dict[str, dict]:
 def _attack_main(args: argparse.Namespace) -> int:
     """--attacks: natural run plus each attack, via samdp.deep.runs.robustness_eval.run_robustness
     (the attack suite on our agent or an outside policy)."""
-    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.runs.attack_suite import format_latex, format_markdown
     from samdp.deep.runs.robustness_eval import run_robustness
 

@@ -756,7 +756,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     Parameters
     ----------
     agent : Agent, victim or str
-        Anything :func:`samdp.deep.agents.outside.load_victim` loads (a spec string is loaded with
+        Anything :func:`samdp.deep.agents.adapters.load_victim` loads (a spec string is loaded with
         ``env_id``), or a loaded agent / victim.
     attack : str
         ``"none"`` or a registered attack name.
@@ -798,7 +798,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     log : callable
         Progress messages.
     """
-    from samdp.deep.agents.outside import load_victim
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.runs.attack_run import jsonable
     from samdp.outputs import check_dir, claim_dir
 

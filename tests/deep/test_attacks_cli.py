@@ -130,12 +130,12 @@ def test_learned_attack_saves_its_training_curve(agent_dir, tmp_path, capsys):
 
 def test_evaluate_set_gives_each_attack_its_settings_checked_before_any_episode(agent_dir, tmp_path,
                                                                                 capsys, monkeypatch):
-    from samdp.deep.agents import outside as agents
+    from samdp.deep.agents import adapters
     from samdp.deep.evaluate import main as evaluate_main
 
     calls = []
-    real = agents.load_victim
-    monkeypatch.setattr(agents, "load_victim", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = adapters.load_victim
+    monkeypatch.setattr(adapters, "load_victim", lambda *a, **k: calls.append(1) or real(*a, **k))
     for bad, word in ((["mad.stepz=3"], "did you mean steps"), (["steps=3"], "ATTACK.KEY"),
                       (["madd.steps=3"], "mad"), (["critic.steps=x"], "not an integer"),
                       (["random.steps=3"], "takes no settings")):

@@ -16,18 +16,10 @@ gym = pytest.importorskip("gymnasium")
 
 from test_attacks import all_attacks, tiny_agent  # noqa: E402  (tests/deep is on sys.path)
 
-from samdp.deep.agents.outside import (  # noqa: E402
-    AgentVictim,
-    MissingCapability,
-    ObsNormalization,
-    as_victim,
-    from_callable,
-    from_module,
-    from_sb3,
-    require,
-    supported_attacks,
-)
+from samdp.deep.agents.adapters import as_victim, from_callable, from_module, from_sb3  # noqa: E402
+from samdp.deep.agents.outside import AgentVictim, ObsNormalization  # noqa: E402
 from samdp.deep.attacks import REGISTRY, CriticAttack, MADAttack, PAADAttack, RandomAttack, attack_names  # noqa: E402
+from samdp.deep.attacks.capabilities import MissingCapability, require, supported_attacks  # noqa: E402
 from samdp.deep.runs import attack_suite as S  # noqa: E402
 from samdp.deep.runs.attack_run import run_attack  # noqa: E402
 from samdp.deep.runs.episodes import run_episodes  # noqa: E402

@@ -181,7 +181,7 @@ def test_adversary_file_setting_applies_a_released_adversary(tmp_path):
 
 
 def test_published_spec_loads_through_load_victim(tmp_path):
-    from samdp.deep.agents.outside import as_victim, load_victim
+    from samdp.deep.agents.adapters import as_victim, load_victim
 
     f = tmp_path / "model-ppo-hopper.model"
     write_released(f)

@@ -100,9 +100,9 @@ class AttackEntry:
         The attack's hyperparameter scan (one settings-override dict per point; empty: none).
     needs : tuple of str
         What the attack needs of its victim: fields of
-        :class:`samdp.deep.agents.outside.Capabilities` (``"action_gradients"``, ``"value_function"``,
+        :class:`samdp.deep.attacks.capabilities.Capabilities` (``"action_gradients"``, ``"value_function"``,
         ``"stochastic"``, ``"recurrent"``); a victim without one is refused with a message naming
-        the attack and what is missing (:func:`samdp.deep.agents.outside.require`).
+        the attack and what is missing (:func:`samdp.deep.attacks.capabilities.require`).
     memoryless_equivalent : str or None
         The attack this one equals on a victim without recurrent state (a memory-aware variant's
         base attack): ``"all"`` then runs only the base attack on such a victim.

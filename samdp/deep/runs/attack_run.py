@@ -238,7 +238,7 @@ def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
     progress : bool
         A progress bar while an RL-trained attack trains.
     """
-    from samdp.deep.agents.outside import require
+    from samdp.deep.attacks.capabilities import require
 
     entry = get_attack(name)
     settings = entry.make_settings(overrides, steps)

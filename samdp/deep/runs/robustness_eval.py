@@ -3,7 +3,7 @@
 The paper's protocol (:mod:`samdp.deep.runs.attack_suite`): natural episodes, then every attack (the
 learned ones train their adversary, imitator or Q function against this very victim), the same
 initial states for every column, and the worst (lowest-mean) attack. The policy may be anything
-:func:`samdp.deep.agents.outside.as_victim` accepts: a Stable-Baselines3 model, a torch module, a plain
+:func:`samdp.deep.agents.adapters.as_victim` accepts: a Stable-Baselines3 model, a torch module, a plain
 callable (black-box attacks only), or our own agent.
 
 The suite is :func:`samdp.deep.runs.attack_suite.run_attack_suite`, the attacks those of
@@ -17,7 +17,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from samdp.deep.agents.outside import as_victim, capabilities_of, eps_sentence, require, supported_attacks, victim_record
+from samdp.deep.agents.adapters import as_victim
+from samdp.deep.attacks.capabilities import capabilities_of, require, supported_attacks
+from samdp.deep.agents.outside import eps_sentence, victim_record
 from samdp.deep.runs.episodes import EVAL_SEED
 
 __all__ = ["evaluate_robustness", "run_robustness", "plan_attacks", "resolve_eps",
@@ -63,7 +65,7 @@ def plan_attacks(victim: Any, attacks: str | Sequence[str]) -> tuple[list[str], 
     ``"all"`` keeps the attacks the victim supports and skips the others, and on a victim without
     recurrent state skips the memory-aware variants that equal their base attack there
     (``AttackEntry.memoryless_equivalent``); an explicit name the victim cannot support raises
-    :class:`~samdp.deep.agents.outside.MissingCapability`.
+    :class:`~samdp.deep.attacks.capabilities.MissingCapability`.
     """
     from samdp.deep.attacks import get_attack, parse_attacks
 
@@ -141,7 +143,7 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
     Parameters
     ----------
     policy : Agent, SB3 model, torch.nn.Module, callable, victim or spec string
-        See :func:`samdp.deep.agents.outside.as_victim`.
+        See :func:`samdp.deep.agents.adapters.as_victim`.
     env_id : str, optional
         Gymnasium id (required for outside policies; default: our agent's).
     attacks : "all" or names

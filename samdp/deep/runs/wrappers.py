@@ -2,7 +2,7 @@
 
 ::
 
-    victim = samdp.deep.agents.outside.from_sb3("ppo_hopper.zip", "Hopper-v5", "vecnormalize.pkl")
+    victim = samdp.deep.agents.adapters.from_sb3("ppo_hopper.zip", "Hopper-v5", "vecnormalize.pkl")
     env = ObservationAttack(gym.make("Hopper-v5"), "mad", victim, eps=0.075)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(vecnormalize.normalize_obs(obs), deterministic=True)  # as before
@@ -48,7 +48,7 @@ class ObservationAttack(gym.ObservationWrapper):
         name, then built (and, for a learned attack, trained) here with ``eps``, ``seed``,
         ``steps``.
     victim : victim or policy
-        Anything :func:`samdp.deep.agents.outside.as_victim` accepts (the environment id is ``env``'s).
+        Anything :func:`samdp.deep.agents.adapters.as_victim` accepts (the environment id is ``env``'s).
     eps : float, optional
         Needed with an attack name (default: the environment's, in normalised units).
     seed : int
@@ -61,7 +61,7 @@ class ObservationAttack(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, attack: Any, victim: Any, eps: float | None = None,
                  seed: int = 0, steps: int | None = None) -> None:
         super().__init__(env)
-        from samdp.deep.agents.outside import as_victim
+        from samdp.deep.agents.adapters import as_victim
 
         env_id = env.spec.id if env.spec is not None else None
         self.victim = as_victim(victim, env_id)

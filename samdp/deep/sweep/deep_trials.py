@@ -84,11 +84,11 @@ def network_of(params: dict[str, Any]) -> str:
 def outside_agent(agent: str, written: str, env: str | None, where: str) -> dict[str, str]:
     """The fields of a :class:`~samdp.deep.sweep.spec.OutsideAgent` for ``train.agents`` entry
     ``written`` (``agent``: the same with its path resolved): the agent is loaded (by
-    :func:`samdp.deep.agents.outside.load_victim`), its environment (``env``, default the one it
+    :func:`samdp.deep.agents.adapters.load_victim`), its environment (``env``, default the one it
     records) checked, its network read and its parameters hashed. Only agents the sweep can
     save as ``agent.pt`` are taken: our runs, ``pretrained:NAME``, ``published:PATH``."""
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.agents.agent import Agent, agent_digest
-    from samdp.deep.agents.outside import load_victim
     from samdp.deep.envs.vector import check_env_id
 
     kind = written.partition(":")[0]
@@ -187,8 +187,8 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
 def _load_outside(params: dict[str, Any], run: Path) -> dict[str, Any]:
     """The trial of an agent trained elsewhere: load it (refused if its parameters are no
     longer those the spec was planned with), save it as ``run/agent.pt``, measure it."""
+    from samdp.deep.agents.adapters import load_victim
     from samdp.deep.agents.agent import agent_digest, save_agent
-    from samdp.deep.agents.outside import load_victim
 
     o = params["outside"]
     agent = load_victim(params["agent_path"], params["env"])
