@@ -191,7 +191,7 @@ def panel_episodes(env: str, records: dict[str, dict[str, Any]],
     info)``: the shipped agent from ``reset(seed=SEED)``, natural and under each trial's trained
     attack (loaded, not trained: :func:`adversary_dir` has put it on disk)."""
     from samdp.deep.agents.agent import agent_digest, load_agent
-    from samdp.deep.render import load_trained_attack, run_episode
+    from samdp.deep.film.episode import load_trained_attack, run_episode
 
     spec = f"pretrained:{AGENTS[env]}"
     agent = load_agent(spec)
@@ -241,7 +241,7 @@ def write_figure(panels: dict[str, dict[str, Any]], path: Path) -> Path:
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    from samdp.deep.render import filmstrip_rows
+    from samdp.deep.film.media import filmstrip_rows
 
     n = sum(len(ROWS) for _ in panels)
     w_in = TILES * TILE_W / 100
@@ -270,7 +270,7 @@ def write_figure(panels: dict[str, dict[str, Any]], path: Path) -> Path:
 
 
 def _episode_doc(ep: Any, info: dict[str, Any]) -> dict[str, Any]:
-    from samdp.deep.render import episode_record
+    from samdp.deep.film.episode import episode_record
 
     r = episode_record(ep)
     for key in ("rewards", "x", "actions", "perturbation_linf", "perturbation_l2"):
@@ -283,7 +283,7 @@ def remeasure(envs: tuple[str, ...], which: tuple[str, ...] = ("rs", "learned"))
     ``reset(seed=0 + k)``, in lockstep) and record the mean in its ``reproduced.json``
     (``remeasured_mean``), beside the sweep's."""
     from samdp.deep.agents.agent import load_agent
-    from samdp.deep.render import load_trained_attack
+    from samdp.deep.film.episode import load_trained_attack
     from samdp.deep.runs.episodes import run_episodes
 
     records = sweep_records()
@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     args = ap.parse_args(argv)
     from samdp.cli import report_errors
-    from samdp.deep.render import RenderUnavailable
+    from samdp.deep.film.frames import RenderUnavailable
 
     return report_errors(ap.prog, lambda: _main(args), also=(RenderUnavailable,))
 
@@ -352,17 +352,9 @@ def _main(args: argparse.Namespace) -> int:
         remeasure(envs, tuple(args.which or ("rs", "learned")))
         return 0
     from samdp.deep.engine.threads import set_threads
-    from samdp.deep.render import (
-        FrameRenderer,
-        annotate,
-        check_gl,
-        draw_frames,
-        filmstrip_steps,
-        side_by_side,
-        video_steps,
-        write_trajectory_plot,
-        write_video,
-    )
+    from samdp.deep.film.episode import video_steps
+    from samdp.deep.film.frames import FrameRenderer, annotate, check_gl, draw_frames, side_by_side
+    from samdp.deep.film.media import filmstrip_steps, write_trajectory_plot, write_video
     from samdp.outputs import staged_files
 
     fig_path, json_path, files = outputs(envs, not args.no_video)

@@ -59,7 +59,7 @@ def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: d
                log: Callable[[str], None] = print) -> tuple[Any, dict]:
     """``(attack object, record)``: the sweep trial's adversary, or Robust Sarsa trained here."""
     from samdp.deep.attacks import default_eps
-    from samdp.deep.render import load_trained_attack
+    from samdp.deep.film.episode import load_trained_attack
     from samdp.deep.runs.attack_run import build_attack
 
     if trial is None:
@@ -89,16 +89,9 @@ def make_gif(env_id: str, records: dict, path: Path,
              log: Callable[[str], None] = print) -> dict:
     """Write ``env_id``'s GIF to ``path`` and return its record."""
     from samdp.deep.agents.agent import load_agent
-    from samdp.deep.render import (
-        FrameRenderer,
-        annotate,
-        draw_frames,
-        render_fps,
-        run_episode,
-        side_by_side,
-        video_steps,
-        write_video,
-    )
+    from samdp.deep.film.episode import render_fps, run_episode, video_steps
+    from samdp.deep.film.frames import FrameRenderer, annotate, draw_frames, side_by_side
+    from samdp.deep.film.media import write_video
 
     attack, steps, every, agents = PAIRS[env_id]
     t0 = time.perf_counter()
@@ -130,14 +123,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--overwrite", action="store_true", help=figure2.OVERWRITE_HELP)
     args = ap.parse_args(argv)
     from samdp.cli import report_errors
-    from samdp.deep.render import RenderUnavailable
+    from samdp.deep.film.frames import RenderUnavailable
 
     return report_errors(ap.prog, lambda: _main(args), also=(RenderUnavailable,))
 
 
 def _main(args: argparse.Namespace) -> int:
     from samdp.deep.engine.threads import set_threads
-    from samdp.deep.render import check_gl
+    from samdp.deep.film.frames import check_gl
     from samdp.outputs import staged_files
 
     envs = args.env or list(PAIRS)

@@ -20,6 +20,10 @@ pytest.importorskip("imageio_ffmpeg")
 pytest.importorskip("mujoco")
 
 from samdp.deep import render as R  # noqa: E402
+from samdp.deep.film import episode as E  # noqa: E402
+from samdp.deep.film import frames as F  # noqa: E402
+from samdp.deep.film import media as M  # noqa: E402
+from samdp.deep.runs import rendering as RR  # noqa: E402
 
 AGENT = "pretrained:hopper-ppo"
 STEPS = 20
@@ -31,8 +35,8 @@ SEED = 10_000
 def gl():
     """Skip unless an offscreen OpenGL context can be made."""
     try:
-        R.FrameRenderer("Hopper-v5", 32, 24).close()
-    except R.RenderUnavailable as e:
+        F.FrameRenderer("Hopper-v5", 32, 24).close()
+    except F.RenderUnavailable as e:
         pytest.skip(f"no OpenGL backend: {e}")
 
 
@@ -40,7 +44,7 @@ def gl():
 def plain(gl, tmp_path_factory):
     """Natural and ``--attack none`` episodes, two videos each (the library call)."""
     out = tmp_path_factory.mktemp("plain")
-    return R.render(AGENT, "none", out, seed=SEED, max_steps=STEPS, width=W, height=H,
+    return RR.render(AGENT, "none", out, seed=SEED, max_steps=STEPS, width=W, height=H,
                     fast=True)
 
 
@@ -65,9 +69,9 @@ def test_files_written(plain):
 
 
 def test_video_frame_count_and_size(plain):
-    every = R.default_every("Hopper-v5")
+    every = E.default_every("Hopper-v5")
     assert every == 5  # Hopper renders at 125 fps: every 5th step, 25 frames a second
-    n = len(R.video_steps(plain.natural.length, every))
+    n = len(E.video_steps(plain.natural.length, every))
     assert plain.natural.length == STEPS and n == STEPS // every + 1
     for name in ("natural.mp4", "attacked.mp4", "natural.gif"):
         frames = iio.imread(plain.files[name], index=None)
@@ -116,7 +120,7 @@ def test_json_returns_equal_evaluate(plain):
 
 
 def test_side_by_side_video(side):
-    n = len(R.video_steps(STEPS, 2))
+    n = len(E.video_steps(STEPS, 2))
     frames = iio.imread(side / "side_by_side.mp4", index=None)
     assert frames.shape[:3] == (n, H, 2 * W + 4)
     gif = iio.imread(side / "side_by_side.gif", index=None)
@@ -149,12 +153,12 @@ def test_existing_outputs_refused_then_set_aside(side, tmp_path):
 
     before = sorted(p.name for p in side.iterdir())
     with pytest.raises(OutputExistsError, match="--overwrite"):
-        R.render(AGENT, "none", side, max_steps=STEPS, side=True)
+        RR.render(AGENT, "none", side, max_steps=STEPS, side=True)
     assert sorted(p.name for p in side.iterdir()) == before
     out = tmp_path / "again"
     out.mkdir()
     (out / "mine.txt").write_text("keep me\n")
-    R.render(AGENT, "none", out, max_steps=3, width=W, height=H, fast=True, overwrite=True,
+    RR.render(AGENT, "none", out, max_steps=3, width=W, height=H, fast=True, overwrite=True,
              gif=False)
     (aside,) = tmp_path.glob("again.replaced-*")
     assert (aside / "mine.txt").read_text() == "keep me\n"
@@ -190,8 +194,8 @@ def test_render_failure_is_render_unavailable(monkeypatch):
 
     make = gym.make
     monkeypatch.setattr(gym, "make", lambda *a, **k: Broken(make(a[0])))
-    with pytest.raises(R.RenderUnavailable, match="libEGL.so.1") as e:
-        R.FrameRenderer("Hopper-v5", 38, 26)  # a size no other test makes (scenes are cached)
+    with pytest.raises(F.RenderUnavailable, match="libEGL.so.1") as e:
+        F.FrameRenderer("Hopper-v5", 38, 26)  # a size no other test makes (scenes are cached)
     assert "MUJOCO_GL=egl" in str(e.value) and "libegl1" in str(e.value)
 
 
@@ -200,11 +204,11 @@ def test_trained_attack_takes_adversary_only_when_trained():
 
     agent = load_agent(AGENT)
     with pytest.raises(ValueError, match="trains nothing"):
-        R.make_attack("random", agent, adversary="x.pt")
+        E.make_attack("random", agent, adversary="x.pt")
     with pytest.raises(ValueError, match="no adversary"):
-        R.make_attack("none", agent, adversary="x.pt")
+        E.make_attack("none", agent, adversary="x.pt")
     with pytest.raises(FileNotFoundError, match="no adversary at"):
-        R.make_attack("paad", agent, adversary="/nonexistent/director.pt")
+        E.make_attack("paad", agent, adversary="/nonexistent/director.pt")
 
 
 def test_renderers_of_several_envs_after_simulating(gl):
@@ -214,20 +218,20 @@ def test_renderers_of_several_envs_after_simulating(gl):
 
     for env_id, name in (("Hopper-v5", "hopper-ppo"), ("Walker2d-v5", "walker2d-ppo"),
                          ("Hopper-v5", "hopper-ppo")):
-        ep = R.run_episode(load_agent(f"pretrained:{name}"), None, SEED, max_steps=3)
-        with R.FrameRenderer(env_id, 64, 48, fast=True) as r:
-            frames = R.draw_frames(ep, r, [0, 3])
+        ep = E.run_episode(load_agent(f"pretrained:{name}"), None, SEED, max_steps=3)
+        with F.FrameRenderer(env_id, 64, 48, fast=True) as r:
+            frames = F.draw_frames(ep, r, [0, 3])
         assert frames.shape == (2, 48, 64, 3) and frames.mean() > 30, env_id
     with pytest.raises(RuntimeError, match="closed"):
         r.draw(ep.qpos[0], ep.qvel[0])
 
 
 def test_video_steps():
-    assert R.video_steps(20, 5).tolist() == [0, 5, 10, 15, 20]
-    assert R.video_steps(7, 5).tolist() == [0, 5, 7]
-    assert R.filmstrip_steps(1000, 6).tolist() == [0, 200, 400, 600, 800, 1000]
+    assert E.video_steps(20, 5).tolist() == [0, 5, 10, 15, 20]
+    assert E.video_steps(7, 5).tolist() == [0, 5, 7]
+    assert M.filmstrip_steps(1000, 6).tolist() == [0, 200, 400, 600, 800, 1000]
     with pytest.raises(ValueError):
-        R.video_steps(5, 0)
+        E.video_steps(5, 0)
 
 
 def test_figure2_draws_the_sweeps_strongest_trials():
@@ -258,6 +262,6 @@ def test_missing_encoder_names_the_extra_before_any_work(monkeypatch, tmp_path):
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "imageio_ffmpeg" else find(name, *a))
     with pytest.raises(ImportError, match=r"samdp\[render\]"):
-        R.render(AGENT, "none", tmp_path / "o", max_steps=3)
+        RR.render(AGENT, "none", tmp_path / "o", max_steps=3)
     assert not (tmp_path / "o").exists()
-    R.check_encoders(mp4=False, gif=True)  # a GIF needs imageio only
+    M.check_encoders(mp4=False, gif=True)  # a GIF needs imageio only
