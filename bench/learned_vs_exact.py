@@ -54,11 +54,11 @@ import numpy as np
 
 from samdp import policy_iteration
 from samdp.deep.atomic_io import read_json_checked, write_json_atomic
-from samdp.deep.tabular.samdp_env import learned_vs_exact
+from samdp.deep.tabular.learned_vs_exact import learned_vs_exact
 from samdp.random_models import random_samdp
 
 N_RANDOM = 20
-#: What a saved row keeps of :func:`samdp.deep.tabular.samdp_env.learned_vs_exact`'s result.
+#: What a saved row keeps of :func:`samdp.deep.tabular.learned_vs_exact.learned_vs_exact`'s result.
 ROW_KEYS = ("attack", "natural_value", "exact_adversary_value", "learned_adversary_value",
             "damage_ratio", "steps", "seconds")
 ATLA_PROBLEMS = 6

@@ -126,3 +126,35 @@ def test_no_module_level_import_circle():
     import networkx as nx
 
     assert list(nx.simple_cycles(module_import_graph())) == []
+
+
+def test_no_two_modules_share_a_file_name():
+    """A file name names one module of the package (``__init__``/``__main__`` aside), so a reader
+    who meets ``bounds.py`` or ``atla.py`` knows which one is meant."""
+    seen: dict[str, list[str]] = {}
+    for p in library_files():
+        if p.name not in ("__init__.py", "__main__.py"):
+            seen.setdefault(p.name, []).append(str(p.relative_to(ROOT)))
+    assert {n: ps for n, ps in seen.items() if len(ps) > 1} == {}
+
+
+#: the line count above which a module of the deep half is split by concept (ARCHITECTURE.md)
+DEEP_MODULE_LINES = 600
+
+
+@pytest.mark.parametrize("path", [p for p in library_files() if any(d in p.parents for d in DEEP)],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_deep_module_outgrows_one_concept(path):
+    n = len(path.read_text().splitlines())
+    assert n <= DEEP_MODULE_LINES, f"{n} lines: split it by concept into its subpackage"
+
+
+def test_the_deep_half_is_in_subpackages():
+    """``samdp/deep/`` itself holds the commands and what they share, nothing else: every other
+    module lives in the subpackage named for what it holds (ARCHITECTURE.md's table)."""
+    top = sorted(p.stem for p in (LIBRARY / "deep").glob("*.py"))
+    assert top == ["__init__", "atomic_io", "attack", "cli_args", "evaluate", "render",
+                   "settings_doc", "train"]
+    subs = sorted(p.parent.name for p in (LIBRARY / "deep").glob("*/__init__.py"))
+    assert subs == ["agents", "attacks", "engine", "envs", "film", "methods", "runs", "sweep",
+                    "tabular"]

@@ -8,16 +8,14 @@ from bridge_rollouts import assert_follows_table
 
 from samdp import SAMDP, TabularMDP, policy_iteration
 from samdp.deep.attacks.optimal import AdversarySettings, train_adversary
-from samdp.deep.tabular.samdp_env import (
-    SAMDPEnv,
-    ball_radius,
+from samdp.deep.tabular.learned_vs_exact import (
     damage_ratio,
     learned_vs_exact,
     read_off_optimal,
     read_off_paad,
-    tabular_victim,
     train_director,
 )
+from samdp.deep.tabular.samdp_env import SAMDPEnv, ball_radius, tabular_victim
 from samdp.random_models import random_policy, random_samdp
 
 TINY = AdversarySettings(steps=256, num_steps=128, num_minibatches=4)

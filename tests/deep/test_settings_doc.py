@@ -6,7 +6,7 @@ import pytest
 
 from samdp.deep import attack as attack_cli
 from samdp.deep import train as train_cli
-from samdp.deep.attacks.registry import attack_names, get_attack
+from samdp.deep.attacks.attack_registry import attack_names, get_attack
 from samdp.deep.methods import get_method, method_names
 from samdp.deep.settings_doc import describe_settings, field_docs, format_settings
 

@@ -3,7 +3,7 @@
 Every attack perturbs the agent's NORMALISED observation inside the l_inf ball of radius ``eps``
 (normalised units; per-environment defaults :data:`DEFAULT_EPS`) through the one projection
 :func:`project_linf`. Each attack module registers itself in :data:`REGISTRY`
-(:mod:`.registry`); ``attack_names()`` lists them, and each entry says how the attack is built,
+(:mod:`.attack_registry`); ``attack_names()`` lists them, and each entry says how the attack is built,
 trained, budgeted, scanned and labelled in tables. Importing this package registers the shipped
 attacks: ``random`` (:mod:`.random_noise`), ``critic``, ``mad``, ``rs`` (:mod:`.robust_sarsa`),
 ``snooping``, ``optimal`` and ``paad`` (:mod:`.optimal`, :mod:`.paad`), and their white-box
@@ -15,6 +15,16 @@ every attack on one agent: :mod:`samdp.deep.runs.attack_suite`.
 """
 
 from samdp.deep.attacks.adversary_env import AdversaryEnv, adversary_env_fn
+from samdp.deep.attacks.attack_registry import (
+    REGISTRY,
+    TRAINING,
+    AttackEntry,
+    BuildContext,
+    attack_names,
+    get_attack,
+    parse_attacks,
+    register_attack,
+)
 from samdp.deep.attacks.critic import CriticAttack, CriticSettings
 from samdp.deep.attacks.mad import MADAttack, MADSettings
 from samdp.deep.attacks.optimal import (
@@ -28,16 +38,6 @@ from samdp.deep.attacks.paad import PAADAttack, paad_actor
 from samdp.deep.attacks.projection import project_linf
 from samdp.deep.attacks.protocol import DEFAULT_EPS, Attack, BaseAttack, default_eps
 from samdp.deep.attacks.random_noise import RandomAttack
-from samdp.deep.attacks.registry import (
-    REGISTRY,
-    TRAINING,
-    AttackEntry,
-    BuildContext,
-    attack_names,
-    get_attack,
-    parse_attacks,
-    register_attack,
-)
 from samdp.deep.attacks.robust_sarsa import (
     RS_GRID,
     RSAttack,

@@ -66,7 +66,7 @@ def describe_victim(victim: Any) -> str:
 
 def supported_attacks(victim: Any) -> list[str]:
     """Names of the registered attacks (registry order) whose needs ``victim`` meets."""
-    from samdp.deep.attacks.registry import attack_names, get_attack
+    from samdp.deep.attacks.attack_registry import attack_names, get_attack
 
     caps = capabilities_of(victim)
     return [n for n in attack_names() if all(getattr(caps, c) for c in get_attack(n).needs)]
@@ -76,7 +76,7 @@ def require(victim: Any, attack_name: str) -> None:
     """Raise :class:`MissingCapability` (a ``ValueError``) if ``victim`` lacks what attack
     ``attack_name`` needs (its registry entry's ``needs``); the message names the attack, what is
     missing, and the attacks the victim does support."""
-    from samdp.deep.attacks.registry import get_attack
+    from samdp.deep.attacks.attack_registry import get_attack
 
     caps = capabilities_of(victim)
     missing = [c for c in get_attack(attack_name).needs if not getattr(caps, c)]

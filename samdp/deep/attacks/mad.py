@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.capabilities import require
 from samdp.deep.attacks.pgd import IterativeAttack, pgd_linf, pgd_linf_np, randn
-from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.victims import AgentTarget
 
 __all__ = ["MADSettings", "MADAttack", "mad_objective"]

@@ -51,10 +51,10 @@ from typing import Any
 import numpy as np
 
 from samdp.deep.attacks.adversary_env import adversary_env_fn, env_label
+from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.capabilities import require
 from samdp.deep.attacks.projection import project_linf
 from samdp.deep.attacks.protocol import BaseAttack
-from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.victims import memory_view, numpy_victim, observes_memory
 
 __all__ = ["AdversarySettings", "MemoryAdversarySettings", "MemoryPAADSettings",

@@ -63,11 +63,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from samdp.deep.attacks.attack_registry import AttackEntry, register_attack
 from samdp.deep.attacks.capabilities import require
 from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
 from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np, uniform
 from samdp.deep.attacks.protocol import BaseAttack
-from samdp.deep.attacks.registry import AttackEntry, register_attack
 from samdp.deep.attacks.victims import AgentTarget, memory_input, observes_memory
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",

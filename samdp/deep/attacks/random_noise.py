@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.protocol import BaseAttack
-from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 
 __all__ = ["RandomAttack"]
 

@@ -18,8 +18,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.mad import MADAttack, MADSettings
-from samdp.deep.attacks.registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.victims import StatefulTarget
 from samdp.deep.engine.networks import LSTMPolicyNet, MLPPolicyNet
 from samdp.deep.runs.episodes import EVAL_SEED

@@ -27,13 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from samdp.deep.tabular.samdp_env import SAMDPEnv, damage_ratio, env_factory
+from samdp.deep.tabular.learned_vs_exact import damage_ratio
+from samdp.deep.tabular.samdp_env import SAMDPEnv, env_factory
 from samdp.pomdp.fsc import FiniteStateController
 from samdp.robust.controllers import controller_tables
 from samdp.samdp import SAMDP
 
-__all__ = ["FSCVictim", "FSCMemory", "node_aware_value", "read_off_node_aware",
-           "learned_vs_exact_fsc", "FSC_ATTACKS"]
+__all__ = ["FSCVictim", "FSCMemory", "node_aware_value", "read_off_node_aware", "learned_vs_exact_fsc",
+           "FSC_ATTACKS"]
 
 FSC_ATTACKS = ("optimal-memory", "optimal")
 

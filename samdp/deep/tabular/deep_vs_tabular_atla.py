@@ -9,7 +9,7 @@ the highest); the adversary perturbs the observation in the l_inf ball and the e
 phases, so the agent is trained against exactly the SA-MDP's threat model. The agent's
 observation normaliser is frozen at the identity (the features lie in ``[0, 1]`` already), so
 the ball is the env's own, in feature units, as for the learned attacks of
-:func:`samdp.deep.tabular.samdp_env.learned_vs_exact`.
+:func:`samdp.deep.tabular.learned_vs_exact.learned_vs_exact`.
 
 The trained agent is read off as a memoryless tabular policy, its greedy action at each state's
 features (:func:`greedy_policy`), and judged exactly: its worst case is Lemma 1's optimal
@@ -30,20 +30,22 @@ from typing import Any
 
 import numpy as np
 
-from samdp.deep.tabular.samdp_env import LEARNER_GAMMA, SAMDPEnv, env_factory, read_off_optimal
+from samdp.deep.tabular.learned_vs_exact import read_off_optimal
+from samdp.deep.tabular.samdp_env import LEARNER_GAMMA, SAMDPEnv, env_factory
 from samdp.dynamic_programming import evaluate_policy, policy_iteration
 from samdp.policy import as_policy_matrix
 from samdp.samdp import SAMDP
 
-__all__ = ["bridge_atla_config", "greedy_policy", "best_memoryless_worst_case",
-           "deep_atla_vs_tabular", "BRIDGE_ATLA_DEFAULTS"]
+__all__ = ["bridge_atla_config", "greedy_policy", "best_memoryless_worst_case", "deep_atla_vs_tabular",
+           "BRIDGE_ATLA_DEFAULTS"]
 
 BRIDGE_ATLA_DEFAULTS: dict[str, Any] = {
     "num_steps": 2048, "num_minibatches": 32, "policy_lr": 3e-4, "value_lr": 2.5e-4,
     "adv_policy_lr": 3e-3, "adv_value_lr": 2.5e-3}
 """ATLA settings of :func:`deep_atla_vs_tabular`: the project's PPO defaults for the agent and,
-for the adversary, the rates of the learned attack of :func:`samdp.deep.tabular.samdp_env.learned_vs_exact`
-(10x the agent's, :data:`samdp.deep.attacks.optimal.PLAIN_VICTIM_LR_FACTOR`)."""
+for the adversary, the rates of the learned attack of
+:func:`samdp.deep.tabular.learned_vs_exact.learned_vs_exact` (10x the agent's,
+:data:`samdp.deep.attacks.optimal.PLAIN_VICTIM_LR_FACTOR`)."""
 
 
 def bridge_atla_config(env: SAMDPEnv, steps: int, seed: int = 0,

@@ -62,9 +62,7 @@ Victims are objects with ``reset()`` and ``act(s_hat, rng) -> action`` (:class:`
 :class:`PolicyVictim` wraps an ``(S,)`` or ``(S, A)`` policy. A finite-state controller victim
 implements the same two methods (its node advances on each shown state).
 
-:func:`learned_vs_exact` trains a learned attack against a tabular policy, reads the trained
-adversary's greedy choice per state off as a tabular adversary, and evaluates it exactly
-(:meth:`samdp.SAMDP.evaluate`) beside Lemma 1's optimum (:meth:`samdp.SAMDP.optimal_adversary`).
+Learned attacks judged by the exact optimum on this env: :mod:`samdp.deep.tabular.learned_vs_exact`.
 Two companions build on this env: :mod:`samdp.deep.tabular.deep_vs_tabular_atla` (deep ATLA trained on it,
 against tabular ATLA) and :mod:`samdp.deep.tabular.controller_victims` (a finite-state
 controller as the victim
@@ -73,34 +71,27 @@ of the learned memory-aware attack, against :func:`samdp.robust.fsc_worst_case`)
 
 from __future__ import annotations
 
-import time
-from dataclasses import replace
 from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
-from samdp.dynamic_programming import evaluate_policy
 from samdp.policy import as_policy_matrix
 from samdp.samdp import SAMDP
 
-__all__ = ["SAMDPEnv", "TabularVictim", "PolicyVictim", "random_features", "ball_radius",
-           "tabular_victim", "tabular_paad_actor", "read_off_optimal", "read_off_paad",
-           "train_director", "learned_vs_exact", "damage_ratio", "ATTACKS", "EPS_MARGIN",
-           "PERTURBERS", "LEARNER_GAMMA", "env_factory"]
+__all__ = ["PERTURBERS", "EPS_MARGIN", "LEARNER_GAMMA", "random_features", "ball_radius", "TabularVictim",
+           "PolicyVictim", "tabular_paad_actor", "SAMDPEnv", "env_factory", "tabular_victim"]
 
-ATTACKS = ("optimal", "paad")
+
 PERTURBERS = ("observation", "direction")
+
+
 EPS_MARGIN = 0.05
-"""Default radius: the largest l_inf distance from a state to a member of B(s), times 1.05 (so
-every member sits strictly inside the ball, whatever float32 rounding does at its faces)."""
+
+
 LEARNER_GAMMA = 0.99
-"""The discount of the project's PPO (:class:`samdp.deep.engine.config.PPOConfig`)."""
-
-_TOL = 1e-9
 
 
-# ---------------------------------------------------------------------------------- features
 def random_features(n_states: int, dim: int = 4, seed: int = 0) -> np.ndarray:
     """The default embedding: ``phi(s) ~ U[0, 1]^dim`` i.i.d., seeded; ``(S, dim)`` float32."""
     if n_states < 1 or dim < 1:
@@ -143,7 +134,6 @@ def _check_features(samdp: SAMDP, features: np.ndarray, eps: float) -> None:
                              f"the snap could not tell them apart")
 
 
-# ------------------------------------------------------------------------------------ victims
 class TabularVictim(Protocol):
     """A victim acting on shown state ids: ``reset()`` at an episode start, then ``act(s_hat,
     rng) -> action`` once per step (a memoryful victim updates its memory there)."""
@@ -196,7 +186,6 @@ def tabular_paad_actor(pi: np.ndarray, members: np.ndarray, s: int, d: np.ndarra
     return int(members[int(np.argmax(score))])
 
 
-# ---------------------------------------------------------------------------------------- env
 class SAMDPEnv(gym.Env):
     """An SA-MDP as a Gymnasium environment with continuous observations (module docstring).
 
@@ -410,7 +399,6 @@ def env_factory(samdp: SAMDP, label: str = "SamdpBridge", **env_kwargs: Any) -> 
     return make
 
 
-# ------------------------------------------------------------------------- the victim glue
 def tabular_victim(samdp: SAMDP, policy: Any, hidden: tuple[int, ...] = (64, 64),
                    **env_kwargs: Any) -> tuple[Any, Any]:
     """A tabular policy as a victim of :func:`samdp.deep.attacks.optimal.train_adversary`.
@@ -452,143 +440,3 @@ def tabular_victim(samdp: SAMDP, policy: Any, hidden: tuple[int, ...] = (64, 64)
     agent = Agent(pol, val, ObsNormalizer(D, eps=0.0), env.action_space.low,
                   env.action_space.high, arch, {"bridge_eps": env.eps})
     return env_fn, agent
-
-
-# ---------------------------------------------------------------------- reading adversaries off
-def read_off_optimal(env: SAMDPEnv, adversary: Any) -> np.ndarray:
-    """The tabular adversary ``(S,)`` of a trained state-space adversary: at each state, its mean
-    perturbation (applied as :class:`~samdp.deep.attacks.optimal.OptimalAttack` does) snapped."""
-    from samdp.deep.attacks.optimal import OptimalAttack
-
-    S, D = env.features.shape
-    att = OptimalAttack(_Dims(D), adversary, env.eps)
-    att.reset(batch=S)
-    x = att.perturb(env.features.astype(np.float32))
-    return np.array([env.snap(s, x[s]) for s in range(S)], dtype=np.int64)
-
-
-def read_off_paad(env: SAMDPEnv, director: Any) -> np.ndarray:
-    """The tabular adversary ``(S,)`` of a trained PA-AD director on ``env`` (a
-    ``perturber="direction"`` env): its mean direction per state through the actor."""
-    d, _ = director.act(env.features.astype(np.float32), None, deterministic=True)
-    return np.array([env.shown_state(s, d[s]) for s in range(env.samdp.n_states)], dtype=np.int64)
-
-
-class _Dims:
-    """Only the observation dimension of a victim (what OptimalAttack needs)."""
-
-    def __init__(self, obs_dim: int) -> None:
-        self.obs_dim = obs_dim
-
-
-# -------------------------------------------------------------------------------- training
-def train_director(env_fn: Any, settings: Any, lrs: tuple[float, float], seed: int = 0,
-                   hidden: tuple[int, ...] = (64, 64)) -> Any:
-    """PA-AD's director on a ``perturber="direction"`` :class:`SAMDPEnv`, with the project's PPO
-    and the learned adversary's settings (the same fields ``train_adversary`` maps onto
-    :class:`~samdp.deep.engine.config.PPOConfig`); returns the final director (an Agent)."""
-    from samdp.deep.attacks.optimal import adversary_ppo_config
-    from samdp.deep.engine.ppo import PPOTrainer
-
-    cfg = adversary_ppo_config(settings, env_id="SamdpBridgeDirector", lstm=False, seed=seed,
-                               lrs=lrs, hidden=hidden)
-    trainer = PPOTrainer(cfg, env_fn=env_fn)
-    try:
-        while not trainer.done:
-            trainer.iterate()
-        return trainer.agent()
-    finally:
-        trainer.close()
-
-
-def damage_ratio(natural: float, exact: float, learned: float) -> float:
-    """``(natural - learned) / (natural - exact)``: 1 = the learned attack is optimal, 0 = no harm.
-
-    Where no adversary can harm (``natural == exact`` within 1e-9 relative): 1.0 if the learned
-    adversary's value equals the optimum there too, else ``-inf`` (it helped the agent). Where
-    even the optimal adversary helps (``natural < exact``: possible when s is not in B(s), so
-    "no attack" is not an adversary's choice) the ratio is undefined: ``nan`` (compare
-    ``learned - exact`` instead).
-    """
-    tol = _TOL * max(1.0, abs(natural))
-    if natural - exact < -tol:
-        return float("nan")
-    if natural - exact <= tol:
-        return 1.0 if learned - exact <= tol else float("-inf")
-    return float((natural - learned) / (natural - exact))
-
-
-def learned_vs_exact(samdp: SAMDP, policy: np.ndarray, attack: str = "optimal",
-                     steps: int = 200_000, seed: int = 0, *, settings: Any = None,
-                     features: np.ndarray | None = None, eps: float | None = None,
-                     initial_belief: np.ndarray | None = None, feature_dim: int = 4,
-                     feature_seed: int = 0) -> dict[str, Any]:
-    """Train a learned attack against a tabular ``policy`` and compare it with the exact optimum.
-
-    Parameters
-    ----------
-    samdp : SAMDP
-    policy : ndarray (S,) int or (S, A) row-stochastic
-        The victim.
-    attack : {"optimal", "paad"}
-        "optimal": :func:`samdp.deep.attacks.optimal.train_adversary` (``mode="state"``) on the
-        :func:`tabular_victim` glue; "paad": a director (:func:`train_director`) with the exact
-        tabular actor (:func:`tabular_paad_actor`).
-    steps : int
-        Adversary environment steps (overrides ``settings.steps``).
-    seed : int
-        Training seed.
-    settings : AdversarySettings, optional
-        The learned adversary's settings (default: the paper's,
-        :class:`~samdp.deep.attacks.optimal.AdversarySettings` with its defaults); snapshot
-        selection (``select_every``) is not used: the final adversary is read off.
-    features, eps, initial_belief, feature_dim, feature_seed
-        Of the :class:`SAMDPEnv` (module docstring).
-
-    Returns
-    -------
-    dict
-        ``natural_value``, ``exact_adversary_value`` (Lemma 1), ``learned_adversary_value`` (the
-        read-off tabular adversary evaluated exactly), all ``initial_belief @ V``;
-        ``damage_ratio`` (:func:`damage_ratio`); ``optimality_gap`` = learned - exact (>= 0);
-        ``learned_adversary`` and ``exact_adversary`` ``(S,)``; ``attack``, ``steps`` (adversary
-        steps trained), ``eps``, ``seconds``, ``adversary`` (the trained Agent).
-    """
-    from samdp.deep.attacks.optimal import AdversarySettings, adversary_lrs, train_adversary
-
-    if attack not in ATTACKS:
-        raise ValueError(f"attack must be one of {ATTACKS}, got {attack!r}")
-    s = replace(settings or AdversarySettings(), steps=int(steps), select_every=0)
-    env_kw = dict(features=features, eps=eps, initial_belief=initial_belief,
-                  feature_dim=feature_dim, feature_seed=feature_seed)
-    env_fn, victim = tabular_victim(samdp, policy, **env_kw)
-    t0 = time.perf_counter()
-    if attack == "optimal":
-        env = env_fn()
-        res = train_adversary(victim, env.eps, s, mode="state", env_id=env_fn, seed=seed)
-        adversary = res.adversary
-        nu = read_off_optimal(env, adversary)
-    else:
-        env = SAMDPEnv(samdp, victim=policy, perturber="direction", **env_kw)
-        adversary = train_director(env_factory(samdp, "SamdpBridgeDirector", victim=policy,
-                                               perturber="direction",
-                                               **{**env_kw, "features": env.features,
-                                                  "eps": env.eps}),
-                                   s, adversary_lrs(victim, s), seed=seed,
-                                   hidden=tuple(victim.arch["hidden"]))
-        nu = read_off_paad(env, adversary)
-    seconds = time.perf_counter() - t0
-    b0 = env.initial_belief
-    exact = samdp.optimal_adversary(policy)
-    # without attack the agent sees the true state (s need not be in B(s))
-    natural = float(b0 @ evaluate_policy(samdp.mdp, as_policy_matrix(policy, samdp.n_states,
-                                                                     samdp.n_actions)))
-    exact_v = float(b0 @ exact.agent_values)
-    learned_v = float(b0 @ samdp.evaluate(policy, nu))
-    return {"attack": attack, "natural_value": natural, "exact_adversary_value": exact_v,
-            "learned_adversary_value": learned_v,
-            "damage_ratio": damage_ratio(natural, exact_v, learned_v),
-            "optimality_gap": learned_v - exact_v,
-            "learned_adversary": nu, "exact_adversary": exact.adversary, "steps": int(s.steps),
-            "eps": env.eps, "seconds": seconds, "adversary": adversary}
-
