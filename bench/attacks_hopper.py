@@ -32,9 +32,9 @@ import torch
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks import get_attack, parse_attacks
 from samdp.deep.evaluate import attack_overrides
-from samdp.deep.runs.attack_run import AttackResult, evaluate_attack, run_attack
-from samdp.deep.runs.attack_suite import SuiteResult, format_latex, format_markdown
-from samdp.deep.runs.episodes import EVAL_SEED, raw_env_steps_per_s
+from samdp.deep.workflows.attack_run import AttackResult, evaluate_attack, run_attack
+from samdp.deep.workflows.attack_suite import SuiteResult, format_latex, format_markdown
+from samdp.deep.workflows.episodes import EVAL_SEED, raw_env_steps_per_s
 
 
 def resolve_agent(spec: str) -> str:

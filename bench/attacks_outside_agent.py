@@ -75,8 +75,8 @@ def main() -> int:
     from samdp.deep.agents.adapters import from_sb3
     from samdp.deep.agents.agent import load_agent
     from samdp.deep.atomic_io import write_json_atomic
-    from samdp.deep.runs import attack_suite as S
-    from samdp.deep.runs.robustness_eval import plan_attacks, run_robustness
+    from samdp.deep.workflows import attack_suite as S
+    from samdp.deep.workflows.robustness_eval import plan_attacks, run_robustness
 
     torch.set_num_threads(max(1, args.threads))
     out = Path(args.out)

@@ -71,8 +71,8 @@ def run_authors_adversary(agent_spec: str, env: str, adversary: str, eps: float,
     back, when ``out`` holds the same request already)."""
     from samdp.deep.agents.adapters import load_victim
     from samdp.deep.agents.published import published_key
-    from samdp.deep.runs.attack_run import run_attack
     from samdp.deep.sweep.deep_trials import versions
+    from samdp.deep.workflows.attack_run import run_attack
 
     request = {"agent": published_key(agent_spec.partition(":")[2]),
                "adversary": published_key(adversary), "env": env, "eps": eps,

@@ -18,8 +18,8 @@ import torch
 
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks import get_attack
-from samdp.deep.runs.attack_run import evaluate_attack, run_attack
 from samdp.deep.sweep.selection import AgentScore, select_median
+from samdp.deep.workflows.attack_run import evaluate_attack, run_attack
 
 CHEAP = ("random", "critic", "mad", "rs")
 

@@ -8,7 +8,7 @@ Measures, at 320x240:
 - the baseline: seconds per step of the bare environment (random actions) and per frame of
   Gymnasium's own ``rgb_array`` loop (``env.render()`` after each step), with and without
   shadows and reflections (``fast``), and the first frame (context creation) apart;
-- ``samdp.deep.runs.rendering.render``: a ``--steps``-step side-by-side video of the natural episode
+- ``samdp.deep.workflows.rendering.render``: a ``--steps``-step side-by-side video of the natural episode
   and the ``--attack none`` one (every step drawn: 2 x (steps + 1) frames, plus the filmstrip's),
   full quality and ``fast``, split into simulation, drawing and encoding.
 
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from samdp.deep.engine.threads import set_threads
     from samdp.deep.film.frames import raw_frame_seconds
-    from samdp.deep.runs.rendering import render
+    from samdp.deep.workflows.rendering import render
 
     set_threads(1)
     doc: dict = {"env": args.env, "agent": args.agent, "steps": args.steps, "size": [320, 240],

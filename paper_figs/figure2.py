@@ -126,7 +126,7 @@ def adversary_dir(rec: dict[str, Any], agent_spec: str,
         return out, True
     from samdp.deep.agents.agent import agent_digest, load_agent
     from samdp.deep.engine.threads import set_threads
-    from samdp.deep.runs.attack_run import build_attack
+    from samdp.deep.workflows.attack_run import build_attack
 
     p = rec["params"]
     set_threads(1)
@@ -284,7 +284,7 @@ def remeasure(envs: tuple[str, ...], which: tuple[str, ...] = ("rs", "learned"))
     (``remeasured_mean``), beside the sweep's."""
     from samdp.deep.agents.agent import load_agent
     from samdp.deep.film.episode import load_trained_attack
-    from samdp.deep.runs.episodes import run_episodes
+    from samdp.deep.workflows.episodes import run_episodes
 
     records = sweep_records()
     for env in envs:

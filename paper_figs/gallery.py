@@ -60,7 +60,7 @@ def attack_for(name: str, agent: Any, attack: str, trial: str | None, records: d
     """``(attack object, record)``: the sweep trial's adversary, or Robust Sarsa trained here."""
     from samdp.deep.attacks import default_eps
     from samdp.deep.film.episode import load_trained_attack
-    from samdp.deep.runs.attack_run import build_attack
+    from samdp.deep.workflows.attack_run import build_attack
 
     if trial is None:
         eps = default_eps(agent.meta["env_id"])

@@ -44,7 +44,7 @@ import tables  # noqa: E402
 
 from samdp.deep.agents.published import PUBLISHED_PREFIX, released_method  # noqa: E402
 from samdp.deep.envs.ids import env_family  # noqa: E402
-from samdp.deep.runs.table import Table, cell, to_markdown  # noqa: E402
+from samdp.deep.workflows.table import Table, cell, to_markdown  # noqa: E402
 
 __all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "entry", "released_entries", "our_entries",
            "published_numbers", "head_to_head", "env_table", "plot", "write_all", "render",

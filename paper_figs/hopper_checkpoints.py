@@ -31,7 +31,7 @@ from hopper_curves import NAMES, OVERWRITE_HELP, ROOT, run_dirs
 from samdp.checks import check_value
 from samdp.cli import report_errors
 from samdp.deep.agents.agent import load_agent
-from samdp.deep.runs.episodes import run_episodes
+from samdp.deep.workflows.episodes import run_episodes
 from samdp.outputs import REPLACED_MARK, OutputExistsError, staged_files
 
 matplotlib.use("Agg")

@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from samdp.cli import report_errors  # noqa: E402
-from samdp.deep.runs.training import read_run_log  # noqa: E402
+from samdp.deep.workflows.training import read_run_log  # noqa: E402
 from samdp.outputs import staged_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

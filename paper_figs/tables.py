@@ -56,11 +56,11 @@ from samdp.deep.agents.agent import PRETRAINED_DIR, pretrained_sources
 from samdp.deep.attacks import REGISTRY, attack_names
 from samdp.deep.envs.ids import env_family
 from samdp.deep.methods import get_method, method_names
-from samdp.deep.runs.table import Table, to_latex, to_markdown
-from samdp.deep.runs.table import cell as _cell
-from samdp.deep.runs.training import logged_training_time
 from samdp.deep.settings_doc import field_docs
 from samdp.deep.sweep.records import read_results
+from samdp.deep.workflows.table import Table, to_latex, to_markdown
+from samdp.deep.workflows.table import cell as _cell
+from samdp.deep.workflows.training import logged_training_time
 from samdp.outputs import staged_files
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",

@@ -156,5 +156,5 @@ def test_the_deep_half_is_in_subpackages():
     assert top == ["__init__", "atomic_io", "attack", "cli_args", "evaluate", "render",
                    "settings_doc", "train"]
     subs = sorted(p.parent.name for p in (LIBRARY / "deep").glob("*/__init__.py"))
-    assert subs == ["agents", "attacks", "engine", "envs", "film", "methods", "runs", "sweep",
-                    "tabular"]
+    assert subs == ["agents", "attacks", "engine", "envs", "film", "methods", "sweep", "tabular",
+                    "workflows"]

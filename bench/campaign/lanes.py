@@ -232,7 +232,7 @@ def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
     """Minutes of every finished trial in every folder of ``live``, by (type, env, method,
     attack) and by its coarser keys (type, env, attack) and (type, attack): a training's from its
     log (every part of a resumed run), an attack's from its record."""
-    from samdp.deep.runs.training import logged_training_time
+    from samdp.deep.workflows.training import logged_training_time
 
     out: dict[tuple[str, ...], list[float]] = {}
     for done in sorted(Path(live).glob("*/trials/*/done.json")):
@@ -258,7 +258,7 @@ def hours_left(item: Item, live: Path = LIVE,
     else same attack), a training under way the time left at its own pace; a trial the item
     adopts (:func:`_to_be_adopted`) nothing, and the extra adversary seeds its recorded trials
     call for count before they are adopted."""
-    from samdp.deep.runs.training import last_logged_row
+    from samdp.deep.workflows.training import last_logged_row
 
     measured = measured_minutes(live) if measured is None else measured
     out = Path(live) / item.out
@@ -293,8 +293,8 @@ def training_progress(out: Path) -> str:
     unfinished training trial of the sweep folder ``out`` that has logged an iteration (the time
     left at the run's average pace so far), else ``""``; "stopped" instead of "training" for one
     that no process runs now (it continues from its checkpoint when its lane reaches it)."""
-    from samdp.deep.runs.training import last_logged_row
     from samdp.deep.sweep.trials import trial_running
+    from samdp.deep.workflows.training import last_logged_row
 
     parts: dict[str, list[str]] = {"training": [], "stopped": []}
     for d in sorted((out / "trials").glob("*/run")):

@@ -1,6 +1,6 @@
 """Attack one agent: ``python -m samdp.deep.attack --agent DIR_OR_PRETRAINED --attack NAME --out DIR``.
 
-A thin layer over :func:`samdp.deep.runs.attack_run.run_attack` (``from samdp.deep import
+A thin layer over :func:`samdp.deep.workflows.attack_run.run_attack` (``from samdp.deep import
 run_attack``): checks the attack name and settings, runs ``--episodes`` natural episodes (for
 ``natural_mean``), trains what the attack needs (Robust Sarsa's Q function, the Snooping imitator,
 the learned adversary or PA-AD director; saved in ``DIR``), evaluates ``--episodes``
@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=None,
                    help="episode i resets with seed+i (default: the evaluation seed "
-                        "samdp.deep.runs.episodes.EVAL_SEED, as samdp.deep.evaluate)")
+                        "samdp.deep.workflows.episodes.EVAL_SEED, as samdp.deep.evaluate)")
     p.add_argument("--batch", type=int, default=None,
                    help="episodes run in lockstep (default min(episodes, 50))")
     add_set_argument(p, "attack settings (fields of the attack's settings dataclass)")
@@ -149,7 +149,7 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if missing:
         parser.error(f"the following arguments are required: {', '.join(missing)}")
     if args.seed is None:
-        from samdp.deep.runs.episodes import EVAL_SEED
+        from samdp.deep.workflows.episodes import EVAL_SEED
 
         args.seed = EVAL_SEED
     check_values({"--episodes": args.episodes, "--seed": args.seed, "--steps": args.steps,
@@ -158,7 +158,7 @@ def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.resume and args.overwrite:
         raise ValueError("--resume continues what --out holds and --overwrite sets it aside: "
                          "give one of them")
-    from samdp.deep.runs.attack_run import check_attack, run_attack
+    from samdp.deep.workflows.attack_run import check_attack, run_attack
 
     set_threads(args.threads)
 

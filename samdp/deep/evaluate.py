@@ -7,7 +7,7 @@ returns are those of every other command of the package for the same agent and s
 a shipped agent, those of its eval.json).
 
 With --attacks NAMES|all (plus --eps, --steps, --grid) the natural run is followed by each
-attack (the attack suite, samdp.deep.runs.attack_suite) and --out receives the suite's JSON (the
+attack (the attack suite, samdp.deep.workflows.attack_suite) and --out receives the suite's JSON (the
 trained attacks go into the folder of that name without .json).
 
 Outputs: nothing is written without --out (the summary is printed); an existing --out is
@@ -33,8 +33,8 @@ from samdp.cli import report_errors
 from samdp.deep.atomic_io import write_text_atomic
 from samdp.deep.cli_args import add_set_argument, plain_text
 from samdp.deep.engine.threads import set_threads
-from samdp.deep.runs.episodes import EVAL_SEED, EpisodeBatch, run_episodes
-from samdp.deep.runs.table import Table, cell, to_text
+from samdp.deep.workflows.episodes import EVAL_SEED, EpisodeBatch, run_episodes
+from samdp.deep.workflows.table import Table, cell, to_text
 from samdp.outputs import check_dir, check_file, claim_file
 
 __all__ = ["format_table", "main", "build_parser", "run_episodes", "natural_evaluation",
@@ -174,11 +174,11 @@ def attack_overrides(items: list[str]) -> dict[str, dict]:
 
 
 def _attack_main(args: argparse.Namespace) -> int:
-    """--attacks: natural run plus each attack, via samdp.deep.runs.robustness_eval.run_robustness
+    """--attacks: natural run plus each attack, via samdp.deep.workflows.robustness_eval.run_robustness
     (the attack suite on our agent or an outside policy)."""
     from samdp.deep.agents.adapters import load_victim
-    from samdp.deep.runs.attack_suite import format_latex, format_markdown
-    from samdp.deep.runs.robustness_eval import run_robustness
+    from samdp.deep.workflows.attack_suite import format_latex, format_markdown
+    from samdp.deep.workflows.robustness_eval import run_robustness
 
     if args.stochastic or args.max_steps is not None:
         raise ValueError("--stochastic and --max-steps apply to a natural evaluation only, "

@@ -15,7 +15,7 @@ under ``--out``:
 - ``episode.json``: each episode's return, length, rewards, x-positions, actions and
   perturbation norms (see :func:`episode_record`).
 
-The episodes are those of :func:`samdp.deep.runs.episodes.run_episodes` (one episode, batch 1): the
+The episodes are those of :func:`samdp.deep.workflows.episodes.run_episodes` (one episode, batch 1): the
 same agent, attack and seed give the same returns here and in every command of the package. The
 simulation runs without rendering and records the MuJoCo state (``qpos``, ``qvel``) of every
 step; one offscreen renderer (one GL context, one model) then draws the states a video or a
@@ -39,8 +39,8 @@ what a finished attack run saved: its output folder (``attack.json`` beside ``rs
 from __future__ import annotations
 
 from samdp.deep.film.frames import RenderUnavailable
-from samdp.deep.runs.episodes import EVAL_SEED
-from samdp.deep.runs.rendering import render
+from samdp.deep.workflows.episodes import EVAL_SEED
+from samdp.deep.workflows.rendering import render
 
 __all__ = ["main"]
 

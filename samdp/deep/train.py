@@ -49,8 +49,14 @@ from samdp.checks import check_values
 from samdp.cli import report_errors
 from samdp.deep.cli_args import add_set_argument, plain_text, split_assignments
 from samdp.deep.methods import method_names
-from samdp.deep.runs.training import check_run_dir, resolve_config, resume_config, run_config, train_agent
 from samdp.deep.settings_doc import describe_settings, format_settings
+from samdp.deep.workflows.training import (
+    check_run_dir,
+    resolve_config,
+    resume_config,
+    run_config,
+    train_agent,
+)
 
 __all__ = ["main", "build_parser", "config_from_args", "check_resume_options"]
 

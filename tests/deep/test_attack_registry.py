@@ -31,10 +31,10 @@ from samdp.deep.attacks import (  # noqa: E402
     register_attack,
 )
 from samdp.deep.evaluate import main as evaluate_main  # noqa: E402
-from samdp.deep.runs import attack_run  # noqa: E402
-from samdp.deep.runs.attack_run import check_attack, run_attack  # noqa: E402
-from samdp.deep.runs.attack_suite import format_markdown, run_attack_suite  # noqa: E402
-from samdp.deep.runs.episodes import run_episodes  # noqa: E402
+from samdp.deep.workflows import attack_run  # noqa: E402
+from samdp.deep.workflows.attack_run import check_attack, run_attack  # noqa: E402
+from samdp.deep.workflows.attack_suite import format_markdown, run_attack_suite  # noqa: E402
+from samdp.deep.workflows.episodes import run_episodes  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = ("critic", "random", "mad", "snooping", "rs", "optimal", "optimal-memory", "paad",

@@ -15,9 +15,9 @@ from test_attacks import tiny_agent  # noqa: E402  (pytest puts tests/deep on sy
 
 from samdp.deep.agents.agent import agent_digest, load_agent, save_agent  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
-from samdp.deep.runs import attack_run  # noqa: E402
-from samdp.deep.runs.attack_run import AttackResult, attack_request, run_attack  # noqa: E402
-from samdp.deep.runs.attack_suite import run_attack_suite  # noqa: E402
+from samdp.deep.workflows import attack_run  # noqa: E402
+from samdp.deep.workflows.attack_run import AttackResult, attack_request, run_attack  # noqa: E402
+from samdp.deep.workflows.attack_suite import run_attack_suite  # noqa: E402
 
 GRID = [{"steps": 2}, {"steps": 3}]
 

@@ -16,8 +16,8 @@ from samdp.deep.agents.agent import load_agent, save_agent  # noqa: E402
 from samdp.deep.attack import main as attack_main  # noqa: E402
 from samdp.deep.attack import parse_overrides  # noqa: E402
 from samdp.deep.attacks import RandomAttack, attack_names, parse_attacks  # noqa: E402
-from samdp.deep.runs import attack_suite as S  # noqa: E402
-from samdp.deep.runs.episodes import run_episodes  # noqa: E402
+from samdp.deep.workflows import attack_suite as S  # noqa: E402
+from samdp.deep.workflows.episodes import run_episodes  # noqa: E402
 
 KEYS = {"attack", "eps", "episodes", "mean", "std", "min", "max", "natural_mean", "settings"}
 

@@ -20,11 +20,11 @@ from samdp.deep.agents.adapters import as_victim, from_callable, from_module, fr
 from samdp.deep.agents.outside import AgentVictim, ObsNormalization  # noqa: E402
 from samdp.deep.attacks import REGISTRY, CriticAttack, MADAttack, PAADAttack, RandomAttack, attack_names  # noqa: E402
 from samdp.deep.attacks.capabilities import MissingCapability, require, supported_attacks  # noqa: E402
-from samdp.deep.runs import attack_suite as S  # noqa: E402
-from samdp.deep.runs.attack_run import run_attack  # noqa: E402
-from samdp.deep.runs.episodes import run_episodes  # noqa: E402
-from samdp.deep.runs.robustness_eval import evaluate_robustness, plan_attacks  # noqa: E402
-from samdp.deep.runs.wrappers import ObservationAttack  # noqa: E402
+from samdp.deep.workflows import attack_suite as S  # noqa: E402
+from samdp.deep.workflows.attack_run import run_attack  # noqa: E402
+from samdp.deep.workflows.episodes import run_episodes  # noqa: E402
+from samdp.deep.workflows.robustness_eval import evaluate_robustness, plan_attacks  # noqa: E402
+from samdp.deep.workflows.wrappers import ObservationAttack  # noqa: E402
 
 ENV = "Pendulum-v1"
 EPS = 0.1

@@ -218,7 +218,7 @@ def test_save_load_identical_actions(tmp_path, network):
 
 def test_agent_normaliser_is_frozen_during_evaluation():
     from samdp.deep.attacks import BaseAttack
-    from samdp.deep.runs.episodes import run_episodes
+    from samdp.deep.workflows.episodes import run_episodes
 
     tr = PPOTrainer(tiny_config())
     tr.iterate()

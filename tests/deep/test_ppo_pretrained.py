@@ -36,7 +36,7 @@ def test_pretrained_loads_and_acts(name):
     env.close()
     a, state = agent.act(np.zeros(agent.obs_dim), None, deterministic=True)
     assert a.shape == (agent.act_dim,) and np.all(np.abs(a) <= 1.0)
-    from samdp.deep.runs.episodes import run_episodes
+    from samdp.deep.workflows.episodes import run_episodes
 
     res = run_episodes(agent, None, episodes=1, seed=0, max_steps=50)
     assert np.isfinite(res.mean)

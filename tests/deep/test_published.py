@@ -169,7 +169,7 @@ def test_released_adversary_perturbs_as_the_authors_attack(tmp_path, kind):
 
 
 def test_adversary_file_setting_applies_a_released_adversary(tmp_path):
-    from samdp.deep.runs.attack_run import run_attack
+    from samdp.deep.workflows.attack_run import run_attack
 
     f = tmp_path / "attack-ppo-hopper.model"
     write_released(f, adversary=True, seed=3)

@@ -23,7 +23,7 @@ from samdp.deep import render as R  # noqa: E402
 from samdp.deep.film import episode as E  # noqa: E402
 from samdp.deep.film import frames as F  # noqa: E402
 from samdp.deep.film import media as M  # noqa: E402
-from samdp.deep.runs import rendering as RR  # noqa: E402
+from samdp.deep.workflows import rendering as RR  # noqa: E402
 
 AGENT = "pretrained:hopper-ppo"
 STEPS = 20
@@ -132,7 +132,7 @@ def test_attacked_json_returns_equal_evaluate(side):
     from samdp.deep.agents.agent import load_agent
     from samdp.deep.attacks import default_eps
     from samdp.deep.evaluate import run_episodes
-    from samdp.deep.runs.attack_run import build_attack
+    from samdp.deep.workflows.attack_run import build_attack
 
     rec = json.loads((side / "episode.json").read_text())
     agent = load_agent(AGENT)

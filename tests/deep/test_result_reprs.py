@@ -9,7 +9,7 @@ pytest.importorskip("gymnasium")
 
 from test_attacks import tiny_agent  # noqa: E402  (tests/deep is on sys.path)
 
-from samdp.deep.runs.attack_suite import run_attack_suite  # noqa: E402
+from samdp.deep.workflows.attack_suite import run_attack_suite  # noqa: E402
 
 
 def test_suite_and_attack_results_print_short_summaries():

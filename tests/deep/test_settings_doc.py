@@ -114,7 +114,7 @@ def test_attack_list_settings_needs_no_agent(capsys):
 def test_train_list_settings_of_a_run_directory_reads_its_config(tmp_path, capsys):
     import json
 
-    from samdp.deep.runs.training import resolve_config, run_config
+    from samdp.deep.workflows.training import resolve_config, run_config
 
     cfg = resolve_config("Hopper-v5", "sa-ppo", steps=8192, seed=7)
     (tmp_path / "config.json").write_text(json.dumps(dataclasses.asdict(cfg)))

@@ -10,7 +10,7 @@ import pytest
 from conftest import load_script
 
 from samdp.deep.agents.agent import PRETRAINED_DIR
-from samdp.deep.runs.training import last_logged_row, logged_training_time, read_run_log
+from samdp.deep.workflows.training import last_logged_row, logged_training_time, read_run_log
 
 
 @pytest.fixture(scope="module")

@@ -142,7 +142,7 @@ def test_evaluate_attacks_out_refused_when_its_attack_folder_is_not_empty(tiny_r
 
 def test_library_train_agent_refuses_and_sets_aside(run_copy, tmp_path):
     from samdp.deep import train_agent
-    from samdp.deep.runs.training import run_config
+    from samdp.deep.workflows.training import run_config
     from samdp.outputs import OutputExistsError
 
     cfg = run_config(run_copy)

@@ -110,7 +110,7 @@ def test_library_scoring_env_refuses_another_env():
 def test_library_evaluate_robustness_refuses_another_env(tmp_path):
     from samdp.deep import load_agent
     from samdp.deep.evaluate import natural_evaluation
-    from samdp.deep.runs.robustness_eval import evaluate_robustness
+    from samdp.deep.workflows.robustness_eval import evaluate_robustness
 
     agent = load_agent("pretrained:walker2d-ppo")
     with pytest.raises(ValueError, match="--allow-other-env"):

@@ -26,7 +26,7 @@ def test_attack_optimal_steps_zero_or_negative_refused_before_training(tiny_run,
 
 def test_attack_negative_eps_refused_before_the_natural_episodes(tiny_run, tmp_path, capsys,
                                                                 monkeypatch):
-    from samdp.deep.runs import attack_run
+    from samdp.deep.workflows import attack_run
 
     ran = []
     monkeypatch.setattr(attack_run, "run_episodes", lambda *a, **k: ran.append(1))
@@ -71,7 +71,7 @@ def test_every_command_checks_values_by_the_same_rule(cmd, base, opt, bad, rule,
 def test_library_entry_points_check_values_by_the_same_rule(tiny_run, tmp_path):
     from samdp.deep import load_agent, run_attack, run_attack_suite, run_episodes
     from samdp.deep.evaluate import natural_evaluation
-    from samdp.deep.runs.robustness_eval import evaluate_robustness
+    from samdp.deep.workflows.robustness_eval import evaluate_robustness
 
     agent = load_agent(tiny_run)
     calls = [

@@ -73,7 +73,7 @@ def train(method, out, steps, overrides, resume=False, overwrite=False):
     """Train (or resume) ``method`` on Hopper-v5 into ``out`` (``overwrite``: set a non-empty
     ``out`` aside first)."""
     from samdp.deep import resolve_config, train_agent
-    from samdp.deep.runs.training import resume_config
+    from samdp.deep.workflows.training import resume_config
 
     if resume:
         cfg = resume_config(out)

@@ -80,7 +80,7 @@ def test_damaged_checkpoint_refuses_resume(run, tmp_path, how, capsys):
 
 
 def test_damaged_config_refuses_resume(run, tmp_path):
-    from samdp.deep.runs.training import resume_config
+    from samdp.deep.workflows.training import resume_config
 
     out = tmp_path / "run"
     out.mkdir()
@@ -91,7 +91,7 @@ def test_damaged_config_refuses_resume(run, tmp_path):
 
 
 def test_log_with_a_foreign_header_is_named(run, tmp_path):
-    from samdp.deep.runs.training import resume_config, train_agent
+    from samdp.deep.workflows.training import resume_config, train_agent
 
     out = tmp_path / "run"
     out.mkdir()

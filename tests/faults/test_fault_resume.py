@@ -85,7 +85,7 @@ def test_killed_before_the_first_checkpoint_starts_again(references, tmp_path):
     """Nothing to resume (a clear error); a new run into the same directory is refused (the
     partial run's snapshots would mix with the new ones); with overwrite the partial run is set
     aside and the new one gives the run."""
-    from samdp.deep.runs.training import resume_config
+    from samdp.deep.workflows.training import resume_config
     from samdp.outputs import OutputExistsError
 
     method, steps, ov, ref_dir = references["ppo"]

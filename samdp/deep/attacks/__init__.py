@@ -10,8 +10,8 @@ attacks: ``random`` (:mod:`.random_noise`), ``critic``, ``mad``, ``rs`` (:mod:`.
 versions against agents with memory, ``optimal-memory`` and ``paad-memory`` (the adversary sees
 the agent's LSTM state; :mod:`.adversary_env`).
 
-Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.runs.attack_run`);
-every attack on one agent: :mod:`samdp.deep.runs.attack_suite`.
+Running an attack by name: ``from samdp.deep import run_attack`` (:mod:`samdp.deep.workflows.attack_run`);
+every attack on one agent: :mod:`samdp.deep.workflows.attack_suite`.
 """
 
 from samdp.deep.attacks.adversary_env import AdversaryEnv, adversary_env_fn

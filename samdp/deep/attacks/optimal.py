@@ -286,7 +286,7 @@ def train_adversary(victim: Any, eps: float, settings: AdversarySettings | None 
     best, best_mean = None, math.inf
 
     def select() -> tuple[Any, float]:
-        from samdp.deep.runs.episodes import run_episodes
+        from samdp.deep.workflows.episodes import run_episodes
 
         cand = trainer.agent()
         att = (OptimalAttack(victim, cand, eps) if mode == "state" else

@@ -22,7 +22,7 @@ from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, regist
 from samdp.deep.attacks.mad import MADAttack, MADSettings
 from samdp.deep.attacks.victims import StatefulTarget
 from samdp.deep.engine.networks import LSTMPolicyNet, MLPPolicyNet
-from samdp.deep.runs.episodes import EVAL_SEED
+from samdp.deep.workflows.episodes import EVAL_SEED
 
 __all__ = ["SnoopingSettings", "record_episodes", "fit_imitator", "SnoopingAttack"]
 

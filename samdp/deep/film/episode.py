@@ -1,5 +1,5 @@
 """One episode to film: :func:`run_episode` records it (natural or under an attack, the episodes of
-:func:`samdp.deep.runs.episodes.run_episodes`) with the MuJoCo state of every step, so that
+:func:`samdp.deep.workflows.episodes.run_episodes`) with the MuJoCo state of every step, so that
 rendering never changes it; the attack is built by name or loaded from a finished attack run
 (:func:`make_attack`, :func:`load_trained_attack`); :func:`episode_record` is its JSON."""
 
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from samdp.deep.runs.episodes import EVAL_SEED, perturbed
+from samdp.deep.workflows.episodes import EVAL_SEED, perturbed
 
 __all__ = ["Log", "quiet", "Episode", "default_every", "render_fps", "video_steps", "run_episode",
            "make_attack", "load_trained_attack", "episode_record"]
@@ -117,7 +117,7 @@ def run_episode(agent: Any, attack: Any = None, seed: int = EVAL_SEED, *,
     """One deterministic episode of ``agent`` from ``reset(seed=seed)``, perturbed by ``attack``
     (None: natural), recording the MuJoCo state of every step.
 
-    The loop is :func:`samdp.deep.runs.episodes.run_episodes` with one episode: the same
+    The loop is :func:`samdp.deep.workflows.episodes.run_episodes` with one episode: the same
     ``normalize``, ``attack.reset(1, seed=seed)``, ``attack.perturb``, ``act_normalized`` and
     ``step`` in the same order, so the return equals ``run_episodes(agent, attack, 1, seed)``'s.
     """
@@ -178,7 +178,7 @@ def make_attack(name: str, agent: Any, eps: float | None = None, *, adversary: s
 
     With ``adversary`` (a finished attack run's folder or a saved file) a trained attack is
     loaded (:func:`load_trained_attack`); otherwise it is built by
-    :func:`samdp.deep.runs.attack_run.build_attack`, which trains what the attack needs first (saved in
+    :func:`samdp.deep.workflows.attack_run.build_attack`, which trains what the attack needs first (saved in
     ``out_dir`` when given). ``eps`` defaults to the environment's radius
     (:func:`samdp.deep.attacks.default_eps`), normalised units.
     """
@@ -187,7 +187,7 @@ def make_attack(name: str, agent: Any, eps: float | None = None, *, adversary: s
             raise ValueError("--attack none takes no adversary and no settings")
         return None
     from samdp.deep.attacks import default_eps, get_attack
-    from samdp.deep.runs.attack_run import build_attack, check_attack
+    from samdp.deep.workflows.attack_run import build_attack, check_attack
 
     entry = get_attack(name)
     check_attack(name, overrides, steps)

@@ -3,7 +3,7 @@
 A training trial calls :func:`samdp.deep.train_agent` on the config that
 :func:`samdp.deep.resolve_config` builds from the trial's parameters (the sweep's defaults
 :data:`SWEEP_TRAIN_DEFAULTS`, then the spec's overrides), then evaluates the agent without attack;
-an attack trial runs :func:`samdp.deep.runs.attack_suite.run_attack` on a trained agent.
+an attack trial runs :func:`samdp.deep.workflows.attack_suite.run_attack` on a trained agent.
 """
 
 from __future__ import annotations
@@ -55,10 +55,10 @@ def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[
     """Deterministic (mean-action) episodes without attack, by the one episode loop.
 
     Episode ``k`` starts from ``reset(seed=seed + k)``, as every attack's episode ``k``
-    (:func:`samdp.deep.runs.episodes.run_episodes`), so natural and attacked returns of an agent
+    (:func:`samdp.deep.workflows.episodes.run_episodes`), so natural and attacked returns of an agent
     are measured from the same initial states.
     """
-    from samdp.deep.runs.episodes import run_episodes
+    from samdp.deep.workflows.episodes import run_episodes
 
     return episode_stats(run_episodes(agent, None, episodes, seed, env_id=env_id).returns)
 
@@ -66,7 +66,7 @@ def evaluate_natural(agent: Any, env_id: str, episodes: int, seed: int) -> dict[
 def trial_config(params: dict[str, Any]) -> Any:
     """The resolved training config of a training trial: :func:`samdp.deep.resolve_config` with
     the sweep's defaults, then the trial's overrides."""
-    from samdp.deep.runs.training import resolve_config
+    from samdp.deep.workflows.training import resolve_config
 
     return resolve_config(params["env"], params["method"], steps=params["steps"],
                           seed=params["seed"],
@@ -150,7 +150,7 @@ def keep_between_attempts(params: dict[str, Any]) -> tuple[str, ...]:
 
 def _resumable(run: Path, cfg: Any) -> bool:
     """``run`` holds a checkpoint of a run with exactly the config ``cfg``."""
-    from samdp.deep.runs.training import resume_config
+    from samdp.deep.workflows.training import resume_config
 
     if not (run / "checkpoint.pt").exists():
         return False
@@ -167,7 +167,7 @@ def train(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, An
     uninterrupted run) when its config is the trial's; otherwise it is started again."""
 
     from samdp.deep.atomic_io import DamagedFileError
-    from samdp.deep.runs.training import train_agent
+    from samdp.deep.workflows.training import train_agent
 
     set_threads(1)
     if "outside" in params:
@@ -215,7 +215,7 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
     :func:`samdp.deep.run_attack`; trained pieces are saved in ``attack/``."""
 
     from samdp.deep.agents.agent import load_agent
-    from samdp.deep.runs.attack_run import run_attack
+    from samdp.deep.workflows.attack_run import run_attack
 
     set_threads(1)
     agent = load_agent(Path(deps[params["agent"]]) / "run" / "agent.pt")

@@ -213,7 +213,7 @@ def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
     """A training record with ``train_time_s``, the seconds of training in its run's log (all
     the parts of a resumed or adopted run; None without a log), kept out of ``result`` so that
     results stay identical across backends and reruns; in memory only."""
-    from samdp.deep.runs.training import logged_training_time
+    from samdp.deep.workflows.training import logged_training_time
 
     return {**rec, "train_time_s": logged_training_time(out / "trials" / rec["id"] / "run")}
 

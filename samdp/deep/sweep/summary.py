@@ -188,9 +188,9 @@ def _distinct(versions: Any) -> list[dict[str, str]]:
 
 
 def format_table(summary: dict[str, Any]) -> str:
-    """Plain-text table of a summary (:func:`samdp.deep.runs.table.to_text`): one row per setup (its
+    """Plain-text table of a summary (:func:`samdp.deep.workflows.table.to_text`): one row per setup (its
     selected agent), the natural return, each attack, and the strongest attack."""
-    from samdp.deep.runs.table import Table, cell, to_text
+    from samdp.deep.workflows.table import Table, cell, to_text
 
     def stat(a: dict[str, Any] | None) -> dict[str, Any]:
         return cell("-") if a is None else cell(value=(a["mean"], a["std"]))

@@ -66,7 +66,7 @@ class ObservationAttack(gym.ObservationWrapper):
         env_id = env.spec.id if env.spec is not None else None
         self.victim = as_victim(victim, env_id)
         if isinstance(attack, str):
-            from samdp.deep.runs.robustness_eval import build_named_attack, resolve_eps
+            from samdp.deep.workflows.robustness_eval import build_named_attack, resolve_eps
 
             attack = build_named_attack(attack, self.victim, resolve_eps(self.victim, eps),
                                         seed=seed, steps=steps)

@@ -1,7 +1,7 @@
 """Every attack on one agent (the paper's Table 1 row for one agent), and that row as a table.
 
 The natural episodes run once; then each attack of the registry (or of a given list) runs under
-the same protocol and initial states (:func:`samdp.deep.runs.attack_run.run_attack`). The "worst"
+the same protocol and initial states (:func:`samdp.deep.workflows.attack_run.run_attack`). The "worst"
 attack is the one with the lowest mean; with ``grid=True`` each attack that has a scan trains
 every setting of it and keeps the strongest.
 """
@@ -14,12 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from samdp.checks import check_values
-from samdp.outputs import claim_dir
-
-from samdp.deep.runs.attack_run import AttackResult, check_attack, evaluate_attack, run_attack
 from samdp.deep.attacks import attack_names, default_eps, get_attack, parse_attacks
-from samdp.deep.runs.episodes import EVAL_SEED
-from samdp.deep.runs.table import Table, cell, to_latex, to_markdown
+from samdp.deep.workflows.attack_run import AttackResult, check_attack, evaluate_attack, run_attack
+from samdp.deep.workflows.episodes import EVAL_SEED
+from samdp.deep.workflows.table import Table, cell, to_latex, to_markdown
+from samdp.outputs import claim_dir
 
 __all__ = ["SuiteResult", "run_attack_suite", "suite_table", "format_markdown", "format_latex"]
 
@@ -66,7 +65,7 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     eps : float, optional
         Default: the environment's (:data:`samdp.deep.attacks.DEFAULT_EPS`).
     steps : int, optional
-        Training budget of the trained attacks (see :func:`samdp.deep.runs.attack_run.build_attack`).
+        Training budget of the trained attacks (see :func:`samdp.deep.workflows.attack_run.build_attack`).
     grid : bool
         Scan the attacks that have a scan (rs: 30 settings; optimal/paad: 72), keep the strongest.
     out_dir : path, optional
@@ -81,7 +80,7 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
         ``steps``).
     resume : bool
         Load the attacks (grid points) already finished under ``out_dir`` with the same request
-        instead of running them again (:func:`samdp.deep.runs.attack_run.run_attack`).
+        instead of running them again (:func:`samdp.deep.workflows.attack_run.run_attack`).
     overwrite : bool
         Set a non-empty ``out_dir`` aside (renamed ``NAME.replaced-<time>``) instead of refusing
         it (:mod:`samdp.outputs`; with ``resume`` what is there is continued).

@@ -4,22 +4,34 @@ same initial state and writes their videos, filmstrip, trajectory plot and ``epi
 
 from __future__ import annotations
 
-
 import json
-import math
-import os
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from samdp.deep.runs.episodes import EVAL_SEED, perturbed
-from samdp.deep.film.episode import Episode, Log, default_every, episode_record, make_attack, quiet, render_fps, run_episode, video_steps
+from samdp.deep.film.episode import (
+    Episode,
+    Log,
+    default_every,
+    episode_record,
+    make_attack,
+    quiet,
+    render_fps,
+    run_episode,
+    video_steps,
+)
 from samdp.deep.film.frames import FrameRenderer, annotate, check_gl, draw_frames, shrink, side_by_side
-from samdp.deep.film.media import check_encoders, filmstrip_steps, write_filmstrip, write_trajectory_plot, write_video
+from samdp.deep.film.media import (
+    check_encoders,
+    filmstrip_steps,
+    write_filmstrip,
+    write_trajectory_plot,
+    write_video,
+)
+from samdp.deep.workflows.episodes import EVAL_SEED
 
 __all__ = ["OUTPUT_NAMES", "RenderResult", "render"]
 
@@ -117,7 +129,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
         Progress messages.
     """
     from samdp.deep.agents.adapters import load_victim
-    from samdp.deep.runs.attack_run import jsonable
+    from samdp.deep.workflows.attack_run import jsonable
     from samdp.outputs import check_dir, claim_dir
 
     out = Path(out)

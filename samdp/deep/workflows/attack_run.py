@@ -2,7 +2,7 @@
 
 ``run_attack(agent, "mad")`` returns the :class:`AttackResult` that ``python -m samdp.deep.attack``
 writes as ``attack.json``. The attack comes from the registry
-(:data:`samdp.deep.attacks.REGISTRY`); its episodes from :func:`samdp.deep.runs.episodes.run_episodes`
+(:data:`samdp.deep.attacks.REGISTRY`); its episodes from :func:`samdp.deep.workflows.episodes.run_episodes`
 (episode ``k`` starts from ``reset(seed=seed + k)`` for every attack and for the natural run). For
 parameterised attacks (``rs``, ``optimal``, ``paad``) ``grid=True`` trains every setting of the
 attack's scan and keeps the strongest (lowest mean). With ``out_dir``, each evaluated point's
@@ -24,11 +24,10 @@ from typing import Any
 import numpy as np
 
 from samdp.checks import check_values
-from samdp.outputs import check_dir, claim_dir
-
 from samdp.deep.atomic_io import write_text_atomic
 from samdp.deep.attacks import Attack, BuildContext, default_eps, get_attack
-from samdp.deep.runs.episodes import EVAL_SEED, EpisodeBatch, run_episodes
+from samdp.deep.workflows.episodes import EVAL_SEED, EpisodeBatch, run_episodes
+from samdp.outputs import check_dir, claim_dir
 
 __all__ = ["AttackResult", "check_attack", "build_attack", "evaluate_attack", "run_attack",
            "grid_points", "attack_request", "RESULT_FILE"]

@@ -29,8 +29,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from samdp.outputs import check_dir, claim_dir
-
 from samdp.deep.atomic_io import (
     CsvLog,
     DamagedFileError,
@@ -45,6 +43,7 @@ from samdp.deep.atomic_io import (
 from samdp.deep.cli_args import coerce_fields
 from samdp.deep.engine.config import config_from_dict, load_config_file, preset_path
 from samdp.deep.methods import get_method
+from samdp.outputs import check_dir, claim_dir
 
 __all__ = ["resolve_config", "resume_config", "run_config", "train_agent", "check_run_dir",
            "load_checkpoint", "CSV_FIELDS"]

@@ -1,12 +1,12 @@
 """One call for a worst-case number of any policy: :func:`evaluate_robustness`.
 
-The paper's protocol (:mod:`samdp.deep.runs.attack_suite`): natural episodes, then every attack (the
+The paper's protocol (:mod:`samdp.deep.workflows.attack_suite`): natural episodes, then every attack (the
 learned ones train their adversary, imitator or Q function against this very victim), the same
 initial states for every column, and the worst (lowest-mean) attack. The policy may be anything
 :func:`samdp.deep.agents.adapters.as_victim` accepts: a Stable-Baselines3 model, a torch module, a plain
 callable (black-box attacks only), or our own agent.
 
-The suite is :func:`samdp.deep.runs.attack_suite.run_attack_suite`, the attacks those of
+The suite is :func:`samdp.deep.workflows.attack_suite.run_attack_suite`, the attacks those of
 :data:`samdp.deep.attacks.REGISTRY` (each entry's ``needs`` says what it asks of a victim).
 """
 
@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from samdp.deep.agents.adapters import as_victim
-from samdp.deep.attacks.capabilities import capabilities_of, require, supported_attacks
 from samdp.deep.agents.outside import eps_sentence, victim_record
-from samdp.deep.runs.episodes import EVAL_SEED
+from samdp.deep.attacks.capabilities import capabilities_of, require, supported_attacks
+from samdp.deep.workflows.episodes import EVAL_SEED
 
 __all__ = ["evaluate_robustness", "run_robustness", "plan_attacks", "resolve_eps",
            "build_named_attack"]
@@ -53,8 +53,8 @@ def resolve_eps(victim: Any, eps: float | None) -> float:
 def build_named_attack(name: str, victim: Any, eps: float, seed: int = 0,
                        steps: int | None = None, log: Log | None = None) -> Any:
     """Attack ``name`` against ``victim`` (learned ones trained first, ``steps`` their budget):
-    :func:`samdp.deep.runs.attack_run.build_attack`, which refuses a victim lacking what it needs."""
-    from samdp.deep.runs.attack_run import build_attack
+    :func:`samdp.deep.workflows.attack_run.build_attack`, which refuses a victim lacking what it needs."""
+    from samdp.deep.workflows.attack_run import build_attack
 
     return build_attack(name, victim, eps, seed=seed, steps=steps, log=log or (lambda m: None))
 
@@ -106,9 +106,8 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
     other than the one our agent records is refused unless ``allow_other_env``
     (:func:`samdp.deep.envs.agent_env.scoring_env`, ``label`` names the agent in its message)."""
     from samdp.checks import check_values
-
-    from samdp.deep.envs.agent_env import recorded_env, scoring_env
     from samdp.deep.agents.outside import AgentVictim
+    from samdp.deep.envs.agent_env import recorded_env, scoring_env
 
     check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps})
     victim = as_victim(policy, env_id, vecnormalize=vecnormalize)
@@ -122,7 +121,7 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
     log(f"{eps_sentence(victim)}: eps = {e:g}")
     for n, why in skipped.items():
         log(f"skipping {n}: {why}")
-    from samdp.deep.runs.attack_suite import run_attack_suite
+    from samdp.deep.workflows.attack_suite import run_attack_suite
 
     suite = run_attack_suite(victim, names, episodes=episodes, eps=e, seed=seed, steps=steps,
                              grid=grid, out_dir=out_dir, log=log, progress=progress,
@@ -158,7 +157,7 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
     vecnormalize : VecNormalize or path, optional
         An SB3 model's observation statistics.
     seed, steps, grid, out_dir, overrides, overwrite
-        As :func:`samdp.deep.runs.attack_suite.run_attack_suite` (``steps``: training budget of the
+        As :func:`samdp.deep.workflows.attack_suite.run_attack_suite` (``steps``: training budget of the
         learned attacks; default 1M adversary steps; a non-empty ``out_dir`` is refused unless
         ``overwrite``, which sets it aside).
     allow_other_env : bool
