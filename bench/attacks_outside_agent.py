@@ -92,13 +92,13 @@ def main() -> int:
         t0 = time.perf_counter()
         attacks = args.attacks if i == 0 or args.peer_attacks is None else args.peer_attacks
         names = plan_attacks(victim, attacks)[0]
-        suite, extra = run_robustness(victim, attacks, args.episodes, args.eps,
-                                      seed=args.seed, steps=args.attack_steps,
-                                      out_dir=out / label.split()[0].lower(),
-                                      overrides={k: v for k, v in overrides.items() if k in names})
+        res = run_robustness(victim, attacks, args.episodes, args.eps,
+                             seed=args.seed, steps=args.attack_steps,
+                             out_dir=out / label.split()[0].lower(),
+                             overrides={k: v for k, v in overrides.items() if k in names})
         print(f"{label}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-        rows.append(S.format_markdown(suite, label))
-        docs[label] = {**suite.to_json(), **extra, "seconds": round(time.perf_counter() - t0)}
+        rows.append(S.format_markdown(res.suite, label))
+        docs[label] = {**res.to_json(), "seconds": round(time.perf_counter() - t0)}
         out.mkdir(parents=True, exist_ok=True)  # saved after every agent: a stopped run keeps it
         write_json_atomic(out / "suites.json", docs)
         print(f"{label}: wrote {out / 'suites.json'}", file=sys.stderr)

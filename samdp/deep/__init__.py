@@ -26,7 +26,7 @@ __all__ = ["load_agent", "save_agent", "Agent", "Policy", "PPOConfig", "PPOTrain
            "run_episodes", "make_vec_env", "register_method", "MethodSpec", "run_attack",
            "run_attack_suite", "AttackResult", "REGISTRY", "AttackEntry", "register_attack",
            "attack_names", "resolve_config", "train_agent", "ObservationAttack",
-           "evaluate_robustness", "as_victim"]
+           "evaluate_robustness", "RobustnessResult", "SuiteResult", "as_victim"]
 
 _LAZY = {
     "load_agent": "samdp.deep.agents.agent",
@@ -50,6 +50,8 @@ _LAZY = {
     "train_agent": "samdp.deep.workflows.training",
     "ObservationAttack": "samdp.deep.workflows.wrappers",
     "evaluate_robustness": "samdp.deep.workflows.robustness_eval",
+    "RobustnessResult": "samdp.deep.workflows.robustness_eval",
+    "SuiteResult": "samdp.deep.workflows.attack_suite",
     "as_victim": "samdp.deep.agents.adapters",
 }
 

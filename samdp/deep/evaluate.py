@@ -193,17 +193,16 @@ def _attack_main(args: argparse.Namespace) -> int:
                   what="folder of the trained attacks")
     set_threads(args.threads)
     agent = load_victim(args.agent, args.env, log=lambda m: print(m, file=sys.stderr))
-    suite, extra = run_robustness(agent, args.attacks, episodes=args.episodes, eps=args.eps,
-                                  seed=args.seed, steps=args.steps, grid=args.grid,
-                                  out_dir=out_dir, env_id=args.env,
-                                  allow_other_env=args.allow_other_env,
-                                  label=f"the agent {args.agent}", overwrite=args.overwrite,
-                                  log=lambda m: print(m, file=sys.stderr) if args.progress
-                                  else None, progress=args.progress, overrides=overrides)
-    print(format_markdown(suite, label=str(args.agent)))
-    print(format_latex(suite, label=str(args.agent)))
+    res = run_robustness(agent, args.attacks, episodes=args.episodes, eps=args.eps,
+                         seed=args.seed, steps=args.steps, grid=args.grid, out_dir=out_dir,
+                         env_id=args.env, allow_other_env=args.allow_other_env,
+                         label=f"the agent {args.agent}", overwrite=args.overwrite,
+                         log=lambda m: print(m, file=sys.stderr) if args.progress else None,
+                         progress=args.progress, overrides=overrides)
+    print(format_markdown(res.suite, label=str(args.agent)))
+    print(format_latex(res.suite, label=str(args.agent)))
     if args.out:
-        doc = {**suite.to_json(), **extra}
+        doc = res.to_json()
         write_text_atomic(claim_file(args.out, overwrite=args.overwrite),
                           json.dumps(doc, indent=2) + "\n")
         print(f"wrote {args.out}", file=sys.stderr)

@@ -113,15 +113,15 @@ def test_every_attack_and_evaluate_robustness_on_sb3(sb3_files, tmp_path):
     assert (tmp_path / "paad" / "director.pt").exists()
     r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, attacks="random,critic,mad",
                             episodes=2, eps=EPS, log=None)
-    assert set(r["attacks"]) == {"random", "critic", "mad"} and r["skipped"] == {}
-    means = {k: v["mean"] for k, v in r["attacks"].items()}
-    assert r["worst"] == min(means, key=means.get)
-    for v in r["attacks"].values():
-        assert v["eps"] == EPS and len(v["episodes"]) == 2 and v["env_id"] == ENV
-        assert v["natural_mean"] == pytest.approx(r["natural"]["mean"])
-    assert r["victim"]["eps_units"] == "normalised"
-    assert "VecNormalize" in r["victim"]["normalization"]
-    json.dumps(r)  # the same JSON-able structure as evaluate --out
+    assert set(r.attacks) == {"random", "critic", "mad"} and r.skipped == {}
+    means = {k: v.mean for k, v in r.attacks.items()}
+    assert r.worst == min(means, key=means.get)
+    for v in r.attacks.values():
+        assert v.eps == EPS and len(v.episodes) == 2 and v.env_id == ENV
+        assert v.natural_mean == pytest.approx(r.natural.mean)
+    assert r.victim["eps_units"] == "normalised"
+    assert "VecNormalize" in r.victim["normalization"]
+    json.dumps(r.to_json())  # the same JSON-able structure as evaluate --out
 
 
 def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
@@ -137,7 +137,8 @@ def test_evaluate_cli_on_sb3_and_module(sb3_files, tmp_path, capsys):
     assert "normalised observation units" in capsys.readouterr().err
     # the same numbers as the library call
     r = evaluate_robustness(f"sb3:{zip_path},{vn_path}", ENV, "random,mad", 2, EPS, log=None)
-    assert r["attacks"]["mad"]["episodes"] == d["attacks"]["mad"]["episodes"]
+    assert r.to_json()["attacks"]["mad"]["episodes"] == d["attacks"]["mad"]["episodes"]
+    assert r.to_json().keys() == d.keys()
 
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(3, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
@@ -293,10 +294,10 @@ def test_our_agent_with_learned_attacks_is_bit_identical():
         assert a.episodes == b.episodes, name
     native = S.run_attack_suite(agent, "random,critic,mad", episodes=2, seed=3).to_json()
     adapted = evaluate_robustness(agent, attacks="random,critic,mad", episodes=2, seed=3, log=None)
-    assert adapted["natural"]["episodes"] == native["natural"]["episodes"]
+    assert list(adapted.natural.episodes) == native["natural"]["episodes"]
     for name in ("random", "critic", "mad"):
-        assert adapted["attacks"][name]["episodes"] == native["attacks"][name]["episodes"], name
-    assert adapted["worst"] == native["worst"] and adapted["skipped"] == {}
+        assert list(adapted.attacks[name].episodes) == native["attacks"][name]["episodes"], name
+    assert adapted.worst == native["worst"] and adapted.skipped == {}
 
 
 @pytest.mark.parametrize("algo", ["SAC", "TD3", "A2C"])
@@ -339,5 +340,5 @@ def test_readme_example_runs_as_printed(tmp_path, monkeypatch):
     ns: dict = {}
     exec(compile(code, "README.md", "exec"), ns)  # noqa: S102 - the example is the test
     res = ns["res"]
-    assert set(res["attacks"]) == {"random", "critic", "mad"}
-    assert res["worst"] in res["attacks"] and np.isfinite(ns["reward"])
+    assert set(res.attacks) == {"random", "critic", "mad"}
+    assert res.worst in res.attacks and np.isfinite(ns["reward"])

@@ -14,18 +14,68 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from samdp.deep.agents.adapters import as_victim
 from samdp.deep.agents.outside import eps_sentence, victim_record
 from samdp.deep.attacks.capabilities import capabilities_of, require, supported_attacks
+from samdp.deep.workflows.attack_run import AttackResult
+from samdp.deep.workflows.attack_suite import SuiteResult
 from samdp.deep.workflows.episodes import EVAL_SEED
 
-__all__ = ["evaluate_robustness", "run_robustness", "plan_attacks", "resolve_eps",
-           "build_named_attack"]
+__all__ = ["RobustnessResult", "evaluate_robustness", "run_robustness", "plan_attacks",
+           "resolve_eps", "build_named_attack"]
 
 Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class RobustnessResult:
+    """What :func:`evaluate_robustness` found: the attack suite's fields (``natural``,
+    ``attacks``, ``worst``, as :class:`~samdp.deep.workflows.attack_suite.SuiteResult`), what was
+    attacked and what was left out.
+
+    Attributes
+    ----------
+    natural : AttackResult
+        The natural episodes.
+    attacks : dict
+        Attack name -> :class:`~samdp.deep.workflows.attack_run.AttackResult`, in the order run.
+    worst : str
+        The attack of lowest mean return.
+    victim : dict
+        ``source``, ``eps_units`` (the units of ``eps``: ``"normalised"`` or ``"raw"``),
+        ``normalization`` and ``capabilities`` of the attacked policy.
+    skipped : dict
+        Attack name -> why it did not run (``attacks="all"`` on a victim lacking what it needs).
+    env_id : str
+        Where the episodes ran.
+    agent_env_id : str or None
+        Where our agent was trained (None for an outside policy).
+    """
+
+    natural: AttackResult
+    attacks: dict[str, AttackResult]
+    worst: str
+    victim: dict[str, Any] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    env_id: str = ""
+    agent_env_id: str | None = None
+
+    @property
+    def suite(self) -> SuiteResult:
+        """The attack suite's part (what the table formatters read)."""
+        return SuiteResult(self.natural, self.attacks, self.worst)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``python -m samdp.deep.evaluate --attacks ... --out``."""
+        return {**self.suite.to_json(), "victim": self.victim, "skipped": self.skipped,
+                "env_id": self.env_id, "agent_env_id": self.agent_env_id}
+
+    def __repr__(self) -> str:
+        return repr(self.suite).replace("SuiteResult(", "RobustnessResult(", 1)
 
 
 def _stderr(msg: str) -> None:
@@ -98,13 +148,12 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
                    grid: bool = False, out_dir: str | Path | None = None,
                    log: Log | None = _stderr, progress: bool = False,
                    overrides: dict[str, dict] | None = None, allow_other_env: bool = False,
-                   label: str = "the agent", overwrite: bool = False) -> tuple[Any, dict]:
-    """:func:`evaluate_robustness` as ``(SuiteResult, extra)``; ``extra`` holds ``victim``,
-    ``skipped``, ``env_id`` (where the episodes ran) and ``agent_env_id`` (where our agent was
-    trained; None for an outside policy): the shared core of the function and of
-    ``python -m samdp.deep.evaluate``. Every value is checked before any work; an ``env_id``
-    other than the one our agent records is refused unless ``allow_other_env``
-    (:func:`samdp.deep.envs.agent_env.scoring_env`, ``label`` names the agent in its message)."""
+                   label: str = "the agent", overwrite: bool = False) -> RobustnessResult:
+    """:func:`evaluate_robustness` with a ``progress`` bar and a ``label`` for messages: the
+    shared core of the function and of ``python -m samdp.deep.evaluate``. Every value is checked
+    before any work; an ``env_id`` other than the one our agent records is refused unless
+    ``allow_other_env`` (:func:`samdp.deep.envs.agent_env.scoring_env`, ``label`` names the agent
+    in its message)."""
     from samdp.checks import check_values
     from samdp.deep.agents.outside import AgentVictim
     from samdp.deep.envs.agent_env import recorded_env, scoring_env
@@ -126,8 +175,8 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
     suite = run_attack_suite(victim, names, episodes=episodes, eps=e, seed=seed, steps=steps,
                              grid=grid, out_dir=out_dir, log=log, progress=progress,
                              overrides=overrides, overwrite=overwrite)
-    return suite, {**victim_record(victim), "skipped": skipped, "env_id": env,
-                   "agent_env_id": trained_on}
+    return RobustnessResult(suite.natural, suite.attacks, suite.worst,
+                            victim_record(victim)["victim"], skipped, env, trained_on)
 
 
 def evaluate_robustness(policy: Any, env_id: str | None = None,
@@ -136,7 +185,8 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
                         seed: int = EVAL_SEED, steps: int | None = None, grid: bool = False,
                         out_dir: str | Path | None = None, log: Log | None = _stderr,
                         overrides: dict[str, dict] | None = None,
-                        allow_other_env: bool = False, overwrite: bool = False) -> dict:
+                        allow_other_env: bool = False,
+                        overwrite: bool = False) -> RobustnessResult:
     """Natural and attacked returns of ``policy`` on ``env_id``, and the worst attack.
 
     Parameters
@@ -146,12 +196,12 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
     env_id : str, optional
         Gymnasium id (required for outside policies; default: our agent's).
     attacks : "all" or names
-        ``"all"``: every attack the victim supports (the others are listed under ``"skipped"``
-        with the reason); an explicit name the victim cannot support raises ``ValueError``.
+        ``"all"``: every attack the victim supports (the others are listed in ``skipped`` with
+        the reason); an explicit name the victim cannot support raises ``ValueError``.
     episodes : int
         Deterministic episodes per column (paper: 50); episode ``k`` resets with ``seed + k``.
     eps : float, optional
-        l_inf radius in the units the victim's attacks perturb (``result["victim"]["eps_units"]``):
+        l_inf radius in the units the victim's attacks perturb (``result.victim["eps_units"]``):
         normalised when it standardises observations, else raw (then ``eps`` is required).
         Default: the environment's (e.g. Hopper 0.075).
     vecnormalize : VecNormalize or path, optional
@@ -167,13 +217,13 @@ def evaluate_robustness(policy: Any, env_id: str | None = None,
 
     Returns
     -------
-    dict
-        The JSON of ``python -m samdp.deep.evaluate --attacks ... --out``: ``natural``,
-        ``attacks`` (name -> result with ``mean``, ``std``, ``min``, ``max``, ``episodes``, ...),
-        ``worst``; plus ``victim`` (source, ``eps_units``, capabilities) and ``skipped``.
+    RobustnessResult
+        ``natural``, ``attacks`` (name -> :class:`~samdp.deep.workflows.attack_run.AttackResult`
+        with ``mean``, ``std``, ``min``, ``max``, ``episodes``, ...), ``worst``, ``victim``
+        (source, ``eps_units``, capabilities) and ``skipped``; ``to_json()`` is the JSON of
+        ``python -m samdp.deep.evaluate --attacks ... --out``.
     """
-    suite, extra = run_robustness(policy, attacks, episodes, eps, env_id=env_id,
-                                  vecnormalize=vecnormalize, seed=seed, steps=steps, grid=grid,
-                                  out_dir=out_dir, log=log, overrides=overrides,
-                                  allow_other_env=allow_other_env, overwrite=overwrite)
-    return {**suite.to_json(), **extra}
+    return run_robustness(policy, attacks, episodes, eps, env_id=env_id,
+                          vecnormalize=vecnormalize, seed=seed, steps=steps, grid=grid,
+                          out_dir=out_dir, log=log, overrides=overrides,
+                          allow_other_env=allow_other_env, overwrite=overwrite)
