@@ -9,7 +9,7 @@ Three parts, each resumable (a finished piece is never run again):
 
 1. The sweep ``bench/sweeps/published_agents.yaml`` (``--more``: ``published_agents_more.yaml``):
    every released agent (``../shared/released-agents/``, loaded by
-   :func:`samdp.deep.load_published`) under the attack protocol of our -v5 benchmark
+   :func:`samdp.deep.agents.published.load_published`) under the attack protocol of our -v5 benchmark
    (``bench/sweeps/base/suite_v5.yaml``), into ``bench/campaign/live/<sweep>/``.
 2. The authors' own learned adversary against each ATLA agent (``attack-*.model`` beside it),
    applied as it is (``optimal`` with ``adversary_file``, no training), on the sweep's 50

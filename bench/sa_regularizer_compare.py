@@ -11,7 +11,7 @@ tighter CROWN) and by SGLD (10 steps, a lower estimate of the max), at the attac
 (Hopper 0.075, in each agent's own normalised units), for each agent:
 
 * ``released``: the authors' SA-PPO (convex) Hopper agent
-  (``samdp.deep.load_published(...model-sappo-convex-hopper.model, env_id="Hopper-v5")``);
+  (``samdp.deep.agents.published.load_published(...model-sappo-convex-hopper.model, env_id="Hopper-v5")``);
 * ``ours``: our SA-PPO Hopper-v5 agent at the end of its 2M-step training (a run folder,
   ``agent.pt`` or ``pretrained:NAME``; its training log's last rows are printed beside it);
 * ``ppo``: our shipped PPO Hopper agent (``pretrained:hopper-ppo``), an unregularised reference.

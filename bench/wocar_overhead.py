@@ -33,7 +33,7 @@ METHODS = {  # name: (method, --set overrides, update backend)
 
 def build(method: str, sets: list[str], backend: str):
     overrides = dict(kv.split("=", 1) for kv in ["tensorboard=false", *sets])
-    cfg = resolve_config(env="Hopper-v5", method=method, seed=0, threads=1, overrides=overrides)
+    cfg = resolve_config(env_id="Hopper-v5", method=method, seed=0, threads=1, overrides=overrides)
     tr = get_method(method).load_trainer()(cfg)
     tr.iteration = cfg.num_iterations // 2
     tr.update_backend = backend

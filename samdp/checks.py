@@ -25,7 +25,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Rule", "RULES", "check_value", "check_values", "did_you_mean"]
+__all__ = ["Rule", "RULES", "check_value", "check_values", "check_progress", "did_you_mean"]
 
 
 def did_you_mean(word: Any, known: Iterable[Any], n: int = 3) -> str:
@@ -122,3 +122,13 @@ def check_values(values: Mapping[str, Any]) -> dict[str, Any]:
     """Every ``name: value`` of ``values`` through :func:`check_value` (the first failure
     raises); returns them, checked."""
     return {k: check_value(k, v) for k, v in values.items()}
+
+
+def check_progress(progress: Any) -> Any:
+    """``progress`` if it follows the package-wide rule (ARCHITECTURE.md): True (progress shown on
+    standard error), a callable (it receives each progress record), False or None (silent);
+    ``ValueError`` otherwise."""
+    if progress is None or isinstance(progress, bool) or callable(progress):
+        return progress
+    raise ValueError(f"progress must be True, False or a callable receiving each progress "
+                     f"record, got {progress!r}")

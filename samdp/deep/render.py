@@ -20,7 +20,7 @@ same agent, attack and seed give the same returns here and in every command of t
 simulation runs without rendering and records the MuJoCo state (``qpos``, ``qvel``) of every
 step; one offscreen renderer (one GL context, one model) then draws the states a video or a
 filmstrip shows, so rendering never changes an episode and costs one frame each. ``fast``
-(``--fast``) turns off shadows and floor reflections, 4-6x cheaper with Mesa's software
+(``--fast``) turns off shadows and floor reflections, several times cheaper with Mesa's software
 renderer. The camera follows the torso (Gymnasium's -v5 view is a free camera that stays at the
 start) and the checkerboard floor moves with it, so a running agent stays on the floor in view.
 
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the GIF's size relative to the video's (default 1)")
     p.add_argument("--gif-colors", type=int, default=64, help="GIF palette size (default 64)")
     p.add_argument("--fast", action="store_true",
-                   help="no shadows or reflections: 4-6x faster with a software renderer")
+                   help="no shadows or reflections: several times faster with a software renderer")
     p.add_argument("--overwrite", action="store_true",
                    help="set a non-empty --out aside (renamed OUT.replaced-<time>) and write it")
     p.add_argument("--threads", type=int, default=1, help="torch / BLAS threads (default 1)")

@@ -24,9 +24,9 @@ alone is not Markov for the adversary: what the victim does next depends on its 
 too. The adversary's MDP state is the pair (true state, victim's memory), Lemma 1 applied to the
 victim as a finite-state controller (the tabular half's :func:`samdp.robust.fsc_worst_case` uses
 the same node-aware adversary). With ``observe_memory`` the observation is
-:func:`~.base.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state
+:func:`~.victims.memory_view`, the concatenation ``[s, h, c]`` of the clean normalised state
 ``(D,)`` and the victim's policy LSTM state ``h``, ``c`` ``(H,)`` each
-(:meth:`~.base.NumpyVictim.memory`), taken BEFORE the victim consumes this step's perturbed
+(:meth:`~.victims.NumpyVictim.memory`), taken BEFORE the victim consumes this step's perturbed
 observation (``(D + 2H,)`` in all). That pair is Markov, so the adversary needs no memory of its
 own: :func:`samdp.deep.attacks.optimal.train_adversary` then trains an MLP adversary over it.
 Without the option (the default) an LSTM victim's adversary sees ``s`` only and is itself an LSTM
@@ -52,15 +52,15 @@ start. Train the adversary with the project's PPO: :func:`adversary_env_fn` give
 :class:`samdp.deep.engine.ppo.PPOTrainer` takes as ``env_fn`` (the victim is held by the closure, never
 copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 
-The victim's policy runs as a numpy copy with its memory (:class:`~.base.NumpyVictim`, over
+The victim's policy runs as a numpy copy with its memory (:class:`~.victims.NumpyVictim`, over
 :func:`samdp.deep.engine.networks.mlp_snapshot` / :func:`~samdp.deep.engine.networks.lstm_snapshot`) and the
 PA-AD actor's gradients through :class:`~samdp.deep.attacks.numpy_nets.NumpyMLP` /
 :class:`~samdp.deep.attacks.numpy_nets.NumpyLSTMStep`; every network
 :func:`samdp.deep.engine.networks.make_networks` builds has these copies. A victim of another kind (a
 tabular finite-state controller, say) brings its own copy by defining ``numpy_victim()``
-(:func:`~.base.numpy_victim`); its memory is then what the memory view shows. Any other victim
+(:func:`~.victims.numpy_victim`); its memory is then what the memory view shows. Any other victim
 (an outside policy, :mod:`samdp.deep.agents.outside`) acts through its own torch ``policy_mean``
-(:class:`~.base.TorchVictim`), which also gives the PA-AD actor its gradients.
+(:class:`~.victims.TorchVictim`), which also gives the PA-AD actor its gradients.
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ class AdversaryEnv(gym.Env):
     seed : int
         Seed of the victim's action noise (when stochastic).
     observe_memory : bool
-        Observe :func:`~.base.memory_view` (clean state and the victim's LSTM state) instead of the
+        Observe :func:`~.victims.memory_view` (clean state and the victim's LSTM state) instead of the
         clean state alone (see module docstring).
     memory_horizon : int
         ``actor_objective="memory"`` only: future steps the actor looks ahead
@@ -259,7 +259,7 @@ class AdversaryEnv(gym.Env):
         return x
 
     def _obs(self) -> np.ndarray:
-        """What the adversary observes now: ``s``, or :func:`~.base.memory_view` of ``s`` and the
+        """What the adversary observes now: ``s``, or :func:`~.victims.memory_view` of ``s`` and the
         victim's state before it consumes this step's observation."""
         if self._memory:
             return memory_view(self._s, self._victim_np.memory()[0])

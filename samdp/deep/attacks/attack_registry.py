@@ -56,8 +56,10 @@ class BuildContext:
         Shared between the points of one grid (Robust Sarsa collects its data once).
     log : callable
         ``str -> None``, progress messages.
-    progress : bool
-        Show a progress bar while training (RL-trained attacks).
+    progress : bool or callable
+        While an RL-trained attack trains: True shows a progress bar, a callable receives each
+        training record (``steps``, ``victim_return``, ``fps``, ...), False logs a line now and
+        then.
     """
 
     agent: Any
@@ -67,7 +69,7 @@ class BuildContext:
     out_dir: Path | None = None
     cache: dict = field(default_factory=dict)
     log: Callable[[str], None] = _quiet
-    progress: bool = False
+    progress: bool | Callable[[dict], None] = False
 
     @property
     def env_id(self) -> str | None:

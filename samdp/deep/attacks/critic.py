@@ -3,7 +3,7 @@ https://arxiv.org/abs/1712.03632), as in the ATLA/SA-PPO reference.
 
 From a random start ``s + U[-step, step]^D`` take ``steps`` signed-gradient steps of size ``step``
 DOWN ``V(s_hat)``, projected onto the ball after each step (reference: 10 steps of ``eps / 10``).
-For an LSTM agent the value net's state is the mirrored one (see :mod:`.base`).
+For an LSTM agent the value net's state is the mirrored one (see :mod:`.victims`).
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ class NumpyMLP:
     hand-written vector-Jacobian product.
 
     At the batch sizes of attack evaluation (1..50 rows, 64-wide layers) torch's per-op overhead
-    (~10 us per op, more for autograd) dominates; this computes the same forward pass and input
-    gradient about 10x faster (tested against autograd in ``tests/deep/test_attacks.py``).
+    (more for autograd) dominates; this computes the same forward pass and input gradient
+    faster (tested against autograd in ``tests/deep/test_attacks.py``; timings in
+    bench/RESULTS.md).
     Weights are copied at construction: the network must be frozen (it is, for attacks).
     """
 

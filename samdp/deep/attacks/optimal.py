@@ -12,7 +12,7 @@ the clean state only and is an LSTM itself (the paper's black-box adversary: it 
 victim's memory from the states it has seen). With ``observe_memory=True`` (the
 ``optimal-memory`` attack, or ``--set observe_memory=true`` on ``optimal``) it observes the clean
 state AND the victim's LSTM state (h, c) before the victim consumes this step's perturbed
-observation (:func:`~.base.memory_view`): the Markov state of the adversary's MDP for a victim
+observation (:func:`~.victims.memory_view`): the Markov state of the adversary's MDP for a victim
 with memory (Lemma 1 applied to the victim as a finite-state controller). An MLP over that pair
 is then enough, so the adversary is an MLP of two layers of the victim's LSTM width, trained with
 minibatched PPO; at test time :class:`OptimalAttack` mirrors the victim's recurrent state to feed
@@ -349,7 +349,7 @@ class OptimalAttack(BaseAttack):
     adversary : samdp.deep.agents.agent.Agent
         From :func:`train_adversary` (``mode="state"``); acts on the victim's normalised state,
         or (trained with ``observe_memory``, told apart by its input size) on
-        :func:`~.base.memory_view` of it and the victim's LSTM state, which the attack mirrors
+        :func:`~.victims.memory_view` of it and the victim's LSTM state, which the attack mirrors
         by stepping a copy of the victim on what it saw.
     eps : float
         l_inf radius, normalised units (the adversary's training radius is recorded in its meta).
@@ -411,7 +411,10 @@ def write_training_history(res: AdversaryTrainingResult, path: str | Path) -> No
 def _progress_callback(ctx: BuildContext, name: str, total: int
                        ) -> tuple[Callable[[dict], None], Callable[[], None]]:
     """(callback, close) showing training: a tqdm bar with the victim's return under the
-    adversary when ``ctx.progress``, else a log line every 30 s."""
+    adversary when ``ctx.progress`` is True, ``ctx.progress`` itself when it is a callable (it
+    receives each training record), else a log line every 30 s."""
+    if callable(ctx.progress):
+        return ctx.progress, lambda: None
     if ctx.progress:
         from tqdm import tqdm
 

@@ -93,7 +93,7 @@ def check_memory_horizon(horizon: int) -> int:
 def memory_rollout(step_fn, state: Any, x_next: torch.Tensor, horizon: int):
     """Differentiable ``x_adv (B, D) -> (B, 1 + horizon, A)``: the victim's mean actions on
     ``x_adv`` from ``state`` and then ``horizon`` more steps on ``x_next`` ``(B, D)`` (held
-    fixed), the torch form of :meth:`~.base.NumpyLSTMStep.rollout` for the ``"memory"``
+    fixed), the torch form of :meth:`~.numpy_nets.NumpyLSTMStep.rollout` for the ``"memory"``
     objective. ``step_fn(x, state) -> (mu (B, A), new_state)``, e.g.
     :meth:`samdp.deep.agents.agent.Agent.policy_mean`."""
     def f(x_adv: torch.Tensor) -> torch.Tensor:
@@ -171,11 +171,11 @@ def paad_objective_grad_np(np_mean: NumpyMLP | NumpyLSTMStep, mu0: np.ndarray, d
                            x_adv: np.ndarray, objective: str = "projection",
                            x_next: np.ndarray | None = None, horizon: int = 0) -> np.ndarray:
     """Hand-written gradient of :func:`paad_objective` at ``x_adv`` (B, D) for an MLP victim, or
-    one bound step of an LSTM victim (:class:`~.base.NumpyLSTMStep`), with clean mean action
+    one bound step of an LSTM victim (:class:`~.numpy_nets.NumpyLSTMStep`), with clean mean action
     ``mu0`` (B, A) and directions (B, A); returns (B, D).
 
     ``"memory"`` on an LSTM step: the gradient of the summed projections of the rollout
-    (:meth:`~.base.NumpyLSTMStep.rollout`) of ``1 + horizon`` steps, the later ones on ``x_next``
+    (:meth:`~.numpy_nets.NumpyLSTMStep.rollout`) of ``1 + horizon`` steps, the later ones on ``x_next``
     (B, D), through the recurrent state; on an MLP victim it is the ``"projection"`` gradient
     (the future actions do not depend on ``x_adv``).
     """

@@ -11,9 +11,10 @@ Shapes: MLP networks take ``(..., obs_dim)``; LSTM networks take ``(B, T, obs_di
 sequences with a state ``(h, c)``, each ``(1, B, hidden)``.
 
 The numpy snapshots (:func:`mlp_snapshot`, :func:`lstm_snapshot`) are float32 copies of the weights
-used for the per-step rollout loop, where torch's per-call overhead (~10 us per op) dominates
-matrix products of this size. They compute the same function as the torch modules (tested to 1e-5);
-log-probabilities used by PPO are always recomputed in torch from the stored actions.
+used for the per-step rollout loop, where torch's per-call overhead dominates matrix products
+of this size (bench/RESULTS.md, "Deep PPO core: throughput vs Stable-Baselines3"). They compute
+the same function as the torch modules (tested to 1e-5); log-probabilities used by PPO are
+always recomputed in torch from the stored actions.
 """
 
 from __future__ import annotations

@@ -138,7 +138,7 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
         self.recurrent = cfg.network == "lstm"
         groups = [{"params": list(self.policy_net.parameters()), "lr": cfg.policy_lr},
                   {"params": list(self.value_net.parameters()), "lr": cfg.value_lr}]
-        try:  # fused CPU Adam: same algorithm, ~1.5x faster per step at these sizes
+        try:  # fused CPU Adam: same algorithm, faster per step (bench/RESULTS.md, PPO core)
             self.optimizer = torch.optim.Adam(groups, eps=cfg.adam_eps, fused=True)
         except (RuntimeError, TypeError, ValueError):
             self.optimizer = torch.optim.Adam(groups, eps=cfg.adam_eps)

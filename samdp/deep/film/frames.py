@@ -88,7 +88,7 @@ class FrameRenderer:
     renderer of the same size (:data:`_SCENES`); :meth:`close` (or leaving a ``with`` block)
     only gives it up.
 
-    ``fast`` turns off shadows and reflections (4-6x cheaper with a software renderer).
+    ``fast`` turns off shadows and reflections (cheaper with a software renderer; bench/RESULTS.md).
     ``track`` (default) makes the environment's free camera follow the torso: Gymnasium's -v5
     view is a free camera that stays where the episode started (its ``trackbodyid`` applies to a
     tracking camera only), so a running agent leaves the frame; tracked, at the environment's

@@ -32,12 +32,13 @@ def has_done(out: Path, t: Trial) -> bool:
     return (out / "trials" / t.id / "done.json").exists()
 
 
-def sweep_progress(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None
+def sweep_progress(spec: SweepSpec, out_dir: str | Path, only: Sequence[str] | None = None
                    ) -> dict[str, tuple[int, int]]:
-    """``{stage: (planned, finished)}`` of the sweep in ``out`` (of the setups matched by
+    """``{stage: (planned, finished)}`` of the sweep in ``out_dir`` (of the setups matched by
     ``only``, :func:`select_setups`), read from the trial directories without running
     anything. ``learned`` counts the trials planned on the selected agents and the learned-attack
     trials finished on any agent."""
+    out = Path(out_dir)
     out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (of_setups(x, wanted) for x in plan_trials(spec))
 
@@ -63,9 +64,9 @@ def called_extras(spec: SweepSpec, out: Path, agents: list[Trial],
     return extras
 
 
-def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | None = None,
+def remaining_trials(spec: SweepSpec, out_dir: str | Path, only: Sequence[str] | None = None,
                      recorded: Mapping[str, dict[str, Any]] | None = None) -> list[Trial]:
-    """The trials of the sweep in ``out`` (setups matched by ``only``) that have no
+    """The trials of the sweep in ``out_dir`` (setups matched by ``only``) that have no
     ``done.json`` yet, read without running anything: training, suite and learned-attack trials
     (for estimating the work left). ``recorded`` (trial id -> record, as :func:`read_results`
     returns them): trials finished elsewhere that count as finished here, e.g. the records a
@@ -77,6 +78,7 @@ def remaining_trials(spec: SweepSpec, out: str | Path, only: Sequence[str] | Non
     picked), less as many of each attack and parameters as are finished on any of its agents;
     the values of a ``more_seeds`` rule once the finished trials call for them.
     """
+    out = Path(out_dir)
     out, wanted = Path(out), select_setups(spec, only)
     trains, attacks = (of_setups(x, wanted) for x in plan_trials(spec))
     recorded = recorded or {}

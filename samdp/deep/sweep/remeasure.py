@@ -92,21 +92,22 @@ def _trained_under(d: Path, rec: dict[str, Any]) -> list[dict[str, str]] | None:
     return out or ([res["versions"]] if res.get("versions") else None)
 
 
-def remeasure_sweep(out: str | Path, dry_run: bool = False,
+def remeasure_sweep(out_dir: str | Path, dry_run: bool = False,
                     log: Callable[[str], Any] = print) -> RemeasureReport:
-    """Measure again the finished trials of sweep directory ``out`` that ran under other
+    """Measure again the finished trials of sweep directory ``out_dir`` that ran under other
     versions of their kind's result packages than the installed ones (see the module
     docstring).
 
     Raises
     ------
     FileNotFoundError
-        When ``out`` has no ``trials/`` directory.
+        When ``out_dir`` has no ``trials/`` directory.
     RuntimeError
-        When a sweep is running in ``out`` (its lock is held).
+        When a sweep is running in ``out_dir`` (its lock is held).
     ValueError
         When a training trial's kind cannot measure its natural return again (no ``natural``).
     """
+    out = Path(out_dir)
     from samdp.deep.sweep.lock import SweepLock
 
     out = Path(out)

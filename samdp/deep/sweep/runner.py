@@ -62,11 +62,12 @@ import contextlib
 import json
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_progress
 from samdp.deep.atomic_io import read_json_checked
 from samdp.deep.sweep.backends import Backend
 from samdp.deep.sweep.lock import SweepLock
@@ -142,7 +143,7 @@ def default_out(spec: SweepSpec) -> Path:
     return Path(spec.out) if spec.out else Path("runs") / "sweeps" / spec.name
 
 
-def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, progress: bool,
+def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, progress: Any,
                log: Any) -> tuple[dict[str, dict[str, Any]], list[str], int]:
     """Run the unfinished ``trials``; returns (records of finished ones, failed ids, executed)."""
     records: dict[str, dict[str, Any]] = {}
@@ -160,7 +161,7 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
         return records, failed, executed
     by_id = {t.id: t for t in todo}
     bar = None
-    if progress:
+    if progress is True:
         from tqdm import tqdm
 
         bar = tqdm(total=len(trials), initial=len(records), desc=f"{stage:>7}", unit="trial",
@@ -187,6 +188,10 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
                     if failed:
                         bar.set_postfix(failed=len(failed), refresh=False)
                     bar.update(1)
+                elif callable(progress):
+                    progress({"stage": stage, "trial": t.id, "status": rec.get("status"),
+                              "finished": len(records), "failed": len(failed),
+                              "total": len(trials)})
     finally:
         if bar is not None:
             bar.close()
@@ -194,7 +199,7 @@ def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, pro
 
 
 def _run_selected(stage: str, trials: list[Trial], wanted: frozenset[str] | None, out: Path,
-                  backend: Backend, progress: bool, log: Any
+                  backend: Backend, progress: Any, log: Any
                   ) -> tuple[dict[str, dict[str, Any]], list[str], int]:
     """:func:`_run_stage` on the trials of the ``wanted`` setups (all when None); the finished
     trials of the other setups are read, not run."""
@@ -218,7 +223,7 @@ def _with_train_time(out: Path, rec: dict[str, Any]) -> dict[str, Any]:
     return {**rec, "train_time_s": logged_training_time(out / "trials" / rec["id"] / "run")}
 
 
-def check_sweep_out(out: str | Path, overwrite: bool = False) -> None:
+def check_sweep_out(out_dir: str | Path, overwrite: bool = False) -> None:
     """The output rule (:mod:`samdp.outputs`) for a sweep folder: missing, empty, or holding a
     sweep (``sweep.json``), which is then continued (a sweep's trials are named by what they
     compute, so running it again is resuming it; a ``sweep.lock`` or ``trials/`` without
@@ -229,44 +234,48 @@ def check_sweep_out(out: str | Path, overwrite: bool = False) -> None:
     Raises
     ------
     samdp.outputs.OutputExistsError
-        ``out`` is a file, or a non-empty folder holding no sweep, and ``overwrite`` is False.
+        ``out_dir`` is a file, or a non-empty folder holding no sweep, and ``overwrite`` is False.
     """
-    out = Path(out)
+    out = Path(out_dir)
     if out.is_dir() and any((out / n).exists() for n in ("sweep.json", "sweep.lock", "trials")):
         return
     check_dir(out, overwrite=overwrite, resume_option=None, what="sweep's output folder")
 
 
-def run_sweep(spec: SweepSpec, out: str | Path, backend: Backend, progress: bool = True,
+def run_sweep(spec: SweepSpec, out_dir: str | Path, backend: Backend,
+              progress: bool | Callable[[dict], None] = True,
               log: Any = None, only: Sequence[str] | None = None,
               overwrite: bool = False, redo: Sequence[str] = ()) -> SweepResult:
-    """Run (or resume) ``spec`` into ``out`` on ``backend``; see the module docstring.
+    """Run (or resume) ``spec`` into ``out_dir`` on ``backend``; see the module docstring.
 
     Parameters
     ----------
     spec : SweepSpec
         From :func:`samdp.deep.sweep.spec_parse.load_spec`.
-    out : path
+    out_dir : path
         Output directory (created).
     backend : Backend
         From :func:`samdp.deep.sweep.backends.make_backend`; not closed here.
-    progress : bool
-        tqdm bars on stderr.
+    progress : bool or callable
+        True: a progress bar per stage on stderr; a callable: it receives a record per trial
+        that ends (``stage``, ``trial``, ``status``, ``finished``, ``failed``, ``total``);
+        False: silent.
     log : file, optional
         Where failures are reported (default stderr).
     only : sequence of str, optional
         Run the matching setups only (:func:`select_setups`); the summary covers every setup.
     overwrite : bool
-        Set ``out`` aside (renamed ``OUT.replaced-<time>``, nothing deleted) and start afresh;
-        without it a non-empty ``out`` that holds no sweep is refused
+        Set ``out_dir`` aside (renamed ``OUT.replaced-<time>``, nothing deleted) and start afresh;
+        without it a non-empty ``out_dir`` that holds no sweep is refused
         (:func:`check_sweep_out`), and one that holds a sweep is continued.
     redo : sequence of str
         Ids of finished trials to run again (:func:`redo_trials`: their files are set aside
         first; for a trial whose file was damaged after it finished).
     """
+    check_progress(progress)
+    out = Path(out_dir)
     log = log or sys.stderr
     wanted = select_setups(spec, only)
-    out = Path(out)
     check_sweep_out(out, overwrite)
     if overwrite and out.exists() and not is_empty_dir(out):
         set_aside(out)

@@ -27,8 +27,8 @@ from samdp.deep.sweep.spec import SpecError, SweepSpec
 __all__ = ["summary_from_results", "sweep_summary", "summarize", "format_table"]
 
 
-def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
-    """The summary of the sweep of ``spec`` in ``out`` rebuilt from its ``results.jsonl`` alone
+def summary_from_results(spec: SweepSpec, out_dir: str | Path) -> dict[str, Any]:
+    """The summary of the sweep of ``spec`` in ``out_dir`` rebuilt from its ``results.jsonl`` alone
     (a shipped sweep folder keeps its results, not its trial directories), with the selection
     computed again: what :func:`run_sweep` would write, by the current code. Two things are not
     in the results and are kept from the folder's earlier ``summary.json`` where it has them:
@@ -41,7 +41,7 @@ def summary_from_results(spec: SweepSpec, out: str | Path) -> dict[str, Any]:
     SpecError
         When a result is not a trial of ``spec`` (the folder holds another sweep).
     """
-    out = Path(out)
+    out = Path(out_dir)
     records = read_results(out)
     old: dict[str, Any] = {}
     if (out / "summary.json").exists():

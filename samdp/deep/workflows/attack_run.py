@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from samdp.checks import check_values
+from samdp.checks import check_progress, check_values
 from samdp.deep.atomic_io import write_text_atomic
 from samdp.deep.attacks import Attack, BuildContext, default_eps, get_attack
 from samdp.deep.workflows.episodes import EVAL_SEED, EpisodeBatch, run_episodes
@@ -211,7 +211,7 @@ def check_attack(name: str, overrides: dict | None = None, steps: int | None = N
 def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
                  steps: int | None = None, overrides: dict | None = None,
                  out_dir: str | Path | None = None, cache: dict | None = None,
-                 log: Log = _quiet, progress: bool = False) -> Attack:
+                 log: Log = _quiet, progress: bool | Callable[[dict], None] = False) -> Attack:
     """Construct attack ``name`` against ``agent``, training what it needs first.
 
     Parameters
@@ -234,8 +234,9 @@ def build_attack(name: str, agent: Any, eps: float, *, seed: int = 0,
         Shared between calls (Robust Sarsa's data are collected once for a whole scan).
     log : callable
         Progress messages.
-    progress : bool
-        A progress bar while an RL-trained attack trains.
+    progress : bool or callable
+        While an RL-trained attack trains: a progress bar (True), each training record passed
+        to the callable, or nothing (False).
     """
     from samdp.deep.attacks.capabilities import require
 
@@ -266,7 +267,7 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
                grid: bool | Sequence[dict] = False, overrides: dict | None = None,
                natural: bool = True, out_dir: str | Path | None = None,
                batch: int | None = None, cache: dict | None = None, log: Log = _quiet,
-               progress: bool = False, resume: bool = False,
+               progress: bool | Callable[[dict], None] = False, resume: bool = False,
                overwrite: bool = False) -> AttackResult:
     """Attack ``agent`` with attack ``name`` under the evaluation protocol.
 
@@ -303,8 +304,9 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
         Shared between the grid points (and between calls, if given).
     log : callable
         Progress messages.
-    progress : bool
-        A progress bar while an RL-trained attack trains.
+    progress : bool or callable
+        While an RL-trained attack trains: a progress bar (True), each training record passed
+        to the callable, or nothing (False).
     resume : bool
         With ``out_dir``: a point whose saved ``attack.json`` has the same request
         (:func:`attack_request`) is loaded, not trained and evaluated again; a point saved
@@ -324,6 +326,7 @@ def run_attack(agent: Any, name: str, *, eps: float | None = None, episodes: int
 
     check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps,
                   "batch": batch})
+    check_progress(progress)
     points = grid_points(name, grid)
     check_attack(name, overrides, steps, points)
     if resume and out_dir is None:

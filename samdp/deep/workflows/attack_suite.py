@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from samdp.checks import check_values
+from samdp.checks import check_progress, check_values
 from samdp.deep.attacks import attack_names, default_eps, get_attack, parse_attacks
 from samdp.deep.workflows.attack_run import AttackResult, check_attack, evaluate_attack, run_attack
 from samdp.deep.workflows.episodes import EVAL_SEED
@@ -50,7 +50,7 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
                      eps: float | None = None, seed: int = EVAL_SEED, steps: int | None = None,
                      grid: bool = False, out_dir: str | Path | None = None,
                      batch: int | None = None, log: Callable[[str], None] = _quiet,
-                     progress: bool = False,
+                     progress: bool | Callable[[dict], None] = False,
                      overrides: Mapping[str, Mapping[str, Any]] | None = None,
                      resume: bool = False, overwrite: bool = False) -> SuiteResult:
     """Natural episodes plus every attack in ``attacks``.
@@ -73,8 +73,9 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
         ``attack.json`` (every attack's under ``resume``).
     batch : int, optional
         Lockstep episodes under an attack.
-    progress : bool
-        A progress bar while an RL-trained attack trains.
+    progress : bool or callable
+        While an RL-trained attack trains: a progress bar (True), each training record passed
+        to the callable, or nothing (False).
     overrides : mapping, optional
         ``{attack name: {settings field: value}}`` for attacks of ``attacks`` (win over
         ``steps``).
@@ -87,6 +88,7 @@ def run_attack_suite(agent: Any, attacks: str | Sequence[str] = "all", episodes:
     """
     check_values({"episodes": episodes, "eps": eps, "seed": seed, "steps": steps,
                   "batch": batch})
+    check_progress(progress)
     names = parse_attacks(attacks)
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     extra = sorted(set(overrides) - set(names))

@@ -71,7 +71,7 @@ class RenderResult:
                 f"{self.seconds['total']:.0f} s")
 
 
-def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
+def render(agent: Any, attack: str = "none", out_dir: str | Path = "render", *,
            env_id: str | None = None, eps: float | None = None, seed: int = EVAL_SEED,
            max_steps: int | None = None, adversary: str | Path | None = None,
            overrides: dict | None = None, attack_steps: int | None = None,
@@ -81,7 +81,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
            gif_colors: int = 64, fast: bool = False, overwrite: bool = False,
            log: Log = quiet) -> RenderResult:
     """Run ``agent``'s natural episode and its episode under ``attack`` from ``reset(seed=seed)``
-    and write their videos, filmstrip, trajectory plot and data into ``out``.
+    and write their videos, filmstrip, trajectory plot and data into ``out_dir``.
 
     Parameters
     ----------
@@ -90,7 +90,7 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
         ``env_id``), or a loaded agent / victim.
     attack : str
         ``"none"`` or a registered attack name.
-    out : path
+    out_dir : path
         Output folder (created): refused when it holds anything, before any work, unless
         ``overwrite``, which sets what is there aside as ``OUT.replaced-<time>``
         (:mod:`samdp.outputs`).
@@ -124,10 +124,11 @@ def render(agent: Any, attack: str = "none", out: str | Path = "render", *,
     fast : bool
         No shadows or reflections (:class:`FrameRenderer`).
     overwrite : bool
-        Set a non-empty ``out`` aside instead of refusing it.
+        Set a non-empty ``out_dir`` aside instead of refusing it.
     log : callable
         Progress messages.
     """
+    out = Path(out_dir)
     from samdp.deep.agents.adapters import load_victim
     from samdp.deep.workflows.attack_run import jsonable
     from samdp.outputs import check_dir, claim_dir

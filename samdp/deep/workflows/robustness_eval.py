@@ -146,7 +146,7 @@ def run_robustness(policy: Any, attacks: str | Sequence[str] = "all", episodes: 
                    eps: float | None = None, *, env_id: str | None = None,
                    vecnormalize: Any = None, seed: int = EVAL_SEED, steps: int | None = None,
                    grid: bool = False, out_dir: str | Path | None = None,
-                   log: Log | None = _stderr, progress: bool = False,
+                   log: Log | None = _stderr, progress: bool | Callable[[dict], None] = False,
                    overrides: dict[str, dict] | None = None, allow_other_env: bool = False,
                    label: str = "the agent", overwrite: bool = False) -> RobustnessResult:
     """:func:`evaluate_robustness` with a ``progress`` bar and a ``label`` for messages: the

@@ -25,10 +25,11 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from samdp.checks import check_progress
 from samdp.deep.atomic_io import (
     CsvLog,
     DamagedFileError,
@@ -53,15 +54,16 @@ CSV_FIELDS = ["iteration", "steps", "time_s", "fps", "ep_return", "ep_return_100
               "policy_lr", "value_lr", "ratio_dev0", "rollout_s", "update_s"]
 
 
-def resolve_config(env: str | None = None, method: str | None = None, *, steps: int | None = None,
+def resolve_config(env_id: str | None = None, method: str | None = None, *,
+                   steps: int | None = None,
                    seed: int | None = None, overrides: Mapping[str, Any] | None = None,
                    config: str | Path | Mapping[str, Any] | None = None,
                    threads: int | None = None, where: str = "overrides") -> Any:
-    """The fully resolved training config of ``method`` on ``env``.
+    """The fully resolved training config of ``method`` on ``env_id``.
 
     Parameters
     ----------
-    env : str or None
+    env_id : str or None
         Gymnasium id (default: the config class's, Hopper-v5).
     method : str or None
         Registered training method (default ``"ppo"``).
@@ -90,7 +92,7 @@ def resolve_config(env: str | None = None, method: str | None = None, *, steps: 
     method = method or "ppo"
     spec = get_method(method)
     cfg_cls = spec.load_trainer().config_cls
-    env_id = env or cfg_cls().env_id
+    env_id = env_id or cfg_cls().env_id
     check_env_id(env_id)
 
     def layer(values: Mapping[str, Any], name: str) -> dict[str, Any]:
@@ -114,8 +116,8 @@ def resolve_config(env: str | None = None, method: str | None = None, *, steps: 
     return config_from_dict(cfg_cls, d, where="the merged configuration")
 
 
-def run_config(out: str | Path, *, steps: int | None = None, threads: int | None = None) -> Any:
-    """The config of the run in ``out`` (its ``config.json``, finished or not), with a new
+def run_config(out_dir: str | Path, *, steps: int | None = None, threads: int | None = None) -> Any:
+    """The config of the run in ``out_dir`` (its ``config.json``, finished or not), with a new
     ``steps`` budget or ``threads`` count.
 
     Raises
@@ -124,7 +126,7 @@ def run_config(out: str | Path, *, steps: int | None = None, threads: int | None
         No ``config.json`` there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
         one.
     """
-    out = Path(out)
+    out = Path(out_dir)
     if not (out / "config.json").exists():
         raise ValueError(f"{out}: no config.json there, not a run directory")
     d = read_json_checked(out / "config.json", what="run's config file",
@@ -141,9 +143,9 @@ def run_config(out: str | Path, *, steps: int | None = None, threads: int | None
     return config_from_dict(spec.load_trainer().config_cls, d, where=str(out / "config.json"))
 
 
-def resume_config(out: str | Path, *, steps: int | None = None,
+def resume_config(out_dir: str | Path, *, steps: int | None = None,
                   threads: int | None = None) -> Any:
-    """The config of the unfinished run in ``out`` (:func:`run_config`), for
+    """The config of the unfinished run in ``out_dir`` (:func:`run_config`), for
     :func:`train_agent` with ``resume=True``.
 
     Raises
@@ -152,7 +154,7 @@ def resume_config(out: str | Path, *, steps: int | None = None,
         No run to resume there; :class:`~samdp.deep.atomic_io.DamagedFileError` for a damaged
         ``config.json``.
     """
-    out = Path(out)
+    out = Path(out_dir)
     if not (out / "checkpoint.pt").exists() or not (out / "config.json").exists():
         raise ValueError(f"{out}: no checkpoint.pt/config.json there, nothing to resume")
     return run_config(out, steps=steps, threads=threads)
@@ -267,53 +269,55 @@ def _deferred_interrupt():
         signal.signal(signal.SIGINT, prev)
 
 
-def check_run_dir(out: str | Path, overwrite: bool = False) -> None:
-    """Refuse ``out`` as the folder of a new run unless it is missing or empty (or
+def check_run_dir(out_dir: str | Path, overwrite: bool = False) -> None:
+    """Refuse ``out_dir`` as the folder of a new run unless it is missing or empty (or
     ``overwrite``): the output rule of :mod:`samdp.outputs`, whose message names ``--resume OUT``
-    where ``out`` holds a run that can be continued. Nothing is changed."""
-    out = Path(out)
+    where ``out_dir`` holds a run that can be continued. Nothing is changed."""
+    out = Path(out_dir)
     resumable = out.is_dir() and (out / "checkpoint.pt").exists()
     check_dir(out, overwrite=overwrite, resume_option=f"--resume {out}" if resumable else None,
               what="run folder")
 
 
-def train_agent(config: Any, out: str | Path, *, resume: bool = False,
-                progress: bool = False, overwrite: bool = False) -> Any:
-    """Train an agent with ``config`` and write the run into directory ``out``.
+def train_agent(config: Any, out_dir: str | Path, *, resume: bool = False,
+                progress: bool | Callable[[dict], None] = False,
+                overwrite: bool = False) -> Any:
+    """Train an agent with ``config`` and write the run into the folder ``out_dir``.
 
     Parameters
     ----------
     config : PPOConfig
         A resolved config (:func:`resolve_config`, or :func:`resume_config` to continue a run);
         its ``method`` names the trainer.
-    out : str or Path
+    out_dir : str or Path
         Run directory: ``config.json``, ``log.csv``, ``tb/``, ``checkpoint.pt``,
         ``checkpoints/agent_iterNNNNN.pt`` and the final ``agent.pt``. Every file is written
         atomically (``log.csv`` row by row, append-safely).
     resume : bool
-        Continue the run in ``out`` from its ``checkpoint.pt``. The checkpoint holds the full
+        Continue the run in ``out_dir`` from its ``checkpoint.pt``. The checkpoint holds the full
         state, the environments mid-episode included (simulator, time-limit counters, random
         generators, episode statistics in progress), so the resumed run is bit-identical to an
         uninterrupted one on the same CPU model (agent files and every log column but the
         timings); ``log.csv`` is
         cut back to the checkpoint's iteration first. Environments in subprocesses
         (``vectorization="async"``) are not captured: they restart at a fresh episode.
-    progress : bool
-        Show a tqdm progress bar.
+    progress : bool or callable
+        True: a progress bar on standard error; a callable: it receives each iteration's
+        statistics (the ``log.csv`` row, a dict); False: silent.
     overwrite : bool
-        A new run into a non-empty ``out`` sets what is there aside (renamed
-        ``OUT.replaced-<time>``, nothing deleted); without it a non-empty ``out`` is refused
+        A new run into a non-empty ``out_dir`` sets what is there aside (renamed
+        ``OUT_DIR.replaced-<time>``, nothing deleted); without it a non-empty ``out_dir`` is refused
         (:func:`check_run_dir`).
 
     Returns
     -------
     samdp.deep.agents.agent.Agent
-        The trained agent, as :func:`samdp.deep.load_agent` reads it from ``out/agent.pt``.
+        The trained agent, as :func:`samdp.deep.load_agent` reads it from ``out_dir/agent.pt``.
 
     Raises
     ------
     ValueError
-        When ``out`` is not empty (and neither ``resume`` nor ``overwrite`` is set; a
+        When ``out_dir`` is not empty (and neither ``resume`` nor ``overwrite`` is set; a
         :class:`samdp.outputs.OutputExistsError`) or holds no checkpoint to resume, or when
         resuming with a budget (``config.total_steps``) below the steps already trained, or
         with both ``resume`` and ``overwrite``;
@@ -324,10 +328,11 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
         so that the run can be resumed; a second Ctrl-C stops at once, and the run resumes from
         its previous checkpoint.
     """
-    out = Path(out)
+    check_progress(progress)
+    out = Path(out_dir)
     if resume and overwrite:
-        raise ValueError("resume continues the run in out and overwrite sets it aside: give one "
-                         "of them")
+        raise ValueError("resume continues the run in out_dir and overwrite sets it aside: give "
+                         "one of them")
     if resume and not (out / "checkpoint.pt").exists():
         raise ValueError(f"{out}: no checkpoint.pt to resume")
     if not resume:
@@ -362,7 +367,7 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
 
         tb = SummaryWriter(str(out / "tb"), purge_step=trainer.iteration or None)
     bar = None
-    if progress:
+    if progress is True:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.num_iterations * cfg.batch_size, initial=trainer.steps,
@@ -394,6 +399,8 @@ def train_agent(config: Any, out: str | Path, *, resume: bool = False,
             if bar is not None:
                 bar.update(cfg.batch_size)
                 bar.set_postfix(ret=f"{stats['ep_return_100']:.0f}", sps=f"{stats['fps']:.0f}")
+            elif callable(progress):
+                progress(dict(stats))
             if interrupt["hit"]:
                 _save(trainer, out)
                 raise KeyboardInterrupt
