@@ -9,7 +9,7 @@ their memory-aware versions) whose adversary is shipped, and where its trained f
 campaign's sweep folders left the tree when their results were published to ``paper_figs/``,
 so a kept file is read from the commit before they left (``git show 63f99ab^:PATH``). Where
 the strongest trial's file was never kept, the shipped file is the strongest one kept, or the
-same request trained again (``--retrain``: :func:`samdp.deep.attack_run.build_attack` with the
+same request trained again (``--retrain``: :func:`samdp.deep.workflows.attack_run.build_attack` with the
 trial's attack, settings, training seed, budget and eps, one thread, as the sweep ran it);
 ``worst_adversary.json`` then says so and gives both returns.
 
@@ -88,7 +88,7 @@ RETRAIN_OVERRIDES: dict[str, dict[str, Any]] = {"hopper-ppo": {"train_seed": 1},
 
 
 def trial(sweep: str, tid: str) -> dict[str, Any]:
-    from samdp.deep.sweep.runner import read_results
+    from samdp.deep.sweep.records import read_results
 
     return read_results(ROOT / "paper_figs" / sweep)[tid]
 
@@ -112,9 +112,9 @@ def request(name: str, params: dict[str, Any]) -> dict[str, Any]:
 
 def retrain(name: str, out: Path) -> Path:
     """Train the chosen trial's adversary again from its request into ``out``."""
-    from samdp.deep.attack_run import build_attack
-    from samdp.deep.policy import load_agent
-    from samdp.deep.threads import set_threads
+    from samdp.deep.agents.agent import load_agent
+    from samdp.deep.engine.threads import set_threads
+    from samdp.deep.workflows.attack_run import build_attack
 
     sweep, tid, _, _ = CHOICES[name]
     p = trial(sweep, tid)["params"]
@@ -126,10 +126,10 @@ def retrain(name: str, out: Path) -> Path:
 
 def ship(name: str, retrained: Path | None = None) -> dict[str, Any]:
     """Copy the chosen file beside the agent, measure it, write ``worst_adversary.json``."""
-    from samdp.deep.attack_run import run_attack
-    from samdp.deep.policy import PRETRAINED_DIR, agent_digest, load_agent
+    from samdp.deep.agents.agent import PRETRAINED_DIR, agent_digest, load_agent
+    from samdp.deep.engine.threads import set_threads
     from samdp.deep.sweep.deep_trials import versions
-    from samdp.deep.threads import set_threads
+    from samdp.deep.workflows.attack_run import run_attack
 
     sweep, tid, where, note = CHOICES[name]
     rec = trial(sweep, tid)

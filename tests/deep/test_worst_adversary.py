@@ -14,8 +14,8 @@ pytest.importorskip("gymnasium")
 
 from test_attacks import D, tiny_agent  # noqa: E402  (pytest puts tests/deep on sys.path)
 
-from samdp.deep.attack_run import run_attack  # noqa: E402
-from samdp.deep.policy import PRETRAINED, PRETRAINED_DIR, load_agent  # noqa: E402
+from samdp.deep.agents.agent import PRETRAINED, PRETRAINED_DIR, load_agent  # noqa: E402
+from samdp.deep.workflows.attack_run import run_attack  # noqa: E402
 
 TINY = {"num_steps": 64, "actor_steps": 2}
 PIECE = {"optimal": "adversary.pt", "optimal-memory": "adversary.pt", "paad": "director.pt",
