@@ -280,6 +280,9 @@ def test_summary_holds_the_suite_while_the_learned_attacks_run(tmp_path):
         assert "optimal" not in mid["attacks"] and "optimal" in end["attacks"]
         assert mid["attacks"] == {k: v for k, v in end["attacks"].items() if k != "optimal"}
         assert any("optimal" in m for m in mid["missing"]) and end["missing"] == []
+        # the suite is complete: only learned trials are missing, and they are named so
+        assert not any("attack trial" in m for m in mid["missing"])
+        assert any("learned trial(s) not finished" in m for m in mid["missing"])
     assert during["trials"]["done"] == res.summary["trials"]["done"] - 4  # 2 learned x 2 setups
 
 

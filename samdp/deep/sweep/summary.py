@@ -119,11 +119,11 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                 missing.append(f"agent seed {ag.params['seed']} not trained ({ag.id})")
                 continue
             att: dict[str, Any] = {}
-            n_missing = 0
+            n_missing = {"attack": 0, "learned": 0}
             for a in by_agent.get(ag.id, []):
                 r = records.get(a.id)
                 if r is None:
-                    n_missing += 1
+                    n_missing[a.stage] = n_missing.get(a.stage, 0) + 1
                     continue
                 s = r["result"]["attack"]
                 name = a.params["attack"]
@@ -135,9 +135,10 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                                  "elapsed_s": (cur or {}).get("elapsed_s", 0.0)}
                 att[name]["settings"] = att[name].get("settings", 0) + 1
                 att[name]["elapsed_s"] = att[name]["elapsed_s"] + (r.get("elapsed_s") or 0.0)
-            if n_missing:
-                missing.append(f"agent seed {ag.params['seed']}: {n_missing} attack trial(s) "
-                               f"not finished")
+            for stage, n in n_missing.items():
+                if n:
+                    missing.append(f"agent seed {ag.params['seed']}: {n} {stage} trial(s) "
+                                   f"not finished")
             measured.append(result_versions(kind, rec["result"].get("versions")))
             rows.append({"id": ag.id, "seed": ag.params["seed"],
                          "natural": _stats(rec["result"]["natural"]), "attacks": att,
