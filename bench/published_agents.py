@@ -36,6 +36,7 @@ from typing import Any
 from samdp.deep.sweep.backends import make_backend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.progress import sweep_progress
+from samdp.deep.sweep.records import sweep_record
 from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.summary import summary_from_results
@@ -46,8 +47,9 @@ SPECS = ROOT / "bench" / "sweeps"
 LIVE = ROOT / "bench" / "campaign" / "live"
 PUBLISHED = ROOT / "paper_figs" / "published_agents"
 SWEEPS = ("published_agents", "published_agents_more")
-#: the files of a sweep folder that the published copy keeps (not its trials)
-SWEEP_FILES = ("results.jsonl", "sweep.json")
+#: the files of a sweep folder that the published copy keeps (not its trials); its
+#: ``sweep.json`` is written from the sweep's spec, whatever spec the running sweep was given
+SWEEP_FILES = ("results.jsonl",)
 
 
 def authors_adversary_runs(spec_name: str) -> list[tuple[str, str, str, float]]:
@@ -141,9 +143,10 @@ def publish(live: Path = LIVE) -> Path:
         for f in SWEEP_FILES:
             if (src / f).exists():
                 shutil.copy2(src / f, dst / f)
+        spec = load_spec(SPECS / f"{name}.yaml")
+        write_json_atomic(dst / "sweep.json", sweep_record(spec))
         # what is finished so far, also while the sweep runs (its summary is written per stage)
-        write_json_atomic(dst / "summary.json",
-                          summary_from_results(load_spec(SPECS / f"{name}.yaml"), dst))
+        write_json_atomic(dst / "summary.json", summary_from_results(spec, dst))
         adversaries.update(authors_adversary_results(name, live))
     write_json_atomic(PUBLISHED / "authors_adversary.json", adversaries)
     return head_to_head.write_all(PUBLISHED)

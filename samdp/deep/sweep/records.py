@@ -1,6 +1,6 @@
-"""A sweep folder's records: each trial's directory and ``trial.json``, ``results.jsonl`` (one line
-per finished trial, appended as trials finish, rewritten in a fixed order at the end), a damaged
-dependency's message, and redoing trials."""
+"""A sweep folder's records: ``sweep.json`` (the resolved spec), each trial's directory and
+``trial.json``, ``results.jsonl`` (one line per finished trial, appended as trials finish,
+rewritten in a fixed order at the end), a damaged dependency's message, and redoing trials."""
 
 from __future__ import annotations
 
@@ -14,13 +14,20 @@ from typing import Any
 from samdp.deep.atomic_io import DamagedFileError, read_json_checked, write_text_atomic
 from samdp.deep.sweep.kinds import KIND_MODULES
 from samdp.deep.sweep.plan import (
+    SWEEP_FORMAT,
     Trial,
 )
-from samdp.deep.sweep.spec import SpecError
+from samdp.deep.sweep.spec import SpecError, SweepSpec
 from samdp.deep.sweep.trials import read_done, write_json_atomic
 
-__all__ = ["trial_payload", "prepare_trial_dir", "JsonLines", "result_line", "damaged_dependency",
-           "redo_trials", "read_results", "finished_records", "rewrite_results"]
+__all__ = ["sweep_record", "trial_payload", "prepare_trial_dir", "JsonLines", "result_line",
+           "damaged_dependency", "redo_trials", "read_results", "finished_records", "rewrite_results"]
+
+
+def sweep_record(spec: SweepSpec) -> dict[str, Any]:
+    """What a sweep folder's ``sweep.json`` holds for ``spec``: its format and resolved spec, as
+    JSON reads it back (tuples as lists)."""
+    return json.loads(json.dumps({"format": SWEEP_FORMAT, "spec": spec.to_dict()}))
 
 
 def trial_payload(out: Path, t: Trial) -> dict[str, Any]:

@@ -59,7 +59,6 @@ Examples
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -72,7 +71,6 @@ from samdp.deep.atomic_io import read_json_checked
 from samdp.deep.sweep.backends import Backend
 from samdp.deep.sweep.lock import SweepLock
 from samdp.deep.sweep.plan import (
-    SWEEP_FORMAT,
     Trial,
 )
 from samdp.deep.sweep.records import (
@@ -83,6 +81,7 @@ from samdp.deep.sweep.records import (
     redo_trials,
     result_line,
     rewrite_results,
+    sweep_record,
     trial_payload,
 )
 from samdp.deep.sweep.setups import (
@@ -284,7 +283,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, backend: Backend,
         if redo:
             redo_trials(out, redo, log)
         sweep_file = out / "sweep.json"
-        resolved = json.loads(json.dumps({"format": SWEEP_FORMAT, "spec": spec.to_dict()}))
+        resolved = sweep_record(spec)
         if sweep_file.exists() and read_json_checked(
                 sweep_file, what="sweep record",
                 remedy="Delete it (it is written again from the spec) and re-run the sweep"
