@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from samdp.outputs import OVERWRITE_HELP
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 OUT_DIR = HERE / "figure2"
@@ -305,11 +307,6 @@ def remeasure(envs: tuple[str, ...], which: tuple[str, ...] = ("rs", "learned"))
             (folder / "reproduced.json").write_text(json.dumps(doc, indent=1) + "\n")
             print(f"{env} {k}: trained again {res.mean:.1f} over {p['episodes']} episodes, "
                   f"the sweep's {rec['result']['attack']['mean']:.1f}", flush=True)
-
-
-OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
-                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
-                  "nothing is written. A file re-rendered with the same bytes is left as it is")
 
 
 def outputs(envs: tuple[str, ...], video: bool = True) -> tuple[Path, Path, list[Path]]:

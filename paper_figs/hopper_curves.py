@@ -26,14 +26,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from samdp.cli import report_errors  # noqa: E402
 from samdp.deep.workflows.training import read_run_log  # noqa: E402
-from samdp.outputs import staged_files  # noqa: E402
+from samdp.outputs import OVERWRITE_HELP, staged_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = {"hopper-ppo": "PPO (MLP)", "hopper-ppo-lstm": "PPO (LSTM)"}
 #: the help of ``--overwrite`` of the hopper_* figure scripts (as ``tables.py``'s)
-OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
-                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
-                  "nothing is written. A file re-rendered with the same bytes is left as it is")
 
 
 def read_log(run: Path) -> tuple[list[float], list[float]]:

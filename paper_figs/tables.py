@@ -61,7 +61,7 @@ from samdp.deep.sweep.records import read_results
 from samdp.deep.workflows.table import Table, to_latex, to_markdown
 from samdp.deep.workflows.table import cell as _cell
 from samdp.deep.workflows.training import logged_training_time
-from samdp.outputs import staged_files
+from samdp.outputs import OVERWRITE_HELP, staged_files
 
 __all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
@@ -568,9 +568,6 @@ def table_files(published: bool = True) -> tuple[str, ...]:
 
 
 #: the help of the figure scripts' ``--overwrite``
-OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
-                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
-                  "nothing is written. A file re-rendered with the same bytes is left as it is")
 
 
 @contextmanager

@@ -13,7 +13,33 @@ import scipy.sparse as sp
 
 ROW_SUM_TOL = 1e-8
 
-__all__ = ["TabularMDP", "ROW_SUM_TOL", "expected_rewards"]
+__all__ = ["TabularMDP", "TabularTransitions", "ROW_SUM_TOL", "expected_rewards"]
+
+
+class TabularTransitions:
+    """The two views of ``transitions`` stored as the module docstring says (dense ``(S, A, S)``
+    or sparse ``(S*A, S)``), for a model with ``transitions``, ``n_states`` and ``n_actions``:
+    :class:`TabularMDP` and :class:`samdp.pomdp.TabularPOMDP` store their transitions alike."""
+
+    transitions: np.ndarray | sp.csr_matrix
+    n_states: int
+    n_actions: int
+
+    @property
+    def transition_matrix(self) -> sp.csr_matrix:
+        """Transitions as CSR ``(S*A, S)``, row ``s*A + a`` (cached)."""
+        if not hasattr(self, "_csr"):
+            P = self.transitions
+            self._csr = P if sp.issparse(P) else sp.csr_matrix(
+                P.reshape(self.n_states * self.n_actions, self.n_states))
+        return self._csr
+
+    def transitions_dense(self) -> np.ndarray:
+        """Transitions as a dense ``(S, A, S)`` array (a new array when stored sparse); only for
+        small problems."""
+        if sp.issparse(self.transitions):
+            return self.transitions.toarray().reshape(self.n_states, self.n_actions, self.n_states)
+        return self.transitions
 
 
 def expected_rewards(P, R: np.ndarray, n_states: int, n_actions: int) -> np.ndarray:
@@ -47,7 +73,7 @@ def _name_list(names: Sequence[str] | None, n: int, what: str) -> tuple[str, ...
     return names
 
 
-class TabularMDP:
+class TabularMDP(TabularTransitions):
     """A finite discounted MDP.
 
     Parameters
@@ -186,22 +212,7 @@ class TabularMDP:
         return R, expected
 
     # ------------------------------------------------------------------ accessors
-    @property
-    def transition_matrix(self) -> sp.csr_matrix:
-        """P as a CSR matrix ``(S*A, S)``, row ``s*A + a`` (cached)."""
-        if not hasattr(self, "_csr"):
-            if self.is_sparse:
-                self._csr = self.transitions
-            else:
-                self._csr = sp.csr_matrix(self.transitions.reshape(self.n_states * self.n_actions, -1))
-        return self._csr
-
-    def transitions_dense(self) -> np.ndarray:
-        """P as a dense array ``(S, A, S)``; only for small problems."""
-        if self.is_sparse:
-            return self.transitions.toarray().reshape(self.n_states, self.n_actions, self.n_states)
-        return self.transitions
-
+    # transition_matrix, transitions_dense: TabularTransitions
     def q_from_values(self, values: np.ndarray) -> np.ndarray:
         """One Bellman backup: ``Q[s, a] = R[s, a] + gamma * sum_s' P(s'|s,a) V[s']`` ``(S, A)``.
 

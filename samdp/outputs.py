@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["OutputExistsError", "check_dir", "check_file", "claim_dir", "claim_file",
-           "set_aside", "is_empty_dir", "staged_files", "REPLACED_MARK"]
+           "set_aside", "is_empty_dir", "staged_files", "REPLACED_MARK", "OVERWRITE_HELP"]
 
 #: the part of a set-aside name before its time: ``NAME.replaced-20250101-120000``
 REPLACED_MARK = ".replaced-"
@@ -163,6 +163,13 @@ def _contents(p: Path, n: int = 3) -> str:
     names = sorted(x.name for x in p.iterdir())
     shown = ", ".join(names[:n])
     return shown + (f" and {len(names) - n} more" if len(names) > n else "")
+
+
+#: ``--overwrite``'s help in a command writing through :func:`staged_files` with
+#: ``same_bytes_ok`` (the figure and table scripts)
+OVERWRITE_HELP = ("replace output files whose content changes: the old file is set aside as "
+                  "NAME.replaced-<time> (nothing deleted); without it such a file is refused and "
+                  "nothing is written. A file re-rendered with the same bytes is left as it is")
 
 
 @contextmanager

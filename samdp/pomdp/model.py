@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from samdp.mdp import ROW_SUM_TOL, expected_rewards
+from samdp.mdp import ROW_SUM_TOL, TabularTransitions, expected_rewards
 
 __all__ = ["TabularPOMDP", "PomdpNames", "ROW_SUM_TOL"]
 
@@ -55,7 +55,7 @@ def _label(names: tuple[str, ...] | None, i: int) -> str:
     return f"{i} ({names[i]!r})" if names is not None else f"{i}"
 
 
-class TabularPOMDP:
+class TabularPOMDP(TabularTransitions):
     """A finite POMDP ``(S, A, O, T, Z, R, gamma, b0)``.
 
     Parameters
@@ -301,23 +301,7 @@ class TabularPOMDP:
         """State, action and observation labels (each a tuple of str or None)."""
         return PomdpNames(self.state_names, self.action_names, self.observation_names)
 
-    @property
-    def transition_matrix(self) -> sp.csr_matrix:
-        """Transitions as CSR ``(S*A, S)``, row ``s*A + a`` (cached)."""
-        if not hasattr(self, "_csr"):
-            if self.is_sparse:
-                self._csr = self.transitions
-            else:
-                self._csr = sp.csr_matrix(
-                    self.transitions.reshape(self.n_states * self.n_actions, self.n_states)
-                )
-        return self._csr
-
-    def transitions_dense(self) -> np.ndarray:
-        """Transitions as a dense ``(S, A, S)`` array (a new array when stored sparse)."""
-        if self.is_sparse:
-            return self.transitions.toarray().reshape(self.n_states, self.n_actions, self.n_states)
-        return self.transitions
+    # transition_matrix, transitions_dense: samdp.mdp.TabularTransitions
 
     def observations_dense(self) -> np.ndarray:
         """Observations as a dense ``(S, A, O)`` array, entry ``[s', a, o]`` = P(o | s', a)."""

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from samdp.deep.agents.agent import load_agent
-from samdp.deep.engine.networks import lstm_snapshot, mlp_snapshot
 from samdp.deep.engine.normalize import ObsNormalizer
+from samdp.deep.engine.numpy_nets import lstm_snapshot, mlp_snapshot
 from samdp.deep.methods import get_method
 from samdp.deep.methods.atla_ppo import ADVERSARY, AGENT, ATLAConfig, ATLATrainer
 

@@ -349,8 +349,8 @@ def test_paad_projection_actor_reaches_the_support_vertex(numpy_path):
 
 @pytest.mark.parametrize("objective", ["cos+norm", "projection"])
 def test_paad_numpy_objective_gradient_matches_autograd(agents, objective):
-    from samdp.deep.attacks.numpy_nets import NumpyMLP
     from samdp.deep.attacks.paad import paad_objective, paad_objective_grad_np
+    from samdp.deep.engine.numpy_nets import NumpyMLP
 
     agent = agents["mlp"]
     rng = np.random.default_rng(1)
@@ -377,9 +377,9 @@ def test_paad_numpy_actor_equals_step_by_step_reference_bit_for_bit(agents, obje
     projection computed once per call) gives exactly the iterates of the plain loop: the
     objective's gradient by forward + vjp (rollout + rollout_vjp) and project_linf at every
     step."""
-    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
     from samdp.deep.attacks.paad import paad_actor_np, paad_objective_grad_np
     from samdp.deep.attacks.projection import project_linf
+    from samdp.deep.engine.numpy_nets import NumpyLSTMStep, NumpyMLP
 
     rng = np.random.default_rng(3)
     eps, steps, horizon = 0.1, 7, 2
@@ -605,7 +605,7 @@ def test_td_targets_pair_true_successors_across_shuffling():
 
 
 def test_numpy_mlp_forward_and_vjp_match_torch(agents):
-    from samdp.deep.attacks.numpy_nets import NumpyMLP
+    from samdp.deep.engine.numpy_nets import NumpyMLP
 
     agent = agents["mlp"]
     rng = np.random.default_rng(0)
@@ -624,8 +624,8 @@ def test_numpy_mlp_forward_and_vjp_match_torch(agents):
 
 def test_numpy_lstm_step_forward_and_vjp_match_torch():
     """One LSTM policy step from a non-zero state: same mean action and input gradient."""
-    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
     from samdp.deep.engine.networks import LSTMState
+    from samdp.deep.engine.numpy_nets import NumpyLSTMStep
 
     agent = tiny_agent("lstm", seed=4)
     rng = np.random.default_rng(4)
@@ -664,9 +664,9 @@ def test_paad_on_lstm_victim_numpy_path_equals_torch_path():
 
 @pytest.mark.parametrize("objective", ["cos+norm", "projection"])
 def test_paad_objective_gradient_through_lstm_step_matches_autograd(objective):
-    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
     from samdp.deep.attacks.paad import paad_objective, paad_objective_grad_np
     from samdp.deep.engine.networks import LSTMState
+    from samdp.deep.engine.numpy_nets import NumpyLSTMStep
 
     agent = tiny_agent("lstm", seed=7)
     rng = np.random.default_rng(7)

@@ -23,8 +23,10 @@ import numpy as np
 import pytest
 import torch
 from conftest import tiny_config
+from flat_layers import assert_grads_match, flat_layers
 
-from samdp.deep.engine.networks import LSTMPolicyNet, LSTMValueNet, lstm_pair_snapshot, lstm_snapshot
+from samdp.deep.engine.networks import LSTMPolicyNet, LSTMValueNet
+from samdp.deep.engine.numpy_nets import lstm_pair_snapshot, lstm_snapshot
 from samdp.deep.engine.ppo import PPOTrainer
 from samdp.deep.envs.vector import make_vec_env, step_vec_env
 from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
@@ -177,22 +179,14 @@ def test_numpy_sgld_regulariser_equals_autograd(seed):
                               detach_center=True)
     params = list(net.parameters())
     grads = dict(zip(map(id, params), torch.autograd.grad(reg, params), strict=True))
-    linears = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
-    layers = [(m.weight.detach().numpy(), m.bias.detach().numpy(),
-               np.full(tuple(m.weight.shape), np.nan, np.float32),
-               np.full(tuple(m.bias.shape), np.nan, np.float32)) for m in linears]
+    linears, layers = flat_layers(net)
     g_log_std = np.full(a, np.nan, np.float32)
     g_n = torch.Generator().manual_seed(seed)
     value = sgld_regularizer(layers, net.log_std.detach().numpy(), obs.numpy(),
                              mean.detach().numpy(), eps, steps, g_n, g_log_std=g_log_std)
     assert value == pytest.approx(float(reg.detach()), rel=1e-5, abs=1e-9)
     assert torch.equal(g_t.get_state(), g_n.get_state())
-    pairs = [(grads[id(net.log_std)], g_log_std)]
-    for m, (_, _, gw, gb) in zip(linears, layers, strict=True):
-        pairs += [(grads[id(m.weight)], gw), (grads[id(m.bias)], gb)]
-    for ref, got in pairs:
-        scale = float(ref.abs().max()) + 1e-12
-        np.testing.assert_allclose(got, ref.numpy(), rtol=0, atol=1e-4 * scale)
+    assert_grads_match([(grads[id(net.log_std)], g_log_std)], linears, layers, grads)
 
 
 def test_seeded_training_with_fast_paths_is_deterministic():
@@ -346,7 +340,7 @@ def test_lstm_one_pass_update_with_sgld_regulariser_equals_reference():
 def test_lstm_snapshot_equals_reference_cell_bit_for_bit():
     """The one-tanh acting step (sigmoid gates through pre-halved weights) against the plain
     sigmoid cell of the attacks' numpy LSTM (:class:`NumpyLSTMStep`): identical float32 values."""
-    from samdp.deep.attacks.numpy_nets import NumpyLSTMStep
+    from samdp.deep.engine.numpy_nets import NumpyLSTMStep
 
     torch.manual_seed(0)
     pol = LSTMPolicyNet(11, 3, hidden=64)

@@ -24,7 +24,6 @@ from samdp.deep.attacks import (  # noqa: E402
     attack_names,
     get_attack,
 )
-from samdp.deep.attacks.numpy_nets import NumpyLSTMStep  # noqa: E402
 from samdp.deep.attacks.optimal import (  # noqa: E402
     AdversarySettings,
     MemoryAdversarySettings,
@@ -37,7 +36,8 @@ from samdp.deep.attacks.paad import (  # noqa: E402
     paad_objective_grad_np,
 )
 from samdp.deep.attacks.victims import memory_view, observes_memory  # noqa: E402
-from samdp.deep.engine.networks import LSTMState, lstm_snapshot  # noqa: E402
+from samdp.deep.engine.networks import LSTMState  # noqa: E402
+from samdp.deep.engine.numpy_nets import NumpyLSTMStep, lstm_snapshot  # noqa: E402
 
 EPS = 0.075
 

@@ -13,10 +13,9 @@ from samdp.deep.engine.networks import (
     MLPValueNet,
     gaussian_entropy,
     gaussian_log_prob,
-    lstm_snapshot,
     make_networks,
-    mlp_snapshot,
 )
+from samdp.deep.engine.numpy_nets import lstm_snapshot, mlp_snapshot
 
 
 def test_mlp_shapes_and_dtypes():

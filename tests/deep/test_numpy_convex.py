@@ -11,6 +11,7 @@ import copy
 import numpy as np
 import pytest
 import torch
+from flat_layers import assert_grads_match, flat_layers
 
 from samdp.deep.engine.networks import MLPPolicyNet
 from samdp.deep.methods.numpy_convex import convex_regularizer
@@ -18,13 +19,6 @@ from samdp.deep.methods.sa_ppo import SAPPOConfig, SAPPOTrainer
 from samdp.deep.methods.sa_reg import sa_regularizer_convex
 
 CASES = [("crown-ibp", 0.0), ("crown-ibp", 0.37), ("crown-ibp", 1.0), ("ibp", 0.2)]
-
-
-def _layers(net: MLPPolicyNet):
-    linears = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
-    return linears, [(m.weight.detach().numpy(), m.bias.detach().numpy(),
-                      np.full(tuple(m.weight.shape), np.nan, np.float32),
-                      np.full(tuple(m.bias.shape), np.nan, np.float32)) for m in linears]
 
 
 @pytest.mark.parametrize("method,weight", CASES)
@@ -45,7 +39,7 @@ def test_numpy_convex_regulariser_equals_autograd(seed, method, weight):
     params = list(net.parameters())
     grads = torch.autograd.grad(reg, [mean, *params])
     by_id = dict(zip(map(id, params), grads[1:], strict=True))
-    linears, layers = _layers(net)
+    linears, layers = flat_layers(net)
     g_log_std = np.full(a, np.nan, np.float32)
     value, d_mu, parts = convex_regularizer(layers, net.log_std.detach().numpy(), obs.numpy(),
                                             mean.detach().numpy(), eps, ibp_weight=weight,
@@ -61,18 +55,14 @@ def test_numpy_convex_regulariser_equals_autograd(seed, method, weight):
                                             mean=mean.detach()).detach())
         assert parts.crown == pytest.approx(crown, rel=1e-5)
         assert parts.crown < parts.ibp  # CROWN-IBP is the tighter bound here
-    pairs = [(grads[0], d_mu), (by_id[id(net.log_std)], g_log_std)]
-    for m, (_, _, gw, gb) in zip(linears, layers, strict=True):
-        pairs += [(by_id[id(m.weight)], gw), (by_id[id(m.bias)], gb)]
-    for ref, got in pairs:
-        scale = float(ref.abs().max()) + 1e-12
-        np.testing.assert_allclose(got, ref.numpy(), rtol=0, atol=1e-4 * scale)
+    assert_grads_match([(grads[0], d_mu), (by_id[id(net.log_std)], g_log_std)], linears, layers,
+                       by_id)
 
 
 def test_numpy_convex_regulariser_is_zero_at_radius_zero_and_rejects_bad_input():
     torch.manual_seed(0)
     net = MLPPolicyNet(3, 2, (8, 8))
-    _, layers = _layers(net)
+    _, layers = flat_layers(net)
     obs = np.random.default_rng(0).normal(size=(5, 3)).astype(np.float32)
     mu = net(torch.from_numpy(obs)).detach().numpy()
     value, d_mu, _ = convex_regularizer(layers, net.log_std.detach().numpy(), obs, mu, 0.0,

@@ -47,24 +47,6 @@ def platform_fingerprint() -> dict:
             "machine": platform.machine(), "avx512f": avx512f}
 
 
-def tiger(gamma: float = 0.95):
-    """Tiger (Kaelbling, Littman, Cassandra 1998), the same model as ``test_solvers.tiger``."""
-    from samdp.pomdp.model import TabularPOMDP
-
-    S, A, O = 2, 3, 2
-    T = np.zeros((S, A, S))
-    Z = np.zeros((S, A, O))
-    R = np.zeros((S, A))
-    T[:, 0, :] = np.eye(2)
-    T[:, 1:, :] = 0.5
-    Z[:, 0, :] = [[0.85, 0.15], [0.15, 0.85]]
-    Z[:, 1:, :] = 0.5
-    R[:, 0] = -1
-    R[:, 1] = [-100, 10]
-    R[:, 2] = [10, -100]
-    return TabularPOMDP(T, Z, R, gamma, np.array([0.5, 0.5]))
-
-
 def shared_file(name: str):
     """A file of the shared pomdp-files folder, or None when the folder is absent."""
     from test_fileformat import SHARED
@@ -80,6 +62,8 @@ def shared_file(name: str):
 
 def problems() -> dict:
     """name -> zero-argument builder (None when the problem's file is absent)."""
+    from tiger_model import tiger
+
     from samdp import random_models
     from samdp.pomdp.generators import noisy_maze, rocksample
     from samdp.pomdp.lemma2 import agent_pomdp

@@ -13,6 +13,7 @@ import pytest
 
 pomdp_py = pytest.importorskip("pomdp_py")
 
+import tiger_model  # noqa: E402
 from pomdp_py.utils.interfaces.conversion import to_pomdp_file  # noqa: E402
 from pomdp_py.utils.templates import (  # noqa: E402
     SimpleAction,
@@ -38,15 +39,7 @@ TIGER_FILE = REPO / ".." / "shared" / "pomdp-files" / "tiger.95.POMDP"
 
 
 def tiger() -> TabularPOMDP:
-    """Kaelbling, Littman & Cassandra (1998) tiger with gamma 0.95 (tiger.95.POMDP)."""
-    T = np.zeros((2, 3, 2))
-    T[:, 0] = np.eye(2)
-    T[:, 1:] = 0.5
-    Z = np.full((2, 3, 2), 0.5)
-    Z[:, 0] = [[0.85, 0.15], [0.15, 0.85]]
-    R = np.array([[-1.0, -100.0, 10.0], [-1.0, 10.0, -100.0]])
-    return TabularPOMDP(T, Z, R, 0.95, [0.5, 0.5], ["tiger-left", "tiger-right"],
-                        ["listen", "open-left", "open-right"], ["tiger-left", "tiger-right"])
+    return tiger_model.tiger(named=True)
 
 
 def random_pomdp(seed: int, named: bool) -> TabularPOMDP:

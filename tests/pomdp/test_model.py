@@ -5,26 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import tiger_model
 
 from samdp.pomdp import TabularPOMDP
 
 
 def tiger(**kw) -> TabularPOMDP:
-    """Kaelbling, Littman & Cassandra (1998) tiger, as in tiger.95.POMDP."""
-    T = np.zeros((2, 3, 2))
-    T[:, 0] = np.eye(2)
-    T[:, 1:] = 0.5
-    Z = np.full((2, 3, 2), 0.5)
-    Z[:, 0] = [[0.85, 0.15], [0.15, 0.85]]
-    R = np.array([[-1.0, -100.0, 10.0], [-1.0, 10.0, -100.0]])
-    args = dict(
-        transitions=T, observations=Z, rewards=R, gamma=0.95, initial_belief=[0.5, 0.5],
-        state_names=["tiger-left", "tiger-right"],
-        action_names=["listen", "open-left", "open-right"],
-        observation_names=["tiger-left", "tiger-right"],
-    )
-    args.update(kw)
-    return TabularPOMDP(**args)
+    return tiger_model.tiger(named=True, **kw)
 
 
 def test_attributes_and_accessors():

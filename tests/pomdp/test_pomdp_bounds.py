@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from brute import pomdp_value_interval
+from tiger_model import tiger
 
 from samdp import random_models
 from samdp.pomdp.bounds import (
@@ -21,17 +22,6 @@ from samdp.pomdp.upper_bound import SawtoothUpperBound
 
 def random_pomdp(seed: int, S=4, A=3, O=3, gamma=0.8) -> TabularPOMDP:
     return random_models.random_pomdp(S, A, O, gamma=gamma, observation_power=3, seed=seed)
-
-
-def tiger(gamma=0.95) -> TabularPOMDP:
-    T = np.zeros((2, 3, 2))
-    Z = np.zeros((2, 3, 2))
-    T[:, 0] = np.eye(2)
-    T[:, 1:] = 0.5
-    Z[:, 0] = [[0.85, 0.15], [0.15, 0.85]]
-    Z[:, 1:] = 0.5
-    R = np.array([[-1.0, -100, 10], [-1, 10, -100]])
-    return TabularPOMDP(T, Z, R, gamma, np.array([0.5, 0.5]))
 
 
 # ----------------------------------------------------------------- independent dense references

@@ -10,7 +10,7 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
-from record_frozen import tiger
+from tiger_model import tiger
 
 from samdp import random_models
 from samdp.pomdp import (

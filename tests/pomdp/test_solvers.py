@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from brute import pomdp_horizon_value, pomdp_value_interval
+from tiger_model import tiger
 
 from samdp import random_models
 from samdp.pomdp.model import TabularPOMDP
@@ -21,21 +22,6 @@ from samdp.pomdp.solvers import SOLVERS, solve
 # 19.37 (checked by POMDPs.jl's NativeSARSOP test suite); SARSOP's converged bounds on this file,
 # ../shared/reference/sarsop-bounds.csv, bracket it as [19.3711, 19.3721].
 TIGER_LO, TIGER_HI = 19.3711, 19.3721
-
-
-def tiger(gamma: float = 0.95) -> TabularPOMDP:
-    S, A, O = 2, 3, 2
-    T = np.zeros((S, A, S))
-    Z = np.zeros((S, A, O))
-    R = np.zeros((S, A))
-    T[:, 0, :] = np.eye(2)
-    T[:, 1:, :] = 0.5
-    Z[:, 0, :] = [[0.85, 0.15], [0.15, 0.85]]
-    Z[:, 1:, :] = 0.5
-    R[:, 0] = -1
-    R[:, 1] = [-100, 10]
-    R[:, 2] = [10, -100]
-    return TabularPOMDP(T, Z, R, gamma, np.array([0.5, 0.5]))
 
 
 def random_pomdp(seed: int, S=3, A=2, O=2, gamma=0.6, sparsity=0.3) -> TabularPOMDP:

@@ -151,12 +151,7 @@ class Agent:
         For an LSTM agent ``state`` is the policy state (None: episode start) and the new state
         is returned; for an MLP agent the state is None.
         """
-        if not self.recurrent:
-            return self.policy_net(obs_norm), None
-        if state is None:
-            state = self.policy_net.initial_state(obs_norm.shape[0])
-        mean, state = self.policy_net(obs_norm[:, None, :], state)
-        return mean[:, 0], state
+        return self._one_step(self.policy_net, obs_norm, state)
 
     def policy_std(self) -> torch.Tensor:
         """State-independent action std ``(act_dim,)``."""
@@ -165,12 +160,16 @@ class Agent:
     def value(self, obs_norm: torch.Tensor, state: LSTMState | None = None
               ) -> tuple[torch.Tensor, LSTMState | None]:
         """``V`` ``(B,)`` of normalised ``obs_norm`` ``(B, obs_dim)``; LSTM: value-net state."""
+        return self._one_step(self.value_net, obs_norm, state)
+
+    def _one_step(self, net: torch.nn.Module, obs_norm: torch.Tensor, state: LSTMState | None
+                  ) -> tuple[torch.Tensor, LSTMState | None]:
+        """``net`` on one step of ``obs_norm`` ``(B, obs_dim)``: its output ``(B, ...)`` and, for an
+        LSTM agent, the state after the step (``state`` None: zeros, an episode start)."""
         if not self.recurrent:
-            return self.value_net(obs_norm), None
-        if state is None:
-            state = self.value_net.initial_state(obs_norm.shape[0])
-        v, state = self.value_net(obs_norm[:, None, :], state)
-        return v[:, 0], state
+            return net(obs_norm), None
+        out, state = net(obs_norm[:, None, :], state)
+        return out[:, 0], state
 
     def initial_value_state(self, batch: int = 1) -> LSTMState | None:
         return self.value_net.initial_state(batch) if self.recurrent else None

@@ -140,7 +140,7 @@ class OutsideVictim:
         Seed of stochastic actions.
     policy_mlp, value_mlp : torch.nn.Sequential, optional
         ``mean_fn`` / ``value_fn`` written as a tanh MLP (``Linear``, ``Tanh``, ..., ``Linear``):
-        the attacks then use their numpy fast paths (:class:`~samdp.deep.attacks.numpy_nets.NumpyMLP`),
+        the attacks then use their numpy fast paths (:class:`~samdp.deep.engine.numpy_nets.NumpyMLP`),
         as for our own MLP agents. Without one, ``policy_net`` / ``value_net`` are None and the
         attacks differentiate ``mean_fn`` / ``value_fn`` with torch.
     """
@@ -262,7 +262,7 @@ class _TanhMLP:
     @classmethod
     def maybe(cls, seq: torch.nn.Module | None) -> _TanhMLP | None:
         """A view of ``seq`` if it is a tanh MLP the numpy copies handle, else None."""
-        from samdp.deep.attacks.numpy_nets import NumpyMLP
+        from samdp.deep.engine.numpy_nets import NumpyMLP
 
         if not isinstance(seq, torch.nn.Sequential):
             return None

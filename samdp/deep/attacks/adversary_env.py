@@ -53,9 +53,10 @@ start. Train the adversary with the project's PPO: :func:`adversary_env_fn` give
 copied; :func:`samdp.deep.attacks.optimal.train_adversary` does this).
 
 The victim's policy runs as a numpy copy with its memory (:class:`~.victims.NumpyVictim`, over
-:func:`samdp.deep.engine.networks.mlp_snapshot` / :func:`~samdp.deep.engine.networks.lstm_snapshot`) and the
-PA-AD actor's gradients through :class:`~samdp.deep.attacks.numpy_nets.NumpyMLP` /
-:class:`~samdp.deep.attacks.numpy_nets.NumpyLSTMStep`; every network
+:func:`samdp.deep.engine.numpy_nets.mlp_snapshot` /
+:func:`~samdp.deep.engine.numpy_nets.lstm_snapshot`) and the PA-AD actor's gradients through
+:class:`~samdp.deep.engine.numpy_nets.NumpyMLP` /
+:class:`~samdp.deep.engine.numpy_nets.NumpyLSTMStep`; every network
 :func:`samdp.deep.engine.networks.make_networks` builds has these copies. A victim of another kind (a
 tabular finite-state controller, say) brings its own copy by defining ``numpy_victim()``
 (:func:`~.victims.numpy_victim`); its memory is then what the memory view shows. Any other victim
@@ -192,7 +193,7 @@ class AdversaryEnv(gym.Env):
                 (self.observe_memory and memory_size(victim) != self._memory) or \
                 (self.mode == "direction" and victim.act_dim != self.action_space.shape[0]):
             raise ValueError("the new victim has other observation/action/memory dimensions")
-        from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
+        from samdp.deep.engine.numpy_nets import NumpyLSTMStep, NumpyMLP
 
         net = getattr(victim, "policy_net", None)
         # numpy copies of the frozen victim: its forward pass with its memory, and the PA-AD

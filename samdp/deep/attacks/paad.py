@@ -65,10 +65,10 @@ import torch
 
 from samdp.deep.attacks.attack_registry import AttackEntry, register_attack
 from samdp.deep.attacks.capabilities import require
-from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
 from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np, uniform
 from samdp.deep.attacks.protocol import BaseAttack
 from samdp.deep.attacks.victims import AgentTarget, memory_input, observes_memory
+from samdp.deep.engine.numpy_nets import NumpyLSTMStep, NumpyMLP
 
 __all__ = ["paad_actor", "paad_actor_np", "paad_objective", "paad_objective_grad_np", "PAADAttack",
            "ACTOR_OBJECTIVES", "check_actor_objective", "check_memory_horizon", "memory_rollout"]
@@ -93,7 +93,7 @@ def check_memory_horizon(horizon: int) -> int:
 def memory_rollout(step_fn, state: Any, x_next: torch.Tensor, horizon: int):
     """Differentiable ``x_adv (B, D) -> (B, 1 + horizon, A)``: the victim's mean actions on
     ``x_adv`` from ``state`` and then ``horizon`` more steps on ``x_next`` ``(B, D)`` (held
-    fixed), the torch form of :meth:`~.numpy_nets.NumpyLSTMStep.rollout` for the ``"memory"``
+    fixed), the torch form of :meth:`~samdp.deep.engine.numpy_nets.NumpyLSTMStep.rollout` for the ``"memory"``
     objective. ``step_fn(x, state) -> (mu (B, A), new_state)``, e.g.
     :meth:`samdp.deep.agents.agent.Agent.policy_mean`."""
     def f(x_adv: torch.Tensor) -> torch.Tensor:
@@ -171,13 +171,13 @@ def paad_objective_grad_np(np_mean: NumpyMLP | NumpyLSTMStep, mu0: np.ndarray, d
                            x_adv: np.ndarray, objective: str = "projection",
                            x_next: np.ndarray | None = None, horizon: int = 0) -> np.ndarray:
     """Hand-written gradient of :func:`paad_objective` at ``x_adv`` (B, D) for an MLP victim, or
-    one bound step of an LSTM victim (:class:`~.numpy_nets.NumpyLSTMStep`), with clean mean action
-    ``mu0`` (B, A) and directions (B, A); returns (B, D).
+    one bound step of an LSTM victim (:class:`~samdp.deep.engine.numpy_nets.NumpyLSTMStep`), with
+    clean mean action ``mu0`` (B, A) and directions (B, A); returns (B, D).
 
     ``"memory"`` on an LSTM step: the gradient of the summed projections of the rollout
-    (:meth:`~.numpy_nets.NumpyLSTMStep.rollout`) of ``1 + horizon`` steps, the later ones on ``x_next``
-    (B, D), through the recurrent state; on an MLP victim it is the ``"projection"`` gradient
-    (the future actions do not depend on ``x_adv``).
+    (:meth:`~samdp.deep.engine.numpy_nets.NumpyLSTMStep.rollout`) of ``1 + horizon`` steps, the
+    later ones on ``x_next`` (B, D), through the recurrent state; on an MLP victim it is the
+    ``"projection"`` gradient (the future actions do not depend on ``x_adv``).
     """
     return _objective_grad_fn(np_mean, mu0, direction, objective, x_next, horizon)(x_adv)
 

@@ -36,12 +36,12 @@ import torch
 
 from samdp.deep.attacks.attack_registry import AttackEntry, BuildContext, register_attack
 from samdp.deep.attacks.capabilities import require
-from samdp.deep.attacks.numpy_nets import NumpyMLP
 from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np, step_size, uniform
 from samdp.deep.attacks.protocol import BaseAttack
 from samdp.deep.attacks.victims import AgentTarget
 from samdp.deep.engine.networks import MLPValueNet
 from samdp.deep.engine.normalize import RewardScaler
+from samdp.deep.engine.numpy_nets import NumpyMLP
 from samdp.deep.methods.crown import compute_bounds
 
 __all__ = ["SarsaData", "RSSettings", "RS_GRID", "collect_sarsa_data", "td_targets",

@@ -10,8 +10,8 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from samdp.deep.attacks.numpy_nets import NumpyLSTMStep, NumpyMLP
 from samdp.deep.engine.networks import LSTMState
+from samdp.deep.engine.numpy_nets import NumpyLSTMStep, NumpyMLP
 
 __all__ = ["NumpyVictim", "TorchVictim", "numpy_victim", "memory_size", "memory_view",
            "memory_input", "observes_memory", "GradientTarget", "AgentTarget", "StatefulTarget"]
@@ -31,7 +31,7 @@ class NumpyVictim:
     """
 
     def __init__(self, agent: Any) -> None:
-        from samdp.deep.engine.networks import lstm_snapshot, mlp_snapshot
+        from samdp.deep.engine.numpy_nets import lstm_snapshot, mlp_snapshot
 
         net = agent.policy_net
         self.recurrent = bool(agent.recurrent)

@@ -93,8 +93,8 @@ def forward_trimmed(net: Any, x: torch.Tensor, state: LSTMState, lengths: torch.
 
 class LSTMUpdate:
     """The LSTM update of :class:`~samdp.deep.engine.ppo.PPOTrainer` (a mixin: it reads the
-    trainer's ``config``, networks, ``rng``, ``_rollout_start_state``, ``_losses``, ``_step`` and
-    ``update_backend``)."""
+    trainer's ``config``, networks, ``rng``, ``_rollout_start_state``, ``_losses``, ``_step``,
+    ``_wants_stats``, ``_update_stats`` and ``update_backend``)."""
 
     def extra_policy_loss_seq(self, x: torch.Tensor, state: LSTMState, mean: torch.Tensor,
                               mask: torch.Tensor) -> torch.Tensor | None:
@@ -210,7 +210,8 @@ class LSTMUpdate:
         # padded outputs of the policy are only masked out when no regulariser reads them
         trim = (type(self).extra_policy_loss_seq is LSTMUpdate.extra_policy_loss_seq
                 or self.seq_loss_masks_padding)
-        stats: dict[str, float] = {}
+        first: dict[str, float] = {}
+        st: dict[str, float] = {}
         for epoch in range(cfg.epochs):
             if one_pass:  # chunk states and the gradient forward in one pass (same function)
                 mean_all, sp = self._chunked_forward(self.policy_net, d, d["s_pol"], trim=trim)
@@ -229,19 +230,12 @@ class LSTMUpdate:
                     mean, _ = self.policy_net(xb, LSTMState(sp.h[:, mb], sp.c[:, mb]))
                     v, _ = self.value_net(xb, LSTMState(sv.h[:, mb], sv.c[:, mb]))
                 mask = d["valid"][mb]
-                want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and k == n_mb - 1)
-                pg, vl, ent, st = self._losses(mean, self.policy_net.log_std, d["act"][mb],
-                                               d["old_logp"][mb], d["adv"][mb], v,
-                                               d["old_v"][mb], d["ret"][mb], mask=mask,
-                                               want_stats=want)
-                loss = pg + vl - cfg.entropy_coef * ent
-                extra = self.extra_policy_loss_seq(
-                    xb, LSTMState(sp.h[:, mb], sp.c[:, mb]), mean, mask)
-                if extra is not None:
-                    loss = loss + extra
-                self._step(loss)
+                pg, vl, ent, st = self._losses(
+                    mean, self.policy_net.log_std, d["act"][mb], d["old_logp"][mb], d["adv"][mb],
+                    v, d["old_v"][mb], d["ret"][mb], mask=mask,
+                    want_stats=self._wants_stats(epoch, k, n_mb))
+                self._step(pg + vl - cfg.entropy_coef * ent, self.extra_policy_loss_seq(
+                    xb, LSTMState(sp.h[:, mb], sp.c[:, mb]), mean, mask))
                 if epoch == 0 and k == 0:
-                    stats["ratio_dev0"] = st["ratio_dev"]
-        stats.update(pg_loss=pg.item(), v_loss=vl.item(), entropy=ent.item(),
-                     approx_kl=st["approx_kl"], clip_frac=st["clip_frac"], chunks=float(M))
-        return stats
+                    first = st
+        return {**self._update_stats(first, st), "chunks": float(M)}

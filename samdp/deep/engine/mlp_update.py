@@ -16,7 +16,8 @@ __all__ = ["MLPUpdate"]
 
 class MLPUpdate:
     """The MLP update of :class:`~samdp.deep.engine.ppo.PPOTrainer` (a mixin: it reads the
-    trainer's ``config``, networks, ``optimizer``, ``rng``, ``_losses`` and ``_step``)."""
+    trainer's ``config``, networks, ``optimizer``, ``rng``, ``_losses``, ``_step``,
+    ``_wants_stats`` and ``_update_stats``)."""
 
     def extra_policy_loss(self, obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor | None:
         """Extra loss on a minibatch (SA-PPO's regulariser); None for PPO."""
@@ -90,50 +91,42 @@ class MLPUpdate:
         step.load()
         hook = type(self).extra_policy_loss is not MLPUpdate.extra_policy_loss
         lr_p, lr_v = (g["lr"] for g in self.optimizer.param_groups)
-        stats: dict[str, float] = {}
+        first: dict[str, float] = {}
         st: dict[str, float] = {}
         for epoch in range(cfg.epochs):
             perm = self.rng.permutation(B)
             for k, mb in enumerate(np.array_split(perm, cfg.num_minibatches)):
                 x = data[mb]
                 obs = np.ascontiguousarray(x[:, :D])
-                want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and
-                                                   k == cfg.num_minibatches - 1)
+                want = self._wants_stats(epoch, k, cfg.num_minibatches)
                 st = step.loss_and_grad(obs, x[:, D:D + A], x[:, D + A], x[:, D + A + 1],
                                         x[:, D + A + 2], x[:, D + A + 3],
                                         extra_grad=self._extra_grad_fn(obs, step) if hook else None,
                                         want_stats=want)
                 step.adam_step(lr_p, lr_v)
                 if epoch == 0 and k == 0:
-                    stats["ratio_dev0"] = st["ratio_dev"]
+                    first = st
         step.store()
-        stats.update({k: st[k] for k in ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")})
-        return stats
+        return self._update_stats(first, st)
 
     def _update_mlp_torch(self, buf: RolloutBuffer) -> dict[str, float]:
         """The autograd reference of the MLP update (``update_backend = "torch"``)."""
         cfg = self.config
         d = self._prepare_mlp(buf)
         B = d["obs"].shape[0]
-        stats: dict[str, float] = {}
+        first: dict[str, float] = {}
+        st: dict[str, float] = {}
         for epoch in range(cfg.epochs):
             perm = torch.from_numpy(self.rng.permutation(B))
             for k, mb in enumerate(torch.tensor_split(perm, cfg.num_minibatches)):
                 obs = d["obs"][mb]
                 mean = self.policy_net(obs)
                 v = self.value_net(obs)
-                want = (epoch == 0 and k == 0) or (epoch == cfg.epochs - 1 and
-                                                   k == cfg.num_minibatches - 1)
-                pg, vl, ent, st = self._losses(mean, self.policy_net.log_std, d["act"][mb],
-                                               d["old_logp"][mb], d["adv"][mb], v,
-                                               d["old_v"][mb], d["ret"][mb], want_stats=want)
-                loss = pg + vl - cfg.entropy_coef * ent
-                extra = self.extra_policy_loss(obs, mean)
-                if extra is not None:
-                    loss = loss + extra
-                self._step(loss)
+                pg, vl, ent, st = self._losses(
+                    mean, self.policy_net.log_std, d["act"][mb], d["old_logp"][mb], d["adv"][mb],
+                    v, d["old_v"][mb], d["ret"][mb],
+                    want_stats=self._wants_stats(epoch, k, cfg.num_minibatches))
+                self._step(pg + vl - cfg.entropy_coef * ent, self.extra_policy_loss(obs, mean))
                 if epoch == 0 and k == 0:
-                    stats["ratio_dev0"] = st["ratio_dev"]
-        stats.update(pg_loss=pg.item(), v_loss=vl.item(), entropy=ent.item(),
-                     approx_kl=st["approx_kl"], clip_frac=st["clip_frac"])
-        return stats
+                    first = st
+        return self._update_stats(first, st)

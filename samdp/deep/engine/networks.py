@@ -1,4 +1,4 @@
-"""Policy and value networks: 64-64 tanh MLPs and the LSTM variant, plus numpy rollout snapshots.
+"""Policy and value networks: 64-64 tanh MLPs and the LSTM variant.
 
 All networks act on NORMALISED observations (see :mod:`samdp.deep.engine.normalize`).
 
@@ -10,11 +10,9 @@ log-std is a state-independent parameter vector.
 Shapes: MLP networks take ``(..., obs_dim)``; LSTM networks take ``(B, T, obs_dim)`` batch-first
 sequences with a state ``(h, c)``, each ``(1, B, hidden)``.
 
-The numpy snapshots (:func:`mlp_snapshot`, :func:`lstm_snapshot`) are float32 copies of the weights
-used for the per-step rollout loop, where torch's per-call overhead dominates matrix products
-of this size (bench/RESULTS.md, "Deep PPO core: throughput vs Stable-Baselines3"). They compute
-the same function as the torch modules (tested to 1e-5); log-probabilities used by PPO are
-always recomputed in torch from the stored actions.
+Their float32 numpy forms (the rollout loop's snapshots, the numpy PPO step's forward and
+backward, the attacks' copies with vector-Jacobian products) live in
+:mod:`samdp.deep.engine.numpy_nets`.
 """
 
 from __future__ import annotations
@@ -23,7 +21,6 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -36,10 +33,6 @@ __all__ = [
     "make_networks",
     "gaussian_log_prob",
     "gaussian_entropy",
-    "mlp_snapshot",
-    "lstm_snapshot",
-    "lstm_numpy_weights",
-    "lstm_pair_snapshot",
 ]
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -223,117 +216,3 @@ def gaussian_log_prob(a: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor
 def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
     """Entropy of a diagonal Gaussian with the given (state-independent) log-std (scalar)."""
     return (log_std + 0.5 * (1.0 + _LOG_2PI)).sum()
-
-
-# ----------------------------------------------------------------------------------------------
-# numpy snapshots for the rollout loop
-
-
-def mlp_snapshot(net: MLPPolicyNet | MLPValueNet):
-    """A numpy function ``f(x (..., obs_dim)) -> output`` equal to ``net`` (float32)."""
-    seq = net.mean_net if isinstance(net, MLPPolicyNet) else net.net
-    lins = [m for m in seq if isinstance(m, nn.Linear)]
-    ws = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in lins]
-
-    def f(x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float32)
-        for w, b in ws[:-1]:
-            x = np.tanh(x @ w + b)
-        w, b = ws[-1]
-        return x @ w + b
-
-    return f
-
-
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (np.tanh(0.5 * x) + 1.0)
-
-
-def lstm_numpy_weights(net: _LSTMCore) -> tuple[np.ndarray, ...]:
-    """Float32 numpy weights of an LSTM network for one step of :func:`lstm_snapshot`:
-    ``(w_x (obs_dim, 4H), b_x (4H,), w_hh (H, 4H), w_o (H, out), b_o (out,))``, gates in
-    ``torch.nn.LSTM``'s order (input, forget, cell, output), the linear embedding folded into the
-    input weights: ``(x We + be) Wih = x (We Wih) + be Wih``."""
-    def t(p: torch.Tensor) -> np.ndarray:
-        return p.detach().numpy().astype(np.float32)
-
-    wih = t(net.lstm.weight_ih_l0).T
-    w_x = t(net.embed.weight).T @ wih
-    b_x = t(net.embed.bias) @ wih + t(net.lstm.bias_ih_l0 + net.lstm.bias_hh_l0)
-    return (w_x, b_x, t(net.lstm.weight_hh_l0).T.copy(), t(net.head.weight).T.copy(),
-            t(net.head.bias).copy())
-
-
-def _half_gates(H: int) -> np.ndarray:
-    """``(4H,)`` factors 0.5 on the sigmoid gates (input, forget, output), 1 on the cell gate."""
-    scale = np.ones(4 * H, np.float32)
-    scale[:2 * H] = 0.5
-    scale[3 * H:] = 0.5
-    return scale
-
-
-def _cell_step(w_x: np.ndarray, b_x: np.ndarray, whh: np.ndarray, H: int):
-    """``(x, h, c) -> (h, c)`` of an LSTM cell whose sigmoid-gate weights are pre-halved
-    (:func:`_half_gates`): ``sigmoid(g) = (tanh(g / 2) + 1) / 2`` with the halving folded into the
-    weights (exactly: a power of two), so one ``tanh`` covers all gates. The same float32 values as
-    :func:`sigmoid` on the unscaled pre-activations (bit for bit, tested)."""
-
-    def step(x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        t = np.tanh(np.asarray(x, dtype=np.float32) @ w_x + b_x + h @ whh)
-        # (t + 1) / 2 on all gates in two array calls (the cell gate's part is unused): the same
-        # elementwise operations on the same values as one slice at a time
-        s = t + np.float32(1.0)
-        s *= np.float32(0.5)
-        c = s[:, H:2 * H] * c + s[:, :H] * t[:, 2 * H:3 * H]
-        return s[:, 3 * H:] * np.tanh(c), c
-
-    return step
-
-
-def lstm_snapshot(net: _LSTMCore):
-    """A numpy step function ``f(x (B, obs_dim), h (B, H), c (B, H)) -> (out, h, c)``.
-
-    Same gate order and equations as ``torch.nn.LSTM`` (input, forget, cell, output).
-    """
-    w_x, b_x, whh, wo, bo = lstm_numpy_weights(net)
-    scale = _half_gates(net.hidden_size)
-    step = _cell_step(w_x * scale, b_x * scale, whh * scale, net.hidden_size)
-
-    def f(x: np.ndarray, h: np.ndarray, c: np.ndarray):
-        h, c = step(x, h, c)
-        return h @ wo + bo, h, c
-
-    return f
-
-
-def lstm_pair_snapshot(policy_net: _LSTMCore, value_net: _LSTMCore):
-    """One numpy step of a policy LSTM and a value LSTM together, for the rollout loop.
-
-    Returns ``f(x (B, obs_dim), h (B, 2H), c (B, 2H)) -> (mean (B, act_dim), h, c)`` where the
-    states are ``[policy | value]`` side by side. Same equations as two :func:`lstm_snapshot` steps
-    (the value output is not needed while acting), in one set of array calls: the gates of both
-    networks are interleaved (input, forget, cell, output, each ``[policy | value]``) and the
-    recurrent weights are block-diagonal.
-    """
-    wp, wv = lstm_numpy_weights(policy_net), lstm_numpy_weights(value_net)
-    H = policy_net.hidden_size
-    if value_net.hidden_size != H:
-        raise ValueError(f"policy and value LSTMs differ in width ({H}, {value_net.hidden_size})")
-
-    def interleave(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # (..., 4H) x 2 -> (..., 8H)
-        return np.stack([a.reshape(*a.shape[:-1], 4, H), b.reshape(*b.shape[:-1], 4, H)],
-                        axis=-2).reshape(*a.shape[:-1], 8 * H)
-
-    scale = _half_gates(2 * H)
-    whh = np.zeros((2 * H, 8 * H), np.float32)
-    whh[:H] = interleave(wp[2], np.zeros_like(wv[2]))
-    whh[H:] = interleave(np.zeros_like(wp[2]), wv[2])
-    step = _cell_step(interleave(wp[0], wv[0]) * scale, interleave(wp[1], wv[1]) * scale,
-                      whh * scale, 2 * H)
-    wo, bo = wp[3], wp[4]
-
-    def f(x: np.ndarray, h: np.ndarray, c: np.ndarray):
-        h, c = step(x, h, c)
-        return h[:, :H] @ wo + bo, h, c
-
-    return f

@@ -26,6 +26,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from samdp.deep.engine.numpy_nets import flat_mlp_backward, flat_mlp_forward
+
 __all__ = ["LossSettings", "NumpyMLPStep", "adam_state_in", "adam_state_out"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -44,29 +46,6 @@ class LossSettings:
     max_grad_norm: float
     adam_eps: float
     betas: tuple[float, float] = (0.9, 0.999)
-
-
-def layers_forward(layers, x: np.ndarray) -> list[np.ndarray]:
-    """Activations of a tanh MLP given as ``(w (out, in), b, gw, gb)`` layers on ``x`` ``(B, in)``:
-    the input, each hidden layer's output and the (linear) output."""
-    acts = [x]
-    for w, b, _, _ in layers[:-1]:
-        acts.append(np.tanh(acts[-1] @ w.T + b))
-    w, b, _, _ = layers[-1]
-    acts.append(acts[-1] @ w.T + b)
-    return acts
-
-
-def layers_backward(layers, acts: list[np.ndarray], d_out: np.ndarray) -> None:
-    """Write (overwrite) each layer's ``gw``, ``gb`` with the gradient of the output's product with
-    ``d_out`` ``(B, out)``, from :func:`layers_forward`'s activations."""
-    d = d_out
-    for i in range(len(layers) - 1, -1, -1):
-        w, _, gw, gb = layers[i]
-        np.matmul(d.T, acts[i], out=gw)
-        _sum(d, axis=0, out=gb)
-        if i > 0:
-            d = (d @ w) * (1.0 - acts[i] * acts[i])
 
 
 def _linears(net: nn.Module) -> list[nn.Linear]:
@@ -164,8 +143,8 @@ class NumpyMLPStep:
             tv[:] = self.theta[o:o + p.numel()]
 
     # -- forward / backward -------------------------------------------------------------------
-    _forward = staticmethod(layers_forward)
-    _backward = staticmethod(layers_backward)
+    _forward = staticmethod(flat_mlp_forward)
+    _backward = staticmethod(flat_mlp_backward)
 
     def mean(self, obs: np.ndarray) -> np.ndarray:
         """Policy mean ``(B, act_dim)`` of normalised ``obs (B, obs_dim)`` at the flat parameters."""

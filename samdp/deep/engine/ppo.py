@@ -57,11 +57,10 @@ from samdp.deep.engine.mlp_update import MLPUpdate
 from samdp.deep.engine.networks import (
     gaussian_entropy,
     gaussian_log_prob,
-    lstm_pair_snapshot,
     make_networks,
-    mlp_snapshot,
 )
 from samdp.deep.engine.normalize import ObsNormalizer, RewardScaler
+from samdp.deep.engine.numpy_nets import lstm_pair_snapshot, mlp_snapshot
 from samdp.deep.engine.numpy_ppo import NumpyMLPStep
 from samdp.deep.engine.rollout import RolloutBuffer
 from samdp.deep.engine.threads import set_threads
@@ -279,18 +278,40 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
         if not want_stats:
             return pg_loss, v_loss, entropy, {}
         with torch.no_grad():
-            stats = {"approx_kl": float(((ratio - 1) - log_ratio).mean()),
+            stats = {"pg_loss": float(pg_loss), "v_loss": float(v_loss),
+                     "entropy": float(entropy),
+                     "approx_kl": float(((ratio - 1) - log_ratio).mean()),
                      "clip_frac": float(((ratio - 1).abs() > cfg.clip_eps).float().mean()),
                      "ratio_dev": float((ratio - 1).abs().max())}
         return pg_loss, v_loss, entropy, stats
 
-    def _step(self, loss: torch.Tensor) -> None:
+    def _step(self, loss: torch.Tensor, extra: torch.Tensor | None = None) -> None:
+        """One optimiser step on ``loss`` (PPO's ``pg + vl - entropy_coef * ent`` of
+        :meth:`_losses`) plus ``extra`` (a method's policy loss, e.g. SA-PPO's regulariser) when
+        not None, with per-network gradient-norm clipping."""
+        if extra is not None:
+            loss = loss + extra
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.max_grad_norm > 0:
             torch.nn.utils.clip_grad_norm_(self.policy_net.parameters(), self.config.max_grad_norm)
             torch.nn.utils.clip_grad_norm_(self.value_net.parameters(), self.config.max_grad_norm)
         self.optimizer.step()
+
+    # -- what an update reports ---------------------------------------------------------------
+    def _wants_stats(self, epoch: int, k: int, n_minibatches: int) -> bool:
+        """Whether minibatch ``k`` of ``epoch`` is one whose diagnostics an update reports: its
+        first (``ratio_dev0``) and its last (the losses)."""
+        return (epoch == 0 and k == 0) or (epoch == self.config.epochs - 1
+                                           and k == n_minibatches - 1)
+
+    @staticmethod
+    def _update_stats(first: dict[str, float], last: dict[str, float]) -> dict[str, float]:
+        """An update's statistics from the diagnostics of its first and last minibatches: max
+        ``|ratio - 1|`` on the first (``ratio_dev0``, 0 up to rounding where the rollout's
+        log-probabilities are right), the losses, approx. KL and clip fraction of the last."""
+        return {"ratio_dev0": first["ratio_dev"],
+                **{k: last[k] for k in ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")}}
 
     # -- one iteration ------------------------------------------------------------------------
     def learning_rates(self) -> tuple[float, float]:

@@ -69,7 +69,7 @@ from samdp.deep.agents.agent import Agent, save_agent
 from samdp.deep.attacks.adversary_env import AdversaryEnv, adversary_env_fn, observation_projector
 from samdp.deep.attacks.projection import project_linf
 from samdp.deep.engine.config import PPOConfig, ppo_part
-from samdp.deep.engine.networks import lstm_snapshot, mlp_snapshot
+from samdp.deep.engine.numpy_nets import lstm_snapshot, mlp_snapshot
 from samdp.deep.engine.ppo import ObsRole, PPOTrainer
 from samdp.deep.methods.sa_ppo import RobustPPOConfig, SARegularizerMixin
 

@@ -27,21 +27,16 @@ import numpy as np
 import torch
 
 from samdp.deep.attacks.projection import clamp_box, linf_bounds
-from samdp.deep.engine.numpy_ppo import layers_backward, layers_forward
+from samdp.deep.engine.numpy_nets import (
+    FlatLayers,
+    flat_mlp_backward,
+    flat_mlp_forward,
+    flat_mlp_input_grad,
+)
 
 __all__ = ["sgld_regularizer"]
 
-Layers = list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
-
-
-def _input_grad(layers: Layers, acts: list[np.ndarray], d_out: np.ndarray) -> np.ndarray:
-    d = d_out
-    for i in range(len(layers) - 1, 0, -1):
-        d = (d @ layers[i][0]) * (1.0 - acts[i] * acts[i])
-    return d @ layers[0][0]
-
-
-def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: np.ndarray,
+def sgld_regularizer(layers: FlatLayers, log_std: np.ndarray, obs: np.ndarray, mu0: np.ndarray,
                      eps: float, steps: int, generator: torch.Generator, *, noise: float = 1e-5,
                      g_log_std: np.ndarray | None = None) -> float:
     """SA regulariser by SGLD of a tanh-MLP policy mean; writes its parameter gradient.
@@ -95,7 +90,7 @@ def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: 
     x_adv = clamp_box(x + (f32(2.0) * u - f32(1.0)) * step, lo, hi)
     best_x, best_v = x_adv, None
     for i in range(int(steps)):
-        acts = layers_forward(layers, x_adv)
+        acts = flat_mlp_forward(layers, x_adv)
         z = (acts[-1] - mu0) * inv_sigma
         v = np.add.reduce(z * z, axis=1)
         if best_v is None:
@@ -104,18 +99,18 @@ def sgld_regularizer(layers: Layers, log_std: np.ndarray, obs: np.ndarray, mu0: 
             better = v > best_v
             best_x = np.where(better[:, None], x_adv, best_x)
             best_v = np.where(better, v, best_v)
-        g = _input_grad(layers, acts, z * inv_sigma2)
+        g = flat_mlp_input_grad(layers, acts, z * inv_sigma2)
         xi = draw(torch.randn)
         x_adv = clamp_box(x_adv + np.sign(g + n[i] * xi) * step, lo, hi)
-    acts = layers_forward(layers, x_adv)
+    acts = flat_mlp_forward(layers, x_adv)
     z = (acts[-1] - mu0) * inv_sigma
     v = np.add.reduce(z * z, axis=1)
     better = v > best_v
     best_x = np.where(better[:, None], x_adv, best_x)
-    acts = layers_forward(layers, best_x)
+    acts = flat_mlp_forward(layers, best_x)
     z = (acts[-1] - mu0) * inv_sigma
     B = x.shape[0]
-    layers_backward(layers, acts, z * (inv_sigma2 * f32(1.0 / B)))
+    flat_mlp_backward(layers, acts, z * (inv_sigma2 * f32(1.0 / B)))
     zz = z * z
     if g_log_std is not None:
         g_log_std[...] = np.add.reduce(zz, axis=0) * f32(-2.0 / B)

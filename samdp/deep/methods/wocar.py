@@ -54,10 +54,10 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from samdp.deep.attacks.numpy_nets import NumpyMLP
 from samdp.deep.attacks.pgd import pgd_linf, pgd_linf_np
 from samdp.deep.engine.networks import MLPValueNet
-from samdp.deep.engine.numpy_ppo import adam_state_in, adam_state_out, layers_backward, layers_forward
+from samdp.deep.engine.numpy_nets import NumpyMLP, flat_mlp_backward, flat_mlp_forward
+from samdp.deep.engine.numpy_ppo import adam_state_in, adam_state_out
 from samdp.deep.engine.ppo import PPOTrainer
 from samdp.deep.engine.rollout import RolloutBuffer
 from samdp.deep.methods.crown import BOUND_METHODS, Bounds, Method, compute_bounds
@@ -323,7 +323,7 @@ def polyak_update(target: nn.Module, source: nn.Module, tau: float) -> None:
 
 class _NumpyCriticStep:
     """The critic's TD minibatch steps in float32 numpy: the MSE loss, its gradient by hand
-    (:func:`samdp.deep.engine.numpy_ppo.layers_backward`), ``torch.optim.Adam``'s update and the Polyak
+    (:func:`samdp.deep.engine.numpy_nets.flat_mlp_backward`), ``torch.optim.Adam``'s update and the Polyak
     step of the target (``lerp_``), on flat copies of ``q_net``, ``q_target`` and the Adam
     moments: the same steps as the torch path, float32 rounding aside (tested). :meth:`load`
     copies the torch state in, :meth:`store_params` writes the parameters back (the PGD and
@@ -374,10 +374,10 @@ class _NumpyCriticStep:
     def step(self, x: np.ndarray, y: np.ndarray) -> float:
         """One TD step on the minibatch ``x = [s, a]`` ``(B, D + A)``, targets ``y`` ``(B,)``;
         returns its loss (before the step)."""
-        acts = layers_forward(self.layers, x)
+        acts = flat_mlp_forward(self.layers, x)
         diff = acts[-1][:, 0] - y
         loss = float(np.dot(diff, diff)) / len(y)
-        layers_backward(self.layers, acts, (diff * np.float32(2.0 / len(y)))[:, None])
+        flat_mlp_backward(self.layers, acts, (diff * np.float32(2.0 / len(y)))[:, None])
         g = self.optimizer.param_groups[0]
         b1, b2 = g["betas"]
         self.t += 1
