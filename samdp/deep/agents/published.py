@@ -328,6 +328,16 @@ def _ant_filter(pf: PublishedFile) -> tuple[np.ndarray, np.ndarray]:
     return m[keep], s[keep]
 
 
+def _arch(sd: dict, kind: str, in_key: str, obs_dim: int, act_dim: int) -> dict:
+    """The :func:`make_networks` architecture of a policy state dict in our layout (``sd``, its
+    input weight ``in_key``): hidden widths read from its weights."""
+    hidden = int(sd[in_key].shape[0])
+    return {"kind": kind, "obs_dim": obs_dim, "act_dim": act_dim,
+            "hidden": [hidden] if kind == "lstm" else [hidden, int(sd["mean_net.2.weight"]
+                                                                  .shape[0])],
+            "init_log_std": 0.0}
+
+
 def load_published(path: str | Path, env_id: str | None = None, *, seed: int = 0) -> Agent:
     """A released agent (``.model`` of the SA-PPO / ATLA code family) as an :class:`Agent`.
 
@@ -381,11 +391,7 @@ def load_published(path: str | Path, env_id: str | None = None, *, seed: int = 0
     if constant.size:
         mapping.append(f"{constant.size} entries constant in training held at their training "
                        f"value: {constant.tolist()}")
-    hidden = int(pol_sd[in_key].shape[0])
-    arch = {"kind": kind, "obs_dim": obs_dim, "act_dim": act_dim,
-            "hidden": [hidden] if kind == "lstm" else [hidden, int(pol_sd["mean_net.2.weight"]
-                                                                  .shape[0])],
-            "init_log_std": 0.0}
+    arch = _arch(pol_sd, kind, in_key, obs_dim, act_dim)
     pol, val = make_networks(arch)
     try:
         pol.load_state_dict({k: v.float() for k, v in pol_sd.items()})
@@ -433,11 +439,7 @@ def load_published_adversary(path: str | Path, victim: Any) -> Agent:
     if n_in != want or n_out != want:
         raise PublishedFormatError(p, f"the adversary takes {n_in} and outputs {n_out} "
                                       f"numbers; the victim observes {want}")
-    hidden = int(sd[in_key].shape[0])
-    arch = {"kind": kind, "obs_dim": want, "act_dim": want,
-            "hidden": [hidden] if kind == "lstm" else [hidden, int(sd["mean_net.2.weight"]
-                                                                  .shape[0])],
-            "init_log_std": 0.0}
+    arch = _arch(sd, kind, in_key, want, want)
     pol, val = make_networks(arch)
     pol.load_state_dict({k: v.float() for k, v in sd.items()})
     norm = ObsNormalizer(want, clip=float("inf"), eps=0.0)
