@@ -54,6 +54,17 @@ def ship(sweep_dir: Path, setup: str, name: str, force: bool = False) -> Path:
     if st["selected"] is None:
         raise ValueError(f"{setup}: no agent selected yet in {sweep_dir}")
     run = Path(sweep_dir) / "trials" / st["selected"]["id"] / "run"
+    if not (run / "agent.pt").exists():
+        done = Path(sweep_dir) / "trials" / st["selected"]["id"] / "done.json"
+        absent = done.exists() and json.loads(done.read_text()).get("result", {}).get(
+            "agent_absent")
+        raise FileNotFoundError(
+            f"{setup}: the selected agent (seed {st['selected']['seed']}, trial "
+            f"{st['selected']['id']}) has no {run / 'agent.pt'}" + (
+                ": it was adopted as a record without its agent file (adopt --records-only); "
+                "supply it first (python -m samdp.deep.sweep.adopt SPEC --out SWEEP_DIR --run "
+                "METHOD:SEED=RUN_DIR)" if absent else
+                " (the trial directory is not there): nothing shipped"))
     dest = PRETRAINED_DIR / name
     if dest.exists() and not force:
         raise FileExistsError(f"{dest} exists (--force replaces it)")

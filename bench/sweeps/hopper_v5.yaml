@@ -6,7 +6,21 @@
 # (the protocol of bench/sweeps/mujoco_v5.yaml, this spec's base).
 # The PPO and ATLA-PPO (LSTM) + SA Reg training and suite trials are those of
 # bench/sweeps/hopper_ppo_vs_atla_2m.yaml (same parameters, same trial ids): copying that sweep's
-# trials/ into this one's folder reuses them.
+# trials/ into this one's folder reuses them. Where only its published results and the shipped
+# median agents are left (ppo seed 1, atla-ppo-lstm-sa seed 0), adopt the records of all 3 seeds
+# (the other seeds' as records without agent files, --records-only: they still rank in the
+# selection) and the two median agents, then run only the learned attacks on those (12 trials,
+# then the more_seeds extras the results call for; a trial needing an absent agent fails
+# before it starts, naming the --run that supplies it):
+#   python -m samdp.deep.sweep.adopt bench/sweeps/hopper_v5.yaml --records-only \
+#       --from-results paper_figs/hopper_ppo_vs_atla_2m \
+#       --run ppo:1=samdp/deep/pretrained/hopper-ppo \
+#       --run atla-ppo-lstm-sa:0=samdp/deep/pretrained/hopper-atla-ppo-lstm-sa \
+#       --out runs/sweeps/hopper_v5
+#   python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --only ppo --only atla-ppo-lstm-sa \
+#       --out runs/sweeps/hopper_v5 --resume --dry-run    # 0 train, 0 suite, 12 learned to run
+#   nohup python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --only ppo \
+#       --only atla-ppo-lstm-sa --out runs/sweeps/hopper_v5 --resume --workers 2 &
 #   nohup python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --only wocar-ppo --workers 2 &
 # (--only METHOD takes one method through training, attacks, selection and the learned
 # attacks before the next; bench/campaign/ holds the finished runs to adopt)

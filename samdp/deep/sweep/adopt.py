@@ -34,7 +34,7 @@ agent. The trial directory is copied whole under its new id, its records naming 
 parameters and ``adopted_from`` (the source directory and id); the source is only read.
 
 ``python -m samdp.deep.sweep.adopt SPEC.yaml --from-results DIR [--run METHOD:SEED=RUN_DIR ...]
-[--out DIR] [--dry-run]``
+[--records-only] [--out DIR] [--dry-run]``
 
 adopts, instead, the trials recorded in another sweep's ``results.jsonl`` (a folder of published
 results whose trial directories were not kept; :func:`adopt_results`). A recorded training trial
@@ -47,6 +47,32 @@ An attack record is adopted when its agent was, and its parameters are a trial o
 agent; only its ``done.json`` is written (the attack's own files, a learned adversary, are not in
 the results). A sweep run afterwards runs only what the results lack (the extra adversary seeds a
 ``more_seeds`` rule calls for, say). Every adopted record names its origin in ``adopted_from``.
+
+With ``--records-only`` a recorded training trial whose agent is neither finished in ``--out``
+nor given by ``--run`` is adopted too, as a record without its agent file: its ``done.json``
+keeps the recorded natural return and ``agent_digest``, says ``"agent": null,
+"agent_absent": true`` in its result and ``"agent": "absent"`` in ``adopted_from``, and its
+recorded attacks are adopted with it. The sweep's selection and summary then rank it from its
+records (a setup whose seeds' agents were not all kept still picks its median agent by the
+suite results of every seed), and nothing runs on it: a trial that needs the agent (an attack
+not recorded, a learned attack when the median agent is the absent one, a ``more_seeds``
+extra) fails before it starts, its message naming the trial, the seed and how to supply the
+agent; ``remeasure`` refuses a sweep whose absent agents it would have to measure again, and
+``--from-sweep`` skips such a trial (saying so). The agent is supplied later by
+``adopt SPEC --out DIR --run METHOD:SEED=RUN_DIR`` (alone, or beside ``--from-results``): the
+run's ``agent.pt`` must be the recorded one (``agent_digest``, config checked); its files are
+copied in and the record, kept as it is, names its agent again. Only the median agents of a
+sweep kept, the learned attacks of a newer protocol run on them without training again:
+
+    python -m samdp.deep.sweep.adopt bench/sweeps/hopper_v5.yaml --records-only \\
+        --from-results paper_figs/hopper_ppo_vs_atla_2m \\
+        --run ppo:1=samdp/deep/pretrained/hopper-ppo \\
+        --run atla-ppo-lstm-sa:0=samdp/deep/pretrained/hopper-atla-ppo-lstm-sa \\
+        --out runs/sweeps/hopper_v5
+    python -m samdp.deep.sweep bench/sweeps/hopper_v5.yaml --only ppo --only atla-ppo-lstm-sa \\
+        --out runs/sweeps/hopper_v5 --resume
+
+(``--records-only`` also writes the folder's ``sweep.json``, so that ``--resume`` continues it.)
 """
 
 from __future__ import annotations
@@ -67,7 +93,14 @@ from samdp.deep.sweep.deep_trials import train_result, trial_config
 from samdp.deep.sweep.plan import Trial, attack_trials, learned_trials, train_trials, trial_id
 from samdp.deep.sweep.spec import SpecError, SweepSpec
 from samdp.deep.sweep.spec_parse import load_spec
-from samdp.deep.sweep.trials import LOCK, code_digest, read_done, write_json_atomic
+from samdp.deep.sweep.trials import (
+    AGENT_ABSENT,
+    LOCK,
+    agent_absent,
+    code_digest,
+    read_done,
+    write_json_atomic,
+)
 
 __all__ = ["adopt_run", "adopt_sweep", "adopt_results", "expected_config", "LOGGING_FIELDS",
            "RUN_FILES", "main"]
@@ -137,10 +170,20 @@ def adopt_run(spec: SweepSpec, out: Path, method: str, seed: int, run_dir: Path,
     trial = _find_trial(spec, env, method, seed)
     tdir = out / "trials" / trial.id
     done = read_done(tdir)
+    run_dir = Path(run_dir)
+    if done is not None and agent_absent(done):  # a record adopted without its agent
+        _check_agent(run_dir, trial, done["result"].get("agent_digest"),
+                     f"the agent {tdir} records")
+        _copy_run(run_dir, tdir)
+        record = {**done, "result": _with_agent(done["result"]), "adopted_from": {
+            **(done.get("adopted_from") or {}), "run": str(run_dir.resolve())}}
+        write_json_atomic(tdir / "done.json", record, fsync=True)
+        log(f"{trial.id} ({trial.params['setup']} seed {seed}): its agent supplied from "
+            f"{run_dir} (the recorded agent; its record kept)")
+        return record
     if done is not None:
         log(f"{trial.id} ({trial.params['setup']} seed {seed}) is already finished: left alone")
         return done
-    run_dir = Path(run_dir)
     _check_config(run_dir, trial)
     agent = load_agent(run_dir / "agent.pt")
     steps = int(agent.meta.get("steps", 0))
@@ -222,6 +265,11 @@ def adopt_sweep(spec: SweepSpec, out: Path, source: Path, dry_run: bool = False,
             p = rec["params"]
             if p.get("type") != "train":
                 continue
+            if agent_absent(rec):
+                log(f"not adopted: {old_id} ({p['setup']} seed {p['seed']}) and the attacks on "
+                    f"it: its agent file is absent (a record adopted without its agent): adopt "
+                    f"its records with --from-results {source} --records-only")
+                continue
             cands = [t for t in trains if all(t.params.get(k) == p.get(k) for k in _SAME_TRAINING)]
             try:
                 why = {t.id: _config_differences(source / "trials" / old_id / "run", t)
@@ -262,7 +310,7 @@ _SAME_AGENT = ("agent_digest", "natural")
 
 def adopt_results(spec: SweepSpec, out: Path, source: Path,
                   runs: dict[tuple[str, int], Path] | None = None, dry_run: bool = False,
-                  log: Any = print) -> dict[str, str]:
+                  log: Any = print, records_only: bool = False) -> dict[str, str]:
     """Adopt the trials recorded in ``source``'s ``results.jsonl`` into the sweep directory
     ``out`` (module docstring, ``--from-results``).
 
@@ -276,13 +324,20 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
     source : Path
         A directory with ``results.jsonl`` (only read).
     runs : dict of (method, seed) -> Path, optional
-        The finished run of each recorded training trial not finished in ``out``: its
-        ``agent.pt`` must be the recorded agent (``agent_digest``), its config the trial's.
+        The finished run of each recorded training trial not finished in ``out`` (or finished
+        there without its agent file, which the run then supplies): its ``agent.pt`` must be
+        the recorded agent (``agent_digest``), its config the trial's.
     dry_run : bool
         Report what would be adopted, write nothing.
     log : callable
         Receives one line per record adopted (or already finished) and one per recorded
         training trial that is not (with the reason: its attacks are not adopted either).
+    records_only : bool
+        Adopt also the recorded training trials whose agent is neither finished in ``out`` nor
+        given in ``runs``, as records without their agent files (``"agent": null,
+        "agent_absent": true`` in the result; ``adopted_from["agent"] == "absent"``), with
+        their recorded attacks: the sweep's selection ranks them, and a trial that needs such
+        an agent fails before it starts, saying how to supply the agent (``--run``).
 
     Returns
     -------
@@ -301,7 +356,7 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
         If a sweep is running in ``out``.
     """
     from samdp.deep.sweep.lock import SweepLock
-    from samdp.deep.sweep.records import read_results
+    from samdp.deep.sweep.records import read_results, sweep_record
 
     out, source = Path(out), Path(source)
     records = read_results(source)
@@ -310,7 +365,11 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
         if not dry_run:
             out.mkdir(parents=True, exist_ok=True)
             locks.enter_context(SweepLock(out))
-        agents = _recorded_agents(spec, out, records, runs or {}, origin, dry_run, log)
+            if records_only and not (out / "sweep.json").exists():
+                # the folder holds a sweep of spec now (its run continues it with --resume)
+                write_json_atomic(out / "sweep.json", sweep_record(spec))
+        agents = _recorded_agents(spec, out, records, runs or {}, origin, dry_run, log,
+                                  records_only)
         adopted = {t.id: t.id for t in agents}
         planned = {t.id: t for a in agents
                    for t in (attack_trials(spec, a, spec.suite, "attack")
@@ -327,11 +386,10 @@ def adopt_results(spec: SweepSpec, out: Path, source: Path,
 
 def _recorded_agents(spec: SweepSpec, out: Path, records: dict[str, Any],
                      runs: dict[tuple[str, int], Path], origin: str, dry_run: bool,
-                     log: Any) -> list[Trial]:
+                     log: Any, records_only: bool = False) -> list[Trial]:
     """The training trials of ``spec`` recorded in ``records`` whose agents ``out`` holds
-    (checked) or a run of ``runs`` gives (adopted with their records)."""
-    from samdp.deep.agents.agent import agent_digest, load_agent
-
+    (checked) or a run of ``runs`` gives (adopted with their records); with ``records_only``
+    also those whose agent is in neither (adopted as records without their agent files)."""
     trains = {t.id: t for t in train_trials(spec)}
     agents = []
     for rid, rec in records.items():
@@ -342,30 +400,62 @@ def _recorded_agents(spec: SweepSpec, out: Path, records: dict[str, Any],
         what = f"{rid} ({p.get('setup')} seed {p.get('seed')})"
         run = runs.get((p.get("method"), int(p.get("seed", -1))))
         done = read_done(out / "trials" / rid) if t is not None else None
-        if t is None or (done is None and run is None):
+        if t is None or (done is None and run is None and not records_only):
             log(f"not adopted: {what} and the attacks on it: " + (
                 "no training trial of the spec has its parameters" if t is None else
-                f"its agent is neither finished in {out} nor given as a run"))
+                f"its agent is neither finished in {out} nor given as a run (--records-only "
+                f"adopts its records without the agent)"))
             continue
         if done is not None:
             differ = [k for k in _SAME_AGENT if done["result"].get(k) != rec["result"].get(k)]
             if differ:
                 raise ValueError(f"{out}/trials/{rid} holds another agent or evaluation than "
                                  f"the one {origin} was measured on ({', '.join(differ)} differ)")
-        else:
+        if run is not None and (done is None or agent_absent(done)):
             run = Path(run)
-            _check_config(run, t)
-            digest = agent_digest(load_agent(run / "agent.pt"))
-            if digest != rec["result"].get("agent_digest"):
-                raise ValueError(f"{run}/agent.pt is not the agent {origin} records for {what} "
-                                 f"(agent_digest {digest}, recorded "
-                                 f"{rec['result'].get('agent_digest')})")
+            _check_agent(run, t, rec["result"].get("agent_digest"),
+                         f"the agent {origin} records for {what}")
+            supply = done is not None  # a record adopted earlier without its agent
             if not dry_run:
                 _copy_run(run, out / "trials" / rid)
-        _write_record(out, t, rec, origin, what, dry_run, log,
-                      **({"run": str(run.resolve())} if done is None else {}))
+            _write_record(out, t, {**rec, "result": _with_agent(rec["result"])}, origin,
+                          what + (f": its agent supplied from {run}" if supply else ""),
+                          dry_run, log, replace=supply, run=str(run.resolve()))
+        elif done is None:  # records_only
+            _write_record(out, t, {**rec, "result": _without_agent(rec["result"])}, origin,
+                          what + " without its agent file", dry_run, log, agent="absent")
+        else:
+            _write_record(out, t, rec, origin,
+                          what + (" (its agent file absent)" if agent_absent(done) else ""),
+                          dry_run, log)
         agents.append(t)
     return agents
+
+
+def _without_agent(result: dict[str, Any]) -> dict[str, Any]:
+    """A recorded training result adopted without its agent file: the record as it is (natural
+    return, ``agent_digest``), the agent named absent (:data:`AGENT_ABSENT`)."""
+    return {**result, "agent": None, AGENT_ABSENT: True}
+
+
+def _with_agent(result: dict[str, Any]) -> dict[str, Any]:
+    """A training result whose agent file is there (``run/agent.pt``): the absent-agent marks
+    of :func:`_without_agent` (from a sweep that adopted it so) removed."""
+    if not result.get(AGENT_ABSENT):
+        return result
+    return {**{k: v for k, v in result.items() if k != AGENT_ABSENT}, "agent": "run/agent.pt"}
+
+
+def _check_agent(run: Path, trial: Trial, digest: str | None, what: str) -> None:
+    """Raise ValueError unless the run in ``run`` was trained with ``trial``'s config and its
+    ``agent.pt`` has ``digest`` (:func:`samdp.deep.agents.agent.agent_digest`)."""
+    from samdp.deep.agents.agent import agent_digest, load_agent
+
+    _check_config(run, trial)
+    have = agent_digest(load_agent(run / "agent.pt"))
+    if have != digest:
+        raise ValueError(f"{run}/agent.pt is not {what} (agent_digest {have}, recorded "
+                         f"{digest})")
 
 
 def _to_write(dest: Path, what: str, dry_run: bool, log: Any) -> bool:
@@ -379,13 +469,18 @@ def _to_write(dest: Path, what: str, dry_run: bool, log: Any) -> bool:
 
 
 def _write_record(out: Path, trial: Trial, rec: dict[str, Any], origin: str, what: str,
-                  dry_run: bool, log: Any, **more_origin: str) -> None:
-    """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there),
-    its ``adopted_from`` naming the results file, the record's id and ``more_origin``."""
+                  dry_run: bool, log: Any, replace: bool = False, **more_origin: str) -> None:
+    """Write ``rec`` as the ``done.json`` of ``trial`` in ``out`` (unless it is finished there;
+    ``replace``: even so), its ``adopted_from`` naming the results file, the record's id and
+    ``more_origin``."""
     from samdp.deep.sweep.records import prepare_trial_dir
 
     dest = out / "trials" / trial.id
-    if not _to_write(dest, what, dry_run, log):
+    if replace:
+        log(("would adopt: " if dry_run else "adopted: ") + what)
+        if dry_run:
+            return
+    elif not _to_write(dest, what, dry_run, log):
         return
     if dest.exists() and trial.params.get("type") == "attack":  # an unfinished attempt
         shutil.rmtree(dest)
@@ -461,6 +556,11 @@ def main(argv: list[str] | None = None) -> int:
                           "recorded agents' runs)")
     p.add_argument("--run", action="append", type=_parse_run, default=[],
                    metavar="METHOD:SEED=RUN_DIR", help="a finished run to adopt (repeatable)")
+    p.add_argument("--records-only", action="store_true",
+                   help="with --from-results: adopt a recorded training trial whose agent is "
+                        "neither finished in OUT nor given by --run as a record without its "
+                        "agent file (with its recorded attacks, so that selection ranks it); a "
+                        "trial that needs that agent then fails before it starts")
     p.add_argument("--dry-run", action="store_true",
                    help="with --from-sweep or --from-results: list what would be adopted, "
                         "write nothing")
@@ -474,6 +574,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else default_out(spec)
     if args.from_sweep is not None and args.run:
         p.error("--run goes without --from-sweep")
+    if args.records_only and args.from_results is None:
+        p.error("--records-only goes with --from-results")
     if args.from_sweep is not None or args.from_results is not None:
         try:
             if args.from_sweep is not None:
@@ -482,7 +584,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 what = str(args.from_results / "results.jsonl")
                 runs = {(method, seed): run_dir for method, seed, run_dir in args.run}
-                n = len(adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run))
+                n = len(adopt_results(spec, out, args.from_results, runs, dry_run=args.dry_run,
+                                      records_only=args.records_only))
         except (ValueError, FileNotFoundError, RuntimeError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 1

@@ -18,12 +18,19 @@ from samdp.deep.sweep import runner
 from samdp.deep.sweep.backends import BACKENDS, make_backend
 from samdp.deep.sweep.lock import SweepBusyError
 from samdp.deep.sweep.progress import sweep_progress
+from samdp.deep.sweep.records import finished_records
 from samdp.deep.sweep.runner import check_sweep_out, default_out, run_sweep
-from samdp.deep.sweep.setups import group_by_setup, of_setups, plan_trials, select_setups
+from samdp.deep.sweep.setups import (
+    group_by_setup,
+    of_setups,
+    plan_trials,
+    select_agents,
+    select_setups,
+)
 from samdp.deep.sweep.spec import SpecError, SweepSpec
 from samdp.deep.sweep.spec_parse import load_spec
 from samdp.deep.sweep.summary import format_table, summary_from_results
-from samdp.deep.sweep.trials import write_json_atomic
+from samdp.deep.sweep.trials import agent_absent, write_json_atomic
 
 __all__ = ["build_parser", "stop_on_sigint", "main"]
 
@@ -93,7 +100,35 @@ def _dry_run(spec: SweepSpec, out: Path, wanted: frozenset[str] | None = None) -
     for key, agents in group_by_setup(trains).items():
         print(f"    {key}: seeds {[a.params['seed'] for a in agents]}, "
               f"overrides {agents[0].params['overrides']}")
+    _dry_run_absent(spec, out, wanted, trains)
     return 0
+
+
+def _dry_run_absent(spec: SweepSpec, out: Path, wanted: frozenset[str] | None,
+                    trains: list) -> None:
+    """The dry run's lines on agents adopted as records without their agent files
+    (``adopt --records-only``): which, the trials that need them (they fail, not run), and
+    whether a setup's selected agent is one of them."""
+    recs = finished_records(out, trains)
+    absent = {t.id for t in trains if agent_absent(recs.get(t.id))}
+    if not absent:
+        return
+    attacks = [a for a in of_setups(plan_trials(spec)[1], wanted) if a.params["agent"] in recs]
+    attack_recs = finished_records(out, attacks)
+    blocked = [a for a in attacks if a.params["agent"] in absent and a.id not in attack_recs]
+    selection = select_agents(spec, trains, recs, attacks, attack_recs)
+    print(f"  {len(absent)} agent(s) adopted as records without their agent files; "
+          f"{len(blocked)} suite trial(s) need one of them and fail without running")
+    for key, agents in group_by_setup(trains).items():
+        gone = [a.params["seed"] for a in agents if a.id in absent]
+        if not gone:
+            continue
+        sel = selection[key]["selected"]
+        state = ("no agent selected yet" if sel is None else
+                 f"selected (median) seed {sel['seed']}, " + (
+                     "its agent absent: its learned trials fail until it is supplied (adopt "
+                     "--run)" if sel["id"] in absent else "its agent there"))
+        print(f"    {key}: seeds {gone} without agent files; {state}")
 
 
 def main(argv: list[str] | None = None) -> int:

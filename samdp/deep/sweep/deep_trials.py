@@ -200,13 +200,26 @@ def _load_outside(params: dict[str, Any], run: Path) -> dict[str, Any]:
     return {**train_result(agent, params), "outside": dict(o)}
 
 
+def _agent_file(d: Path) -> Path:
+    """``d/run/agent.pt``, the agent of the finished training trial ``d``; a clear error where
+    the trial was adopted as a record without its agent file (``adopt --records-only``)."""
+    from samdp.deep.sweep.trials import absent_agent_message, agent_absent, read_done
+
+    path = d / "run" / "agent.pt"
+    if not path.exists():
+        rec = read_done(d)
+        if agent_absent(rec):
+            raise FileNotFoundError(absent_agent_message(rec, d.parent.parent))
+    return path
+
+
 def natural(params: dict[str, Any], d: Path) -> dict[str, Any]:
     """The natural evaluation of finished training trial ``d`` measured again, exactly as
     :func:`train_result` measures it (for :mod:`samdp.deep.sweep.remeasure`)."""
     from samdp.deep.agents.agent import load_agent
 
     set_threads(1)
-    agent = load_agent(d / "run" / "agent.pt")
+    agent = load_agent(_agent_file(d))
     return evaluate_natural(agent, params["env"], params["eval_episodes"], params["eval_seed"])
 
 
@@ -218,7 +231,7 @@ def attack(params: dict[str, Any], d: Path, deps: dict[str, str]) -> dict[str, A
     from samdp.deep.workflows.attack_run import run_attack
 
     set_threads(1)
-    agent = load_agent(Path(deps[params["agent"]]) / "run" / "agent.pt")
+    agent = load_agent(_agent_file(Path(deps[params["agent"]])))
     overrides = dict(params["params"])
     grid = overrides.pop(GRID_KEY, False)
     res = run_attack(agent, params["attack"], eps=params["eps"], episodes=params["episodes"],

@@ -41,6 +41,8 @@ from typing import Any
 from samdp.deep.cli_args import plain_text
 from samdp.deep.sweep.kinds import load_kind
 from samdp.deep.sweep.trials import (
+    absent_agent_message,
+    agent_absent,
     attempts,
     code_digest,
     read_done,
@@ -137,6 +139,7 @@ def remeasure_sweep(out_dir: str | Path, dry_run: bool = False,
                 current += 1
                 continue
             (trains if p["type"] == "train" else attacks_).append((tid, d, r, kind, was))
+        _refuse_absent_agents(out, recs, trains, attacks_)
         report = RemeasureReport(installed=installed, current=current)
         for tid, d, r, kind, was in trains:
             p = r["params"]
@@ -176,6 +179,23 @@ def remeasure_sweep(out_dir: str | Path, dry_run: bool = False,
             entry["into"] = str(set_trial_aside(d))
             log(f"set aside: {tid} ({p['setup']} {p['attack']}) into {entry['into']}")
     return report
+
+
+def _refuse_absent_agents(out: Path, recs: dict[str, Any], trains: list[Any],
+                         attacks_: list[Any]) -> None:
+    """ValueError, before anything is changed, when a trial to measure again is a training
+    trial adopted without its agent file (``adopt --records-only``), or an attack on such an
+    agent (set aside, it could not run again): the agent must be supplied first."""
+    absent = {tid: r for tid, _d, r, _k, _w in trains if agent_absent(r)}
+    for tid, _d, r, _k, _w in attacks_:
+        agent = recs.get(r["params"].get("agent"), (None, None))[1]
+        if agent_absent(agent):
+            absent.setdefault(agent["id"], agent)
+    if absent:
+        raise ValueError(f"{out}: results measured under other package versions belong to "
+                         f"{len(absent)} agent(s) adopted without their agent files; nothing "
+                         f"is measured again or set aside until they are supplied: "
+                         + "; ".join(absent_agent_message(r, out) for r in absent.values()))
 
 
 def main(argv: list[str] | None = None) -> int:

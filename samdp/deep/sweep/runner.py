@@ -95,7 +95,12 @@ from samdp.deep.sweep.setups import (
 )
 from samdp.deep.sweep.spec import SweepSpec
 from samdp.deep.sweep.summary import sweep_summary
-from samdp.deep.sweep.trials import read_done, write_json_atomic
+from samdp.deep.sweep.trials import (
+    absent_agent_message,
+    agent_absent,
+    read_done,
+    write_json_atomic,
+)
 from samdp.outputs import check_dir, is_empty_dir, set_aside
 
 __all__ = ["STAGES", "SweepResult", "default_out", "check_sweep_out", "run_sweep"]
@@ -144,17 +149,33 @@ def default_out(spec: SweepSpec) -> Path:
 
 def _run_stage(stage: str, trials: list[Trial], out: Path, backend: Backend, progress: Any,
                log: Any) -> tuple[dict[str, dict[str, Any]], list[str], int]:
-    """Run the unfinished ``trials``; returns (records of finished ones, failed ids, executed)."""
+    """Run the unfinished ``trials``; returns (records of finished ones, failed ids, executed).
+
+    An unfinished trial that needs an agent adopted as a record without its agent file
+    (:data:`~samdp.deep.sweep.trials.AGENT_ABSENT`) is not run: it fails at once, the message
+    naming the agent and how to supply it."""
     records: dict[str, dict[str, Any]] = {}
     todo = []
+    failed: list[str] = []
+    absent: dict[str, dict[str, Any] | None] = {}  # dependency id -> its record if absent
     for t in trials:
         prepare_trial_dir(out, t)
         rec = read_done(out / "trials" / t.id)
         if rec is not None:
             records[t.id] = rec
-        else:
-            todo.append(t)
-    failed: list[str] = []
+            continue
+        for dep in t.deps:
+            if dep not in absent:
+                r = read_done(out / "trials" / dep)
+                absent[dep] = r if agent_absent(r) else None
+        missing = next((absent[d] for d in t.deps if absent[d] is not None), None)
+        if missing is not None:
+            failed.append(t.id)
+            what = " ".join(str(x) for x in (t.params["setup"], t.params.get("attack")) if x)
+            print(f"trial {t.id} ({stage} {what}) not run: "
+                  + absent_agent_message(missing, out, needed_by="it"), file=log)
+            continue
+        todo.append(t)
     executed = 0
     if not todo:
         return records, failed, executed

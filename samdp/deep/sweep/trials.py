@@ -53,7 +53,8 @@ from samdp.deep.sweep.kinds import load_kind
 
 __all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
            "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs",
-           "result_versions", "set_trial_aside"]
+           "result_versions", "set_trial_aside", "AGENT_ABSENT", "agent_absent",
+           "absent_agent_message"]
 
 #: Environment variables that pin BLAS/OpenMP pools to one thread per worker.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -64,6 +65,10 @@ SUPERSEDED_PREFIX = "superseded-"
 KEEP = ("spec.json", "attempts.jsonl", LOCK)
 #: seconds a trial waits for another process that holds its lock
 LOCK_WAIT_S = 10.0
+#: The result field of a training trial adopted as a record without its agent file
+#: (``python -m samdp.deep.sweep.adopt --records-only``): its natural return and attacks are
+#: recorded, its agent is not there, and no trial that needs the agent may run.
+AGENT_ABSENT = "agent_absent"
 
 
 def source_digest(root: Path) -> str:
@@ -127,6 +132,26 @@ def read_done(trial_dir: Path) -> dict[str, Any] | None:
               f"the trial is run again", file=sys.stderr)
         return None
     return rec
+
+
+def agent_absent(rec: dict[str, Any] | None) -> bool:
+    """Whether the finished training record ``rec`` has no agent file (adopted as a record only,
+    :data:`AGENT_ABSENT`)."""
+    return bool(rec) and bool(rec.get("result", {}).get(AGENT_ABSENT))
+
+
+def absent_agent_message(rec: dict[str, Any], out: Path | str | None = None,
+                         needed_by: str | None = None) -> str:
+    """Why a trial that needs the agent of the records-only training record ``rec`` is not run,
+    and how to supply the agent (``needed_by``: the trial that needs it, in words)."""
+    p = rec.get("params", {})
+    target = f" --out {out}" if out is not None else ""
+    return ((f"{needed_by} needs the agent of " if needed_by else "the agent of ")
+            + f"training trial {rec.get('id')} ({p.get('setup')} seed {p.get('seed')}), which "
+            f"was adopted as a record without its agent file (adopt --records-only). Supply "
+            f"the agent (a run whose agent.pt is the recorded one, agent_digest "
+            f"{rec.get('result', {}).get('agent_digest')}): python -m samdp.deep.sweep.adopt "
+            f"SPEC{target} --run {p.get('method')}:{p.get('seed')}=RUN_DIR")
 
 
 def attempts(trial_dir: Path) -> list[dict[str, Any]]:
