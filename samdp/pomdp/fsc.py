@@ -181,7 +181,7 @@ class FiniteStateController:
             )
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, pomdp, method: str = "auto") -> np.ndarray:
+    def evaluate(self, pomdp, method: str = "auto", solver=None) -> np.ndarray:
         """Exact values ``W[n, s]`` (N, S): expected discounted return from node n, state s.
 
         Standard timing (about to act from node n); for an ``AgentPOMDP``, over its hidden states.
@@ -203,6 +203,10 @@ class FiniteStateController:
         method : {"auto", "dense", "splu", "krylov"}
             Way of solving the system (see ``solve_discounted``); "auto" picks by size and
             discount.
+        solver : callable, optional
+            ``solver(M, r, gamma) -> x`` instead of ``solve_discounted`` for every system (the
+            point-based solvers' bounded-cost evaluation, :class:`samdp.pomdp.linsolve.
+            BoundedSolver`, whose answers need not be exact); with it, nothing is memoised.
 
         Raises
         ------
@@ -216,14 +220,18 @@ class FiniteStateController:
         if not k.gamma < 1.0:
             raise ValueError("FSC evaluation needs gamma < 1 (infinite horizon)")
         memo = self.__dict__.get("_memo")
-        if memo is not None and memo[0] is k and memo[1] == method:
+        if solver is not None:
+            memo = None
+            method = "auto"
+        elif memo is not None and memo[0] is k and memo[1] == method:
             return memo[2].copy()
         N, S, O, A = self.n_nodes, k.n_states, k.n_observations, k.n_actions
         pa = self._action_probs(A)  # (N, A)
         if method == "auto" and self.deterministic and N * S > DENSE_MAX:
-            W = deterministic_by_blocks(k, self.actions, self.transitions)
+            W = deterministic_by_blocks(k, self.actions, self.transitions, solver)
             if W is not None:
-                self.__dict__["_memo"] = (k, method, W)
+                if solver is None:
+                    self.__dict__["_memo"] = (k, method, W)
                 return W.copy()
         rows, cols, vals = [], [], []
         if self.transitions.ndim == 2:
@@ -258,6 +266,8 @@ class FiniteStateController:
         else:
             M = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
         r = (pa @ k.R.T).reshape(n)  # r[n, s] = sum_a pa[n, a] R[s, a]
+        if solver is not None:
+            return solver(M, r, k.gamma).reshape(N, S)
         x = solve_by_components(M, r, k.gamma, N, S) if method == "auto" and n > DENSE_MAX else None
         if x is None:
             x = solve_discounted(M, r, k.gamma, method=method)[0]

@@ -69,7 +69,8 @@ def _condensation(nu: np.ndarray, nv: np.ndarray, N: int):
     return n_comp, lab, np.bincount(lab, minlength=n_comp), sp.csr_matrix(E.T), np.diff(E.indptr)
 
 
-def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarray | None:
+def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray,
+                            solver=None) -> np.ndarray | None:
     """Values ``W`` (N, S) of a deterministic controller, one strongly connected set of nodes
     at a time, without building the whole ``(N*S, N*S)`` system.
 
@@ -81,6 +82,10 @@ def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarray
     and solves its own system. Returns None when the nodes form one large component (more than
     half of them, N > 1) or the answer is not finite (the caller then solves the whole
     system); the answer is checked like any LU answer (finite residual on every node).
+
+    ``solver(M, rhs, gamma) -> x``, optional, solves each block's system instead of
+    ``solve_discounted``: the solvers' bounded-cost evaluation
+    (:class:`samdp.pomdp.linsolve.BoundedSolver`).
     """
     N, S, O = succ.shape[0], k.n_states, k.n_observations
     ok = k.Z.any(axis=1)[acts]  # (N, O): observation possible after the node's action
@@ -88,6 +93,9 @@ def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarray
     n_comp, lab, size, pred, left = _condensation(nu, succ.ravel()[ok.ravel()], N)
     if N > 1 and size.max() > N // 2:
         return None
+    if solver is None:
+        def solver(M, rhs, gamma):
+            return solve_discounted(M, rhs, gamma)[0]
     inside = ok & (lab[succ] == lab[:, None])  # (N, O): successor in the node's own component
     order = np.argsort(lab, kind="stable")
     start = np.concatenate([[0], np.cumsum(size)])
@@ -96,7 +104,7 @@ def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarray
     solved = 0
     while ready.size:
         nodes = np.concatenate([order[start[c] : start[c + 1]] for c in ready])
-        _solve_level(k, acts, succ, inside, lab, size, nodes, X)
+        _solve_level(k, acts, succ, inside, lab, size, nodes, X, solver)
         solved += ready.size
         dec = np.bincount(pred[ready].indices, minlength=n_comp)
         left = left - dec
@@ -110,7 +118,7 @@ def deterministic_by_blocks(k, acts: np.ndarray, succ: np.ndarray) -> np.ndarray
     return X if np.isfinite(res) and np.isfinite(X).all() else None
 
 
-def _solve_level(k, acts, succ, inside, lab, size, nodes, X) -> None:
+def _solve_level(k, acts, succ, inside, lab, size, nodes, X, solver) -> None:
     """Solve the nodes ``nodes`` (whole components whose successor components are solved) into
     ``X`` (N, S): right-hand sides by plan backups over the solved successors, then the loops."""
     S, gamma = k.n_states, k.gamma
@@ -130,7 +138,7 @@ def _solve_level(k, acts, succ, inside, lab, size, nodes, X) -> None:
             X[g] = np.linalg.solve(D, X[g][:, :, None])[:, :, 0]
         else:
             for i, n in enumerate(g):
-                X[n] = solve_discounted(k.T[a] @ sp.diags(z[i]), X[n], gamma)[0]
+                X[n] = solver(k.T[a] @ sp.diags(z[i]), X[n], gamma)
     coo = {}
     pos = np.full(succ.shape[0], -1)
     for c in np.unique(lab[cyc[size[lab[cyc]] > 1]]):
@@ -147,4 +155,4 @@ def _solve_level(k, acts, succ, inside, lab, size, nodes, X) -> None:
         m = mem.size * S
         M = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(m, m))
-        X[mem] = solve_discounted(M, X[mem].ravel(), gamma)[0].reshape(mem.size, S)
+        X[mem] = solver(M, X[mem].ravel(), gamma).reshape(mem.size, S)

@@ -53,7 +53,7 @@ from .alphas import (
 from .beliefs import collect_beliefs
 from .bounds import fast_informed_bound
 from .compiled import CompiledPOMDP
-from .policy_graph import policy_graph_step
+from .policy_graph import policy_graph_step, reachable_graph_step
 from .solver_api import SolveContext, SolveResult
 from .upper_bound import SawtoothUpperBound
 from .work import CALL_WORK, SPARSE_COST, WORK_PER_SECOND, Clock, policy_graph_due
@@ -99,7 +99,9 @@ class HSVI:
         Prune alpha vectors / sawtooth points when their number grows by this factor.
     policy_graph_max : int
         Largest ``nodes * states`` for which the policy graph of the vectors is evaluated exactly
-        (point-based policy iteration step) after a trial.
+        (point-based policy iteration step) after a trial. Above it, the nodes of that graph
+        reachable from b0's best vector are evaluated instead, when they fit. Either evaluation
+        runs at a cost bounded before it starts (``samdp.pomdp.linsolve.BoundedSolver``).
     policy_graph_share : float
         At most this fraction of the counted work (multiply-adds, see
         ``samdp.pomdp.work.WORK_PER_SECOND``) is spent in those evaluations, once about a
@@ -500,6 +502,10 @@ def run_hsvi(k: CompiledPOMDP, clock: Clock, target_gap: float, progress, max_it
         if policy_graph_due(k, h.al, pg_work, opts.policy_graph_share, opts.policy_graph_max):
             w0 = h.al.work
             policy_graph_step(k, h.al, np.asarray(h.Bstore))
+            pg_work += h.al.work - w0
+        elif policy_graph_due(k, h.al, pg_work, opts.policy_graph_share, np.inf):
+            w0 = h.al.work  # too large as a whole: the part reachable from b0
+            reachable_graph_step(k, h.al, np.asarray(h.Bstore), opts.policy_graph_max)
             pg_work += h.al.work - w0
         h.maybe_prune()
         U, L = h.bounds_at(k.b0[None])

@@ -185,3 +185,108 @@ def _krylov(M, r, gamma, n, maxiter=None, solvers=("bicgstab", "gmres")):
 
 
 _WAYS = {"dense": _dense, "splu": _splu, "krylov": _krylov, "short": _short}
+
+
+
+FILL_GUESS = (8.0, 4000)
+"""Fill ratio ``(nnz(L) + nnz(U)) / nnz(A)`` a :class:`BoundedSolver` assumes for a sparse LU
+before it has factorised any block of the problem, and the size it is assumed at (sparse
+transition models fill in 3-8x at a few thousand unknowns; the ratio is scaled up linearly
+with the size above)."""
+
+
+class BoundedSolver:
+    """Solves ``(I - gamma M) x = r`` for the solvers' policy-graph steps, at a cost estimated
+    before it starts, bounded by a work budget, and counted.
+
+    A sparse LU's cost is set by its fill-in, not by the system's nonzeros: on a 16 x 16 maze at
+    discount 0.999 the witness graph's large strongly connected blocks fill in 25-200x and a
+    single LU costs 0.1-90 s, while on ``iff`` (104 states) blocks of the same size fill in 3-7x
+    and cost 0.01-0.2 s. The LU of a block is therefore done only when its estimated work, about
+    ``fill^2 / n + fill`` multiply-adds with ``fill = rho * (n / n_ref) * nnz``, is within
+    ``budget`` (``rho``, ``n_ref``: the largest fill ratio measured so far in this solve, and the
+    size it was measured at; ``FILL_GUESS`` before any; the fill ratio of such systems grows about
+    linearly with their size). Otherwise, at most ``KRYLOV_SHORT`` BiCGSTAB iterations (tried
+    first above ``KRYLOV_MIN`` unknowns, as in :func:`solve_discounted`, and kept when they
+    certify the answer), whose answer is returned however far they got (the caller turns it
+    into a valid lower bound, see :func:`samdp.pomdp.policy_graph.graph_lower_values`).
+    ``work`` accumulates the factorisations' work: ``n^3 / 3`` for a dense LU above
+    ``DENSE_MAX``, for a sparse one its multiply-adds (``sum_k nnz(L[:, k]) nnz(U[k, :])``, from
+    its factors) plus ``sparse_cost * 4 fill`` for the solves;
+    ``krylov_work`` that of the Krylov iterations, ``sparse_cost * 2 (nnz + n)`` each (bounded by
+    construction, and within the callers' per-nonzero count, ``work.PG_EVAL_COST``, which was
+    fitted with them; the callers count ``work`` on top). Deterministic: the same
+    systems in the same order give the same answers, decisions and counts (no clock).
+    """
+
+    def __init__(self, budget: float = np.inf, sparse_cost: float = 4.0,
+                 memory: dict | None = None) -> None:
+        self.work = 0.0
+        self.krylov_work = 0.0
+        self.inexact = False  # some answer was an uncertified Krylov one
+        self.budget = budget
+        self.sparse_cost = sparse_cost
+        self.memory = memory if memory is not None else {}  # "rho", "n": the fill measured
+
+    def lu_estimate(self, n: int, nnz: int) -> float:
+        """Estimated work of a sparse LU of an ``n``-unknown system with ``nnz`` nonzeros."""
+        rho0, n0 = self.memory.get("rho", FILL_GUESS[0]), self.memory.get("n", FILL_GUESS[1])
+        rho = rho0 * max(1.0, n / n0)
+        fill = rho * nnz
+        return fill * fill / n + self.sparse_cost * 4.0 * fill
+
+    def __call__(self, M, r: np.ndarray, gamma: float) -> np.ndarray:
+        n = r.size
+        nnz = M.nnz if sp.issparse(M) else np.count_nonzero(M)
+        if n <= DENSE_MAX or (n <= DENSE_FILL_MAX and nnz >= DENSE_FILL * n * n):
+            if n > DENSE_MAX:  # (small ones: within the callers' per-nonzero count)
+                self.work += n**3 / 3.0
+            return _dense(M, r, gamma, n)[0]
+        A = _system(M, gamma, n)
+        x = None
+        if n > KRYLOV_MIN:  # as solve_discounted: a short BiCGSTAB first (often enough)
+            x = self._krylov(A, r, n)
+            if _certified(A, x, r, gamma) <= RTOL * (1.0 + float(np.abs(x).max(initial=0.0))):
+                return x
+        if self.work + self.lu_estimate(n, A.nnz) <= self.budget:
+            from scipy.sparse.linalg import splu
+
+            try:
+                lu = splu(A.tocsc(), permc_spec="COLAMD")
+            except (MemoryError, RuntimeError):
+                lu = None
+            if lu is not None:
+                fill = float(lu.L.nnz + lu.U.nnz)
+                self.work += _lu_flops(lu, n) + self.sparse_cost * 4.0 * fill
+                rho = fill / A.nnz
+                if "rho" not in self.memory or rho / n > self.memory["rho"] / self.memory["n"]:
+                    self.memory.update(rho=rho, n=n)
+                y = lu.solve(r)
+                y = y + lu.solve(r - A @ y)
+                if np.isfinite(y).all():
+                    return y
+        if x is None:
+            x = self._krylov(A, r, n)
+        self.inexact = True
+        return x
+
+    def _krylov(self, A, r: np.ndarray, n: int) -> np.ndarray:
+        import scipy.sparse.linalg as sla
+
+        it = [0]
+
+        def count(_x):
+            it[0] += 1
+
+        x, _ = sla.bicgstab(A, r, rtol=1e-14, atol=0.0, maxiter=KRYLOV_SHORT, callback=count)
+        self.krylov_work += self.sparse_cost * 2.0 * (it[0] + 1) * (A.nnz + n)
+        return x if np.isfinite(x).all() else np.zeros(n)
+
+
+def _lu_flops(lu, n: int) -> float:
+    """Multiply-adds of a sparse LU, from its factors: ``sum_k nnz(L[k+1:, k]) nnz(U[k, k+1:])``
+    (the estimate before factorising, ``fill^2 / n``, is this for evenly spread fill)."""
+    L, U = lu.L.tocsc(), lu.U.tocsr()
+    lcol = np.diff(L.indptr).astype(np.float64) - 1.0
+    urow = np.diff(U.indptr).astype(np.float64) - 1.0
+    return float(np.maximum(lcol, 0.0) @ np.maximum(urow, 0.0)) if n else 0.0

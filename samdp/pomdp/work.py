@@ -37,6 +37,11 @@ BACKUP_CALLS = 5
 PG_SHARE = 0.25
 #: Until this much work is done, every affordable policy-graph step runs (about one second).
 PG_FREE_WORK = 1.0 * WORK_PER_SECOND
+#: An exact policy-graph evaluation's LU factorisations may cost at most the larger of these
+#: (estimated before each, ``samdp.pomdp.linsolve.BoundedSolver``): a fixed amount (about one
+#: second), and this share of the work done so far; blocks beyond get a bounded Krylov solve.
+PG_LU_FREE = 1.0 * WORK_PER_SECOND
+PG_LU_SHARE = 0.25
 #: Largest nodes * states for an exact policy-graph evaluation step.
 PG_MAX = 40_000
 #: Work of one multiply-add of a sparse (CSR) product, in units of a dense (BLAS) one.
