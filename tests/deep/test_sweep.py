@@ -480,6 +480,24 @@ def test_example_specs_parse():
     assert len(files) >= 3  # tiny, toy, toy_kappa at least
 
 
+def test_the_paad_first_spec_plans_a_part_of_the_released_agents_sweep():
+    """published_agents_paad_first.yaml runs some of published_agents.yaml's learned trials first,
+    in the same folder: its trials must be trials of the full sweep (same ids), or the full
+    sweep would not reuse them."""
+    if not (REPO.parent / "shared" / "released-agents").is_dir():
+        pytest.skip("the authors' released agents are not beside this checkout")
+    from samdp.deep.sweep.plan import learned_trials
+
+    sweeps = REPO / "bench" / "sweeps"
+    full, first = (load_spec(sweeps / f"{n}.yaml")
+                   for n in ("published_agents", "published_agents_paad_first"))
+    assert first.name == full.name and [t.id for t in train_trials(first)] == [
+        t.id for t in train_trials(full)]
+    in_full, in_first = ({t.id for a in train_trials(s) for t in learned_trials(s, a, None, True)}
+                         for s in (full, first))
+    assert in_first and in_first < in_full
+
+
 def test_environment_specs_share_the_protocol_of_their_base():
     """Every MuJoCo environment's spec is mujoco_v5.yaml's protocol (methods, seeds, suite,
     learned attacks with their more_seeds rule, selection) on its own environment."""
