@@ -144,7 +144,7 @@ def test_library_equals_the_command_bit_for_bit(tmp_path):
 
 
 @pytest.mark.parametrize("module", ["samdp.deep.train", "samdp.deep.sweep.command",
-                                    "samdp.deep.sweep.adopt", "samdp.deep.evaluate"])
+                                    "samdp.deep.sweep.adopt_command", "samdp.deep.evaluate"])
 def test_help_texts_show_no_rest_markup(module, capsys):
     import importlib
     import re

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from samdp.deep.sweep.adopt import adopt_run, main
+from samdp.deep.sweep.adopt import adopt_run
+from samdp.deep.sweep.adopt_command import main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import run_sweep

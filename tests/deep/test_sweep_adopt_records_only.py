@@ -15,7 +15,8 @@ import pytest
 import yaml
 from test_sweep import toy_spec
 
-from samdp.deep.sweep.adopt import adopt_results, adopt_sweep, main
+from samdp.deep.sweep.adopt import adopt_results, adopt_sweep
+from samdp.deep.sweep.adopt_command import main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.command import main as sweep_main
 from samdp.deep.sweep.records import read_results

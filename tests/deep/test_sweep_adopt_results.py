@@ -12,7 +12,8 @@ import pytest
 import yaml
 from test_sweep_more_seeds import seeded_spec
 
-from samdp.deep.sweep.adopt import adopt_results, main
+from samdp.deep.sweep.adopt import adopt_results
+from samdp.deep.sweep.adopt_command import main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.records import read_results
 from samdp.deep.sweep.runner import run_sweep

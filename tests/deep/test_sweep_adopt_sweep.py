@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from samdp.deep.sweep.adopt import adopt_sweep, main
+from samdp.deep.sweep.adopt import adopt_sweep
+from samdp.deep.sweep.adopt_command import main
 from samdp.deep.sweep.backends import InlineBackend
 from samdp.deep.sweep.plan import train_trials
 from samdp.deep.sweep.runner import run_sweep

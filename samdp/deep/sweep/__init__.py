@@ -9,9 +9,9 @@ Modules: :mod:`~samdp.deep.sweep.spec` (the YAML spec), :mod:`~samdp.deep.sweep.
 :mod:`~samdp.deep.sweep.records` (trial folders and ``results.jsonl``),
 :mod:`~samdp.deep.sweep.lock` (one sweep per folder), :mod:`~samdp.deep.sweep.summary`
 (``summary.json`` and its table), :mod:`~samdp.deep.sweep.progress` (finished and remaining
-trials), :mod:`~samdp.deep.sweep.command` (the command), :mod:`~samdp.deep.sweep.adopt`
-(adopting finished training runs) and :mod:`~samdp.deep.sweep.remeasure` (measuring again under
-new code).
+trials), :mod:`~samdp.deep.sweep.command` (the command), :mod:`~samdp.deep.sweep.adopt` (adopting
+finished training runs; its command :mod:`~samdp.deep.sweep.adopt_command`) and
+:mod:`~samdp.deep.sweep.remeasure` (measuring again under new code).
 
 Entry points: ``python -m samdp.deep.sweep SPEC.yaml`` and ``python -m samdp.deep.sweep.adopt``.
 """
