@@ -93,12 +93,7 @@ def policy_graph_step(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray) -> int:
     nnz = np.array([k.T[a].nnz for a in range(k.n_actions)])
     al.work += (K * (O + 1) * K + sc.size) * k.n_states + max(
         PG_EVAL_COST * O * nnz[acts].sum(), ev_work)
-    base = al.n
-    al.add(W, acts, base + tr)
-    ids = base + np.nonzero(better)[0]
-    if ids.size:
-        al.activate(ids)
-    return int(ids.size)
+    return _add_activating(al, W, acts, tr, better)
 
 
 def reachable_graph_step(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray, max_size: int) -> int:
@@ -153,6 +148,13 @@ def reachable_graph_step(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray, max_
     Bx = np.vstack([k.b0[None], B])
     cur = np.concatenate([[float((V @ k.b0).max())], sc.max(axis=1)])
     better = (Bx @ W.T > cur[:, None] + 1e-12).any(axis=0)
+    return _add_activating(al, W, acts, tr, better)
+
+
+def _add_activating(al: AlphaArchive, W: np.ndarray, acts: np.ndarray, tr: np.ndarray,
+                    better: np.ndarray) -> int:
+    """Add the policy graph's vectors ``W`` (their successors ``tr`` index the new block) to
+    ``al`` and activate those that are ``better`` somewhere; returns how many were activated."""
     base = al.n
     al.add(W, acts, base + tr)
     new = base + np.nonzero(better)[0]

@@ -61,14 +61,20 @@ def trains_of(recorded: Path) -> dict[str, dict]:
     return {rid: r for rid, r in read_results(recorded).items() if r["params"]["type"] == "train"}
 
 
-def test_only_the_median_agents_kept_the_learned_attacks_run_on_them(recorded, tmp_path):
+def adopt_keeping_medians(recorded: Path, tmp_path: Path, records_only: bool):
+    """Adopt ``recorded`` into ``tmp_path/o`` where only the median agents' files are kept:
+    ``(spec, medians, trains, out, log lines, adopted ids)``."""
     spec = parse_spec(NEW)
     medians = {e["selected"]["id"] for e in selected(recorded).values()}
-    trains = trains_of(recorded)
     out = tmp_path / "o"
     keep_agents(recorded, out, medians)
     lines: list[str] = []
-    adopted = adopt_results(spec, out, recorded, records_only=True, log=lines.append)
+    adopted = adopt_results(spec, out, recorded, records_only=records_only, log=lines.append)
+    return spec, medians, trains_of(recorded), out, lines, adopted
+
+
+def test_only_the_median_agents_kept_the_learned_attacks_run_on_them(recorded, tmp_path):
+    spec, medians, trains, out, lines, adopted = adopt_keeping_medians(recorded, tmp_path, True)
     recs = read_results(recorded)
     suite = {rid for rid, r in recs.items()
              if r["params"]["type"] == "attack" and r["params"]["attack"] != "optimal"}
@@ -184,13 +190,7 @@ def test_the_deep_kind_names_an_absent_agent(tmp_path):
 
 
 def test_without_the_option_agents_not_there_are_refused_as_before(recorded, tmp_path, capsys):
-    spec = parse_spec(NEW)
-    medians = {e["selected"]["id"] for e in selected(recorded).values()}
-    trains = trains_of(recorded)
-    out = tmp_path / "o"
-    keep_agents(recorded, out, medians)
-    lines: list[str] = []
-    adopted = adopt_results(spec, out, recorded, log=lines.append)
+    spec, medians, trains, out, lines, adopted = adopt_keeping_medians(recorded, tmp_path, False)
     assert set(trains) & set(adopted) == medians
     assert sum("nor given as a run" in x for x in lines) == len(trains) - len(medians)
     assert not any((out / "trials" / rid).exists() for rid in set(trains) - medians)
