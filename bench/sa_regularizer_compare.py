@@ -20,7 +20,11 @@ States: the raw observations of ``--episodes`` deterministic natural episodes of
 (episode seeds 10000, 10001, ...; at most ``--max-steps`` steps each), pooled; each agent
 normalises them with its own frozen statistics. With ``--mad``, also the true states of each
 agent's episodes under MAD (:class:`samdp.deep.attacks.mad.MADAttack`, radius ``--eps``), each
-set on its own (``NAME@mad``; not in the pool). Printed per agent and per state source:
+set on its own (``NAME@mad``; not in the pool), and with ``--paad LABEL=DIRECTOR`` the true
+states of agent LABEL's episodes under PA-AD with that trained director (``LABEL@paad``); under
+an attack, also how far the perturbation moved the agent's action at each step (``sum_j
+((mu_j(s_hat) - mu_j(s)) / sigma_j)^2`` on the clipped actions, the quantity the regulariser
+bounds). Printed per agent and per state source:
 the regulariser by each bound and by SGLD (mean and 90th percentile over the states), the policy
 std (min / mean / max over action dimensions), the observation normaliser (mean and std per
 dimension; the std's ratio to the released agent's) and the normalised states (mean |s|, the
@@ -32,6 +36,7 @@ Usage::
     OMP_NUM_THREADS=1 python bench/sa_regularizer_compare.py --mad   # and under MAD
     python bench/sa_regularizer_compare.py --ours runs/hopper-sa-ppo-s1 --episodes 3
     python bench/sa_regularizer_compare.py --agent mine=runs/x --json out.json
+    python bench/sa_regularizer_compare.py --paad ours=runs/sweep/trials/ID/attack  # PA-AD
 """
 
 from __future__ import annotations
@@ -67,38 +72,49 @@ def load(spec: str) -> Any:
     return load_victim(spec, ENV)
 
 
-def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None = None
-           ) -> tuple[np.ndarray, list[float]]:
-    """Raw observations of ``episodes`` deterministic episodes, and their returns: natural, or
-    with the agent's observations perturbed by MAD at radius ``attack_eps`` (the true states are
-    recorded)."""
+def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None = None,
+           director: str | None = None) -> tuple[np.ndarray, list[float], np.ndarray]:
+    """Raw observations of ``episodes`` deterministic episodes, their returns, and the squared
+    change of the mean action the perturbation caused at each step, ``sum_j ((mu_j(s_hat) -
+    mu_j(s)) / sigma_j)^2`` (0 without an attack): natural, with the agent's observations
+    perturbed by MAD at radius ``attack_eps``, or (with ``director``, a PA-AD director file or
+    attack folder) by PA-AD with that director at ``attack_eps``. The true states are recorded."""
     import gymnasium as gym
 
     from samdp.deep.attacks.mad import MADAttack
+    from samdp.deep.attacks.optimal import load_trained_adversary
+    from samdp.deep.attacks.paad import PAADAttack
 
     env = gym.make(ENV)
-    obs_all, rets = [], []
+    d = load_trained_adversary(director, agent, "direction") if director else None
+    sigma = agent.policy_std().detach().numpy().astype(np.float64)
+    obs_all, rets, moved = [], [], []
     for k in range(episodes):
         obs, _ = env.reset(seed=EVAL_SEED + k)
         attack = None
         if attack_eps is not None:
-            attack = MADAttack(agent, attack_eps, seed=k)
+            attack = (PAADAttack(agent, d, attack_eps, seed=k) if d is not None
+                      else MADAttack(agent, attack_eps, seed=k))
             attack.reset(1, EVAL_SEED + k)
         ret = 0.0
         for _ in range(max_steps):
             obs_all.append(np.asarray(obs, np.float64))
             if attack is None:
                 a, _ = agent.act(obs)
+                moved.append(0.0)
             else:
-                x = attack.perturb(agent.normalize(obs)[None])[0]
+                x0 = agent.normalize(obs)
+                x = attack.perturb(x0[None])[0]
                 a, _ = agent.act_normalized(x)
+                a0, _ = agent.act_normalized(x0)
+                moved.append(float((((np.asarray(a, np.float64) - a0) / sigma) ** 2).sum()))
             obs, r, term, trunc, _ = env.step(a)
             ret += float(r)
             if term or trunc:
                 break
         rets.append(ret)
     env.close()
-    return np.stack(obs_all), rets
+    return np.stack(obs_all), rets, np.asarray(moved)
 
 
 def regulariser(agent: Any, raw: np.ndarray, eps: float, seed: int = 0) -> dict[str, Any]:
@@ -137,6 +153,17 @@ def log_tail(spec: str, rows: int = 5) -> list[dict[str, str]]:
     return []
 
 
+def moved_stats(moved: np.ndarray) -> dict[str, float]:
+    """Mean, median and 90th percentile of the per-step squared action change."""
+    return {"mean": float(moved.mean()), "median": float(np.median(moved)),
+            "q90": float(np.quantile(moved, 0.9))}
+
+
+def moved_text(moved: np.ndarray) -> str:
+    m = moved_stats(moved)
+    return f"mean {m['mean']:.3g}, median {m['median']:.3g}, q90 {m['q90']:.3g} (sq. std units)"
+
+
 def fmt(v: float) -> str:
     return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.3e}"
 
@@ -153,6 +180,9 @@ def main() -> None:
     p.add_argument("--max-steps", type=int, default=1000)
     p.add_argument("--mad", action="store_true",
                    help="also the states of each agent's episodes under MAD at eps")
+    p.add_argument("--paad", action="append", default=[], metavar="LABEL=DIRECTOR",
+                   help="also the states of agent LABEL's episodes under PA-AD at eps with this "
+                        "trained director (a director.pt or its attack folder; repeatable)")
     p.add_argument("--json", help="also write the figures to this file")
     args = p.parse_args()
     torch.set_num_threads(1)
@@ -172,18 +202,29 @@ def main() -> None:
     out: dict[str, Any] = {"env": ENV, "eps": args.eps, "episodes": args.episodes,
                            "specs": specs, "agents": {}}
     for k, a in agents.items():
-        raw, rets = states(a, args.episodes, args.max_steps)
+        raw, rets, _ = states(a, args.episodes, args.max_steps)
         pools[k] = raw
         print(f"  states of {k}: {len(raw)} (natural returns "
               f"{', '.join(f'{r:.0f}' for r in rets)})")
         out["agents"][k] = {"spec": specs[k], "natural_returns": rets, "n_states": len(raw)}
         if args.mad:
-            raw, rets = states(a, args.episodes, args.max_steps, args.eps)
+            raw, rets, moved = states(a, args.episodes, args.max_steps, args.eps)
             pools[f"{k}@mad"] = raw
             print(f"  states of {k} under MAD: {len(raw)} (returns "
-                  f"{', '.join(f'{r:.0f}' for r in rets)})")
-            out["agents"][k].update(mad_returns=rets, n_states_mad=len(raw))
-    pooled = np.concatenate([v for k, v in pools.items() if not k.endswith("@mad")])
+                  f"{', '.join(f'{r:.0f}' for r in rets)}; action moved {moved_text(moved)})")
+            out["agents"][k].update(mad_returns=rets, n_states_mad=len(raw),
+                                    mad_action_moved=moved_stats(moved))
+    for item in args.paad:
+        k, _, director = item.partition("=")
+        if k not in agents:
+            raise SystemExit(f"--paad {item}: no agent labelled {k!r} (have {sorted(agents)})")
+        raw, rets, moved = states(agents[k], args.episodes, args.max_steps, args.eps, director)
+        pools[f"{k}@paad"] = raw
+        print(f"  states of {k} under PA-AD ({director}): {len(raw)} (returns "
+              f"{', '.join(f'{r:.0f}' for r in rets)}; action moved {moved_text(moved)})")
+        out["agents"][k].update(paad_director=director, paad_returns=rets,
+                                n_states_paad=len(raw), paad_action_moved=moved_stats(moved))
+    pooled = np.concatenate([v for k, v in pools.items() if "@" not in k])
     ref = agents["released"].normalizer.rms
     print("\nSA regulariser (squared policy-std units; mean over the states, 90th percentile in "
           "brackets), per agent and state source:")
