@@ -21,7 +21,8 @@ States: the raw observations of ``--episodes`` deterministic natural episodes of
 normalises them with its own frozen statistics. With ``--mad``, also the true states of each
 agent's episodes under MAD (:class:`samdp.deep.attacks.mad.MADAttack`, radius ``--eps``), each
 set on its own (``NAME@mad``; not in the pool), and with ``--paad LABEL=DIRECTOR`` the true
-states of agent LABEL's episodes under PA-AD with that trained director (``LABEL@paad``); under
+states of agent LABEL's episodes under PA-AD with that trained director (``LABEL@paad``;
+``LABEL@paad2`` for a second director, which may have been trained against another agent); under
 an attack, also how far the perturbation moved the agent's action at each step (``sum_j
 ((mu_j(s_hat) - mu_j(s)) / sigma_j)^2`` on the clipped actions, the quantity the regulariser
 bounds). Printed per agent and per state source:
@@ -219,7 +220,8 @@ def main() -> None:
         if k not in agents:
             raise SystemExit(f"--paad {item}: no agent labelled {k!r} (have {sorted(agents)})")
         raw, rets, moved = states(agents[k], args.episodes, args.max_steps, args.eps, director)
-        pools[f"{k}@paad"] = raw
+        n = sum(src.startswith(f"{k}@paad") for src in pools)
+        pools[f"{k}@paad{n + 1 if n else ''}"] = raw  # a second director: LABEL@paad2
         print(f"  states of {k} under PA-AD ({director}): {len(raw)} (returns "
               f"{', '.join(f'{r:.0f}' for r in rets)}; action moved {moved_text(moved)})")
         out["agents"][k].update(paad_director=director, paad_returns=rets,
