@@ -30,6 +30,10 @@ each learner iteration.
 With ``kappa > 0`` the agent's policy loss also gets the SA regulariser
 (:class:`samdp.deep.methods.sa_ppo.SARegularizerMixin`; ATLA-PPO (LSTM) + SA Reg uses SGLD with 2 steps).
 
+The adversary's perturber is a hook (:attr:`ATLATrainer.adversary_mode`, ``_perturber``,
+``_adversary_env_kwargs``): PA-ATLA-PPO (:mod:`samdp.deep.methods.pa_atla_ppo`) puts PA-AD's
+director and actor in its place.
+
 Outputs: ``adversary.pt`` beside ``agent.pt`` (a :class:`samdp.deep.agents.agent.Agent` that maps the
 victim's normalised state to ``a``; :class:`samdp.deep.attacks.optimal.OptimalAttack` applies its
 mean, the paper's learned attack), adversary snapshots ``checkpoints/adversary_iterNNNNN.pt``, the
@@ -201,13 +205,15 @@ class _LastObs(gym.Wrapper):
         return out
 
 
-def _set_victim(env: AdversaryEnv, victim: Agent) -> None:
-    """Point an :class:`AdversaryEnv` at a new victim snapshot (its numpy copies included).
+def _set_victim(env: AdversaryEnv, victim: Agent, mode: str = "state") -> None:
+    """Point an :class:`AdversaryEnv` of perturber ``mode`` at a new victim snapshot (its numpy
+    copies included).
 
     The victim's LSTM state, if any, carries on until the env's next reset.
     """
-    if env.mode != "state":
-        raise ValueError("ATLA's adversary perturbs states (mode='state')")
+    if env.mode != mode:
+        raise ValueError(f"this trainer's adversary perturbs by mode={mode!r}, its environment "
+                         f"by mode={env.mode!r}")
     env.set_victim(victim)
 
 
@@ -234,6 +240,10 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
     """
 
     config_cls = ATLAConfig
+    #: the adversary's perturber (:data:`samdp.deep.attacks.adversary_env.MODES`): "state",
+    #: ``s_hat = s + eps * hardtanh(a)``; a subclass with another one overrides
+    #: :meth:`_perturber` and :meth:`_adversary_env_kwargs` to match
+    adversary_mode = "state"
 
     def __init__(self, config: ATLAConfig, env_fn: Any = None) -> None:
         super().__init__(config, env_fn=env_fn)
@@ -247,9 +257,10 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self._log_rows: list[dict[str, float]] = []  # drained into atla_log.csv every round
         self.adv_rng = np.random.default_rng([int(cfg.seed), 7_919])
         adv_env_fn = adversary_env_fn(cfg.env_id if env_fn is None else env_fn, self.agent(),
-                                      self.eps, mode="state",
+                                      self.eps, mode=self.adversary_mode,
                                       max_episode_steps=cfg.max_episode_steps,
-                                      victim_deterministic=False, seed=int(cfg.seed) + 104_729)
+                                      victim_deterministic=False, seed=int(cfg.seed) + 104_729,
+                                      **self._adversary_env_kwargs())
         # the agent's PPO settings, with the adversary's own budget, seed, rates, entropy, clip
         adv_cfg = dataclasses.replace(
             ppo_part(cfg), method="ppo-lstm" if self.recurrent else "ppo",
@@ -265,6 +276,11 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         for e in self.adv.env.envs:
             e.unwrapped.env = _LastObs(e.unwrapped.env)
         self.adv._reset_envs(adv_cfg.seed)
+
+    def _adversary_env_kwargs(self) -> dict[str, Any]:
+        """Hook: the perturber's own arguments of the adversary's
+        :class:`~samdp.deep.attacks.adversary_env.AdversaryEnv` (none for ``"state"``)."""
+        return {}
 
     # -- agent phase: perturbations by the adversary -------------------------------------------
     def _reset_envs(self, seed: int | None) -> None:
@@ -284,10 +300,15 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
             return self._adv_step(z, h, c)
         return self._adv_step(z), None, None
 
+    def _perturber(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Hook: the observation ``(M, D)`` the adversary's action ``a`` makes of the clean
+        normalised ``x`` ``(M, D)``, before the projection: ``x + eps * hardtanh(a)``."""
+        return x + self.eps * np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip, without dispatch
+
     def _apply(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """``s_hat = s + eps * hardtanh(a)``, through the one projection (and the environment's
-        ``project_observation``, where it has one)."""
-        x_hat = x + self.eps * np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip, without dispatch
+        """:meth:`_perturber`'s ``s_hat`` (ATLA: ``s + eps * hardtanh(a)``), through the projection
+        (and the environment's ``project_observation``, where it has one)."""
+        x_hat = self._perturber(x, a)
         if x.dtype == np.float32:  # project_linf's clamp, without its checks (eps checked once)
             e = np.float32(self.eps)
             x_hat = np.minimum(np.maximum(x_hat.astype(np.float32), x - e), x + e)
@@ -326,7 +347,7 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         victim = self.agent()  # frozen snapshot: networks and normaliser statistics
         for i, e in enumerate(self.adv.env.envs):
             a = e.unwrapped
-            _set_victim(a, victim)
+            _set_victim(a, victim, self.adversary_mode)
             # the adversary's current observation, normalised with the current statistics
             a._s = victim.normalize(a.env.last_obs)
             self.adv._obs[i] = a._s
@@ -368,7 +389,8 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         """A frozen copy of the adversary (an :class:`Agent` on the victim's normalised state)."""
         cfg = self.config
         adv = self.adv.agent()
-        adv.meta.update(env_id=cfg.env_id, victim_env_id=cfg.env_id, attack_mode="state",
+        adv.meta.update(env_id=cfg.env_id, victim_env_id=cfg.env_id,
+                        attack_mode=self.adversary_mode,
                         eps=float(self.eps), trained_with=cfg.method,
                         agent_iteration=int(self.iteration), agent_steps=int(self.steps),
                         adversary_settings={"policy_lr": cfg.adv_policy_lr,
