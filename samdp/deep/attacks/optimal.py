@@ -125,7 +125,9 @@ class AdversarySettings:
         setting differ only here, which is how a best-of-several protocol is run.
     adversary_file : str or None
         Apply a trained adversary instead of training one: a finished attack's folder (its
-        ``adversary.pt``, or ``director.pt`` for PA-AD), such a file itself, ``pretrained:NAME``
+        ``adversary.pt``, or ``director.pt`` for PA-AD), a training run's folder (the
+        ``adversary.pt`` an ``atla-ppo`` agent trained against, for the optimal attack, or a
+        ``pa-atla-ppo`` agent's director, for PA-AD), such a file itself, ``pretrained:NAME``
         (the strongest learned adversary shipped beside that agent), or, for the optimal
         attack, a released ``attack-*.model`` file (the authors' own adversary,
         :func:`samdp.deep.agents.published.load_published_adversary`). The training settings are then
@@ -439,7 +441,8 @@ def _progress_callback(ctx: BuildContext, name: str, total: int
 
 def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -> Any:
     """A trained adversary (``mode="state"``) or PA-AD director (``"direction"``) from ``path``:
-    an attack's output folder (its ``adversary.pt`` / ``director.pt``), such a file,
+    an attack's output folder (its ``adversary.pt`` / ``director.pt``), a training run's folder
+    (``atla-ppo``'s ``adversary.pt``, ``pa-atla-ppo``'s, a director), such a file,
     ``pretrained:NAME`` (the ``worst_adversary.pt`` shipped beside that agent), or (state mode) a
     released ``attack-*.model`` file. ``ValueError`` naming the path otherwise."""
     from samdp.deep.agents.agent import PRETRAINED_DIR, load_agent
@@ -448,7 +451,10 @@ def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -
     if str(path).startswith("pretrained:"):  # the shipped agent's strongest learned adversary
         p = PRETRAINED_DIR / str(path).removeprefix("pretrained:") / "worst_adversary.pt"
     if p.is_dir():
-        p = p / ("adversary.pt" if mode == "state" else "director.pt")
+        stem = "adversary.pt" if mode == "state" else "director.pt"
+        if not (p / stem).exists() and (p / "adversary.pt").exists():
+            stem = "adversary.pt"  # a training run's adversary: pa-atla-ppo's is a director
+        p = p / stem
     if not p.exists():
         raise FileNotFoundError(f"adversary_file: no trained adversary at {p}")
     if p.suffix == ".model" or str(path).startswith("published:"):
