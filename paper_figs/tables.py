@@ -78,10 +78,9 @@ PAPER_TABLE2 = "ATLA Tab. 2"
 #: Row order of the methods: the paper's Table 2, then the later baselines.
 METHOD_ORDER = ("ppo", "sa-ppo", "pattanaik", "atla-ppo", "ppo-lstm", "atla-ppo-lstm",
                 "atla-ppo-lstm-sa", "wocar-ppo", "pa-atla-ppo")
-#: Row labels: each registered method's ``label`` (:mod:`samdp.deep.methods`), and those of the
-#: published methods that are not registered (unknown methods are shown by their name).
-METHOD_NAMES = {**{"pa-atla-ppo": "PA-ATLA-PPO"},
-                **{m: get_method(m).label for m in method_names()}}
+#: Row labels: each registered method's ``label`` (:mod:`samdp.deep.methods`; unknown methods
+#: are shown by their name).
+METHOD_NAMES = {m: get_method(m).label for m in method_names()}
 _METHOD_RANK = {m: i for i, m in enumerate(METHOD_ORDER)}
 #: Row order of the environments: the paper's.
 _ENV_RANK = {e: i for i, e in enumerate(("Hopper", "Walker2d", "HalfCheetah", "Ant"))}

@@ -61,7 +61,8 @@ BUILTIN: dict[str, MethodSpec] = {
                       "PPO, 64-64 tanh MLP policy and value", label="PPO (vanilla)"),
     "ppo-lstm": MethodSpec("ppo-lstm", "samdp.deep.engine.ppo:PPOTrainer", {"network": "lstm"},
                            "PPO, LSTM policy and value (truncated BPTT)", label="PPO (LSTM)"),
-    # robust training (samdp/deep/methods/atla_ppo.py, sa_ppo.py, pattanaik.py)
+    # robust training (samdp/deep/methods/atla_ppo.py, pa_atla_ppo.py, sa_ppo.py,
+    # pattanaik.py, wocar.py)
     "atla-ppo": MethodSpec("atla-ppo", "samdp.deep.methods.atla_ppo:ATLATrainer",
                            {"network": "mlp", "kappa": 0.0},
                            "ATLA: PPO agent alternating with a learned PPO adversary (MLP)",
@@ -74,6 +75,10 @@ BUILTIN: dict[str, MethodSpec] = {
                                     "sa_sgld_steps": 2},
                                    "ATLA (LSTM) + SA regulariser by SGLD",
                                    label="ATLA-PPO (LSTM) +SA Reg"),
+    "pa-atla-ppo": MethodSpec("pa-atla-ppo", "samdp.deep.methods.pa_atla_ppo:PAATLATrainer",
+                              {"network": "mlp", "kappa": 0.0},
+                              "PA-ATLA: ATLA whose adversary is a learned PA-AD attacker (MLP)",
+                              label="PA-ATLA-PPO"),
     "sa-ppo": MethodSpec("sa-ppo", "samdp.deep.methods.sa_ppo:SAPPOTrainer",
                          {"network": "mlp", "sa_method": "convex"},
                          "SA-PPO: PPO + SA regulariser by convex (CROWN-IBP) bounds (MLP)",
