@@ -210,7 +210,11 @@ def test_saved_director_is_the_paad_attacks_fixed_adversary(tmp_path):
         assert (r.settings["actor_steps"], r.settings["actor_objective"]) == (2, "projection")
     with pytest.raises(ValueError, match="actor_objective=projection"):
         run_attack(victim, "paad", eps=EPS, episodes=1, seed=0, natural=False,
-                   overrides={"adversary_file": str(out), "actor_objective": "cos+norm"})
+                   overrides={"adversary_file": str(out), "actor_objective": "cos+norm",
+                              "actor_steps": 2})
+    with pytest.raises(ValueError, match="actor_steps=2"):  # the attack's default is 10
+        run_attack(victim, "paad", eps=EPS, episodes=1, seed=0, natural=False,
+                   overrides={"adversary_file": str(out)})
 
 
 def test_registry_presets_and_validation():

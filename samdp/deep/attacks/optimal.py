@@ -469,8 +469,8 @@ def load_trained_adversary(path: str | Path, victim: Any, mode: str = "state") -
 
 def check_trained_as(adversary: Any, ctx: BuildContext, name: str, mode: str) -> None:
     """``ValueError`` unless a saved adversary (or director) was trained as attack ``name`` runs
-    now: the same kind (state adversary or PA-AD director), memory view and actor objective (as
-    far as they matter for ``ctx.agent``), environment and eps. A file without that record (a
+    now: the same kind (state adversary or PA-AD director), memory view, actor objective and
+    actor steps (as far as they matter for ``ctx.agent``), environment and eps. A file without that record (a
     released ``.model`` file) is checked by its sizes only."""
     meta = adversary.meta or {}
     if "attack_mode" not in meta:
@@ -485,6 +485,8 @@ def check_trained_as(adversary: Any, ctx: BuildContext, name: str, mode: str) ->
         wrong.append("a state adversary" if meta["attack_mode"] == "state" else "a director")
     elif mode == "direction" and objective(s.actor_objective) != then:
         wrong.append(f"actor_objective={then}")
+    if mode == "direction" and "actor_steps" in t and int(t["actor_steps"]) != s.actor_steps:
+        wrong.append(f"actor_steps={int(t['actor_steps'])}")
     if rec and bool(t.get("observe_memory")) != s.observe_memory:
         wrong.append(f"observe_memory={bool(t.get('observe_memory'))}")
     if ctx.env_id and meta.get("victim_env_id") not in (None, ctx.env_id):
