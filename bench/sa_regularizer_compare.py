@@ -63,30 +63,34 @@ EVAL_SEED = 10_000
 BOUNDS = ("ibp", "crown-ibp", "crown")
 
 
-def load(spec: str) -> Any:
-    """An agent from ``published:PATH`` / a ``.model`` file, a run folder, ``agent.pt`` or
-    ``pretrained:NAME``."""
+def load(spec: str, env_id: str = ENV) -> Any:
+    """An agent for ``env_id`` from ``published:PATH`` / a ``.model`` file, a run folder,
+    ``agent.pt`` or ``pretrained:NAME``."""
     from samdp.deep.agents.adapters import load_victim
 
     if spec.endswith(".model") and not spec.startswith("published:"):
         spec = f"published:{spec}"
-    return load_victim(spec, ENV)
+    return load_victim(spec, env_id)
 
 
 def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None = None,
-           director: str | None = None) -> tuple[np.ndarray, list[float], np.ndarray]:
+           director: str | None = None, env_id: str = ENV
+           ) -> tuple[np.ndarray, list[float], np.ndarray]:
     """Raw observations of ``episodes`` deterministic episodes, their returns, and the squared
     change of the mean action the perturbation caused at each step, ``sum_j ((mu_j(s_hat) -
     mu_j(s)) / sigma_j)^2`` (0 without an attack): natural, with the agent's observations
     perturbed by MAD at radius ``attack_eps``, or (with ``director``, a PA-AD director file or
-    attack folder) by PA-AD with that director at ``attack_eps``. The true states are recorded."""
+    attack folder) by PA-AD with that director at ``attack_eps``. The true states are recorded.
+    Natural episodes of an LSTM agent carry its memory; the attacks here take MLP agents."""
     import gymnasium as gym
 
     from samdp.deep.attacks.mad import MADAttack
     from samdp.deep.attacks.optimal import load_trained_adversary
     from samdp.deep.attacks.paad import PAADAttack
 
-    env = gym.make(ENV)
+    if attack_eps is not None and agent.recurrent:
+        raise ValueError("states under an attack are measured for MLP agents only")
+    env = gym.make(env_id)
     d = load_trained_adversary(director, agent, "direction") if director else None
     sigma = agent.policy_std().detach().numpy().astype(np.float64)
     obs_all, rets, moved = [], [], []
@@ -97,11 +101,11 @@ def states(agent: Any, episodes: int, max_steps: int, attack_eps: float | None =
             attack = (PAADAttack(agent, d, attack_eps, seed=k) if d is not None
                       else MADAttack(agent, attack_eps, seed=k))
             attack.reset(1, EVAL_SEED + k)
-        ret = 0.0
+        ret, memory = 0.0, None
         for _ in range(max_steps):
             obs_all.append(np.asarray(obs, np.float64))
             if attack is None:
-                a, _ = agent.act(obs)
+                a, memory = agent.act(obs, memory)
                 moved.append(0.0)
             else:
                 x0 = agent.normalize(obs)
