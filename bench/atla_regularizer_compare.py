@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sa_regularizer_compare import EVAL_SEED, load, log_tail  # noqa: E402
+from sa_regularizer_compare import EVAL_SEED, load, log_columns  # noqa: E402
 
 RELEASED = "/work/shared/released-agents/atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-{env}.model"
 FAMILY_FILE = {"Hopper": "hopper", "Walker2d": "walker", "HalfCheetah": "halfcheetah",
@@ -178,13 +178,11 @@ def main() -> None:
         print(f"  {k:10s} std {std.min():.3f} / {std.mean():.3f} / {std.max():.3f}; normaliser "
               f"count {int(rms.count)}, clip {a.normalizer.clip:g}; obs std / released: median "
               f"{np.median(ratio):.2f}, range {ratio.min():.2f}-{ratio.max():.2f}")
-        tail = log_tail(specs[k])
+        tail = log_columns(specs[k], ("iteration", "sa_eps", "sa_reg", "std", "ep_return_100"))
         if tail:
-            keys = [c for c in ("iteration", "sa_eps", "sa_reg", "std", "ep_return_100")
-                    if c in tail[-1]]
-            rec["log_tail"] = [{c: row[c] for c in keys} for row in tail]
+            rec["log_tail"] = tail
             print(f"  {'':10s} training log, last row: " + ", ".join(
-                f"{c} {tail[-1][c]}" for c in keys if tail[-1][c] != ""))
+                f"{c} {v}" for c, v in tail[-1].items()))
     out["seconds"] = time.time() - t0
     print(f"\n({out['seconds']:.0f} s)")
     if args.json:

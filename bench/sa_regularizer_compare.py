@@ -158,6 +158,14 @@ def log_tail(spec: str, rows: int = 5) -> list[dict[str, str]]:
     return []
 
 
+def log_columns(spec: str, wanted: tuple[str, ...], rows: int = 5) -> list[dict[str, str]]:
+    """The last ``rows`` rows of a run folder's training log, restricted to the ``wanted``
+    columns it has (empty cells left out); ``[]`` without a log."""
+    tail = log_tail(spec, rows)
+    keys = [c for c in wanted if tail and c in tail[-1]]
+    return [{c: row[c] for c in keys if row[c] != ""} for row in tail]
+
+
 def moved_stats(moved: np.ndarray) -> dict[str, float]:
     """Mean, median and 90th percentile of the per-step squared action change."""
     return {"mean": float(moved.mean()), "median": float(np.median(moved)),
@@ -274,14 +282,12 @@ def main() -> None:
         print(f"{'':9s} obs std   {' '.join(f'{v:7.3f}' for v in s)}")
         print(f"{'':9s} / released {' '.join(f'{v:7.2f}' for v in s / np.asarray(ref.std))}")
         print(f"{'':9s} obs mean  {' '.join(f'{v:7.3f}' for v in np.asarray(rms.mean))}")
-        tail = log_tail(specs[k])
+        tail = log_columns(specs[k], ("iteration", "sa_eps", "sa_beta", "sa_reg", "std",
+                                      "std_min", "std_max", "ep_return_100"))
         if tail:
-            keys = [c for c in ("iteration", "sa_eps", "sa_beta", "sa_reg", "std", "std_min",
-                                "std_max", "ep_return_100") if c in tail[-1]]
-            rec["log_tail"] = [{c: row[c] for c in keys} for row in tail]
+            rec["log_tail"] = tail
             print(f"{'':9s} training log, last {len(tail)} rows: " + "; ".join(
-                ", ".join(f"{c} {fmt(float(row[c]))}" for c in keys if row[c] != "")
-                for row in tail[-2:]))
+                ", ".join(f"{c} {fmt(float(v))}" for c, v in row.items()) for row in tail[-2:]))
     out["seconds"] = time.time() - t0
     print(f"\n({out['seconds']:.0f} s)")
     if args.json:

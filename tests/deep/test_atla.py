@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from env_recording import record_env_obs
 
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.engine.normalize import ObsNormalizer
@@ -71,28 +72,6 @@ def test_schedule_truncates_last_round_to_the_agent_budget():
     tr.close()
 
 
-def _record_env_obs(tr, monkeypatch):
-    """Record the raw observation the agent acts on at every step (from the vector env), and the
-    true final observations of episodes that end: ``finals[(t, n)]``."""
-    import samdp.deep.engine.ppo as ppo
-
-    acted, finals = [], {}
-    cur = {"obs": tr._obs.copy()}
-    orig = ppo.step_vec_env
-
-    def step(env, a):
-        out = orig(env, a)
-        if env is tr.env:
-            acted.append(cur["obs"].copy())
-            cur["obs"] = out[0].copy()
-            for n in np.flatnonzero(out[2] | out[3]):
-                finals[(len(acted) - 1, int(n))] = out[4]["final_obs"][n].copy()
-        return out
-
-    monkeypatch.setattr(ppo, "step_vec_env", step)
-    return acted, finals
-
-
 @pytest.mark.parametrize("network,num_envs", [("mlp", 1), ("lstm", 1), ("lstm", 2)])
 def test_agent_rollouts_record_perturbed_observations(network, num_envs, monkeypatch):
     """buf.obs = s + eps * hardtanh(a), a ~ adversary(s), with s the CLEAN normalised state (the
@@ -110,7 +89,7 @@ def test_agent_rollouts_record_perturbed_observations(network, num_envs, monkeyp
     std = torch.exp(net.log_std).detach().numpy()
     h, c = (x.copy() for x in tr._adv_h)
     first_starts = tr._ep_len == 0
-    acted, finals = _record_env_obs(tr, monkeypatch)
+    acted, finals = record_env_obs(tr, monkeypatch)
     buf, _ = tr.collect()
     T = tr.config.num_steps
     assert len(acted) == T and buf.done_t.any() and finals  # 25-step episodes end inside

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from env_recording import record_env_obs
 
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks.optimal import AdversarySettings
@@ -33,28 +34,6 @@ def params(net):
     return torch.cat([p.detach().flatten().clone() for p in net.parameters()])
 
 
-def _record_env_obs(tr, monkeypatch):
-    """The raw observation the agent acts on at every step, and the true final observations of
-    the episodes that end: ``finals[t]`` (one environment)."""
-    import samdp.deep.engine.ppo as ppo
-
-    acted, finals = [], {}
-    cur = {"obs": tr._obs.copy()}
-    orig = ppo.step_vec_env
-
-    def step(env, a):
-        out = orig(env, a)
-        if env is tr.env:
-            acted.append(cur["obs"].copy())
-            cur["obs"] = out[0].copy()
-            if (out[2] | out[3])[0]:
-                finals[len(acted) - 1] = out[4]["final_obs"][0].copy()
-        return out
-
-    monkeypatch.setattr(ppo, "step_vec_env", step)
-    return acted, finals
-
-
 @pytest.mark.parametrize("objective", ["projection", "cos+norm"])
 def test_agent_acts_on_the_actors_perturbation_of_a_sampled_direction(objective, monkeypatch):
     """buf.obs = actor(agent's policy, s, hardtanh(d)), d ~ director(s) (mean + std * noise),
@@ -75,7 +54,7 @@ def test_agent_acts_on_the_actors_perturbation_of_a_sampled_direction(objective,
     def actor(s, d):
         return paad_actor_np(victim, s, np.clip(d, -1, 1), EPS, steps, rng, objective)
 
-    acted, finals = _record_env_obs(tr, monkeypatch)
+    acted, finals = record_env_obs(tr, monkeypatch)
     buf, _ = tr.collect()
     T = tr.config.num_steps
     assert len(acted) == T and finals  # 25-step episodes end inside the rollout
@@ -85,8 +64,8 @@ def test_agent_acts_on_the_actors_perturbation_of_a_sampled_direction(objective,
         mean = director(clean)
         a = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
         np.testing.assert_allclose(buf.obs[t], actor(clean, a), rtol=0, atol=1e-5)
-        if t in finals:
-            fo = norm(finals[t][None], update=False)
+        if (t, 0) in finals:
+            fo = norm(finals[(t, 0)][None], update=False)
             boot = actor(fo, director(fo))
             np.testing.assert_allclose(buf.next_obs[t, 0], boot[0], rtol=0, atol=1e-5)
             assert np.abs(buf.next_obs[t, 0] - fo[0]).max() <= EPS + 1e-6
