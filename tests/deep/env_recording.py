@@ -1,5 +1,6 @@
-"""What a trainer's agent acted on (``test_atla.py``, ``test_pa_atla.py``): the raw observations
-its vector environment handed it at every step, recorded by wrapping the rollout's env step."""
+"""What a trainer's agent acted on (``test_atla.py``, ``test_pa_atla.py``,
+``test_atla_pattanaik.py``): the raw observations its vector environment handed it at every
+step, recorded by wrapping the rollout's env step."""
 
 from __future__ import annotations
 

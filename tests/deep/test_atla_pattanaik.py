@@ -23,13 +23,13 @@ def config(**kw):
 
 
 def test_training_observations_are_critic_perturbations_inside_the_ball(monkeypatch):
-    from test_atla import _record_env_obs  # tests/deep is on sys.path
+    from env_recording import record_env_obs  # tests/deep is on sys.path
 
     tr = PattanaikTrainer(config())
     tr.iterate()  # the value net has been trained once
     norm = ObsNormalizer(tr.obs_dim, clip=tr.obs_norm.clip, eps=tr.obs_norm.eps)
     norm.load_state_dict(copy.deepcopy(tr.obs_norm.state_dict()))
-    acted, _ = _record_env_obs(tr, monkeypatch)
+    acted, _ = record_env_obs(tr, monkeypatch)
     buf, _ = tr.collect()
     clean = np.stack([norm(o, update=True) for o in acted])
     np.testing.assert_allclose(tr.last_clean_obs, clean, atol=1e-6)  # normaliser on clean states
