@@ -760,3 +760,31 @@ def test_code_digest_is_the_code_at_import_not_the_files_now(tmp_path, monkeypat
     monkeypatch.setattr(trials_mod, "source_digest", no_reading)
     monkeypatch.setattr(Path, "read_bytes", no_reading)
     assert trials_mod.code_digest() == recorded
+
+
+def test_learned_on_all_selects_the_median_by_the_full_suite(tmp_path):
+    """learned_on: all ranks every agent by its worst case over all attacks, the learned ones
+    included, and selects that median once every agent has finished (brute force from
+    results.jsonl)."""
+    raw = toy_spec(seeds={"count": 5}, methods=["ppo"])
+    raw["selection"] = {"by": ["random"], "learned_on": "all"}
+    res = run_sweep(parse_spec(raw), tmp_path, InlineBackend(), progress=False)
+    lines = [json.loads(x) for x in (tmp_path / "results.jsonl").read_text().splitlines()]
+    (setup,) = res.summary["setups"]
+    worst, cheap = {}, {}
+    for r in lines:
+        if r["stage"] in ("attack", "learned"):
+            a, m = r["params"]["agent"], r["result"]["attack"]["mean"]
+            worst[a] = min(worst.get(a, float("inf")), m)
+            if r["params"]["attack"] == "random":
+                cheap[a] = m
+    seeds = {r["id"]: r["params"]["seed"] for r in lines if r["stage"] == "train"}
+    ranked = sorted(worst, key=lambda a: (worst[a], seeds[a], a))
+    full = setup["selection"]["full_suite"]
+    assert [e["id"] for e in full["ranking"]] == ranked and full["ranked"] == 5
+    assert [e["robustness"] for e in full["ranking"]] == [worst[a] for a in ranked]
+    assert full["median"]["id"] == ranked[2] == setup["selected"]["id"]
+    assert setup["best_attack"]["mean"] == worst[ranked[2]]
+    by_cheap = sorted(cheap, key=lambda a: (cheap[a], seeds[a], a))
+    assert setup["selection"]["selected"]["id"] == by_cheap[2]  # the selection attacks' median
+    assert setup["missing"] == []

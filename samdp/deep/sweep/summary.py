@@ -14,6 +14,7 @@ from samdp.deep.sweep.plan import (
     skipped_attacks,
 )
 from samdp.deep.sweep.records import read_results
+from samdp.deep.sweep.selection import AgentScore, select_median
 from samdp.deep.sweep.setups import (
     group_by_setup,
     learned_of_selected,
@@ -24,7 +25,8 @@ from samdp.deep.sweep.setups import (
 )
 from samdp.deep.sweep.spec import SpecError, SweepSpec
 
-__all__ = ["summary_from_results", "sweep_summary", "summarize", "format_table"]
+__all__ = ["summary_from_results", "sweep_summary", "summarize", "full_suite_ranking",
+           "format_table"]
 
 
 def summary_from_results(spec: SweepSpec, out_dir: str | Path) -> dict[str, Any]:
@@ -89,6 +91,12 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
               records: dict[str, dict[str, Any]], selection: dict[str, Any]) -> dict[str, Any]:
     """The ``summary.json`` content: per setup, agents, the selected agent, its attacks.
 
+    The selected agent is the median by the selection attacks (``selection``); in a sweep that
+    runs the learned attacks on every agent (``learned_on: all``), once every agent of a setup
+    has finished every attack, it is the median by the worst case over the full suite, and
+    ``selection["full_suite"]`` holds that ranking (:func:`full_suite_ranking`, partial while
+    trials run).
+
     An attack's entry on an agent is its strongest grid point (lowest mean return), with the
     point's parameters; ``best_attack`` is the strongest over all attacks (paper, Table 2).
     Run times: per agent, ``train_time_s`` (the seconds of training in its run's log, all the
@@ -113,10 +121,12 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
         missing: list[str] = []
         rows = []
         measured: list[dict[str, str]] = []  # the versions each of the setup's results records
+        incomplete: set[str] = set()  # agents with a trial of theirs not finished
         for ag in agents:
             rec = records.get(ag.id)
             if rec is None:
                 missing.append(f"agent seed {ag.params['seed']} not trained ({ag.id})")
+                incomplete.add(ag.id)
                 continue
             att: dict[str, Any] = {}
             n_missing = {"attack": 0, "learned": 0}
@@ -137,6 +147,7 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                 att[name]["elapsed_s"] = att[name]["elapsed_s"] + (r.get("elapsed_s") or 0.0)
             for stage, n in n_missing.items():
                 if n:
+                    incomplete.add(ag.id)
                     missing.append(f"agent seed {ag.params['seed']}: {n} {stage} trial(s) "
                                    f"not finished")
             measured.append(result_versions(kind, rec["result"].get("versions")))
@@ -147,6 +158,9 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                          "obs_dim": rec["result"].get("obs_dim"),
                          "versions": rec["result"].get("versions")})
         sel = selection.get(key, {}).get("selected")
+        full = full_suite_ranking(rows, incomplete) if spec.learned_on == "all" else None
+        if full is not None and full["median"] is not None:
+            sel = full["median"]  # every agent under every attack: rank by the full suite
         chosen = next((r for r in rows if sel and r["id"] == sel["id"]), None)
         if chosen is None and rows and (spec.suite or spec.learned):
             missing.append("no agent selected yet (selection attacks unfinished)")
@@ -167,7 +181,8 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
             if (spec.suite or spec.learned) else None,
             "agents": rows, "n_agents": len(agents),
             "selected": None if chosen is None else {"id": chosen["id"], "seed": chosen["seed"]},
-            "selection": selection.get(key),
+            "selection": selection.get(key) if full is None else {**selection.get(key, {}),
+                                                                   "full_suite": full},
             "natural": None if chosen is None else chosen["natural"],
             "attacks": {} if chosen is None else chosen["attacks"],
             "best_attack": best, "obs_dim": next((r["obs_dim"] for r in rows), None),
@@ -177,6 +192,28 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
     return {"format": SWEEP_FORMAT, "name": spec.name, "kind": spec.kind,
             "attack_order": list(dict.fromkeys(a.name for a in (*spec.suite, *spec.learned))),
             "setups": setups}
+
+
+def full_suite_ranking(rows: list[dict[str, Any]], incomplete: set[str]) -> dict[str, Any]:
+    """The agents of a setup whose every attack has finished (``rows`` of :func:`summarize`,
+    less the ``incomplete`` ids), ranked by their worst case over all of them, the learned
+    attacks included (the authors' rule for 21 agents): ``{"ranked", "ranking", "median"}``,
+    ``median`` the median agent (:func:`~samdp.deep.sweep.selection.select_median`) once every
+    agent of the setup is ranked, else None."""
+    scores = []
+    for r in rows:
+        if r["id"] not in incomplete and r["attacks"]:
+            mean, name = min((a["mean"], n) for n, a in r["attacks"].items())
+            scores.append(AgentScore(r["id"], int(r["seed"]), float(mean), name))
+    ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
+
+    def entry(s: AgentScore) -> dict[str, Any]:
+        return {"id": s.agent, "seed": s.seed, "robustness": s.robustness,
+                "worst_attack": s.worst_attack}
+
+    med = select_median(scores) if scores and not incomplete else None
+    return {"ranked": len(ranked), "ranking": [entry(s) for s in ranked],
+            "median": None if med is None else {**entry(med), "rank": ranked.index(med)}}
 
 
 def _distinct(versions: Any) -> list[dict[str, str]]:
