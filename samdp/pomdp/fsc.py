@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .compiled import compile_pomdp
-from .fsc_blocks import deterministic_by_blocks, solve_by_components
+from .fsc_blocks import deterministic_by_blocks, deterministic_entries, solve_by_components
 from .lemma2 import AgentPOMDP
 from .linsolve import DENSE_MAX, solve_discounted
 
@@ -190,7 +190,9 @@ class FiniteStateController:
         up to ``linsolve.DENSE_MAX`` unknowns; above, a sparse LU (SuperLU) or a Krylov solve
         (first at moderate discount on large systems), each answer accepted only when its
         residual certifies a sup-norm error below 1e-10 relative. The matrix has at most
-        ``N * nnz(T) * O`` entries (deterministic controllers), built without loops over states.
+        ``N * nnz(T) * O`` entries, built without loops over states (deterministic controllers: one
+        per node, successor node and nonzero of T, observations summed first, zeros left out,
+        ``fsc_blocks.deterministic_entries``).
         Deterministic controllers whose node graph splits into small strongly connected sets
         (plan graphs, policy graphs of point-based solvers) are first solved set by set from the
         sinks up, without the whole system (``deterministic_by_blocks``: a node that only
@@ -225,7 +227,7 @@ class FiniteStateController:
             method = "auto"
         elif memo is not None and memo[0] is k and memo[1] == method:
             return memo[2].copy()
-        N, S, O, A = self.n_nodes, k.n_states, k.n_observations, k.n_actions
+        N, S, A = self.n_nodes, k.n_states, k.n_actions
         pa = self._action_probs(A)  # (N, A)
         if method == "auto" and self.deterministic and N * S > DENSE_MAX:
             W = deterministic_by_blocks(k, self.actions, self.transitions, solver)
@@ -240,18 +242,16 @@ class FiniteStateController:
             nodes = np.nonzero(pa[:, a] > 0)[0]
             if nodes.size == 0:
                 continue
-            Ta = k.T[a].tocoo()
-            s, s2, t = Ta.row, Ta.col, Ta.data  # (nnz,)
-            w = t[:, None] * k.Z[a][s2, :]  # (nnz, O): P(s', o | s, a)
             if self.transitions.ndim == 2:
-                # entry (n, s) -> (succ[n, o], s') with weight pa[n, a] * w[e, o]
-                nn = np.repeat(nodes, s.size * O)
-                ee = np.tile(np.repeat(np.arange(s.size), O), nodes.size)
-                oo = np.tile(np.arange(O), nodes.size * s.size)
-                rows.append(nn * S + s[ee])
-                cols.append(succ[nn, oo] * S + s2[ee])
-                vals.append(pa[nn, a] * w[ee, oo])
+                # entry (n, s) -> (succ[n, o], s') with weight pa[n, a] T[a][s, s'] Z[a][s', o]
+                r, c, v = deterministic_entries(k, a, nodes, succ[nodes])
+                rows.append(r)
+                cols.append(c)
+                vals.append(pa[r // S, a] * v)
             else:
+                Ta = k.T[a].tocoo()
+                s, s2, t = Ta.row, Ta.col, Ta.data  # (nnz,)
+                w = t[:, None] * k.Z[a][s2, :]  # (nnz, O): P(s', o | s, a)
                 # eta[n, o, n']: weight sum_o w[e, o] * eta[n, o, n'] -> (N_a, nnz, N)
                 eta = self.transitions[nodes]  # (Na, O, N)
                 Wt = np.einsum("eo,nom->nem", w, eta)

@@ -265,6 +265,44 @@ def test_plan_graph_evaluation_by_components_equals_the_whole_solve(seed):
     assert fsc_blocks.solve_by_components(*_system_of(fsc, k), fsc.n_nodes, S) is not None
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_deterministic_entries_sum_the_observations_toward_each_successor(seed):
+    """A deterministic controller's system built once per (node, successor node, nonzero of
+    T[a]) equals the loop-built one (one term per observation), with no duplicate entry and
+    no zero one; observation masks and row positions other than the node ids included."""
+    import scipy.sparse as sp
+
+    from samdp.pomdp.compiled import compile_pomdp
+    from samdp.pomdp.fsc_blocks import deterministic_entries
+
+    rng = np.random.default_rng(seed)
+    S, A, O, N = 6, 2, 5, 5
+    p = random_models.random_pomdp(S, A, O, gamma=0.9, sparsity=0.5, observation_power=3,
+                                   seed=seed)
+    Z = p.observations_dense().copy()
+    Z[Z < 0.1] = 0.0  # impossible observations, as in informative sensors
+    Z /= Z.sum(axis=2, keepdims=True)
+    p = TabularPOMDP(p.transitions_dense(), Z, np.asarray(p.R), p.gamma, p.initial_belief)
+    k = compile_pomdp(p)
+    T = p.transitions_dense()
+    src = rng.permutation(N)[:3]
+    dst = rng.integers(N, size=(3, O))
+    for a in range(A):
+        for ok in (None, rng.random((3, O)) < 0.6):
+            r, c, v = deterministic_entries(k, a, src, dst, ok)
+            assert (v != 0).all()
+            assert np.unique(r * N * S + c).size == r.size
+            M = sp.csr_matrix((v, (r, c)), shape=(N * S, N * S)).toarray()
+            ref = np.zeros((N * S, N * S))
+            for i, n in enumerate(src):
+                for o in range(O):
+                    if ok is None or ok[i, o]:
+                        for s in range(S):
+                            for s2 in range(S):
+                                ref[n * S + s, dst[i, o] * S + s2] += T[s, a, s2] * Z[s2, a, o]
+            np.testing.assert_allclose(M, ref, rtol=0, atol=1e-15)
+
+
 def _system_of(fsc, k):
     """(M, r, gamma) of a deterministic controller, assembled by loops."""
     import scipy.sparse as sp
