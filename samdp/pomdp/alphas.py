@@ -10,7 +10,9 @@ and (ii) an FSC whose exact value at the initial belief *equals* the reported lo
 
 Backup cost, batched over n beliefs against K vectors: next beliefs for all (action, observation)
 pairs come from one sparse product ``T_stack.T @ B.T``; pairs with zero probability are dropped;
-the surviving (n_pairs, S) block is multiplied by the (S, K) vector matrix in BLAS chunks.
+the surviving (n_pairs, S) block is multiplied by the (S, K) vector matrix in BLAS chunks, or,
+when observations are informative, pair by pair on the states where the observation is possible
+(:func:`_successor_scores`, the same scores at a fraction of the cost).
 Sparse beliefs on large models go through CSR products instead (:func:`sparse_rows`).
 """
 
@@ -28,6 +30,9 @@ from .work import BACKUP_CALLS, CALL_WORK, SPARSE_COST
 __all__ = ["AlphaArchive", "Backup", "backup", "init_alphas", "lower_at_b0", "next_beliefs",
            "sparse_rows", "successors_sparse", "argmax_rows", "argmax_max_rows"]
 
+#: Cost of the argmax over one score, in multiply-adds of a BLAS product (a rough figure: it
+#: only decides whether successors are scored on the supports of the observations).
+ARGMAX_COST = 8.0
 SCORE_CHUNK = 1 << 22  # elements of a score block computed at once (32 MB of float64)
 
 #: Sparse beliefs: on models with at least this many states, a batch of beliefs whose nonzeros
@@ -232,13 +237,56 @@ def backup(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray) -> Backup:
     score = np.zeros((n, A, O))
     ii, aa, oo = np.nonzero(p > 0)
     if ii.size:
-        rows = BT[aa, :, ii] * k.Z[aa, :, oo]  # (r, S)
-        j, s = argmax_max_rows(rows, G)
+        j, s = _successor_scores(k, BT, G, ii, aa, oo)
         kidx[ii, aa, oo] = j
         score[ii, aa, oo] = s
     # counted work: the two score products against K vectors, next beliefs, new vectors
     al.work += (n * A + ii.size) * K * S + n * A * S * O + n * O * S + BACKUP_CALLS * CALL_WORK
     return _backup_finish(k, al, B, kidx, score)
+
+
+def _successor_scores(k: CompiledPOMDP, BT: np.ndarray, G: np.ndarray, ii: np.ndarray,
+                      aa: np.ndarray, oo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Best vector of G (K, S) at each unnormalised successor ``BT[a, :, i] * Z[a][:, o]`` for
+    the (belief, action, observation) triples ``(ii, aa, oo)``, and its score.
+
+    One product of all the successors (r, S) against G costs ``r * S * K``. When observations
+    are informative, ``Z[a][:, o]`` is zero on most states (``iff``: 4 possible observations of
+    22 per state), so the successors of one (action, observation) are scored on that support
+    only, one product per pair: ``sum_pairs n_pair * |supp Z[a][:, o]| * K``. That way is taken
+    when it costs at most half the single product, the gathers of G's columns, the argmax
+    over the scores (``ARGMAX_COST`` per score, either way) and the per-call overhead of each
+    product (``4 CALL_WORK``) included: a one-belief backup or a model with few states keeps
+    the single product. The same scores in exact arithmetic (only exact zeros are left out;
+    rounding may differ in the last bits, and so may the winner of a tie); the counted work
+    stays the single product's, to which the solvers' schedules were fitted.
+    """
+    K, S, O = G.shape[0], k.n_states, k.n_observations
+    whole = float(ii.size) * (S + ARGMAX_COST) * K
+    if whole < 8 * CALL_WORK:  # below one pair's overhead twice: the single product
+        return argmax_max_rows(BT[aa, :, ii] * k.Z[aa, :, oo], G)
+    supp = k.cache.get("z_support")
+    if supp is None:
+        nz = k.Z > 0.0  # (A, S, O)
+        supp = k.cache["z_support"] = (nz.sum(axis=1), [[np.flatnonzero(nz[a, :, o])
+                                                         for o in range(O)]
+                                                        for a in range(nz.shape[0])])
+    size, where = supp
+    key = aa * O + oo
+    pairs = np.unique(key)
+    split = (float(size[aa, oo].sum() + size.ravel()[pairs].sum() + ii.size * ARGMAX_COST) * K
+             + 4 * CALL_WORK * pairs.size)
+    if split > 0.5 * whole:
+        return argmax_max_rows(BT[aa, :, ii] * k.Z[aa, :, oo], G)
+    order = np.argsort(key, kind="stable")
+    j = np.empty(ii.size, dtype=np.int64)
+    m = np.empty(ii.size)
+    for grp in np.split(order, np.flatnonzero(np.diff(key[order])) + 1):
+        a, o = int(aa[grp[0]]), int(oo[grp[0]])
+        sup = where[a][o]
+        X = BT[a][sup][:, ii[grp]].T * k.Z[a][sup, o]  # (n_pair, |supp|)
+        j[grp], m[grp] = argmax_max_rows(X, G[:, sup])
+    return j, m
 
 
 def _backup_sparse(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray, Bs: sp.csr_matrix) -> Backup:

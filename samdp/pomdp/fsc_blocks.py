@@ -82,7 +82,9 @@ def deterministic_entries(k, a: int, src: np.ndarray, dst: np.ndarray,
     ind = np.zeros((pair.size, O))
     ind[inv.ravel(), oo] = 1.0
     z = ind @ k.Z[a].T  # (pairs, S): observation mass from each node toward each successor
-    Ta = k.T[a].tocoo()
+    Ta = k.cache.get(("T_coo", a))
+    if Ta is None:
+        Ta = k.cache[("T_coo", a)] = k.T[a].tocoo()
     vals = Ta.data[None, :] * z[:, Ta.col]  # (pairs, nnz(T[a]))
     pi, ei = np.nonzero(vals)
     return (pair // n_dst)[pi] * S + Ta.row[ei], (pair % n_dst)[pi] * S + Ta.col[ei], vals[pi, ei]
