@@ -230,10 +230,7 @@ def backup(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray) -> Backup:
     G = al.matrix  # (K, S)
     K = G.shape[0]
     BT, p = next_beliefs(k, B)
-    # default successor for zero-probability observations: best vector at b @ T[a] (ignoring o)
-    marg = BT.transpose(2, 0, 1).reshape(n * A, S)  # (n*A, S)
-    best_marg = argmax_rows(marg, G).reshape(n, A)
-    kidx = np.repeat(best_marg[:, :, None], O, axis=2)  # (n, A, O) local ids into active
+    kidx = np.zeros((n, A, O), dtype=np.int64)  # local ids into active
     score = np.zeros((n, A, O))
     ii, aa, oo = np.nonzero(p > 0)
     if ii.size:
@@ -242,7 +239,7 @@ def backup(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray) -> Backup:
         score[ii, aa, oo] = s
     # counted work: the two score products against K vectors, next beliefs, new vectors
     al.work += (n * A + ii.size) * K * S + n * A * S * O + n * O * S + BACKUP_CALLS * CALL_WORK
-    return _backup_finish(k, al, B, kidx, score)
+    return _backup_finish(k, al, B, kidx, score, (BT, p))
 
 
 def _successor_scores(k: CompiledPOMDP, BT: np.ndarray, G: np.ndarray, ii: np.ndarray,
@@ -326,15 +323,27 @@ def _backup_sparse(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray, Bs: sp.csr
 
 
 def _backup_finish(k: CompiledPOMDP, al: AlphaArchive, B: np.ndarray, kidx: np.ndarray,
-                   score: np.ndarray) -> Backup:
+                   score: np.ndarray, fill: tuple[np.ndarray, np.ndarray] | None = None) -> Backup:
     """The new vectors of a backup from the successor choices ``kidx`` (n, A, O) (local ids into
-    the active vectors) and their scores ``score`` (n, A, O) at the unnormalised successors."""
+    the active vectors) and their scores ``score`` (n, A, O) at the unnormalised successors.
+
+    ``fill = (BT, p)`` (:func:`next_beliefs`): the successors of zero-probability observations
+    are still to be chosen, as the best vector at ``b @ T[a]`` (ignoring o); only the chosen
+    action's are needed, so they are found after it (n rows scored, not n * A).
+    """
     n, S = B.shape
     G = al.matrix
     q = B @ k.R + k.gamma * score.sum(axis=2)  # (n, A)
     a_star = q.argmax(axis=1)
     ar = np.arange(n)
     kk = kidx[ar, a_star]  # (n, O) local ids
+    if fill is not None:
+        BT, p = fill
+        miss = ~(p[ar, a_star] > 0)  # (n, O)
+        rows = np.nonzero(miss.any(axis=1))[0]
+        if rows.size:
+            d = argmax_rows(BT[a_star[rows], :, rows], G)
+            kk[rows] = np.where(miss[rows], d[:, None], kk[rows])
     vec = np.empty((n, S))
     for a in np.unique(a_star):
         sel = np.nonzero(a_star == a)[0]

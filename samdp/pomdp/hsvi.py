@@ -191,7 +191,14 @@ def trial_depth(k: CompiledPOMDP, eps: float, opts: HSVI) -> int:
 class _Children:
     """Everything about the successors of one belief b: next beliefs, bounds, Q values."""
 
-    __slots__ = ("p", "aa", "oo", "nb", "U", "L", "qU", "qL", "rb", "sharp")
+    __slots__ = ("p", "aa", "oo", "nb", "U", "L", "qU", "qL", "rb", "sharp", "by_action")
+
+    def of_action(self, a: int) -> np.ndarray:
+        """Indices of the children that follow action ``a`` (computed once)."""
+        sel = self.by_action.get(a)
+        if sel is None:
+            sel = self.by_action[a] = np.nonzero(self.aa == a)[0]
+        return sel
 
 
 class _HSVI:
@@ -244,6 +251,7 @@ class _HSVI:
         nb = bt[aa] * k.Z[aa, :, oo] / pr[:, None]
         c = _Children()
         c.p, c.aa, c.oo, c.nb = pr, aa, oo, nb
+        c.by_action = {}
         self.al.work += A * S * (k.n_observations + 1) + 2 * CALL_WORK  # successor beliefs
         c.U = self.ub_value(nb, saw=False)
         c.sharp = np.zeros(A, dtype=bool)
@@ -266,7 +274,7 @@ class _HSVI:
             a = int(c.qU.argmax())
             if c.sharp[a]:
                 return a
-            sel = np.nonzero(c.aa == a)[0]
+            sel = c.of_action(a)
             c.sharp[a] = True
             if sel.size:
                 c.U[sel] = np.minimum(c.U[sel], self.ub_value(c.nb[sel], cheap=True))
@@ -347,20 +355,28 @@ class _HSVI:
         # Bounds change only on the way up, so a belief met again on the way down (a trial
         # that goes round a cycle of beliefs) has the same children: computed once per trial.
         memo: dict[bytes, _Children] = {}
+        # ... and found again by the step that led to it (parent, child index), without
+        # rounding the belief again: round a cycle, every step after the first round
+        via: dict[tuple[int, int], _Children] = {}
+        link = None
         for _ in range(trial_depth(k, eps, self.o)):
             if gap <= eps * gi or (self.clock is not None and self.clock.out):
                 break
-            key = np.round(b, 10).tobytes()
-            c = memo.get(key)
+            c = via.get(link)
             if c is None:
-                c = memo[key] = self.children(b)
+                key = np.round(b, 10).tobytes()
+                c = memo.get(key)
+                if c is None:
+                    c = memo[key] = self.children(b)
+                via[link] = c
             a = self.sharpen(c)
-            sel = np.nonzero(c.aa == a)[0]
+            sel = c.of_action(a)
             if sel.size == 0:
                 break
             exc = c.p[sel] * (c.U[sel] - c.L[sel] - eps * gi / k.gamma)
             j = sel[int(exc.argmax())]
             path.append((b, c, j))
+            link = (id(c), int(j))
             b = c.nb[j]
             gap = float(c.U[j] - c.L[j])
             gi /= k.gamma

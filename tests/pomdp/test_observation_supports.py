@@ -102,3 +102,28 @@ def test_hsvi_on_observation_supports_holds_the_exact_value(monkeypatch, seed):
                                                             again.work)
     fv = res.fsc().value(pomdp)
     assert res.lower_bound - 1e-6 * (1 + abs(v_star)) <= fv <= v_star + tol
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_impossible_observations_continue_with_the_best_vector_at_b_t(seed):
+    """After the chosen action a, an observation of probability zero continues with the vector
+    best at ``b @ T[a]`` (found for the chosen action only, after it is known)."""
+    S, A, O = 12, 3, 12
+    k = compile_pomdp(_informative(seed, S, A, O))
+    B = np.vstack([np.eye(S), collect_beliefs(k, 30, seed=seed)])  # corners: few observations
+    al = alphas.init_alphas(k)
+    for _ in range(2):
+        bk = alphas.backup(k, al, B)
+        al.activate(al.add(bk.vec, bk.act, bk.succ))
+    bk = alphas.backup(k, al, B)
+    G = al.matrix
+    n_zero = 0
+    for i in range(B.shape[0]):
+        a = int(bk.act[i])
+        bt = np.asarray(k.TT[a] @ B[i]).ravel()  # b @ T[a]
+        p = bt @ k.Z[a]  # P(o | b, a)
+        for o in np.nonzero(p <= 0)[0]:
+            n_zero += 1
+            assert bk.succ[i, o] == al.active[int((G @ bt).argmax())]
+        assert bk.act[i] == int(bk.q[i].argmax())
+    assert n_zero > 0
