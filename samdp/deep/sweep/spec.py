@@ -45,7 +45,8 @@ those three may be left out)::
                                   # 0.1 x the agent's natural return (MoreSeeds)
     selection:
       by: [random, critic, mad, rs]   # worst mean over these ranks the agents
-      learned_on: median              # or "all"
+      learned_on: median              # or "all": every agent under the learned attacks too,
+                                      # and, once all are done, the median by the full suite
 
 The trials a spec names are expanded by :mod:`samdp.deep.sweep.plan`.
 """
@@ -256,7 +257,9 @@ class SweepSpec:
     select_by : tuple of str
         Attacks whose worst mean ranks the agents (paper: random, critic, MAD, RS).
     learned_on : str
-        ``"median"`` (paper) or ``"all"``.
+        ``"median"`` (paper: the learned attacks on the selected agent) or ``"all"`` (on every
+        agent; the summary then selects the median by the worst case over the full suite once
+        every agent has finished, :func:`samdp.deep.sweep.summary.full_suite_ranking`).
     out : str or None
         Output directory from the spec (the CLI's ``--out`` wins).
     source : str
