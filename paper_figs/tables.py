@@ -204,8 +204,16 @@ def _toy_prefix(setups: list[dict[str, Any]]) -> str:
 def _agents_caption(setups: list[dict[str, Any]]) -> str:
     ns = sorted({s["n_agents"] for s in setups})
     n = " or ".join(str(x) for x in ns) or "0"
-    return (f"Each row is the median-robustness agent (ranked by its worst return under "
-            f"random/critic/MAD/RS) of the {n} agent(s) trained per setup")
+    # a sweep that ran every attack on every agent selects by the full suite (its summary's
+    # selection.full_suite)
+    full = sum(1 for s in setups
+               if ((s.get("selection") or {}).get("full_suite") or {}).get("median"))
+    rule = ("its worst return under every attack, the learned ones included" if full and
+            full == len(setups) else "its worst return under random/critic/MAD/RS" + (
+                "; where every agent of a setup ran every attack, under all of them"
+                if full else ""))
+    return (f"Each row is the median-robustness agent (ranked by {rule}) of the {n} agent(s) "
+            f"trained per setup")
 
 
 def absent_cell(setup: dict[str, Any], attack: str) -> str:

@@ -84,6 +84,9 @@ LANES: dict[str, list[Item]] = {
         Item("walker2d_v5", SINGLES, "walker2d_v5-singles"),
         *PPO_AGAIN[:2],
         Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
+        # SA-PPO Hopper-v5 over 5 training seeds, every agent under the full suite: its median
+        # by the full suite is the SA-PPO Hopper-v5 agent of the tables (sorted after -singles)
+        Item("hopper_v5_seeds", ("sa-ppo",), "hopper_v5_seeds"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
