@@ -56,7 +56,7 @@ import numpy as np
 import torch
 
 RELEASED = "/work/shared/released-agents/atla/SAPPO/model-sappo-convex-hopper.model"
-OURS = "bench/campaign/live/hopper_v5_seeds/trials/8d461cfb68ca049d/run"  # seed 0, adopted
+OURS = "bench/campaign/hopper-sa-ppo-s0"  # seed 0 of bench/sweeps/hopper_v5_seeds.yaml
 PPO = "pretrained:hopper-ppo"
 ENV = "Hopper-v5"
 EVAL_SEED = 10_000
