@@ -136,9 +136,14 @@ def run_case(problem, kw: dict) -> dict:
         "beliefs": digest(res.beliefs),
     }
     if res.horizon is None:
-        f = res.fsc()
-        rec["fsc_nodes"] = int(f.n_nodes)
-        rec["fsc_value"] = float(f.value(problem)).hex()
+        from threadpoolctl import threadpool_limits
+
+        # one BLAS thread, as inside the solve: the controller's exact value's last bits
+        # otherwise depend on the threads the process happens to have (a test may set them)
+        with threadpool_limits(limits=1, user_api="blas"):
+            f = res.fsc()
+            rec["fsc_nodes"] = int(f.n_nodes)
+            rec["fsc_value"] = float(f.value(problem)).hex()
     return rec
 
 
