@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
 # Commit the state of the running campaign (bench/campaign/live/): finished trials and the last
 # checkpoint of each unfinished training. A finished trial keeps what a resumed sweep or a
-# shipped agent needs: done.json (its result), spec.json, its training run (run/: agent.pt,
+# shipped agent needs: done.json (its result and parameters), its training run (run/: agent.pt,
 # config, log) and a learned attack's adversary (adversary.pt, director.pt). Deleted first, as
 # not needed again: a finished training's run/checkpoint.pt, and a finished attack's scratch
 # (Robust Sarsa's Q networks, Snooping's imitator, adversary histories, attack.json, which
-# done.json repeats, and the trial's attempt log).
+# done.json repeats, the trial's attempt log, and spec.json: done.json holds its parameters, a
+# finished trial is never run again, and the driver writes spec.json only before running one).
 #   bash bench/campaign/save_live.sh
 set -euo pipefail
 cd "$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 for d in bench/campaign/live/*/trials/*/; do
     if [ -f "$d/done.json" ]; then
-        rm -f "$d/run/checkpoint.pt" "$d/log.txt" "$d/attempts.jsonl"
+        rm -f "$d/run/checkpoint.pt" "$d/log.txt" "$d/attempts.jsonl" "$d/spec.json"
         if [ -d "$d/attack" ]; then
             find "$d/attack" -type f \( -name 'rs_q_*.pt' -o -name 'imitator.pt' \
                 -o -name '*_history.json' -o -name 'attack.json' \) -delete
