@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from samdp.deep.sweep.plan import Trial
 
-__all__ = ["AgentScore", "score_agents", "select_median"]
+__all__ = ["AgentScore", "score_agents", "rank_scores", "score_entry", "select_median"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,18 @@ def score_agents(agents: list[Trial], attack_results: dict[str, list[tuple[Trial
     return scores
 
 
+def rank_scores(scores: list[AgentScore]) -> list[AgentScore]:
+    """``scores`` from the least robust up, ties ordered by seed, then id (never by the order
+    in which agents finished)."""
+    return sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
+
+
+def score_entry(s: AgentScore) -> dict:
+    """An agent's score as the summaries and ``selection.json`` record it."""
+    return {"id": s.agent, "seed": s.seed, "robustness": s.robustness,
+            "worst_attack": s.worst_attack}
+
+
 def select_median(scores: list[AgentScore]) -> AgentScore:
     """The agent of median robustness (paper: 21 agents per setup, report the median one).
 
@@ -61,5 +73,5 @@ def select_median(scores: list[AgentScore]) -> AgentScore:
     """
     if not scores:
         raise ValueError("no agents to select from (no finished selection attacks)")
-    ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
+    ranked = rank_scores(scores)
     return ranked[(len(ranked) - 1) // 2]

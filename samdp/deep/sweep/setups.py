@@ -15,7 +15,7 @@ from samdp.deep.sweep.plan import (
     setup_key,
     train_trials,
 )
-from samdp.deep.sweep.selection import score_agents, select_median
+from samdp.deep.sweep.selection import rank_scores, score_agents, score_entry, select_median
 from samdp.deep.sweep.spec import SpecError, SweepSpec
 
 __all__ = ["of_setups", "select_setups", "n_planned", "is_extra", "n_learned", "plan_trials", "setup_means",
@@ -109,12 +109,9 @@ def select_agents(spec: SweepSpec, trains: list[Trial], train_recs: dict[str, An
                                  "by": list(by), "selected": None}
         if scores:
             sel = select_median(scores)
-            ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
-            entry["selected"] = {"id": sel.agent, "seed": sel.seed, "robustness": sel.robustness,
-                                 "worst_attack": sel.worst_attack,
-                                 "rank": ranked.index(sel)}
-            entry["ranking"] = [{"id": s.agent, "seed": s.seed, "robustness": s.robustness,
-                                 "worst_attack": s.worst_attack} for s in ranked]
+            ranked = rank_scores(scores)
+            entry["selected"] = {**score_entry(sel), "rank": ranked.index(sel)}
+            entry["ranking"] = [score_entry(s) for s in ranked]
         selection[key] = entry
     return selection
 

@@ -14,7 +14,7 @@ from samdp.deep.sweep.plan import (
     skipped_attacks,
 )
 from samdp.deep.sweep.records import read_results
-from samdp.deep.sweep.selection import AgentScore, select_median
+from samdp.deep.sweep.selection import AgentScore, rank_scores, score_entry, select_median
 from samdp.deep.sweep.setups import (
     group_by_setup,
     learned_of_selected,
@@ -205,15 +205,10 @@ def full_suite_ranking(rows: list[dict[str, Any]], incomplete: set[str]) -> dict
         if r["id"] not in incomplete and r["attacks"]:
             mean, name = min((a["mean"], n) for n, a in r["attacks"].items())
             scores.append(AgentScore(r["id"], int(r["seed"]), float(mean), name))
-    ranked = sorted(scores, key=lambda s: (s.robustness, s.seed, s.agent))
-
-    def entry(s: AgentScore) -> dict[str, Any]:
-        return {"id": s.agent, "seed": s.seed, "robustness": s.robustness,
-                "worst_attack": s.worst_attack}
-
+    ranked = rank_scores(scores)
     med = select_median(scores) if scores and not incomplete else None
-    return {"ranked": len(ranked), "ranking": [entry(s) for s in ranked],
-            "median": None if med is None else {**entry(med), "rank": ranked.index(med)}}
+    return {"ranked": len(ranked), "ranking": [score_entry(s) for s in ranked],
+            "median": None if med is None else {**score_entry(med), "rank": ranked.index(med)}}
 
 
 def _distinct(versions: Any) -> list[dict[str, str]]:
