@@ -63,7 +63,8 @@ from samdp.deep.workflows.table import cell as _cell
 from samdp.deep.workflows.training import logged_training_time
 from samdp.outputs import OVERWRITE_HELP, staged_files
 
-__all__ = ["Table", "load_setups", "table1", "table2", "table_times", "to_markdown", "to_latex", "main",
+__all__ = ["Table", "load_setups", "setup_folders", "table1", "table2", "table_times", "to_markdown",
+           "to_latex", "main",
            "METHOD_NAMES", "attack_columns", "attack_label", "published_tables", "shipped_sweeps",
            "PUBLISHED", "write_tables", "NoData", "absent_cell", "setup_order", "comparison_table",
            "attack_runs", "table_runs", "most_robust_returns", "shipped_training_times",
@@ -101,26 +102,34 @@ def attack_label(name: str) -> str:
     return REGISTRY[name].label if name in REGISTRY else name
 
 
-def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]]:
-    """The setups of every sweep's ``summary.json``, and notes on directories without a summary.
+def setup_folders(dirs: list[str | Path]) -> dict[str, tuple[dict[str, Any], Path]]:
+    """``{setup key: (summary setup, its sweep folder)}`` over the sweeps' ``summary.json``.
 
     A setup in several sweeps (sweeps sharing trials) is taken from the last one that has a
-    selected agent for it (the last one when none has). What is unfinished is noted per setup
-    (its ``missing`` list, under the tables), not per directory: a directory's other setups may
-    be taken from another one."""
-    setups: dict[str, dict[str, Any]] = {}
-    notes = []
+    selected agent for it (the last one when none has): the rule of every table, and of which
+    sweep a shipped agent's numbers come from."""
+    setups: dict[str, tuple[dict[str, Any], Path]] = {}
     for d in dirs:
         p = Path(d) / "summary.json"
         if not p.exists():
-            notes.append(f"{d}: no summary.json (sweep not run yet?)")
             continue
         s = json.loads(p.read_text())
         for st in s.get("setups", []):
             prev = setups.get(st["setup"])
-            if prev is None or st.get("selected") is not None or prev.get("selected") is None:
-                setups[st["setup"]] = {**st, "kind": s.get("kind", "deep")}
-    return sorted(setups.values(), key=setup_order), notes
+            if prev is None or st.get("selected") is not None or prev[0].get("selected") is None:
+                setups[st["setup"]] = ({**st, "kind": s.get("kind", "deep")}, Path(d))
+    return setups
+
+
+def load_setups(dirs: list[str | Path]) -> tuple[list[dict[str, Any]], list[str]]:
+    """The setups of every sweep's ``summary.json`` (:func:`setup_folders`' rule where a setup is
+    in several), and notes on directories without a summary. What is unfinished is noted per
+    setup (its ``missing`` list, under the tables), not per directory: a directory's other setups
+    may be taken from another one."""
+    notes = [f"{d}: no summary.json (sweep not run yet?)" for d in dirs
+             if not (Path(d) / "summary.json").exists()]
+    setups = [st for st, _ in setup_folders(dirs).values()]
+    return sorted(setups, key=setup_order), notes
 
 
 def setup_order(s: dict[str, Any]) -> tuple:

@@ -19,7 +19,6 @@ nowhere else, so its numbers are those of the results.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -38,15 +37,18 @@ END = "<!-- end of the robustness table -->"
 
 
 def find_setup(source: dict[str, str], sweeps: list[Path]) -> tuple[dict[str, Any], Path]:
-    """The summary setup (and its folder) that selected ``source["trial"]`` for
-    ``source["setup"]``; ValueError when no shipped sweep did."""
-    for d in sweeps:
-        for st in json.loads((d / "summary.json").read_text()).get("setups", []):
-            if st["setup"] == source["setup"] and (st.get("selected") or {}).get("id") == \
-                    source["trial"]:
-                return st, d
-    raise ValueError(f"no shipped sweep selected trial {source['trial']} for {source['setup']} "
-                     f"(searched {', '.join(str(d) for d in sweeps) or 'nothing'})")
+    """The summary setup ``source["setup"]`` of the tables (:func:`tables.setup_folders`: the
+    last shipped sweep that selected an agent for it) and its folder; ValueError when no shipped
+    sweep has that setup or the tables' agent for it is not trial ``source["trial"]``."""
+    found = tables.setup_folders(sweeps).get(source["setup"])
+    if found is None or (found[0].get("selected") or {}).get("id") is None:
+        raise ValueError(f"no shipped sweep selected an agent for {source['setup']} "
+                         f"(searched {', '.join(str(d) for d in sweeps) or 'nothing'})")
+    st, d = found
+    if st["selected"]["id"] != source["trial"]:
+        raise ValueError(f"the tables take {source['setup']} from {d}, whose selected agent is "
+                         f"trial {st['selected']['id']}, not the shipped trial {source['trial']}")
+    return st, d
 
 
 def seed_returns(sweep_dir: Path, setup: dict[str, Any],

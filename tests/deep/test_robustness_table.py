@@ -60,8 +60,10 @@ def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
     sources = pretrained_sources()
     name, source = next(iter(sources.items()))
     sweeps = rt.tables.shipped_sweeps(rt.PAPER_FIGS)
-    with pytest.raises(ValueError, match="no shipped sweep selected trial"):
+    with pytest.raises(ValueError, match="not the shipped trial 0000000000000000"):
         rt.find_setup({**source, "trial": "0" * 16}, sweeps)
+    with pytest.raises(ValueError, match="no shipped sweep selected an agent for Nowhere-v5/ppo"):
+        rt.find_setup({**source, "setup": "Nowhere-v5/ppo"}, sweeps)
     _, d = rt.find_setup(source, sweeps)
     rt.check_identity(PRETRAINED_DIR / name, d, source["trial"])  # the right agent passes
     other = next(n for n in sources if n != name)
@@ -72,5 +74,5 @@ def test_an_edited_table_or_a_foreign_agent_is_caught(rt, tmp_path):
     shutil.copytree(PRETRAINED_DIR / name, fake / name)
     assert rt.robustness_table(fake).count("\n") == 2
     (fake / name / "source.json").write_text(json.dumps({**source, "trial": "1" * 16}))
-    with pytest.raises(ValueError, match="no shipped sweep selected trial"):
+    with pytest.raises(ValueError, match="not the shipped trial 1111111111111111"):
         rt.robustness_table(fake)

@@ -182,6 +182,9 @@ def test_a_setup_shared_by_two_sweeps_comes_from_the_one_with_data(tmp_path):
     got = {s["method"]: s["natural"] for s in tables.load_setups(
         [tmp_path / d for d in ("a", "b", "c")])[0]}
     assert got["ppo"]["mean"] == 3500  # of two with data, the later
+    folders = tables.setup_folders([tmp_path / d for d in ("a", "b", "c")])
+    assert folders["Hopper-v5/ppo"][1] == tmp_path / "c"  # the folder a shipped agent is read from
+    assert folders["Hopper-v5/wocar-ppo"][1] == tmp_path / "b"
 
 
 def test_rows_follow_the_papers_env_order_and_an_untrained_setup_is_one_note(tmp_path):
