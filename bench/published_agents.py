@@ -2,10 +2,11 @@
 
     nohup python bench/published_agents.py &           # first priority: 20 agents (hours)
     nohup python bench/published_agents.py --more &    # the other 12, Walker2d on the -v2 model
+    nohup python bench/published_agents.py --fair-chance &  # a wider adversary grid, where needed
     python bench/published_agents.py --status          # trials done per stage
     python bench/published_agents.py --publish         # results into paper_figs/published_agents/
 
-Three parts, each resumable (a finished piece is never run again):
+Four parts, each resumable (a finished piece is never run again):
 
 1. The sweep ``bench/sweeps/published_agents.yaml`` (``--more``: ``published_agents_more.yaml``):
    every released agent (``../shared/released-agents/``, loaded by
@@ -14,8 +15,19 @@ Three parts, each resumable (a finished piece is never run again):
 2. The authors' own learned adversary against each ATLA agent (``attack-*.model`` beside it),
    applied as it is (``optimal`` with ``adversary_file``, no training), on the sweep's 50
    episodes and radius, one JSON per agent in ``bench/campaign/live/<sweep>/authors_adversary/``.
-3. ``--publish``: the sweep's results, the authors' adversaries (``authors_adversary.json``) and
+3. ``--publish``: the sweeps' results, the authors' adversaries (``authors_adversary.json``) and
    the head-to-head tables (``paper_figs/head_to_head.py``) into ``paper_figs/published_agents/``.
+4. ``--fair-chance``: where a released agent's worst case stays above the one its authors
+   published, its learned attacks get a wider grid of adversary settings before we conclude
+   (the authors reported the strongest of ~200 adversaries): the sweep
+   ``bench/sweeps/published_agents_fair.yaml`` (no suite; each learned attack on five more
+   settings, its header says which and what they cost) into
+   ``bench/campaign/live/published_agents_fair/``, on the agents :func:`fair_chance_setups`
+   picks by one rule for all: the standard sweep has finished every trial planned on the agent
+   and its worst case there (the authors' adversary included) is above the published one. Run it
+   again as more agents finish (the rule then adds them; the chosen ones stay chosen, as the
+   rule reads the standard sweeps only). ``--publish`` copies it too, and the head-to-head
+   takes, per attack, the lower of the standard and the fair-chance result.
 
 The released files are those the sweep specs list (relative to ``bench/sweeps/``: the
 ``shared/released-agents/`` folder beside the checkout); each adversary file is found beside
@@ -46,7 +58,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "bench" / "sweeps"
 LIVE = ROOT / "bench" / "campaign" / "live"
 PUBLISHED = ROOT / "paper_figs" / "published_agents"
-SWEEPS = ("published_agents", "published_agents_more")
+#: the standard sweeps of the released agents (the first, then ``--more``)
+STANDARD_SWEEPS = ("published_agents", "published_agents_more")
+#: the fair-chance sweep (``--fair-chance``), on agents of either standard sweep
+FAIR_CHANCE = "published_agents_fair"
+SWEEPS = (*STANDARD_SWEEPS, FAIR_CHANCE)
 #: the files of a sweep folder that the published copy keeps (not its trials); its
 #: ``sweep.json`` is written from the sweep's spec, whatever spec the running sweep was given
 SWEEP_FILES = ("results.jsonl",)
@@ -126,12 +142,72 @@ def authors_adversary_results(spec_name: str, live: Path = LIVE) -> dict[str, di
     return out
 
 
+def _head_to_head() -> Any:
+    """The module ``paper_figs/head_to_head.py`` (the published numbers and the entries)."""
+    if str(ROOT / "paper_figs") not in sys.path:
+        sys.path.insert(0, str(ROOT / "paper_figs"))
+    import head_to_head
+
+    return head_to_head
+
+
+def live_released_entries(live: Path = LIVE) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{ENV_ID: {FILE_KEY: entry}}`` of the released agents as the standard sweeps in ``live``
+    have measured them so far (their ``results.jsonl``, read only), the authors' adversaries
+    included and the fair-chance results not: the entries of ``paper_figs/head_to_head.py``
+    (``natural``, ``worst``, ``missing``, ``published_worst``, ...)."""
+    hh = _head_to_head()
+    setups: list[dict[str, Any]] = []
+    adversaries: dict[str, dict[str, Any]] = {}
+    for name in STANDARD_SWEEPS:
+        src = Path(live) / name
+        if not (src / "results.jsonl").exists():
+            continue
+        setups += summary_from_results(load_spec(SPECS / f"{name}.yaml"), src)["setups"]
+        adversaries.update(authors_adversary_results(name, live))
+    return hh.released_from_setups(setups, adversaries)
+
+
+def choose_fair_chance(entries: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """The rule of the fair-chance stage: the setup keys (``ENV/published:FILE_KEY``, sorted) of
+    the released agents among ``entries`` (:func:`live_released_entries`) whose every planned
+    trial has finished (nothing in ``missing``) and whose measured ``worst`` is above
+    ``published_worst``; an agent without a published worst case is never chosen."""
+    from samdp.deep.agents.published import PUBLISHED_PREFIX
+
+    return sorted(f"{env}/{PUBLISHED_PREFIX}{key}" for env, of_env in entries.items()
+                  for key, e in of_env.items()
+                  if not e["missing"] and e["worst"] is not None
+                  and e["published_worst"] is not None and e["worst"] > e["published_worst"])
+
+
+def fair_chance_setups(live: Path = LIVE) -> list[str]:
+    """The setup keys of the released agents that the fair-chance stage runs on, by the standard
+    sweeps in ``live`` (:func:`choose_fair_chance` of :func:`live_released_entries`)."""
+    return choose_fair_chance(live_released_entries(live))
+
+
+def run_fair_chance(workers: int = 1, live: Path = LIVE) -> int:
+    """Part 4: the fair-chance sweep on :func:`fair_chance_setups` into ``live/<FAIR_CHANCE>``
+    (resumed; nothing to do while no agent qualifies); returns the number of failed trials."""
+    setups = fair_chance_setups(live)
+    print(f"{time.strftime('%H:%M:%S')} fair chance for {len(setups)} agent(s)"
+          + "".join(f"\n  {k}" for k in setups), flush=True)
+    if not setups:
+        return 0
+    backend = make_backend("local", workers)
+    try:
+        res = run_sweep(load_spec(SPECS / f"{FAIR_CHANCE}.yaml"), Path(live) / FAIR_CHANCE,
+                        backend, progress=False, only=setups)
+    finally:
+        backend.close()
+    return len(res.failed)
+
+
 def publish(live: Path = LIVE) -> Path:
     """Part 3: copy what is finished into ``paper_figs/published_agents/`` and write the
     head-to-head tables and JSON there."""
-    sys.path.insert(0, str(ROOT / "paper_figs"))
-    import head_to_head
-
+    head_to_head = _head_to_head()
     PUBLISHED.mkdir(parents=True, exist_ok=True)
     adversaries: dict[str, dict[str, Any]] = {}
     for name in SWEEPS:
@@ -153,14 +229,21 @@ def publish(live: Path = LIVE) -> Path:
 
 
 def print_status(live: Path = LIVE) -> None:
-    """Trials done per stage of each sweep, and the authors' adversaries run."""
-    for name in SWEEPS:
+    """Trials done per stage of each sweep, the authors' adversaries run, and the fair-chance
+    sweep's trials on the agents its rule picks so far."""
+    for name in STANDARD_SWEEPS:
         spec = load_spec(SPECS / f"{name}.yaml")
         prog = sweep_progress(spec, Path(live) / name, None)
         adv = len(authors_adversary_results(name, live))
         print(f"{name:<24} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
               + f"  authors' adversary {adv}/{len(authors_adversary_runs(name))}"
               + f"  ({len(train_trials(spec))} agents)")
+    setups = fair_chance_setups(live)
+    spec = load_spec(SPECS / f"{FAIR_CHANCE}.yaml")
+    prog = sweep_progress(spec, Path(live) / FAIR_CHANCE, setups)
+    print(f"{FAIR_CHANCE:<24} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items()
+                                            if k != "attack")
+          + f"  ({len(setups)} of {len(train_trials(spec))} agents chosen so far)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -176,6 +259,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="folder of the runs (default bench/campaign/live)")
     ap.add_argument("--adversaries-only", action="store_true",
                     help="only the authors' adversaries (part 2)")
+    ap.add_argument("--fair-chance", action="store_true",
+                    help="the learned attacks on a wider settings grid (published_agents_fair."
+                         "yaml), on the agents whose finished worst case is above the "
+                         "published one (part 4)")
     args = ap.parse_args(argv)
     if args.status:
         print_status(args.live)
@@ -183,8 +270,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.publish:
         print(f"wrote {publish(args.live)}")
         return 0
-    return 1 if run_all(SWEEPS[1] if args.more else SWEEPS[0], args.workers, args.live,
-                        args.adversaries_only) else 0
+    if args.fair_chance:
+        return 1 if run_fair_chance(args.workers, args.live) else 0
+    return 1 if run_all(STANDARD_SWEEPS[1] if args.more else STANDARD_SWEEPS[0], args.workers,
+                        args.live, args.adversaries_only) else 0
 
 
 if __name__ == "__main__":

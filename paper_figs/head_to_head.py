@@ -14,7 +14,11 @@ and writes into ``paper_figs/published_agents/``:
   authors' adversary counting as an "optimal"), ``attacks`` (each attack's mean), ``missing``
   (what is not measured yet), and for released files ``method``, ``published_natural`` and
   ``published_worst`` (gym -v2, the authors' own suite). Released Walker2d agents measured on
-  ``v2model/Walker2d-v5`` too carry that measurement as ``on_v2_model``.
+  ``v2model/Walker2d-v5`` too carry that measurement as ``on_v2_model``. A released agent given
+  a fair chance (its learned attacks also on a wider grid of adversary settings, the sweep
+  ``published_agents_fair/``) counts, per attack, the lower of the two results in ``attacks``
+  and so in ``worst``, and carries ``fair_chance``: ``attacks`` (the wider grid's best point
+  per attack), ``lowered`` (the attacks whose result comes from it) and ``missing``.
 - ``head_to_head.md``: one table per environment (a row per method: the released agent, then our
   median agent of the same method), and ``head_to_head.png``: per environment and method, the
   worst case of the released agent and of ours, the published worst case marked.
@@ -31,6 +35,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +51,9 @@ from samdp.deep.agents.published import PUBLISHED_PREFIX, released_method  # noq
 from samdp.deep.envs.ids import env_family  # noqa: E402
 from samdp.deep.workflows.table import Table, cell, to_markdown  # noqa: E402
 
-__all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "entry", "released_entries", "our_entries",
-           "published_numbers", "head_to_head", "env_table", "plot", "write_all", "render",
-           "OUTPUTS", "main"]
+__all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "FAIR_CHANCE_SWEEPS", "entry", "fold_fair_chance",
+           "released_entries", "released_from_setups", "our_entries", "published_numbers",
+           "head_to_head", "env_table", "plot", "write_all", "render", "OUTPUTS", "main"]
 
 HERE = Path(__file__).resolve().parent
 FOLDER = HERE / "published_agents"
@@ -61,6 +66,11 @@ _ATLA_SOURCES = ("ATLA README", tables.PAPER_TABLE2)
 V2_MODEL = "v2model/"
 #: the files :func:`write_all` writes into its folder
 OUTPUTS = ("head_to_head.json", "head_to_head.md", "head_to_head.png")
+#: the sweeps of the fair-chance stage (``bench/published_agents.py --fair-chance``: the learned
+#: attacks on a wider grid of adversary settings, on the released agents whose worst case stayed
+#: above the published one); their results are folded into the agents' entries
+#: (:func:`fold_fair_chance`), not entries of their own
+FAIR_CHANCE_SWEEPS = ("published_agents_fair",)
 
 
 def entry(natural: dict[str, Any] | None, attacks: dict[str, dict[str, Any]],
@@ -93,26 +103,96 @@ def published_numbers(key: str, env: str, path: str | Path = tables.PUBLISHED
     return None, None, None
 
 
+def _measured(s: dict[str, Any]) -> tuple[dict[str, Any] | None, dict[str, dict[str, Any]]]:
+    """A released file's setup of a sweep summary: its natural statistics and attacks, its one
+    agent's own numbers where the setup has no selected agent yet (attacks under way)."""
+    agent = (s.get("agents") or [{}])[0]  # one agent per released file: its own numbers
+    natural = s.get("natural") or agent.get("natural")  # also before it is "selected"
+    return natural, dict(s.get("attacks") or agent.get("attacks") or {})
+
+
+def fold_fair_chance(attacks: dict[str, dict[str, Any]], fair: dict[str, Any]
+                     ) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """An agent's attacks with its fair-chance results folded in, and what they add.
+
+    Parameters
+    ----------
+    attacks : dict
+        ``{attack: {"mean", ...}}`` of the standard sweep (and the authors' adversary).
+    fair : dict
+        The agent's setup in the fair-chance sweep's summary (its attacks: each attack's best
+        point of the wider grid so far).
+
+    Returns
+    -------
+    attacks : dict
+        Per attack name, whichever of the standard and the fair-chance result has the lower
+        mean return (the standard one on a tie).
+    fair_chance : dict
+        ``attacks`` (``{attack: mean}``, the fair-chance results), ``lowered`` (the attacks
+        whose result now comes from the wider grid, sorted) and ``missing`` (the fair-chance
+        trials not finished yet, in words).
+    """
+    _, extra = _measured(fair)
+    out = dict(attacks)
+    lowered = []
+    for name, a in extra.items():
+        if name not in out or float(a["mean"]) < float(out[name]["mean"]):
+            out[name] = a
+            lowered.append(name)
+    return out, {"attacks": {k: float(v["mean"]) for k, v in extra.items()},
+                 "lowered": sorted(lowered), "missing": list(fair.get("missing") or ())}
+
+
 def released_entries(folder: str | Path = FOLDER) -> dict[str, dict[str, dict[str, Any]]]:
     """``{ENV_ID: {FILE_KEY: entry}}`` of the released agents' sweeps under ``folder``, the
-    authors' adversaries included (``v2model/`` measurements under ``on_v2_model``)."""
+    authors' adversaries and the fair-chance sweeps (:data:`FAIR_CHANCE_SWEEPS`) included
+    (:func:`released_from_setups`)."""
     folder = Path(folder)
     adv_file = folder / "authors_adversary.json"
     adversaries = json.loads(adv_file.read_text()) if adv_file.exists() else {}
-    setups, _ = tables.load_setups(sorted(p.parent for p in folder.glob("*/summary.json")))
+    dirs = sorted(p.parent for p in folder.glob("*/summary.json"))
+    setups, _ = tables.load_setups([d for d in dirs if d.name not in FAIR_CHANCE_SWEEPS])
+    fair, _ = tables.load_setups([d for d in dirs if d.name in FAIR_CHANCE_SWEEPS])
+    return released_from_setups(setups, adversaries, fair)
+
+
+def released_from_setups(setups: list[dict[str, Any]], adversaries: dict[str, dict[str, Any]],
+                         fair: Sequence[dict[str, Any]] = ()
+                         ) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{ENV_ID: {FILE_KEY: entry}}`` of the released files among sweep-summary ``setups``.
+
+    Parameters
+    ----------
+    setups : list of dict
+        Setups of the released agents' sweeps' summaries (others are left out).
+    adversaries : dict
+        ``{"ENV/FILE_KEY": record}`` of the authors' adversaries (``authors_adversary.json``),
+        counted as attack :data:`AUTHORS_ADVERSARY`.
+    fair : list of dict
+        Setups of the fair-chance sweeps: a file's setup with its agent measured there folds its
+        attacks in (:func:`fold_fair_chance`) and gives the entry a ``fair_chance`` key; entries
+        without one have none.
+
+    ``v2model/`` measurements are under their -v5 entry's ``on_v2_model``.
+    """
+    fair_of = {s["setup"]: s for s in fair if s.get("agents")}
     out: dict[str, dict[str, dict[str, Any]]] = {}
     v2: dict[tuple[str, str], dict[str, Any]] = {}
     for s in setups:
         if not s["method"].startswith(PUBLISHED_PREFIX):
             continue
         key, env = s["method"][len(PUBLISHED_PREFIX):], s["env"]
-        agent = (s.get("agents") or [{}])[0]  # one agent per released file: its own numbers
-        natural = s.get("natural") or agent.get("natural")  # also before it is "selected"
-        attacks = dict(s.get("attacks") or agent.get("attacks") or {})
+        natural, attacks = _measured(s)
         adv = adversaries.get(f"{env}/{key}")
         if adv is not None:
             attacks[AUTHORS_ADVERSARY] = adv["attack"]
+        more = None
+        if s["setup"] in fair_of:
+            attacks, more = fold_fair_chance(attacks, fair_of[s["setup"]])
         e = entry(natural, attacks, s.get("missing") or ())
+        if more is not None:
+            e["fair_chance"] = more
         if env.startswith(V2_MODEL):
             v2[(env.removeprefix(V2_MODEL), key)] = e
             continue
@@ -148,6 +228,15 @@ def _num(x: float | None) -> dict[str, Any]:
     return cell("-" if x is None else f"{x:.0f}")
 
 
+def _fair_chance_note(key: str, fair: dict[str, Any]) -> str:
+    """The note under a table on a released file's fair-chance results."""
+    lowered = ", ".join(fair["lowered"]) or "none"
+    tail = f"; not finished: {'; '.join(fair['missing'])}" if fair["missing"] else ""
+    return (f"{key}: its worst case stayed above the published one, so the learned attacks "
+            f"were also run on a wider grid of adversary settings; attacks it made stronger: "
+            f"{lowered}{tail}")
+
+
 def env_table(env: str, data: dict[str, Any]) -> Table:
     """One environment's table: per method, the released agent's row, then ours."""
     rows = []
@@ -173,6 +262,8 @@ def env_table(env: str, data: dict[str, Any]) -> Table:
               "worst, full suite", "strongest attack", "authors' adversary")
     notes = tuple(f"{key}: not measured yet: {'; '.join(e['missing'])}"
                   for key, e in data["released"].items() if e["missing"])
+    notes += tuple(_fair_chance_note(key, e["fair_chance"])
+                   for key, e in data["released"].items() if "fair_chance" in e)
     caption = (f"{env}: the authors' released agents and our median agents of the same method, "
                f"measured in one protocol (50 deterministic episodes per attack, the paper's "
                f"eps; full suite: random, critic, MAD, Snooping, Robust Sarsa's grid, the learned "

@@ -47,6 +47,7 @@ those three may be left out)::
       by: [random, critic, mad, rs]   # worst mean over these ranks the agents
       learned_on: median              # or "all": every agent under the learned attacks too,
                                       # and, once all are done, the median by the full suite
+                                      # (then the suite may be empty: learned attacks only)
 
 The trials a spec names are expanded by :mod:`samdp.deep.sweep.plan`.
 """

@@ -296,9 +296,11 @@ def parse_spec(d: Any, source: str = "<spec>") -> SweepSpec:
     if learned_on not in ("median", "all"):
         raise SpecError(f"{w}: selection.learned_on must be 'median' or 'all', got {learned_on!r}")
     suite_names = {x.name for x in suite}
-    if learned and not suite_names & set(by):
+    if learned and learned_on == "median" and not suite_names & set(by):
+        # (with learned_on: all the learned attacks run on every agent: no selection needed)
         raise SpecError(f"{w}: attacks.learned needs selected agents, but none of selection.by "
-                        f"{list(by)} is in attacks.suite {sorted(suite_names)}")
+                        f"{list(by)} is in attacks.suite {sorted(suite_names)} (or set "
+                        f"selection.learned_on: all)")
     out = d.get("out")
     if out is not None and not isinstance(out, str):
         raise SpecError(f"{w}: out must be a path string, got {out!r}")
