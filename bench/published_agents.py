@@ -18,16 +18,16 @@ Four parts, each resumable (a finished piece is never run again):
 3. ``--publish``: the sweeps' results, the authors' adversaries (``authors_adversary.json``) and
    the head-to-head tables (``paper_figs/head_to_head.py``) into ``paper_figs/published_agents/``.
 4. ``--fair-chance``: where a released agent's worst case stays above the one its authors
-   published, its learned attacks get a wider grid of adversary settings before we conclude
-   (the authors reported the strongest of ~200 adversaries): the sweep
-   ``bench/sweeps/published_agents_fair.yaml`` (no suite; each learned attack on five more
-   settings, its header says which and what they cost) into
-   ``bench/campaign/live/published_agents_fair/``, on the agents :func:`fair_chance_setups`
-   picks by one rule for all: the standard sweep has finished every trial planned on the agent
-   and its worst case there (the authors' adversary included) is above the published one. Run it
-   again as more agents finish (the rule then adds them; the chosen ones stay chosen, as the
-   rule reads the standard sweeps only). ``--publish`` copies it too, and the head-to-head
-   takes, per attack, the lower of the standard and the fair-chance result.
+   published, its learned attacks get a wider grid of adversary settings before we conclude (the
+   authors reported the strongest of ~200 adversaries): the sweep
+   ``bench/sweeps/published_agents_fair.yaml`` and ``published_agents_more_fair.yaml`` (no suite;
+   each learned attack on five more settings: ``bench/sweeps/base/fair_chance.yaml`` says which
+   and what they cost) into ``bench/campaign/live/<its name>/``, on the agents
+   :func:`fair_chance_setups` picks by one rule for all: the standard sweep has finished every
+   trial planned on the agent and its worst case there (the authors' adversary included) is above
+   the published one. Run it again as more agents finish (the rule then adds them; the chosen ones
+   stay chosen, as the rule reads the standard sweeps only). ``--publish`` copies it too, and the
+   head-to-head takes, per attack, the lower of the standard and the fair-chance result.
 
 The released files are those the sweep specs list (relative to ``bench/sweeps/``: the
 ``shared/released-agents/`` folder beside the checkout); each adversary file is found beside
@@ -55,14 +55,17 @@ from samdp.deep.sweep.summary import summary_from_results
 from samdp.deep.sweep.trials import episode_stats, write_json_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "paper_figs"))
+import head_to_head  # noqa: E402  (paper_figs/head_to_head.py: a folder of scripts, not a package)
+
 SPECS = ROOT / "bench" / "sweeps"
 LIVE = ROOT / "bench" / "campaign" / "live"
 PUBLISHED = ROOT / "paper_figs" / "published_agents"
 #: the standard sweeps of the released agents (the first, then ``--more``)
 STANDARD_SWEEPS = ("published_agents", "published_agents_more")
-#: the fair-chance sweep (``--fair-chance``), on agents of either standard sweep
-FAIR_CHANCE = "published_agents_fair"
-SWEEPS = (*STANDARD_SWEEPS, FAIR_CHANCE)
+#: the fair-chance sweep (``--fair-chance``) of each standard sweep, on the agents it picks
+FAIR_CHANCE = {name: name + head_to_head.FAIR_CHANCE_SUFFIX for name in STANDARD_SWEEPS}
+SWEEPS = (*STANDARD_SWEEPS, *FAIR_CHANCE.values())
 #: the files of a sweep folder that the published copy keeps (not its trials); its
 #: ``sweep.json`` is written from the sweep's spec, whatever spec the running sweep was given
 SWEEP_FILES = ("results.jsonl",)
@@ -142,21 +145,11 @@ def authors_adversary_results(spec_name: str, live: Path = LIVE) -> dict[str, di
     return out
 
 
-def _head_to_head() -> Any:
-    """The module ``paper_figs/head_to_head.py`` (the published numbers and the entries)."""
-    if str(ROOT / "paper_figs") not in sys.path:
-        sys.path.insert(0, str(ROOT / "paper_figs"))
-    import head_to_head
-
-    return head_to_head
-
-
 def live_released_entries(live: Path = LIVE) -> dict[str, dict[str, dict[str, Any]]]:
     """``{ENV_ID: {FILE_KEY: entry}}`` of the released agents as the standard sweeps in ``live``
     have measured them so far (their ``results.jsonl``, read only), the authors' adversaries
     included and the fair-chance results not: the entries of ``paper_figs/head_to_head.py``
     (``natural``, ``worst``, ``missing``, ``published_worst``, ...)."""
-    hh = _head_to_head()
     setups: list[dict[str, Any]] = []
     adversaries: dict[str, dict[str, Any]] = {}
     for name in STANDARD_SWEEPS:
@@ -165,7 +158,7 @@ def live_released_entries(live: Path = LIVE) -> dict[str, dict[str, dict[str, An
             continue
         setups += summary_from_results(load_spec(SPECS / f"{name}.yaml"), src)["setups"]
         adversaries.update(authors_adversary_results(name, live))
-    return hh.released_from_setups(setups, adversaries)
+    return head_to_head.released_from_setups(setups, adversaries)
 
 
 def choose_fair_chance(entries: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
@@ -187,27 +180,37 @@ def fair_chance_setups(live: Path = LIVE) -> list[str]:
     return choose_fair_chance(live_released_entries(live))
 
 
+def _setups_of(spec: Any, setups: list[str]) -> list[str]:
+    """The setup keys among ``setups`` that are setups of sweep ``spec``."""
+    own = {t.params["setup"] for t in train_trials(spec)}
+    return [k for k in setups if k in own]
+
+
 def run_fair_chance(workers: int = 1, live: Path = LIVE) -> int:
-    """Part 4: the fair-chance sweep on :func:`fair_chance_setups` into ``live/<FAIR_CHANCE>``
-    (resumed; nothing to do while no agent qualifies); returns the number of failed trials."""
+    """Part 4: each fair-chance sweep (:data:`FAIR_CHANCE`) on its agents among
+    :func:`fair_chance_setups`, into ``live/<its name>`` (resumed; nothing to do while no agent
+    qualifies); returns the number of failed trials."""
     setups = fair_chance_setups(live)
     print(f"{time.strftime('%H:%M:%S')} fair chance for {len(setups)} agent(s)"
           + "".join(f"\n  {k}" for k in setups), flush=True)
-    if not setups:
-        return 0
-    backend = make_backend("local", workers)
-    try:
-        res = run_sweep(load_spec(SPECS / f"{FAIR_CHANCE}.yaml"), Path(live) / FAIR_CHANCE,
-                        backend, progress=False, only=setups)
-    finally:
-        backend.close()
-    return len(res.failed)
+    failed = 0
+    for name in FAIR_CHANCE.values():
+        spec = load_spec(SPECS / f"{name}.yaml")
+        only = _setups_of(spec, setups)
+        if not only:
+            continue
+        backend = make_backend("local", workers)
+        try:
+            failed += len(run_sweep(spec, Path(live) / name, backend, progress=False,
+                                    only=only).failed)
+        finally:
+            backend.close()
+    return failed
 
 
 def publish(live: Path = LIVE) -> Path:
     """Part 3: copy what is finished into ``paper_figs/published_agents/`` and write the
     head-to-head tables and JSON there."""
-    head_to_head = _head_to_head()
     PUBLISHED.mkdir(parents=True, exist_ok=True)
     adversaries: dict[str, dict[str, Any]] = {}
     for name in SWEEPS:
@@ -235,15 +238,17 @@ def print_status(live: Path = LIVE) -> None:
         spec = load_spec(SPECS / f"{name}.yaml")
         prog = sweep_progress(spec, Path(live) / name, None)
         adv = len(authors_adversary_results(name, live))
-        print(f"{name:<24} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
+        print(f"{name:<26} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
               + f"  authors' adversary {adv}/{len(authors_adversary_runs(name))}"
               + f"  ({len(train_trials(spec))} agents)")
     setups = fair_chance_setups(live)
-    spec = load_spec(SPECS / f"{FAIR_CHANCE}.yaml")
-    prog = sweep_progress(spec, Path(live) / FAIR_CHANCE, setups)
-    print(f"{FAIR_CHANCE:<24} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items()
-                                            if k != "attack")
-          + f"  ({len(setups)} of {len(train_trials(spec))} agents chosen so far)")
+    for name in FAIR_CHANCE.values():
+        spec = load_spec(SPECS / f"{name}.yaml")
+        only = _setups_of(spec, setups)
+        prog = sweep_progress(spec, Path(live) / name, only)
+        print(f"{name:<26} " + "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items()
+                                         if k != "attack")
+              + f"  ({len(only)} of {len(train_trials(spec))} agents chosen so far)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -260,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--adversaries-only", action="store_true",
                     help="only the authors' adversaries (part 2)")
     ap.add_argument("--fair-chance", action="store_true",
-                    help="the learned attacks on a wider settings grid (published_agents_fair."
+                    help="the learned attacks on a wider settings grid (base/fair_chance."
                          "yaml), on the agents whose finished worst case is above the "
                          "published one (part 4)")
     args = ap.parse_args(argv)

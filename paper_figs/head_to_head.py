@@ -14,11 +14,12 @@ and writes into ``paper_figs/published_agents/``:
   authors' adversary counting as an "optimal"), ``attacks`` (each attack's mean), ``missing``
   (what is not measured yet), and for released files ``method``, ``published_natural`` and
   ``published_worst`` (gym -v2, the authors' own suite). Released Walker2d agents measured on
-  ``v2model/Walker2d-v5`` too carry that measurement as ``on_v2_model``. A released agent given
-  a fair chance (its learned attacks also on a wider grid of adversary settings, the sweep
-  ``published_agents_fair/``) counts, per attack, the lower of the two results in ``attacks``
-  and so in ``worst``, and carries ``fair_chance``: ``attacks`` (the wider grid's best point
-  per attack), ``lowered`` (the attacks whose result comes from it) and ``missing``.
+  ``v2model/Walker2d-v5`` too carry that measurement as ``on_v2_model``. A released agent given a
+  fair chance (its learned attacks also on a wider grid of adversary settings, the sweeps
+  ``published_agents_fair/`` and ``published_agents_more_fair/``) counts, per attack, the lower of
+  the two results in ``attacks`` and so in ``worst``, and carries ``fair_chance``: ``attacks``
+  (the wider grid's best point per attack), ``lowered`` (the attacks whose result comes from it)
+  and ``missing``.
 - ``head_to_head.md``: one table per environment (a row per method: the released agent, then our
   median agent of the same method), and ``head_to_head.png``: per environment and method, the
   worst case of the released agent and of ours, the published worst case marked.
@@ -51,7 +52,7 @@ from samdp.deep.agents.published import PUBLISHED_PREFIX, released_method  # noq
 from samdp.deep.envs.ids import env_family  # noqa: E402
 from samdp.deep.workflows.table import Table, cell, to_markdown  # noqa: E402
 
-__all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "FAIR_CHANCE_SWEEPS", "entry", "fold_fair_chance",
+__all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "FAIR_CHANCE_SUFFIX", "entry", "fold_fair_chance",
            "released_entries", "released_from_setups", "our_entries", "published_numbers",
            "head_to_head", "env_table", "plot", "write_all", "render", "OUTPUTS", "main"]
 
@@ -66,11 +67,11 @@ _ATLA_SOURCES = ("ATLA README", tables.PAPER_TABLE2)
 V2_MODEL = "v2model/"
 #: the files :func:`write_all` writes into its folder
 OUTPUTS = ("head_to_head.json", "head_to_head.md", "head_to_head.png")
-#: the sweeps of the fair-chance stage (``bench/published_agents.py --fair-chance``: the learned
-#: attacks on a wider grid of adversary settings, on the released agents whose worst case stayed
-#: above the published one); their results are folded into the agents' entries
-#: (:func:`fold_fair_chance`), not entries of their own
-FAIR_CHANCE_SWEEPS = ("published_agents_fair",)
+#: the end of the name of a fair-chance sweep (``bench/published_agents.py --fair-chance``: a
+#: released agents' sweep's learned attacks on a wider grid of adversary settings, on the agents
+#: whose worst case stayed above the published one, e.g. ``published_agents_fair``); their
+#: results are folded into the agents' entries (:func:`fold_fair_chance`), not entries of their own
+FAIR_CHANCE_SUFFIX = "_fair"
 
 
 def entry(natural: dict[str, Any] | None, attacks: dict[str, dict[str, Any]],
@@ -146,14 +147,15 @@ def fold_fair_chance(attacks: dict[str, dict[str, Any]], fair: dict[str, Any]
 
 def released_entries(folder: str | Path = FOLDER) -> dict[str, dict[str, dict[str, Any]]]:
     """``{ENV_ID: {FILE_KEY: entry}}`` of the released agents' sweeps under ``folder``, the
-    authors' adversaries and the fair-chance sweeps (:data:`FAIR_CHANCE_SWEEPS`) included
+    authors' adversaries and the fair-chance sweeps (:data:`FAIR_CHANCE_SUFFIX`) included
     (:func:`released_from_setups`)."""
     folder = Path(folder)
     adv_file = folder / "authors_adversary.json"
     adversaries = json.loads(adv_file.read_text()) if adv_file.exists() else {}
     dirs = sorted(p.parent for p in folder.glob("*/summary.json"))
-    setups, _ = tables.load_setups([d for d in dirs if d.name not in FAIR_CHANCE_SWEEPS])
-    fair, _ = tables.load_setups([d for d in dirs if d.name in FAIR_CHANCE_SWEEPS])
+    fair_dirs = [d for d in dirs if d.name.endswith(FAIR_CHANCE_SUFFIX)]
+    setups, _ = tables.load_setups([d for d in dirs if d not in fair_dirs])
+    fair, _ = tables.load_setups(fair_dirs)
     return released_from_setups(setups, adversaries, fair)
 
 

@@ -104,30 +104,36 @@ def test_a_learned_only_sweep_runs_on_the_chosen_setups_only(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def fair_spec():
+def fair_specs():
     if not (REPO.parent / "shared" / "released-agents").is_dir():
         pytest.skip("the authors' released agents are not beside this checkout")
-    return load_spec(SWEEPS / "published_agents_fair.yaml")
+    return {std: load_spec(SWEEPS / f"{name}.yaml") for std, name in pa.FAIR_CHANCE.items()}
 
 
-def test_the_fair_spec_covers_every_released_agent_the_rule_can_choose(fair_spec):
-    """Every released file of the standard sweeps on its -v5 environment (the rule's setup
-    keys) is a setup of the fair sweep, with the same natural-return trial."""
-    assert fair_spec.name == pa.FAIR_CHANCE and not fair_spec.suite
-    assert fair_spec.learned_on == "all"
-    fair = {t.params["setup"]: t.id for t in train_trials(fair_spec)}
-    standard = {t.params["setup"]: t.id for n in pa.STANDARD_SWEEPS
-                for t in train_trials(load_spec(SWEEPS / f"{n}.yaml"))
-                if not t.params["env"].startswith(hh.V2_MODEL)}
-    assert len(standard) == 32 and fair == standard
+def test_each_fair_spec_is_its_standard_sweeps_agents_under_the_wider_grid(fair_specs):
+    """Each fair sweep has its standard sweep's agents (the same natural-return trials) and
+    the learned stage of base/fair_chance.yaml, no suite; together they hold every released file
+    of the standard sweeps on its -v5 environment (the rule's setup keys)."""
+    fragment = load_spec(SWEEPS / "published_agents_fair.yaml").learned
+    every = set()
+    for std, spec in fair_specs.items():
+        assert spec.name == pa.FAIR_CHANCE[std] and spec.name.endswith(hh.FAIR_CHANCE_SUFFIX)
+        assert not spec.suite and spec.learned_on == "all" and spec.learned == fragment
+        standard = load_spec(SWEEPS / f"{std}.yaml")
+        assert ({t.params["setup"]: t.id for t in train_trials(spec)}
+                == {t.params["setup"]: t.id for t in train_trials(standard)})
+        every |= {t.params["setup"] for t in train_trials(spec)
+                  if not t.params["env"].startswith(hh.V2_MODEL)}
+    assert len(every) == 32
 
 
-def test_the_fair_spec_plans_five_new_adversaries_per_learned_attack(fair_spec):
+def test_the_fair_spec_plans_five_new_adversaries_per_learned_attack(fair_specs):
     """Per agent: each learned attack of suite_v5 (same steps) at five settings the standard
     sweep never trains (its more_seeds included), valid settings of the attack; an MLP agent
     skips the memory-aware attacks (10 trials), an LSTM agent runs all four (20)."""
     from samdp.deep.attacks import get_attack
 
+    fair_spec = fair_specs["published_agents"]
     standard = [load_spec(SWEEPS / f"{n}.yaml") for n in pa.STANDARD_SWEEPS]
     steps = {a.name: a.steps for a in standard[0].learned}
     agents = {t.params["outside"]["network"]: t for t in train_trials(fair_spec)}

@@ -540,6 +540,30 @@ def test_a_spec_extends_its_base(tmp_path):
         load_spec(tmp_path / "c.yaml")
 
 
+def test_a_spec_extends_a_list_of_bases_in_order(tmp_path):
+    base = toy_spec()
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
+    (tmp_path / "attacks.yaml").write_text(yaml.safe_dump(
+        {"name": "fragment", "attacks": {"suite": ["random"], "episodes": 3}}))
+    (tmp_path / "child.yaml").write_text(yaml.safe_dump(
+        {"extends": ["base.yaml", "attacks.yaml"], "attacks": {"episodes": 4}}))
+    spec = load_spec(tmp_path / "child.yaml")
+    by_hand = {**base, "name": "child",
+               "attacks": {**base["attacks"], "suite": ["random"], "episodes": 4}}
+    assert spec == parse_spec(by_hand, source=str(tmp_path / "child.yaml"))
+    # the later base wins over the earlier one, whatever the order of the keys
+    (tmp_path / "swapped.yaml").write_text(yaml.safe_dump({"extends": ["attacks.yaml",
+                                                                       "base.yaml"]}))
+    assert load_spec(tmp_path / "swapped.yaml").suite == parse_spec(base).suite
+    for bad in ([], ["base.yaml", 3], {"a": 1}):
+        (tmp_path / "bad.yaml").write_text(yaml.safe_dump({**base, "extends": bad}))
+        with pytest.raises(SpecError, match="extends must name a spec file or a list"):
+            load_spec(tmp_path / "bad.yaml")
+    (tmp_path / "loop.yaml").write_text(yaml.safe_dump({"extends": ["base.yaml", "loop.yaml"]}))
+    with pytest.raises(SpecError, match="cycle"):
+        load_spec(tmp_path / "loop.yaml")
+
+
 def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(tmp_path, capsys):
     lanes = load_script("bench/campaign/lanes.py", "campaign_lanes")
     lanes.check_lanes()  # raises on a missing spec, an unmatched setup, a folder used twice

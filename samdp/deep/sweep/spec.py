@@ -11,7 +11,8 @@ those three may be left out)::
 
     extends: hopper_v5.yaml       # optional: a base spec (path relative to this file) whose
                                   # keys this one's override (mappings merged key by key, lists
-                                  # and values replaced; the base's name and out not inherited)
+                                  # and values replaced; the base's name and out not inherited),
+                                  # or a list of them, each merged over the ones before it
     name: tiny                    # used for the default output dir runs/sweeps/<name>
     kind: deep                    # "deep" (the library's training and attacks) or a registered kind
     train:

@@ -377,7 +377,8 @@ def load_spec(path: str | Path) -> SweepSpec:
 
 
 def _load_mapping(p: Path, chain: tuple[Path, ...]) -> Any:
-    """The spec in ``p`` with its ``extends`` base (recursively) merged under it."""
+    """The spec in ``p`` with its ``extends`` base (recursively) merged under it; a list of
+    bases merges in order, each over the ones before it, and ``p``'s own keys over them all."""
     if not p.exists():
         raise SpecError(f"sweep spec {p} does not exist"
                         + (f" (extended by {chain[-1]})" if chain else ""))
@@ -387,17 +388,23 @@ def _load_mapping(p: Path, chain: tuple[Path, ...]) -> Any:
         raise SpecError(f"{p}: {e}") from None
     if not isinstance(d, dict) or "extends" not in d:
         return d
-    base_file = d.pop("extends")
-    if not isinstance(base_file, str) or not base_file:
-        raise SpecError(f"{p}: extends must name a spec file, got {base_file!r}")
-    base_path = (p.parent / base_file).resolve()
-    if base_path in chain or base_path == p.resolve():
-        raise SpecError(f"{p}: extends {base_file!r} makes a cycle")
-    base = _load_mapping(base_path, (*chain, p.resolve()))
-    if not isinstance(base, dict):
-        raise SpecError(f"{base_path} (extended by {p}): not a mapping")
-    base = {k: v for k, v in base.items() if k not in ("name", "out")}  # the base's own
-    return _merged(base, d)
+    base_files = d.pop("extends")
+    if isinstance(base_files, str):
+        base_files = [base_files]
+    if (not isinstance(base_files, list) or not base_files
+            or not all(isinstance(f, str) and f for f in base_files)):
+        raise SpecError(f"{p}: extends must name a spec file or a list of them, "
+                        f"got {base_files!r}")
+    merged: dict[str, Any] = {}
+    for base_file in base_files:
+        base_path = (p.parent / base_file).resolve()
+        if base_path in chain or base_path == p.resolve():
+            raise SpecError(f"{p}: extends {base_file!r} makes a cycle")
+        base = _load_mapping(base_path, (*chain, p.resolve()))
+        if not isinstance(base, dict):
+            raise SpecError(f"{base_path} (extended by {p}): not a mapping")
+        merged = _merged(merged, {k: v for k, v in base.items() if k not in ("name", "out")})
+    return _merged(merged, d)
 
 
 def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
