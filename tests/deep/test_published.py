@@ -241,3 +241,33 @@ def test_load_agent_takes_the_published_spec(tmp_path):
     assert np.array_equal(a.act(obs)[0], b.act(obs)[0])
     with pytest.raises(FileNotFoundError):
         load_agent(f"published:{tmp_path / 'missing.model'}")
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["zip", "legacy"])
+def test_the_saved_optimizers_tell_the_runs_learning_rates_and_updates(tmp_path, legacy):
+    """A file's ``*_opt`` entries (Adam state dicts with a linear-annealing scheduler, as the
+    authors save them) give the starting and final learning rate and the update count."""
+    from samdp.deep.agents.published import OptimizerRecord, read_published
+
+    def run(lr: float, updates: int, total: int) -> dict:
+        w = torch.nn.Parameter(torch.zeros(3))
+        opt = torch.optim.Adam([w], lr=lr)
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: 1 - i / total)
+        for _ in range(updates):
+            opt.zero_grad()
+            w.sum().backward()
+            opt.step()
+            sched.step()
+        return opt.state_dict()
+
+    no_scheduler = torch.optim.Adam([torch.nn.Parameter(torch.zeros(2))], lr=0.5).state_dict()
+    f = tmp_path / "model-atla-ppo-hopper.model"
+    write_released(f, legacy=legacy, extra={
+        "policy_opt": run(3e-4, 7, 10), "val_opt": run(1e-2, 10, 10),
+        "adversary_policy_opt": no_scheduler, "other_opt": [1, 2]})
+    got = read_published(f).optimizers
+    assert set(got) == {"policy_opt", "val_opt", "adversary_policy_opt"}  # other_opt: no optimizer
+    assert got["policy_opt"].initial_lr == pytest.approx(3e-4)
+    assert got["policy_opt"].lr == pytest.approx(3e-4 * 0.3) and got["policy_opt"].updates == 7
+    assert got["val_opt"].lr == pytest.approx(0.0, abs=1e-12) and got["val_opt"].updates == 10
+    assert got["adversary_policy_opt"] == OptimizerRecord(initial_lr=None, lr=0.5, updates=None)

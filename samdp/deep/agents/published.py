@@ -58,7 +58,7 @@ from samdp.deep.engine.networks import make_networks
 from samdp.deep.engine.normalize import ObsNormalizer
 
 __all__ = ["load_published", "load_published_adversary", "read_published", "PublishedFile",
-           "PublishedFormatError", "PUBLISHED_PREFIX", "ENV_FAMILIES", "published_key",
+           "OptimizerRecord", "PublishedFormatError", "PUBLISHED_PREFIX", "ENV_FAMILIES", "published_key",
            "RELEASED_METHODS", "released_method", "authors_adversary_file"]
 
 #: the agent-spec prefix (``--agent published:PATH``)
@@ -93,13 +93,52 @@ class PublishedFormatError(ValueError):
         super().__init__(f"{self.path}: {problem}")
 
 
+@dataclass(frozen=True)
+class OptimizerRecord:
+    """What a released file's saved optimizer (a torch ``Adam.state_dict()``) tells of the run.
+
+    Attributes
+    ----------
+    initial_lr : float or None
+        The learning rate the run started from (its learning-rate scheduler's ``initial_lr``:
+        the authors anneal it linearly to 0); None where no scheduler was attached.
+    lr : float or None
+        The learning rate when the file was saved.
+    updates : int or None
+        Adam steps taken by the first parameter (optimizer updates over the whole run); None
+        where the optimizer holds no state.
+    """
+
+    initial_lr: float | None
+    lr: float | None
+    updates: int | None
+
+
+def _optimizer_record(opt: Any) -> OptimizerRecord | None:
+    """The :class:`OptimizerRecord` of a saved optimizer state dict, or None if ``opt`` is not one."""
+    if not isinstance(opt, dict) or not isinstance(opt.get("param_groups"), list):
+        return None
+    group = opt["param_groups"][0] if opt["param_groups"] else {}
+    state = opt.get("state") or {}
+    first = next(iter(state.values()), {}) if isinstance(state, dict) else {}
+    step = first.get("step") if isinstance(first, dict) else None
+
+    def num(x: Any) -> float | None:
+        return None if x is None else float(x)
+
+    return OptimizerRecord(initial_lr=num(group.get("initial_lr")), lr=num(group.get("lr")),
+                           updates=None if step is None else int(float(step)))
+
+
 @dataclass
 class PublishedFile:
     """The parts of a released ``.model`` file that define an agent (read, not yet mapped).
 
     ``filter_mean``, ``filter_s`` ``(obs_dim,)`` float64 and ``filter_n`` are the RunningStat's
     ``_M``, ``_S``, ``_n``; ``family`` is the environment family the file says it was trained on
-    (None if it does not say); ``keys`` the top-level keys of the file.
+    (None if it does not say); ``keys`` the top-level keys of the file; ``optimizers`` the
+    saved optimizers (``{"policy_opt": OptimizerRecord, ...}``, each top-level ``*_opt`` entry
+    that is an optimizer state dict): the learning rates and update counts the authors' run used.
     """
 
     path: Path
@@ -113,6 +152,7 @@ class PublishedFile:
     filter_clip: float
     family: str | None
     keys: list[str] = field(default_factory=list)
+    optimizers: dict[str, OptimizerRecord] = field(default_factory=dict)
 
 
 def published_key(path: str | Path) -> str:
@@ -214,7 +254,9 @@ def read_published(path: str | Path) -> PublishedFile:
     return PublishedFile(path=p, format=_file_format(p), policy=d["policy_model"],
                          value=d.get("val_model"), adversary=d.get("adversary_policy_model"),
                          filter_mean=mean, filter_s=s, filter_n=n, filter_clip=clip,
-                         family=family, keys=sorted(d))
+                         family=family, keys=sorted(d),
+                         optimizers={k: r for k in sorted(d) if k.endswith("_opt")
+                                     and (r := _optimizer_record(d[k])) is not None})
 
 
 def _layout(path: Path, sd: dict[str, torch.Tensor], what: str) -> str:
