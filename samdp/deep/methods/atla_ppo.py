@@ -37,7 +37,8 @@ director and actor in its place.
 Outputs: ``adversary.pt`` beside ``agent.pt`` (a :class:`samdp.deep.agents.agent.Agent` that maps the
 victim's normalised state to ``a``; :class:`samdp.deep.attacks.optimal.OptimalAttack` applies its
 mean, the paper's learned attack), adversary snapshots ``checkpoints/adversary_iterNNNNN.pt``, the
-adversary's full training state inside ``checkpoint.pt`` (``--resume`` restores both learners),
+adversary's full training state inside ``checkpoint.pt`` (``--resume`` restores both learners,
+an LSTM victim's memory inside the adversary's environments included),
 and ``atla_log.csv`` (one row per round: agent and adversary statistics, appended every round).
 
 Usage::
@@ -424,8 +425,19 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         d["atla"] = {"adversary": self.adv.state_dict(),
                      "adv_rng": self.adv_rng.bit_generator.state,
                      "schedule": list(self.schedule),
-                     "adv_h": [h.copy() for h in self._adv_h]}
+                     "adv_h": [h.copy() for h in self._adv_h],
+                     "adv_victim_memory": self._adv_victim_memory()}
         return d
+
+    def _adv_victim_memory(self) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """The LSTM victim's state ``(h, c)`` inside every adversary environment (None for a
+        memoryless victim): mid-episode, it is part of the adversary MDP's state."""
+        out: list[tuple[np.ndarray, np.ndarray] | None] = []
+        for e in self.adv.env.envs:
+            v = getattr(e.unwrapped, "_victim_np", None)
+            h = getattr(v, "h", None)
+            out.append(None if h is None else (h.copy(), v.c.copy()))
+        return out
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         super().load_state_dict(d)
@@ -437,6 +449,12 @@ class ATLATrainer(SARegularizerMixin, PerturbedRolloutsMixin, PPOTrainer):
         self.schedule = list(a["schedule"])
         if "adv_h" in a and d.get("env_state") is not None:
             self._adv_h = [np.array(h, copy=True) for h in a["adv_h"]]
+        mem = a.get("adv_victim_memory")
+        if mem is not None and a["adversary"].get("env_state") is not None:
+            for e, m in zip(self.adv.env.envs, mem, strict=True):
+                if m is not None:  # the victim's memory carries on (see _set_victim)
+                    e.unwrapped._victim_np.h, e.unwrapped._victim_np.c = (
+                        np.array(x, copy=True) for x in m)
         self._log_rows = []
 
     def close(self) -> None:
