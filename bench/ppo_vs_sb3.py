@@ -4,13 +4,14 @@ Hopper-v5, CPU, torch 1 thread each. Same PPO work on the MLP lines: one environ
 policy and value networks, n_steps 2048, 10 epochs, 32 minibatches (batch 64), observation
 normalisation and reward scaling (SB3: ``VecNormalize``), ``--steps`` environment steps (default
 100k, rounded up to whole iterations). samdp PPO-LSTM, SA-PPO (convex), WocaR-PPO,
-ATLA-PPO-LSTM+SA, ATLA-PPO and PA-ATLA-PPO run their Hopper presets
+ATLA-PPO-LSTM+SA, ATLA-PPO, PA-ATLA-PPO, ATLA-PPO-LSTM and PA-ATLA-PPO-LSTM run their Hopper presets
 (``samdp/deep/configs/hopper_<method>.json``) for the same number of agent steps, with the
 presets' schedules compressed into that budget (SA-PPO's eps and IBP weight ramp over the first
 75% of the iterations, so the CROWN-IBP share of the run is about the full run's; its first
 iteration, at radius 0, has no regulariser, 1 of N iterations here against 1 of 976 in a 2M-step
 run); ATLA's (and PA-ATLA's) time includes its adversary's training (PA-ATLA's: its director's,
-and the PA-AD actor's PGD steps in both phases).
+and the PA-AD actor's PGD steps in both phases, through the agent's LSTM step for the LSTM
+variant).
 ``sa-ppo-torch-reg`` is SA-PPO with its convex regulariser through torch autograd inside the numpy
 PPO step (the path before the numpy regulariser, :mod:`samdp.deep.methods.numpy_convex`), and
 ``wocar-ppo-torch-critic`` WocaR-PPO with its critic's TD steps in torch (before the numpy ones),
@@ -67,7 +68,8 @@ METHOD_LINES: dict[str, tuple[str, dict[str, object]]] = {
     "wocar-ppo-torch-critic": ("wocar-ppo", {"numpy_critic": False}),
     "atla-ppo-lstm-sa": ("atla-ppo-lstm-sa", {}),
     "atla-ppo-lstm-sa-own-forward": ("atla-ppo-lstm-sa", {"sgld_reuse_forward": False}),
-    "atla-ppo": ("atla-ppo", {}), "pa-atla-ppo": ("pa-atla-ppo", {})}
+    "atla-ppo": ("atla-ppo", {}), "pa-atla-ppo": ("pa-atla-ppo", {}),
+    "atla-ppo-lstm": ("atla-ppo-lstm", {}), "pa-atla-ppo-lstm": ("pa-atla-ppo-lstm", {})}
 #: every line: the samdp methods, then Stable-Baselines3's PPO
 LINES = (*METHOD_LINES, "sb3")
 

@@ -1,6 +1,7 @@
-"""PA-ATLA-PPO (ATLA with a PA-AD director and actor): what the agent acts on, the ball, the
-schedule, determinism, resume, and its director as the ``paad`` attack's fixed adversary. Tiny
-budgets on Pendulum-v1 (seconds), as tests/deep/test_atla.py."""
+"""PA-ATLA-PPO (ATLA with a PA-AD director and actor), MLP agents: what the agent acts on, the
+ball, the schedule, determinism, resume, and its director as the ``paad`` attack's fixed
+adversary. Tiny budgets on Pendulum-v1 (seconds), as tests/deep/test_atla.py (LSTM agents:
+tests/deep/test_pa_atla_lstm.py)."""
 
 import copy
 import json
@@ -212,8 +213,9 @@ def test_registry_presets_and_validation():
                   "adv_value_lr", "adv_entropy_coef", "adv_init_log_std", "atla_n_pi",
                   "atla_n_nu"):
             assert getattr(c, k) == getattr(atla, k), (env, k)
-    with pytest.raises(ValueError, match="MLP"):
-        pa_config(network="lstm")
+    # LSTM agents are the pa-atla-ppo-lstm method's (tests/deep/test_pa_atla_lstm.py)
+    assert get_method("pa-atla-ppo-lstm").overrides["network"] == "lstm"
+    assert pa_config(network="lstm", hidden=(16,), num_minibatches=1).network == "lstm"
     with pytest.raises(ValueError, match="actor objective"):
         pa_config(actor_objective="cosine")
     with pytest.raises(ValueError, match="actor_steps"):

@@ -104,7 +104,8 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
     -----
     Subclasses (ATLA, the Pattanaik baseline, SA-PPO) hook in through :meth:`perturb_obs` (the
     observation the agent sees, from the clean normalised one, told its :class:`ObsRole` and
-    environments) and :meth:`extra_policy_loss` (a regulariser on a minibatch).
+    environments; an LSTM agent's memory at that call is :meth:`rollout_lstm_state`) and
+    :meth:`extra_policy_loss` (a regulariser on a minibatch).
     """
 
     config_cls = PPOConfig
@@ -149,6 +150,8 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
         self.episode_returns: deque[float] = deque(maxlen=100)
         self.episode_lengths: deque[int] = deque(maxlen=100)
         self.episodes = 0
+        #: an LSTM rollout's current (h, c) pair state, (N, 2H) each, for rollout_lstm_state
+        self._hook_state: tuple[np.ndarray, np.ndarray] | None = None
         self._reset_envs(cfg.seed)
 
     # -- environment state --------------------------------------------------------------------
@@ -178,6 +181,34 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
         """
         return obs_norm
 
+    def rollout_lstm_state(self, envs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The LSTM agent's policy state ``(h, c)`` (each ``(len(envs), H)``, float32) at the
+        :meth:`perturb_obs` call in progress of a rollout, for the rows ``envs``.
+
+        Parameters
+        ----------
+        envs : ndarray of int, shape (M,)
+            The environments of the call (its ``envs`` argument).
+
+        Returns
+        -------
+        h, c : ndarray, shape (M, H)
+            For an ``ACT`` observation, the memory the agent acts from on it (the state after
+            the previous step; zeros at an episode start); for a ``FINAL`` one, the state after
+            the episode's last step; for ``NEXT``, the state the next rollout starts from. A
+            perturber that runs through the agent's recurrent step (the PA-AD actor of
+            :mod:`samdp.deep.methods.pa_atla_ppo`) binds it.
+        """
+        if not self.recurrent:
+            raise ValueError("rollout_lstm_state: this agent has no recurrent state (network="
+                             f"{self.config.network!r})")
+        if self._hook_state is None:
+            raise RuntimeError("rollout_lstm_state is only defined during a rollout's "
+                               "perturb_obs calls")
+        h, c = self._hook_state
+        H = self.config.hidden[0]
+        return h[envs, :H], c[envs, :H]
+
     # -- rollout ------------------------------------------------------------------------------
     def collect(self) -> tuple[RolloutBuffer, dict[str, Any]]:
         """Run ``num_steps`` steps in every env with the current (stochastic) policy."""
@@ -202,6 +233,8 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
         # as one draw per step (the generator fills arrays sequentially)
         noise = self.rng.standard_normal((T, N, self.act_dim)).astype(np.float32)
         for t in range(T):
+            if self.recurrent:  # the memory the agent acts from at this step (rollout_lstm_state)
+                self._hook_state = (h, c)
             o = self.perturb_obs(self.obs_norm(obs, update=True), ObsRole.ACT, all_envs)
             if self.recurrent:
                 mean, h, c = pair_step(o, h, c)
@@ -220,6 +253,8 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
             self._ep_ret += r
             self._ep_len += 1
             if done.any():
+                if self.recurrent:  # the memory after the episode's last step
+                    self._hook_state = (h, c)
                 for n in np.flatnonzero(done):  # normalised with the statistics of step t
                     final_obs[(t, int(n))] = self.perturb_obs(
                         self.obs_norm(info["final_obs"][n][None], update=False), ObsRole.FINAL,
@@ -237,8 +272,11 @@ class PPOTrainer(MLPUpdate, LSTMUpdate):
             self._h = [h[:, :H].copy(), c[:, :H].copy(), h[:, H:].copy(), c[:, H:].copy()]
         # successors: the next observation the agent saw, or the true final obs at an episode end
         buf.next_obs[:-1] = buf.obs[1:]
+        if self.recurrent:  # the memory the next rollout starts from
+            self._hook_state = (h, c)
         buf.next_obs[-1] = self.perturb_obs(self.obs_norm(obs, update=False), ObsRole.NEXT,
                                             all_envs)
+        self._hook_state = None
         for (t, n), fo in final_obs.items():
             buf.next_obs[t, n] = fo
         self.steps += T * N

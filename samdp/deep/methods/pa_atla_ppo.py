@@ -25,19 +25,34 @@ agent acts on and learns from ``s_hat`` (its normaliser updated on the clean sta
 observation that only bootstraps a value (a truncated episode's last, the rollout's successor)
 is perturbed through the director's MEAN direction, as ATLA does.
 
-Outputs: those of ATLA; ``adversary.pt`` is a PA-AD director (``attack_mode="direction"``, its
-settings record ``actor_objective`` and ``actor_steps``) that the ``paad`` attack applies as a
-fixed adversary (``--set adversary_file=RUN/adversary.pt``, or the run's folder).
+LSTM agents (``pa-atla-ppo-lstm``): the agent's policy and value are LSTMs, and so is the
+director (ATLA's rule: the adversary has the agent's network family; it sees the clean state
+only, its own state reset at every agent episode start). The actor's victim is then ONE step
+of the agent's LSTM (:class:`~samdp.deep.engine.numpy_nets.NumpyLSTMStep`) bound, at every
+perturbation, to the agent's memory at that point of the rollout
+(:meth:`samdp.deep.engine.ppo.PPOTrainer.rollout_lstm_state`: the state the agent acts from on
+this step's observation; for a bootstrap observation, the state after the episode's last step
+or the one the next rollout starts from), so the PGD runs through the agent's LSTM step from
+that memory, exactly as the ``paad`` attack's actor does against an LSTM victim at evaluation.
+``actor_objective="memory"`` looks ``memory_horizon`` steps ahead through the recurrent state
+(the ``paad-memory`` attack's objective; its director, which also observes the agent's memory,
+is not this one). The adversary phase is PA-AD's adversary MDP against an LSTM victim
+(:class:`~samdp.deep.attacks.adversary_env.AdversaryEnv` tracks the victim's state and binds it
+in the same way).
 
-MLP agents only: the actor against an LSTM agent would need the agent's recurrent state at
-every acting step (the agent's LSTM step bound to it), which the rollout does not hand to the
-perturbation hook. The SA regulariser (``kappa``) is off by default, as in ``atla-ppo``.
+Outputs: those of ATLA; ``adversary.pt`` is a PA-AD director (``attack_mode="direction"``, its
+settings record ``actor_objective``, ``actor_steps`` and ``memory_horizon``) that the ``paad``
+attack applies as a fixed adversary (``--set adversary_file=RUN/adversary.pt``, or the run's
+folder), an LSTM director for an LSTM agent. The SA regulariser (``kappa``) is off by default,
+as in ``atla-ppo``.
 
 Usage::
 
     python -m samdp.deep.train --env Hopper-v5 --method pa-atla-ppo --seed 0 --out runs/p
     python -m samdp.deep.attack --agent runs/p --attack paad --set adversary_file=runs/p \\
         --out runs/p-paad
+    python -m samdp.deep.train --env HalfCheetah-v5 --method pa-atla-ppo-lstm --seed 0 \\
+        --out runs/q
 """
 
 from __future__ import annotations
@@ -48,8 +63,9 @@ from typing import Any
 import numpy as np
 
 from samdp.deep.agents.agent import Agent
-from samdp.deep.attacks.paad import check_actor_objective, paad_actor_np
-from samdp.deep.engine.numpy_nets import NumpyMLP
+from samdp.deep.attacks.paad import check_actor_objective, check_memory_horizon, paad_actor_np
+from samdp.deep.engine.numpy_nets import NumpyLSTMStep, NumpyMLP
+from samdp.deep.engine.ppo import ObsRole
 from samdp.deep.methods.atla_ppo import ATLAConfig, ATLATrainer
 
 __all__ = ["PAATLAConfig", "PAATLATrainer"]
@@ -69,23 +85,25 @@ class PAATLAConfig(ATLAConfig):
         What the actor maximises (:data:`samdp.deep.attacks.paad.ACTOR_OBJECTIVES`):
         ``"projection"`` (the ``paad`` attack's default), ``"cos+norm"`` (the authors') or
         ``"memory"`` (equal to ``"projection"`` on an MLP agent).
+    memory_horizon : int
+        ``actor_objective="memory"`` with an LSTM agent only: the future steps the actor looks
+        ahead through the agent's recurrent state (the ``paad`` attack's default 4).
     """
 
     actor_steps: int = 10
     actor_objective: str = "projection"
+    memory_horizon: int = 4
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.network != "mlp":
-            raise ValueError("pa-atla-ppo trains MLP agents (network='mlp'): the PA-AD actor "
-                             "against an LSTM agent is not implemented")
         check_actor_objective(self.actor_objective)
+        check_memory_horizon(self.memory_horizon)
         if isinstance(self.actor_steps, bool) or self.actor_steps < 1:
             raise ValueError(f"actor_steps must be >= 1, got {self.actor_steps}")
 
 
 class PAATLATrainer(ATLATrainer):
-    """PA-ATLA-PPO (MLP, optionally with the SA regulariser); see the module docstring.
+    """PA-ATLA-PPO (MLP or LSTM, optionally with the SA regulariser); see the module docstring.
 
     Parameters
     ----------
@@ -97,7 +115,7 @@ class PAATLATrainer(ATLATrainer):
     ----------
     adv : PPOTrainer
         The director's learner (its environment is the adversary MDP, ``mode="direction"``,
-        against this agent).
+        against this agent; an LSTM for an LSTM agent).
     schedule : list of str
         ``"agent"`` or ``"adversary"`` for every learner iteration so far, in order.
     eps : float
@@ -109,31 +127,46 @@ class PAATLATrainer(ATLATrainer):
 
     def _adversary_env_kwargs(self) -> dict[str, Any]:
         cfg = self.config
-        return {"actor_steps": int(cfg.actor_steps), "actor_objective": cfg.actor_objective}
+        return {"actor_steps": int(cfg.actor_steps), "actor_objective": cfg.actor_objective,
+                "memory_horizon": int(cfg.memory_horizon)}
 
     def _collect_begin(self) -> None:
         super()._collect_begin()
-        # the actor's victim: this rollout's policy, copied (its updates come after the rollout)
-        self._victim_mean = NumpyMLP.maybe(self.policy_net)
+        # the actor's victim: this rollout's policy, copied (its updates come after the rollout);
+        # an LSTM agent's is one step of its LSTM, bound to its memory at every perturbation
+        net = self.policy_net
+        self._victim_mean = (NumpyLSTMStep.maybe(net) if self.recurrent
+                             else NumpyMLP.maybe(net))
         if self._victim_mean is None:
             raise ValueError(f"the PA-AD actor needs a numpy copy of the agent's policy, "
-                             f"{type(self.policy_net).__name__} has none")
+                             f"{type(net).__name__} has none")
+
+    def perturb_obs(self, obs_norm: np.ndarray, role: ObsRole, envs: np.ndarray) -> np.ndarray:
+        """ATLA's routing of the rollout's observations (:class:`PerturbedRolloutsMixin`), the
+        actor's LSTM victim first bound to the agent's memory at this call
+        (:meth:`~samdp.deep.engine.ppo.PPOTrainer.rollout_lstm_state`, rows ``envs``)."""
+        if self.recurrent:
+            self._victim_mean.bind(*self.rollout_lstm_state(envs))
+        return super().perturb_obs(obs_norm, role, envs)
 
     def _perturber(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The PA-AD actor's ``s_hat`` ``(M, D)`` for clean normalised ``x`` ``(M, D)`` and
-        director actions ``a`` ``(M, A)`` (hardtanh-clipped directions), inside the ball."""
+        director actions ``a`` ``(M, A)`` (hardtanh-clipped directions), inside the ball; an LSTM
+        agent's step runs from the memory bound by :meth:`perturb_obs`."""
         cfg = self.config
         d = np.minimum(np.maximum(a, -1.0), 1.0).astype(np.float32)
         return paad_actor_np(self._victim_mean, x, d, self.eps, cfg.actor_steps, self.adv_rng,
-                             cfg.actor_objective)
+                             cfg.actor_objective, cfg.memory_horizon)
 
     def adversary(self) -> Agent:
         """A frozen copy of the director (an :class:`Agent` on the victim's normalised state,
-        ``act_dim`` outputs), its meta as the ``paad`` attack reads a trained director's."""
+        ``act_dim`` outputs; an LSTM for an LSTM agent), its meta as the ``paad`` attack reads
+        a trained director's."""
         cfg = self.config
         adv = super().adversary()
         adv.meta["adversary_settings"].update(
             actor_steps=int(cfg.actor_steps), actor_objective=cfg.actor_objective,
-            observe_memory=False, victim_deterministic=False, init_log_std=cfg.adv_init_log_std)
+            memory_horizon=int(cfg.memory_horizon), observe_memory=False,
+            victim_deterministic=False, init_log_std=cfg.adv_init_log_std)
         adv.meta["adversary_lrs"] = [float(cfg.adv_policy_lr), float(cfg.adv_value_lr)]
         return adv
