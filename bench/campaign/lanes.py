@@ -87,6 +87,9 @@ LANES: dict[str, list[Item]] = {
         # SA-PPO Hopper-v5 over 5 training seeds, every agent under the full suite: its median
         # by the full suite is the SA-PPO Hopper-v5 agent of the tables (sorted after -singles)
         Item("hopper_v5_seeds", ("sa-ppo",), "hopper_v5_seeds"),
+        # Hopper-v5's PPO and ATLA-PPO (LSTM) + SA Reg under the -v5 protocol's learned attacks
+        # (their suites and agents adopted from hopper_ppo_vs_atla_2m: bench/sweeps/hopper_v5.yaml)
+        Item("hopper_v5", ("ppo", "atla-ppo-lstm-sa"), "hopper_v5-ppo-atla", "hopper_v5"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal

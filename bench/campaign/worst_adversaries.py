@@ -44,8 +44,9 @@ PIECE = {"optimal": "adversary.pt", "optimal-memory": "adversary.pt", "paad": "d
          "paad-memory": "director.pt"}
 
 #: agent -> (sweep folder in paper_figs/ whose trial it is, trial id, where the file is: "live"
-#: (the trial's folder at BEFORE), "retrain" (trained again here), or a path in the tree; note
-#: when the shipped trial is not the strongest recorded one).
+#: (the trial's folder at BEFORE), "live@COMMIT" (at that commit: a sweep folder that left the
+#: tree later), "retrain" (trained again here), or a path in the tree; note when the shipped
+#: trial is not the strongest recorded one).
 CHOICES: dict[str, tuple[str, str, str, str]] = {
     "ant-atla-ppo-lstm-sa": ("ant_v5-atla-ppo-lstm-sa", "84dd5024cb92ef49", "live", ""),
     "ant-ppo": ("ant_v5", "55655b673e9f6537",
@@ -60,15 +61,8 @@ CHOICES: dict[str, tuple[str, str, str, str]] = {
                         "-98, \u201coptimal\u201d seed 2 139) were not kept, and PA-AD -304 "
                         "trained again from its request gives 621 (paper_figs/figure2.py)"),
     "halfcheetah-sa-ppo": ("halfcheetah_v5-singles", "d22b15b8934ad223", "live", ""),
-    "hopper-atla-ppo-lstm-sa": ("hopper_ppo_vs_atla_2m", "77538f1e92f08569", "retrain",
-                                "the sweep kept no file of this trial: trained again from its "
-                                "request with adversary seeds 0 (the trial's), 1 and 2: 3028, "
-                                "2358, 2802; seed 1 is shipped. The memory-aware PA-AD's 1670 "
-                                "on episode seeds 10000+ (bench/hopper_memory_attacks/) kept no "
-                                "file either"),
-    "hopper-ppo": ("hopper_ppo_vs_atla_2m", "8e618ae97f23dee0", "retrain",
-                   "the sweep kept no file of this trial: trained again from its request with "
-                   "adversary seeds 0 (the trial's), 1 and 2: 635, 408, 833; seed 1 is shipped"),
+    "hopper-atla-ppo-lstm-sa": ("hopper_v5", "034ebbec5f04b5f7", "live@d6b4f94", ""),
+    "hopper-ppo": ("hopper_v5", "9762719c8c293f83", "live@d6b4f94", ""),
     "hopper-ppo-lstm": ("hopper_v5-singles", "a272e5fc85d8d784", "live",
                         "the memory-aware PA-AD's 891 on episode seeds 10000+ "
                         "(bench/hopper_memory_attacks/) kept no file"),
@@ -83,8 +77,7 @@ CHOICES: dict[str, tuple[str, str, str, str]] = {
 
 #: Settings a file trained again changes from its trial's request: the adversary's training seed
 #: of the strongest of the tries (seeds 0, 1, 2 each; their returns are in the agent's note).
-RETRAIN_OVERRIDES: dict[str, dict[str, Any]] = {"hopper-ppo": {"train_seed": 1},
-                                                 "hopper-atla-ppo-lstm-sa": {"train_seed": 1}}
+RETRAIN_OVERRIDES: dict[str, dict[str, Any]] = {}
 
 
 def trial(sweep: str, tid: str) -> dict[str, Any]:
@@ -93,13 +86,18 @@ def trial(sweep: str, tid: str) -> dict[str, Any]:
     return read_results(ROOT / "paper_figs" / sweep)[tid]
 
 
-def live_path(tid: str, attack: str) -> str:
-    """The trial's file in the tree of :data:`BEFORE` (its sweep folder's name is not known)."""
-    names = subprocess.run(["git", "ls-tree", "-r", "--name-only", BEFORE, "--", LIVE],
+def live_commit(where: str) -> str:
+    """The commit whose tree holds a "live" choice's file (:data:`CHOICES`)."""
+    return where.partition("@")[2] or BEFORE
+
+
+def live_path(tid: str, attack: str, commit: str = BEFORE) -> str:
+    """The trial's file in the tree of ``commit`` (its sweep folder's name is not known)."""
+    names = subprocess.run(["git", "ls-tree", "-r", "--name-only", commit, "--", LIVE],
                            cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
     hits = sorted(n for n in names if n.endswith(f"/trials/{tid}/attack/{PIECE[attack]}"))
     if not hits:
-        raise FileNotFoundError(f"trial {tid} kept no {PIECE[attack]} at {BEFORE}")
+        raise FileNotFoundError(f"trial {tid} kept no {PIECE[attack]} at {commit}")
     return hits[0]
 
 
@@ -135,11 +133,12 @@ def ship(name: str, retrained: Path | None = None) -> dict[str, Any]:
     rec = trial(sweep, tid)
     p, res = rec["params"], rec["result"]
     dest = PRETRAINED_DIR / name / "worst_adversary.pt"
-    if where == "live":
-        src = live_path(tid, p["attack"])
-        dest.write_bytes(subprocess.run(["git", "show", f"{BEFORE}:{src}"], cwd=ROOT,
+    if where.partition("@")[0] == "live":
+        commit = live_commit(where)
+        src = live_path(tid, p["attack"], commit)
+        dest.write_bytes(subprocess.run(["git", "show", f"{commit}:{src}"], cwd=ROOT,
                                         capture_output=True, check=True).stdout)
-        origin = f"{src} at commit {BEFORE} (the trial's own file)"
+        origin = f"{src} at commit {commit} (the trial's own file)"
     elif where == "retrain":
         if retrained is None:
             raise ValueError(f"{name}: its file is trained again: give --from PATH (--retrain)")
@@ -168,7 +167,7 @@ def ship(name: str, retrained: Path | None = None) -> dict[str, Any]:
         "training_steps": p.get("steps"),
         "selected_at_steps": adv.meta.get("selected_at_steps"),
         "trial": tid, "sweep": f"paper_figs/{sweep}", "origin": origin,
-        "kept": where == "live",
+        "kept": where.partition("@")[0] == "live",
         "recorded": {"mean": res["attack"]["mean"], "std": res["attack"]["std"],
                      "episodes": p["episodes"], "seed": p["seed"],
                      "versions": res.get("versions")},
