@@ -743,6 +743,37 @@ def test_mixed_code_versions_are_flagged(tmp_path):
     assert again.executed == 0 and "000000000000" in again.summary["code_versions"]
 
 
+def test_agents_trained_under_different_configs_are_flagged(tmp_path):
+    """A setup whose agents' records hold different resolved configs (a preset changed between
+    their trainings) is named: ``mixed_configs`` and a ``missing`` entry; the seed itself, and a
+    record without a config, are not a difference."""
+    from samdp.deep.sweep.summary import config_differences
+
+    assert config_differences({0: {"seed": 0, "lr": 1}, 1: {"seed": 1, "lr": 1}, 2: None}) == {}
+    assert config_differences({0: {"lr": 1, "a": [1]}, 1: {"lr": 2, "a": [1]},
+                               2: {"lr": 2, "a": [1]}}) == {"lr": {"1": [0], "2": [1, 2]}}
+    spec = parse_spec(toy_spec(seeds=[0, 1, 2]))
+    res = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    assert all("mixed_configs" not in st for st in res.summary["setups"])
+    first = train_trials(spec)[0].params["setup"]
+    trains = [t for t in train_trials(spec) if t.params["setup"] == first]
+    for t, lr in zip(trains, (3e-4, 3e-4, 1e-2), strict=True):
+        done = tmp_path / "trials" / t.id / "done.json"
+        rec = json.loads(done.read_text())
+        rec["result"]["config"] = {"seed": t.params["seed"], "value_lr": lr}
+        done.write_text(json.dumps(rec))
+    with pytest.warns(UserWarning, match="trained under different configs"):
+        again = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    st = next(s for s in again.summary["setups"] if s["setup"] == first)
+    assert all("mixed_configs" not in s for s in again.summary["setups"] if s["setup"] != first)
+    assert again.executed == 0
+    assert st["mixed_configs"] == {"value_lr": {"0.0003": [trains[0].params["seed"],
+                                                          trains[1].params["seed"]],
+                                                "0.01": [trains[2].params["seed"]]}}
+    assert any(m.startswith("agents trained under different configs (value_lr: 0.0003 for "
+                            "seeds") for m in st["missing"])
+
+
 def test_trial_kinds_are_looked_up_by_name_or_file(tmp_path):
     from samdp.deep.sweep import deep_trials
     from samdp.deep.sweep.kinds import KIND_MODULES, load_kind
@@ -812,3 +843,19 @@ def test_learned_on_all_selects_the_median_by_the_full_suite(tmp_path):
     by_cheap = sorted(cheap, key=lambda a: (cheap[a], seeds[a], a))
     assert setup["selection"]["selected"]["id"] == by_cheap[2]  # the selection attacks' median
     assert setup["missing"] == []
+
+
+def test_a_deep_training_record_holds_its_resolved_config():
+    """The record of a training trial names the config it was trained with (the method's preset
+    and the trial's overrides): what ``mixed_configs`` compares."""
+    from samdp.deep.agents.agent import load_agent
+    from samdp.deep.sweep.deep_trials import train_result, trial_config
+
+    params = {"env": "Hopper-v5", "method": "ppo", "steps": 2048, "seed": 4,
+              "overrides": {"value_lr": 1e-3}, "eval_episodes": 1, "eval_seed": 0}
+    rec = train_result(load_agent("pretrained:hopper-ppo"), params)
+    assert rec["config"] == json.loads(json.dumps(trial_config(params).to_dict()))
+    assert (rec["config"]["value_lr"], rec["config"]["seed"], rec["config"]["method"]) == (
+        1e-3, 4, "ppo")
+    outside = train_result(load_agent("pretrained:hopper-ppo"), {**params, "outside": {}})
+    assert "config" not in outside  # an agent trained elsewhere: no config of ours

@@ -133,14 +133,20 @@ def redundant_attack(params: dict[str, Any], attack: str, attacks: tuple[str, ..
 
 
 def train_result(agent: Any, params: dict[str, Any]) -> dict[str, Any]:
-    """A training trial's result: the natural evaluation of ``agent`` and its identity."""
+    """A training trial's result: the natural evaluation of ``agent``, its identity and, for an
+    agent trained by the sweep, ``config``: the resolved training config (the method's preset
+    with the trial's overrides), so that agents of one setup trained under different presets
+    are told apart (:func:`samdp.deep.sweep.summary.summarize`, ``mixed_configs``)."""
     from samdp.deep.agents.agent import agent_digest
 
     natural = evaluate_natural(agent, params["env"], params["eval_episodes"],
                                params["eval_seed"])
-    return {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
-            "agent_digest": agent_digest(agent), "agent": "run/agent.pt",
-            "steps_trained": int(agent.meta.get("steps", 0)), "versions": versions()}
+    out = {"natural": natural, "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
+           "agent_digest": agent_digest(agent), "agent": "run/agent.pt",
+           "steps_trained": int(agent.meta.get("steps", 0)), "versions": versions()}
+    if "outside" not in params:  # the resolved config it was trained with (presets included)
+        out["config"] = json.loads(json.dumps(trial_config(params).to_dict()))
+    return out
 
 
 def keep_between_attempts(params: dict[str, Any]) -> tuple[str, ...]:

@@ -367,6 +367,12 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, backend: Backend,
                           f"different package versions ('mixed_versions' in summary.json): "
                           f"run python -m samdp.deep.sweep.remeasure {out}, then this sweep "
                           f"again", stacklevel=2)
+        retrain = [st["setup"] for st in summary["setups"] if st.get("mixed_configs")]
+        if retrain:
+            warnings.warn(f"{out}: the agents of {', '.join(retrain)} were trained under "
+                          f"different configs ('mixed_configs' in summary.json, e.g. a preset "
+                          f"changed between their trainings): their results do not measure one "
+                          f"method; train them again under one", stacklevel=2)
         write_json_atomic(out / "summary.json", summary)
         rewrite_results(out, all_trials, records)
     return SweepResult(out=out, total=total, done=done, executed=executed,

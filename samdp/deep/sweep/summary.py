@@ -4,6 +4,7 @@ its strongest attack; written from the finished trials (:func:`sweep_summary`) o
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from samdp.deep.sweep.setups import (
 from samdp.deep.sweep.spec import SpecError, SweepSpec
 
 __all__ = ["summary_from_results", "sweep_summary", "summarize", "full_suite_ranking",
-           "format_table"]
+           "config_differences", "format_table"]
 
 
 def summary_from_results(spec: SweepSpec, out_dir: str | Path) -> dict[str, Any]:
@@ -106,7 +107,10 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
     yet, in words; ``skipped`` the learned attacks not run on the setup's agents, and why
     (:func:`samdp.deep.sweep.plan.skipped_attacks`); ``mixed_versions`` the distinct versions
     of the kind's ``RESULT_PACKAGES`` that the setup's results were measured under, when there
-    are several (else empty; :mod:`samdp.deep.sweep.remeasure` puts them right).
+    are several (else empty; :mod:`samdp.deep.sweep.remeasure` puts them right);
+    ``mixed_configs``, present only where the setup's agents were trained under different
+    resolved configs (their records' ``config``: e.g. a preset changed between trainings),
+    :func:`config_differences`, also named in ``missing``.
     """
     from samdp.deep.sweep.kinds import load_kind
     from samdp.deep.sweep.trials import result_versions
@@ -157,6 +161,13 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
                          "train_elapsed_s": rec.get("elapsed_s"),
                          "obs_dim": rec["result"].get("obs_dim"),
                          "versions": rec["result"].get("versions")})
+        mixed_configs = config_differences(
+            {ag.params["seed"]: records[ag.id]["result"].get("config")
+             for ag in agents if ag.id in records})
+        if mixed_configs:
+            missing.append("agents trained under different configs (" + "; ".join(
+                f"{k}: " + ", ".join(f"{v} for seeds {seeds}" for v, seeds in vals.items())
+                for k, vals in mixed_configs.items()) + "): train them again under one")
         sel = selection.get(key, {}).get("selected")
         full = full_suite_ranking(rows, incomplete) if spec.learned_on == "all" else None
         if full is not None and full["median"] is not None:
@@ -188,10 +199,38 @@ def summarize(spec: SweepSpec, trains: list[Trial], attacks: list[Trial],
             "best_attack": best, "obs_dim": next((r["obs_dim"] for r in rows), None),
             "versions": next((r["versions"] for r in rows if r["versions"]), None),
             "mixed_versions": _distinct(v for v in measured if v is not None),
+            **({"mixed_configs": mixed_configs} if mixed_configs else {}),
             "skipped": skipped, "missing": missing})
     return {"format": SWEEP_FORMAT, "name": spec.name, "kind": spec.kind,
             "attack_order": list(dict.fromkeys(a.name for a in (*spec.suite, *spec.learned))),
             "setups": setups}
+
+
+def config_differences(configs: dict[int, dict[str, Any] | None]
+                       ) -> dict[str, dict[str, list[int]]]:
+    """The training-config keys on which a setup's agents differ, beside their seed.
+
+    Parameters
+    ----------
+    configs : dict of int -> dict or None
+        Each agent's resolved training config by training seed (a training record's
+        ``result["config"]``; None where the record has none: not compared).
+
+    Returns
+    -------
+    dict
+        ``{key: {value as JSON: [seeds]}}`` for every key other than ``seed`` whose value is not
+        the same for all the compared agents; {} when they agree (or fewer than two have one).
+    """
+    known = {s: c for s, c in configs.items() if isinstance(c, dict)}
+    out: dict[str, dict[str, list[int]]] = {}
+    for k in sorted({k for c in known.values() for k in c} - {"seed"}):
+        vals: dict[str, list[int]] = {}
+        for s in sorted(known):
+            vals.setdefault(json.dumps(known[s].get(k), sort_keys=True), []).append(s)
+        if len(vals) > 1:
+            out[k] = vals
+    return out
 
 
 def full_suite_ranking(rows: list[dict[str, Any]], incomplete: set[str]) -> dict[str, Any]:
