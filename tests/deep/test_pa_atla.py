@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from env_recording import record_env_obs
+from trainer_rounds import params, run_rounds
 
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks.optimal import AdversarySettings
@@ -29,10 +30,6 @@ def pa_config(**kw):
                 max_episode_steps=25, actor_steps=3)
     base.update(kw)
     return PAATLAConfig(**base)
-
-
-def params(net):
-    return torch.cat([p.detach().flatten().clone() for p in net.parameters()])
 
 
 @pytest.mark.parametrize("objective", ["projection", "cos+norm"])
@@ -119,26 +116,13 @@ def test_schedule_alternates_and_only_the_scheduled_learner_moves():
     tr.close()
 
 
-def _run(cfg, rounds, state=None):
-    tr = PAATLATrainer(cfg)
-    if state is not None:
-        tr.load_state_dict(state)
-    stats = [tr.iterate() for _ in range(rounds)]
-    out = [params(tr.policy_net), params(tr.value_net), params(tr.adv.policy_net),
-           params(tr.adv.value_net)]
-    ret = [(s["ep_return"], s["adv_ep_return"]) for s in stats]
-    saved = copy.deepcopy(tr.state_dict())
-    tr.close()
-    return out, ret, saved
-
-
 def test_seeded_determinism_of_a_two_round_run():
     cfg = pa_config(actor_objective="cos+norm")  # the actor's random start too
-    a, b = _run(cfg, 2), _run(cfg, 2)
+    a, b = run_rounds(cfg, 2), run_rounds(cfg, 2)
     for x, y in zip(a[0], b[0], strict=True):
         assert torch.equal(x, y)
     assert a[1] == b[1]
-    c = _run(pa_config(actor_objective="cos+norm", seed=1), 2)
+    c = run_rounds(pa_config(actor_objective="cos+norm", seed=1), 2)
     assert not torch.equal(a[0][0], c[0][0])
 
 
@@ -146,11 +130,11 @@ def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(tmp_path):
     """Two rounds, the training state through a checkpoint file, two more rounds in a new
     trainer: the same weights (agent and director) and statistics as four rounds in one go."""
     cfg = pa_config(total_steps=4 * 64, actor_objective="cos+norm")
-    whole, whole_ret, _ = _run(cfg, 4)
-    _, first_ret, state = _run(cfg, 2)
+    whole, whole_ret, _ = run_rounds(cfg, 4)
+    _, first_ret, state = run_rounds(cfg, 2)
     torch.save(state, tmp_path / "checkpoint.pt")
     state = torch.load(tmp_path / "checkpoint.pt", map_location="cpu", weights_only=False)
-    resumed, second_ret, _ = _run(cfg, 2, state)
+    resumed, second_ret, _ = run_rounds(cfg, 2, state)
     for x, y in zip(whole, resumed, strict=True):
         assert torch.equal(x, y)
     assert first_ret + second_ret == whole_ret

@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from trainer_rounds import run_rounds
 
 from samdp.deep.agents.agent import load_agent
 from samdp.deep.attacks.optimal import AdversarySettings
@@ -31,10 +32,6 @@ def lstm_config(**kw):
                 num_envs=2)
     base.update(kw)
     return PAATLAConfig(**base)
-
-
-def params(net):
-    return torch.cat([p.detach().flatten().clone() for p in net.parameters()])
 
 
 def _record_perturbations(tr, monkeypatch):
@@ -178,26 +175,13 @@ def test_director_is_an_lstm_on_the_direction_mdp_against_the_lstm_agent():
     tr.close()
 
 
-def _run(cfg, rounds, state=None, cls=PAATLATrainer):
-    tr = cls(cfg)
-    if state is not None:
-        tr.load_state_dict(state)
-    stats = [tr.iterate() for _ in range(rounds)]
-    out = [params(tr.policy_net), params(tr.value_net), params(tr.adv.policy_net),
-           params(tr.adv.value_net)]
-    ret = [(s["ep_return"], s["adv_ep_return"]) for s in stats]
-    saved = copy.deepcopy(tr.state_dict())
-    tr.close()
-    return out, ret, saved
-
-
 def test_seeded_determinism_of_a_two_round_run():
     cfg = lstm_config(total_steps=2 * 128)
-    a, b = _run(cfg, 2), _run(cfg, 2)
+    a, b = run_rounds(cfg, 2), run_rounds(cfg, 2)
     for x, y in zip(a[0], b[0], strict=True):
         assert torch.equal(x, y)
     assert a[1] == b[1]
-    c = _run(lstm_config(total_steps=2 * 128, seed=1), 2)
+    c = run_rounds(lstm_config(total_steps=2 * 128, seed=1), 2)
     assert not torch.equal(a[0][0], c[0][0]) and not torch.equal(a[0][2], c[0][2])
 
 
@@ -211,13 +195,13 @@ def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(cls, tmp_path):
     cfg = lstm_config(total_steps=4 * 128, max_episode_steps=40)
     if cls is ATLATrainer:
         cfg = ATLAConfig(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(ATLAConfig)})
-    whole, whole_ret, _ = _run(cfg, 4, cls=cls)
-    _, first_ret, state = _run(cfg, 2, cls=cls)
+    whole, whole_ret, _ = run_rounds(cfg, 4, cls=cls)
+    _, first_ret, state = run_rounds(cfg, 2, cls=cls)
     torch.save(state, tmp_path / "checkpoint.pt")
     state = torch.load(tmp_path / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert np.abs(state["atla"]["adv_h"][0]).max() > 0  # mid-episode in the agent phase
     assert np.abs(state["atla"]["adv_victim_memory"][0][0]).max() > 0  # and the adversary's
-    resumed, second_ret, _ = _run(cfg, 2, state, cls=cls)
+    resumed, second_ret, _ = run_rounds(cfg, 2, state, cls=cls)
     for x, y in zip(whole, resumed, strict=True):
         assert torch.equal(x, y)
     assert first_ret + second_ret == whole_ret
