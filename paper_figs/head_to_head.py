@@ -19,7 +19,8 @@ and writes into ``paper_figs/published_agents/``:
   ``published_agents_fair/`` and ``published_agents_more_fair/``) counts, per attack, the lower of
   the two results in ``attacks`` and so in ``worst``, and carries ``fair_chance``: ``attacks``
   (the wider grid's best point per attack), ``lowered`` (the attacks whose result comes from it)
-  and ``missing``.
+  and ``missing``. Each released entry names its ``network`` (``mlp``/``lstm``, from the sweep's
+  agent record); where it is not the one our method trains, the table's notes say so.
 - ``head_to_head.md``: one table per environment (a row per method: the released agent, then our
   median agent of the same method), and ``head_to_head.png``: per environment and method, the
   worst case of the released agent and of ours, the published worst case marked.
@@ -156,11 +157,24 @@ def released_entries(folder: str | Path = FOLDER) -> dict[str, dict[str, dict[st
     fair_dirs = [d for d in dirs if d.name.endswith(FAIR_CHANCE_SUFFIX)]
     setups, _ = tables.load_setups([d for d in dirs if d not in fair_dirs])
     fair, _ = tables.load_setups(fair_dirs)
-    return released_from_setups(setups, adversaries, fair)
+    return released_from_setups(setups, adversaries, fair, released_networks(dirs))
+
+
+def released_networks(dirs: Sequence[Path]) -> dict[str, str]:
+    """``{agent label: "mlp" or "lstm"}`` of the released agents the sweeps in ``dirs`` name
+    (their ``sweep.json``'s ``train.agents``)."""
+    out: dict[str, str] = {}
+    for d in dirs:
+        f = Path(d) / "sweep.json"
+        if f.exists():
+            for a in json.loads(f.read_text())["spec"]["train"].get("agents") or ():
+                out[a["label"]] = a["network"]
+    return out
 
 
 def released_from_setups(setups: list[dict[str, Any]], adversaries: dict[str, dict[str, Any]],
-                         fair: Sequence[dict[str, Any]] = ()
+                         fair: Sequence[dict[str, Any]] = (),
+                         networks: dict[str, str] | None = None
                          ) -> dict[str, dict[str, dict[str, Any]]]:
     """``{ENV_ID: {FILE_KEY: entry}}`` of the released files among sweep-summary ``setups``.
 
@@ -175,6 +189,9 @@ def released_from_setups(setups: list[dict[str, Any]], adversaries: dict[str, di
         Setups of the fair-chance sweeps: a file's setup with its agent measured there folds its
         attacks in (:func:`fold_fair_chance`) and gives the entry a ``fair_chance`` key; entries
         without one have none.
+    networks : dict, optional
+        ``{agent label: network}`` (:func:`released_networks`): each entry's ``network``
+        (``"mlp"``/``"lstm"``; None where unknown).
 
     ``v2model/`` measurements are under their -v5 entry's ``on_v2_model``.
     """
@@ -199,7 +216,8 @@ def released_from_setups(setups: list[dict[str, Any]], adversaries: dict[str, di
             v2[(env.removeprefix(V2_MODEL), key)] = e
             continue
         nat, worst, source = published_numbers(key, env)
-        out.setdefault(env, {})[key] = {"method": released_method(key), **e,
+        out.setdefault(env, {})[key] = {"method": released_method(key),
+                                        "network": (networks or {}).get(s["method"]), **e,
                                         "published_natural": nat, "published_worst": worst,
                                         "published_source": source}
     for (env, key), e in v2.items():
@@ -239,6 +257,24 @@ def _fair_chance_note(key: str, fair: dict[str, Any]) -> str:
             f"{lowered}{tail}")
 
 
+def _our_network(method: str) -> str | None:
+    """The network our method ``method`` trains (its registry defaults), None if unknown."""
+    from samdp.deep.methods import get_method
+
+    try:
+        return get_method(method).overrides.get("network")
+    except (KeyError, ValueError):
+        return None
+
+
+def _network_note(key: str, e: dict[str, Any]) -> str:
+    """The note under a table on a released agent whose network is not our method's."""
+    ours = _our_network(e["method"])
+    return (f"{key}: the released agent is an {e['network'].upper()} agent, where our "
+            f"{e['method']} trains an {(ours or '?').upper()} agent: its row compares the "
+            f"method's training, not one network")
+
+
 def env_table(env: str, data: dict[str, Any]) -> Table:
     """One environment's table: per method, the released agent's row, then ours."""
     rows = []
@@ -266,6 +302,8 @@ def env_table(env: str, data: dict[str, Any]) -> Table:
                   for key, e in data["released"].items() if e["missing"])
     notes += tuple(_fair_chance_note(key, e["fair_chance"])
                    for key, e in data["released"].items() if "fair_chance" in e)
+    notes += tuple(_network_note(key, e) for key, e in data["released"].items()
+                   if e.get("network") and e["method"] and e["network"] != _our_network(e["method"]))
     caption = (f"{env}: the authors' released agents and our median agents of the same method, "
                f"measured in one protocol (50 deterministic episodes per attack, the paper's "
                f"eps; full suite: random, critic, MAD, Snooping, Robust Sarsa's grid, the learned "

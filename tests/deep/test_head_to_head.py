@@ -73,6 +73,25 @@ def test_released_entries_hold_the_authors_adversary_and_the_v2_model(tmp_path):
     assert hh.plot(data, tmp_path / "h.png").stat().st_size > 1000
 
 
+def test_a_released_agent_of_another_network_than_our_method_is_noted(tmp_path):
+    """The released PA-ATLA-PPO HalfCheetah agent is an LSTM agent; our pa-atla-ppo trains an
+    MLP one: the entry names its network (the sweep's agent record) and the table says so."""
+    sweep = tmp_path / "published_agents"
+    sweep.mkdir()
+    keys = ("pa-atla/pa_atla_halfcheetah", "atla/PPO/model-ppo-halfcheetah")
+    setups = [setup("HalfCheetah-v5", f"published:{k}", 6000, {"rs": att(5000)}) for k in keys]
+    (sweep / "summary.json").write_text(json.dumps({"kind": "deep", "setups": setups}))
+    (sweep / "sweep.json").write_text(json.dumps({"spec": {"train": {"agents": [
+        {"label": f"published:{keys[0]}", "network": "lstm"},
+        {"label": f"published:{keys[1]}", "network": "mlp"}]}}}))
+    rel = hh.released_entries(tmp_path)["HalfCheetah-v5"]
+    assert (rel[keys[0]]["network"], rel[keys[1]]["network"]) == ("lstm", "mlp")
+    notes = hh.env_table("HalfCheetah-v5", {"released": rel, "ours": {}}).notes
+    assert [n for n in notes if "network" in n] == [
+        f"{keys[0]}: the released agent is an LSTM agent, where our pa-atla-ppo trains an MLP "
+        f"agent: its row compares the method's training, not one network"]
+
+
 def test_the_shipped_head_to_head_matches_its_sources():
     """The committed head_to_head.json is what the committed results give (re-derived)."""
     f = hh.FOLDER / "head_to_head.json"
