@@ -90,6 +90,8 @@ LANES: dict[str, list[Item]] = {
         # Hopper-v5's PPO and ATLA-PPO (LSTM) + SA Reg under the -v5 protocol's learned attacks
         # (their suites and agents adopted from hopper_ppo_vs_atla_2m: bench/sweeps/hopper_v5.yaml)
         Item("hopper_v5", ("ppo", "atla-ppo-lstm-sa"), "hopper_v5-ppo-atla", "hopper_v5"),
+        # PA-ATLA-PPO on Hopper-v5, 3 seeds at the -v5 protocol's 2M steps
+        Item("hopper_v5_pa_atla", ("pa-atla-ppo",), "hopper_v5_pa_atla"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
