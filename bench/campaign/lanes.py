@@ -92,6 +92,12 @@ LANES: dict[str, list[Item]] = {
         Item("hopper_v5", ("ppo", "atla-ppo-lstm-sa"), "hopper_v5-ppo-atla", "hopper_v5"),
         # PA-ATLA-PPO on Hopper-v5, 3 seeds at the -v5 protocol's 2M steps
         Item("hopper_v5_pa_atla", ("pa-atla-ppo",), "hopper_v5_pa_atla"),
+        # the training differences the released agents' files show, one at a time: ATLA-PPO
+        # (LSTM) + SA with the released value rate, PA-ATLA-PPO with the released rates, and
+        # ATLA-PPO (LSTM) + SA at the paper's 5M steps
+        Item("hopper_v5_atla_released_lrs", ("atla-ppo-lstm-sa",), "hopper_v5_atla_released_lrs"),
+        Item("hopper_v5_pa_atla_released_lrs", ("pa-atla-ppo",), "hopper_v5_pa_atla_released_lrs"),
+        Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -105,6 +111,10 @@ LANES: dict[str, list[Item]] = {
         Item("ant_v5", SINGLES, "ant_v5-singles"),
         Item("halfcheetah_v5", SINGLES, "halfcheetah_v5-singles"),
         *PPO_AGAIN[2:],
+        # ATLA-PPO (LSTM) + SA on HalfCheetah-v5 over 5 seeds, every agent under the full suite
+        # (its seeds 0-2 are halfcheetah_v5's), then the released PA-ATLA agent's setting
+        Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds"),
+        Item("halfcheetah_v5_pa_atla_lstm", ("pa-atla-ppo-lstm",), "halfcheetah_v5_pa_atla_lstm"),
     ],
 }
 
@@ -126,6 +136,15 @@ def check_lanes() -> None:
         select_setups(item_spec(it.spec), list(it.only))
 
 
+def is_published(item: Item, live: Path = LIVE, paper_figs: Path | None = None) -> bool:
+    """``item``'s results are in ``paper_figs/<item.published_as>/`` (default
+    :data:`PAPER_FIGS`) and its live folder is gone (it left the tree once published): nothing of
+    it is left to run. An item whose live folder is there again (more work on it) is not."""
+    figs = PAPER_FIGS if paper_figs is None else Path(paper_figs)
+    return (not (Path(live) / item.out).exists()
+            and (figs / item.published_as / "summary.json").is_file())
+
+
 def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
     """Run the items of ``lane`` in order, into folders of ``live``; returns the number of items
     left incomplete."""
@@ -134,6 +153,10 @@ def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:
     for item in LANES[lane]:
         spec, out = item_spec(item.spec), Path(live) / item.out
         what = f"{item.spec} --only {' --only '.join(item.only)} -> {out}"
+        if is_published(item, live):
+            print(f"{'' if dry_run else time.strftime('%H:%M:%S') + ' '}published in "
+                  f"paper_figs/{item.published_as}, nothing to run: {what}", flush=True)
+            continue
         if dry_run:
             print(what)
             continue
@@ -214,6 +237,9 @@ def print_status(live: Path = LIVE) -> None:
         total, unknown = 0.0, 0
         for item in items:
             out = Path(live) / item.out
+            if is_published(item, live):
+                print(f"{lane}  {item.out:<34} published in paper_figs/{item.published_as}")
+                continue
             prog = sweep_progress(item_spec(item.spec), out, list(item.only))
             cells = "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
             hours, n_unknown = hours_left(item, live, measured)

@@ -564,10 +564,18 @@ def test_a_spec_extends_a_list_of_bases_in_order(tmp_path):
         load_spec(tmp_path / "loop.yaml")
 
 
-def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(tmp_path, capsys):
+def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(tmp_path, capsys,
+                                                                              monkeypatch):
     lanes = load_script("bench/campaign/lanes.py", "campaign_lanes")
     lanes.check_lanes()  # raises on a missing spec, an unmatched setup, a folder used twice
+    # the shipped items are published: an empty live folder leaves them nothing to run
     assert lanes.main(["--status", "--live", str(tmp_path)]) == 0
+    shipped = capsys.readouterr().out
+    assert "published in paper_figs/hopper_v5_seeds" in shipped
+    figs = lanes.PAPER_FIGS
+    monkeypatch.setattr(lanes, "PAPER_FIGS", tmp_path / "no-figs")  # as if none were published
+    assert lanes.main(["--status", "--live", str(tmp_path)]) == 0
+    monkeypatch.setattr(lanes, "PAPER_FIGS", figs)
     out = capsys.readouterr().out.splitlines()
     items, totals = out[:-len(lanes.LANES)], out[-len(lanes.LANES):]
     assert len(items) == sum(len(v) for v in lanes.LANES.values())
@@ -642,7 +650,7 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
 
 
 def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tmp_path,
-                                                                            monkeypatch):
+                                                                            monkeypatch, capsys):
     from samdp.deep.sweep.backends import InlineBackend
 
     lanes = load_script("bench/campaign/lanes.py", "campaign_lanes_publish")
@@ -678,6 +686,18 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
     summary["trials"]["done"] -= 1
     (live / "done" / "summary.json").write_text(json.dumps(summary))
     assert "summary.json counts" in lanes.item_state(lanes.LANES["t"][0], live)
+    # once published and its live folder gone, an item is not run again (nor counted as work)
+    import shutil
+
+    monkeypatch.setattr(lanes, "PAPER_FIGS", figs)
+    item = lanes.LANES["t"][0]
+    assert not lanes.is_published(item, live)
+    shutil.rmtree(live / "done")
+    assert lanes.is_published(item, live) and not lanes.is_published(lanes.LANES["t"][1], live)
+    lanes.run_lane("t", live, dry_run=True)
+    out = capsys.readouterr().out
+    assert "published in paper_figs/done-ppo, nothing to run: toy --only Hopper-v5/ppo" in out
+    assert "toy --only Hopper-v5/sa-ppo" in out and not (live / "done").exists()
     lanes.LANES["t"].append(lanes.Item("toy", ("Walker2d-v5/ppo",), "other", "done-ppo"))
     with pytest.raises(ValueError, match="paper_figs folders in several items"):
         lanes.check_lanes()
