@@ -141,8 +141,9 @@ def is_published(item: Item, live: Path = LIVE, paper_figs: Path | None = None) 
     :data:`PAPER_FIGS`) and its live folder is gone (it left the tree once published): nothing of
     it is left to run. An item whose live folder is there again (more work on it) is not."""
     figs = PAPER_FIGS if paper_figs is None else Path(paper_figs)
-    return (not (Path(live) / item.out).exists()
-            and (figs / item.published_as / "summary.json").is_file())
+    out = Path(live) / item.out
+    left = out.is_dir() and any(f.is_file() for f in out.rglob("*"))  # (empty folders: gone)
+    return not left and (figs / item.published_as / "summary.json").is_file()
 
 
 def run_lane(lane: str, live: Path = LIVE, dry_run: bool = False) -> int:

@@ -693,11 +693,12 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
     item = lanes.LANES["t"][0]
     assert not lanes.is_published(item, live)
     shutil.rmtree(live / "done")
+    (live / "done" / "trials" / "x").mkdir(parents=True)  # what git leaves of a removed folder
     assert lanes.is_published(item, live) and not lanes.is_published(lanes.LANES["t"][1], live)
     lanes.run_lane("t", live, dry_run=True)
     out = capsys.readouterr().out
     assert "published in paper_figs/done-ppo, nothing to run: toy --only Hopper-v5/ppo" in out
-    assert "toy --only Hopper-v5/sa-ppo" in out and not (live / "done").exists()
+    assert "toy --only Hopper-v5/sa-ppo" in out
     lanes.LANES["t"].append(lanes.Item("toy", ("Walker2d-v5/ppo",), "other", "done-ppo"))
     with pytest.raises(ValueError, match="paper_figs folders in several items"):
         lanes.check_lanes()
