@@ -266,7 +266,8 @@ def _trial_key(params: dict) -> tuple[str, str, str, str]:
 def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
     """Minutes of every finished trial in every folder of ``live``, by (type, env, method,
     attack) and by its coarser keys (type, env, attack) and (type, attack): a training's from its
-    log (every part of a resumed run), an attack's from its record."""
+    log (every part of a resumed run), an attack's from its record; per million steps for a
+    trial with a step budget (trainings, learned attacks: :func:`_per_budget`)."""
     from samdp.deep.workflows.training import logged_training_time
 
     out: dict[tuple[str, ...], list[float]] = {}
@@ -281,18 +282,25 @@ def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
         if s is None:
             continue
         for key in ((kind, env, method, attack), (kind, env, attack), (kind, attack)):
-            out.setdefault(key, []).append(float(s) / 60)
+            out.setdefault(key, []).append(float(s) / 60 / _per_budget(rec["params"]))
     return out
+
+
+def _per_budget(params: dict) -> float:
+    """What a trial's minutes are counted per: its step budget in millions of steps (trainings
+    and learned attacks, so that a 5M-step training costs 2.5 of 2M-step ones), else 1."""
+    steps = params.get("steps")
+    return float(steps) / 1e6 if steps else 1.0
 
 
 def hours_left(item: Item, live: Path = LIVE,
                measured: dict[tuple[str, ...], list[float]] | None = None) -> tuple[float, int]:
-    """Estimated hours of work left in ``item`` and the number of its unfinished trials with
-    no finished trial to go by: each unfinished trial costs the median minutes of the finished
-    trials of its kind (same environment, method and attack; else same environment and attack;
-    else same attack), a training under way the time left at its own pace; a trial the item
-    adopts (:func:`_to_be_adopted`) nothing, and the extra adversary seeds its recorded trials
-    call for count before they are adopted."""
+    """Estimated hours of work left in ``item`` and the number of its unfinished trials with no finished
+    trial to go by: each unfinished trial costs the median minutes of the finished trials of its
+    kind (same environment, method and attack; else same environment and attack; else same attack;
+    per step of its budget where it has one), a training under way the time left at its own pace; a
+    trial the item adopts (:func:`_to_be_adopted`) nothing, and the extra adversary seeds its
+    recorded trials call for count before they are adopted."""
     from samdp.deep.workflows.training import last_logged_row
 
     measured = measured_minutes(live) if measured is None else measured
@@ -310,7 +318,7 @@ def hours_left(item: Item, live: Path = LIVE,
         if peers is None:
             unknown += 1
         else:
-            minutes += sorted(peers)[len(peers) // 2]
+            minutes += sorted(peers)[len(peers) // 2] * _per_budget(t.params)
     return minutes / 60, unknown
 
 

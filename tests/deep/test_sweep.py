@@ -631,12 +631,13 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     peer = tmp_path / "other" / "trials" / "p"
     (peer / "run").mkdir(parents=True)
     (peer / "done.json").write_text(json.dumps({"params": {
-        "type": "train", "env": "Walker2d-v5", "method": "wocar-ppo",
+        "type": "train", "env": "Walker2d-v5", "method": "wocar-ppo", "steps": 2_000_000,
         "setup": "Walker2d-v5/wocar-ppo"}, "elapsed_s": 60.0}))
     (peer / "run" / "log.csv").write_text("iteration,steps,time_s\n1,2048,3000.0\n")
-    assert lanes.measured_minutes(tmp_path)[("train", "Walker2d-v5", "wocar-ppo", "")] == [50.0]
+    # per million steps of its budget: 50 min for 2M steps
+    assert lanes.measured_minutes(tmp_path)[("train", "Walker2d-v5", "wocar-ppo", "")] == [25.0]
     hours, unknown = lanes.hours_left(item, tmp_path)
-    assert unknown == 15 + 4 and hours == pytest.approx(3 * 50 / 60)
+    assert unknown == 15 + 4 and hours == pytest.approx(3 * 50 / 60)  # the item's 2M-step agents
     first = next(t for t in lanes.remaining_trials(lanes.item_spec("walker2d_v5"),
                                                    tmp_path / "w", ["wocar-ppo"]))
     run_dir = tmp_path / "w" / "trials" / first.id / "run"
