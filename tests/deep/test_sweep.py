@@ -469,12 +469,21 @@ def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, caps
     assert "learned: 7 trials" in capsys.readouterr().out  # (2 + 1) on ppo, 4 on ppo-lstm
 
 
+def _spec_texts(p: Path) -> str:
+    """The text of spec ``p`` and of every base it extends, recursively."""
+    text = p.read_text()
+    bases = (yaml.safe_load(text) or {}).get("extends") or []
+    for b in [bases] if isinstance(bases, str) else bases:
+        text += _spec_texts(p.parent / b)
+    return text
+
+
 def test_example_specs_parse():
     files = sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")])
     released = REPO.parent / "shared" / "released-agents"
     for p in files:
-        if "released-agents" in p.read_text() and not released.is_dir():
+        if "released-agents" in _spec_texts(p) and not released.is_dir():
             continue  # lists the authors' released files, which are not beside this checkout
         assert train_trials(load_spec(p)), p
     assert len(files) >= 3  # tiny, toy, toy_kappa at least
