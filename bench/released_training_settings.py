@@ -56,10 +56,6 @@ def released_files(root: Path = RELEASED) -> list[Path]:
     return out
 
 
-def _layout(state: dict[str, torch.Tensor]) -> str:
-    return "lstm" if "lstm.weight_ih_l0" in state else "mlp"
-
-
 def _std(state: dict[str, torch.Tensor] | None) -> float | None:
     if not state or "log_stdev" not in state:
         return None
@@ -89,7 +85,7 @@ def training_facts(path: Path) -> dict[str, Any]:
     key = published_key(path)
     method = released_method(key) or ""
     preset = our_preset(pf.family or "", method) if pf.family else {}
-    layout = _layout(pf.policy)
+    layout = pf.layout
     lrs = {col: {"released": getattr(pf.optimizers.get(opt), "initial_lr", None),
                  "ours": preset.get(ours)} for col, opt, ours in LEARNING_RATES}
     pol = pf.optimizers.get("policy_opt")

@@ -133,7 +133,8 @@ def ship(name: str, retrained: Path | None = None) -> dict[str, Any]:
     rec = trial(sweep, tid)
     p, res = rec["params"], rec["result"]
     dest = PRETRAINED_DIR / name / "worst_adversary.pt"
-    if where.partition("@")[0] == "live":
+    kept = where.partition("@")[0] == "live"  # the sweep trial's own file
+    if kept:
         commit = live_commit(where)
         src = live_path(tid, p["attack"], commit)
         dest.write_bytes(subprocess.run(["git", "show", f"{commit}:{src}"], cwd=ROOT,
@@ -167,7 +168,7 @@ def ship(name: str, retrained: Path | None = None) -> dict[str, Any]:
         "training_steps": p.get("steps"),
         "selected_at_steps": adv.meta.get("selected_at_steps"),
         "trial": tid, "sweep": f"paper_figs/{sweep}", "origin": origin,
-        "kept": where.partition("@")[0] == "live",
+        "kept": kept,
         "recorded": {"mean": res["attack"]["mean"], "std": res["attack"]["std"],
                      "episodes": p["episodes"], "seed": p["seed"],
                      "versions": res.get("versions")},

@@ -154,6 +154,11 @@ class PublishedFile:
     keys: list[str] = field(default_factory=list)
     optimizers: dict[str, OptimizerRecord] = field(default_factory=dict)
 
+    @property
+    def layout(self) -> str:
+        """``"mlp"`` or ``"lstm"``: the policy's layout; PublishedFormatError if neither."""
+        return _layout(self.path, self.policy, "policy_model")
+
 
 def published_key(path: str | Path) -> str:
     """The file's path below a ``released-agents`` folder without ``.model``
@@ -407,7 +412,7 @@ def load_published(path: str | Path, env_id: str | None = None, *, seed: int = 0
     s = str(path)
     p = Path(s[len(PUBLISHED_PREFIX):] if s.startswith(PUBLISHED_PREFIX) else s)
     pf = read_published(p)
-    kind = _layout(p, pf.policy, "policy_model")
+    kind = pf.layout
     if pf.value is None:
         raise PublishedFormatError(p, "no value net (val_model) in the file")
     pol_sd, val_sd = _policy_state(pf.policy, kind), _value_state(pf.value, kind)
