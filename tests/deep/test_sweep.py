@@ -24,7 +24,7 @@ from samdp.deep.sweep.records import read_results
 from samdp.deep.sweep.runner import run_sweep
 from samdp.deep.sweep.selection import AgentScore, score_agents, select_median
 from samdp.deep.sweep.spec import SpecError
-from samdp.deep.sweep.spec_parse import load_spec, parse_spec
+from samdp.deep.sweep.spec_parse import _load_mapping, load_spec, parse_spec
 from samdp.deep.sweep.summary import summary_from_results
 from samdp.deep.sweep.trials import attempts, cpu_description
 
@@ -469,21 +469,13 @@ def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, caps
     assert "learned: 7 trials" in capsys.readouterr().out  # (2 + 1) on ppo, 4 on ppo-lstm
 
 
-def _spec_texts(p: Path) -> str:
-    """The text of spec ``p`` and of every base it extends, recursively."""
-    text = p.read_text()
-    bases = (yaml.safe_load(text) or {}).get("extends") or []
-    for b in [bases] if isinstance(bases, str) else bases:
-        text += _spec_texts(p.parent / b)
-    return text
-
-
 def test_example_specs_parse():
     files = sorted([*(REPO / "bench" / "sweeps").glob("*.yaml"),
                     *(REPO / "tests" / "deep" / "specs").glob("*.yaml")])
     released = REPO.parent / "shared" / "released-agents"
     for p in files:
-        if "released-agents" in _spec_texts(p) and not released.is_dir():
+        # the spec with every base it extends merged in (as load_spec reads it)
+        if "released-agents" in json.dumps(_load_mapping(p, ())) and not released.is_dir():
             continue  # lists the authors' released files, which are not beside this checkout
         assert train_trials(load_spec(p)), p
     assert len(files) >= 3  # tiny, toy, toy_kappa at least
