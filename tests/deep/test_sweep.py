@@ -437,6 +437,27 @@ def test_remaining_trials_are_the_unfinished_ones_of_each_stage(tmp_path):
         "attack"]
 
 
+def test_remaining_learned_trials_with_learned_on_all_are_each_agents_own(tmp_path):
+    """learned_on: all attacks every agent, so what is left are the learned trials of each
+    agent that has not finished them: those finished on one seed do not count for another."""
+    from samdp.deep.sweep.plan import attack_trials
+    from samdp.deep.sweep.progress import remaining_trials
+
+    raw = toy_spec(seeds={"count": 3}, methods=["ppo"])
+    raw["selection"] = {"learned_on": "all"}
+    spec = parse_spec(raw)
+    run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    agents = train_trials(spec)
+    planned = {a.id: agent.id for agent in agents
+               for a in attack_trials(spec, agent, spec.learned, "learned")}
+    assert len(planned) == 3 * 2 and remaining_trials(spec, tmp_path) == []
+    undone = sorted(planned)[:3]
+    for tid in undone:
+        (tmp_path / "trials" / tid / "done.json").unlink()
+    assert sorted(t.id for t in remaining_trials(spec, tmp_path)) == undone
+    assert sweep_progress(spec, tmp_path)["learned"] == (6, 3)
+
+
 def test_memory_attacks_are_not_repeated_on_agents_without_memory(tmp_path, capsys):
     """optimal-memory / paad-memory beside optimal / paad: planned on an LSTM agent only (on an
     MLP agent they equal the memoryless attacks), and counted and reported as such."""

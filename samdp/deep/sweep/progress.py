@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +76,7 @@ def remaining_trials(spec: SweepSpec, out_dir: str | Path, only: Sequence[str] |
     is done: they are returned as stand-ins planned on the setup's first agent (same
     environment, method, attacks and parameters; another trial id where another agent is
     picked), less as many of each attack and parameters as are finished on any of its agents;
+    with ``learned_on: all`` they run on every agent and are each agent's own unfinished ones;
     the values of a ``more_seeds`` rule once the finished trials call for them.
     """
     out = Path(out_dir)
@@ -86,12 +87,26 @@ def remaining_trials(spec: SweepSpec, out_dir: str | Path, only: Sequence[str] |
     def done(t: Trial) -> bool:
         return t.id in recorded or has_done(out, t)
 
+    left = [t for t in (*trains, *attacks) if not done(t)]
+    if spec.learned_on == "all":
+        left += [a for t in trains for a in attack_trials(spec, t, spec.learned, "learned")
+                 if not done(a)]
+    else:
+        left += _learned_stand_ins(spec, trains, done)
+    left += [a for a in called_extras(spec, out, trains, recorded) if not done(a)]
+    return left
+
+
+def _learned_stand_ins(spec: SweepSpec, trains: list[Trial],
+                       done: Callable[[Trial], bool]) -> list[Trial]:
+    """The unfinished learned trials of each setup, planned on its first agent (the selected
+    one is not known yet), less as many of each attack and parameters as ``done`` finds
+    finished on any of the setup's agents."""
     def what(a: Trial) -> str:  # a learned trial less its agent
         return json.dumps([a.params["attack"], a.params.get("params")], sort_keys=True)
 
-    left = [t for t in (*trains, *attacks) if not done(t)]
-    on = trains if spec.learned_on == "all" else [g[0] for g in group_by_setup(trains).values()]
-    for agent in on:
+    left = []
+    for agent in (g[0] for g in group_by_setup(trains).values()):
         finished = [what(a) for t in trains if t.params["setup"] == agent.params["setup"]
                     for a in attack_trials(spec, t, spec.learned, "learned") if done(a)]
         for a in attack_trials(spec, agent, spec.learned, "learned"):
@@ -100,5 +115,4 @@ def remaining_trials(spec: SweepSpec, out_dir: str | Path, only: Sequence[str] |
                 finished.remove(key)
             else:
                 left.append(a)
-    left += [a for a in called_extras(spec, out, trains, recorded) if not done(a)]
     return left
