@@ -98,6 +98,9 @@ LANES: dict[str, list[Item]] = {
         Item("hopper_v5_atla_released_lrs", ("atla-ppo-lstm-sa",), "hopper_v5_atla_released_lrs"),
         Item("hopper_v5_pa_atla_released_lrs", ("pa-atla-ppo",), "hopper_v5_pa_atla_released_lrs"),
         Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m"),
+        # PA-ATLA-PPO on Ant-v5, 3 seeds at the Ant protocol's 3M steps (the released agent's
+        # method, for its row of the head-to-head tables)
+        Item("ant_v5_pa_atla", ("pa-atla-ppo",), "ant_v5_pa_atla"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -115,6 +118,8 @@ LANES: dict[str, list[Item]] = {
         # (its seeds 0-2 are halfcheetah_v5's), then the released PA-ATLA agent's setting
         Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds"),
         Item("halfcheetah_v5_pa_atla_lstm", ("pa-atla-ppo-lstm",), "halfcheetah_v5_pa_atla_lstm"),
+        # PA-ATLA-PPO on Walker2d-v5, 3 seeds at 2M steps (as Hopper-v5's)
+        Item("walker2d_v5_pa_atla", ("pa-atla-ppo",), "walker2d_v5_pa_atla"),
     ],
 }
 
@@ -265,7 +270,7 @@ def _trial_key(params: dict) -> tuple[str, str, str, str]:
 
 def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
     """Minutes of every finished trial in every folder of ``live``, by (type, env, method,
-    attack) and by its coarser keys (type, env, attack) and (type, attack): a training's from its
+    attack) and by its coarser keys (:func:`_peer_keys`): a training's from its
     log (every part of a resumed run), an attack's from its record; per million steps for a
     trial with a step budget (trainings, learned attacks: :func:`_per_budget`)."""
     from samdp.deep.workflows.training import logged_training_time
@@ -281,9 +286,18 @@ def measured_minutes(live: Path = LIVE) -> dict[tuple[str, ...], list[float]]:
         s = s if s is not None else rec.get("elapsed_s")
         if s is None:
             continue
-        for key in ((kind, env, method, attack), (kind, env, attack), (kind, attack)):
+        for key in _peer_keys(kind, env, method, attack):
             out.setdefault(key, []).append(float(s) / 60 / _per_budget(rec["params"]))
     return out
+
+
+def _peer_keys(kind: str, env: str, method: str, attack: str) -> tuple[tuple[str, ...], ...]:
+    """The keys a trial's minutes are filed under and looked up by, most alike first: same
+    environment, method and attack; same method and attack on another environment (what a
+    method costs per step differs more between methods than between environments); same
+    environment and attack; same attack."""
+    return ((kind, env, method, attack), (kind, method, attack), (kind, env, attack),
+            (kind, attack))
 
 
 def _per_budget(params: dict) -> float:
@@ -297,8 +311,8 @@ def hours_left(item: Item, live: Path = LIVE,
                measured: dict[tuple[str, ...], list[float]] | None = None) -> tuple[float, int]:
     """Estimated hours of work left in ``item`` and the number of its unfinished trials with no finished
     trial to go by: each unfinished trial costs the median minutes of the finished trials of its
-    kind (same environment, method and attack; else same environment and attack; else same attack;
-    per step of its budget where it has one), a training under way the time left at its own pace; a
+    kind (same environment, method and attack; else the nearest kind, :func:`_peer_keys`; per
+    step of its budget where it has one), a training under way the time left at its own pace; a
     trial the item adopts (:func:`_to_be_adopted`) nothing, and the extra adversary seeds its
     recorded trials call for count before they are adopted."""
     from samdp.deep.workflows.training import last_logged_row
@@ -313,8 +327,8 @@ def hours_left(item: Item, live: Path = LIVE,
         if at_pace is not None:
             minutes += at_pace
             continue
-        keys = ((kind, env, method, attack), (kind, env, attack), (kind, attack))
-        peers = next((measured[k] for k in keys if measured.get(k)), None)
+        peers = next((measured[k] for k in _peer_keys(kind, env, method, attack)
+                      if measured.get(k)), None)
         if peers is None:
             unknown += 1
         else:

@@ -667,6 +667,10 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
     (run_dir / "log.csv").write_text("iteration,steps,time_s\n1,500000,600.0\n")  # 1/4 in 10 min
     hours, _ = lanes.hours_left(item, tmp_path)
     assert hours == pytest.approx((2 * 50 + 30) / 60)
+    # no peer on the item's environment: the same method on another one before other methods
+    assert lanes.measured_minutes(tmp_path)[("train", "wocar-ppo", "")] == [25.0]
+    ant = lanes.Item("ant_v5", ("wocar-ppo",), "a")  # 3M-step trainings
+    assert lanes.hours_left(ant, tmp_path) == (pytest.approx(3 * 75 / 60), 15 + 4)
     lanes.LANES["c"] = [lanes.LANES["a"][0]]  # this module copy only
     with pytest.raises(ValueError, match="several items"):
         lanes.check_lanes()
