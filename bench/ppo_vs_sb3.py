@@ -69,7 +69,8 @@ METHOD_LINES: dict[str, tuple[str, dict[str, object]]] = {
     "atla-ppo-lstm-sa": ("atla-ppo-lstm-sa", {}),
     "atla-ppo-lstm-sa-own-forward": ("atla-ppo-lstm-sa", {"sgld_reuse_forward": False}),
     "atla-ppo": ("atla-ppo", {}), "pa-atla-ppo": ("pa-atla-ppo", {}),
-    "atla-ppo-lstm": ("atla-ppo-lstm", {}), "pa-atla-ppo-lstm": ("pa-atla-ppo-lstm", {})}
+    "atla-ppo-lstm": ("atla-ppo-lstm", {}), "pa-atla-ppo-lstm": ("pa-atla-ppo-lstm", {}),
+    "pa-atla-ppo-sa": ("pa-atla-ppo-sa", {}), "pa-atla-ppo-lstm-sa": ("pa-atla-ppo-lstm-sa", {})}
 #: every line: the samdp methods, then Stable-Baselines3's PPO
 LINES = (*METHOD_LINES, "sb3")
 

@@ -33,6 +33,7 @@ from samdp.deep.agents.published import (
     released_method,
 )
 from samdp.deep.engine.config import preset_path
+from samdp.deep.methods import with_network
 
 ROOT = Path(__file__).resolve().parents[1]
 RELEASED = ROOT.parent / "shared" / "released-agents"
@@ -74,7 +75,8 @@ def training_facts(path: Path) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``key``, ``env`` (family), ``method``, ``layout`` (``mlp``/``lstm``), per learning rate
+        ``key``, ``env`` (family), ``method`` (the released folder's method, its variant for the
+        file's network where one is registered), ``layout`` (``mlp``/``lstm``), per learning rate
         of :data:`LEARNING_RATES` ``{"released": initial lr or None, "ours": preset or None}``
         under ``lrs``, ``updates`` (the policy optimizer's), ``iterations`` and ``agent_steps``
         (from the updates, the authors' minibatching), ``ours_steps`` (the preset's
@@ -83,9 +85,10 @@ def training_facts(path: Path) -> dict[str, Any]:
     """
     pf = read_published(path)
     key = published_key(path)
-    method = released_method(key) or ""
-    preset = our_preset(pf.family or "", method) if pf.family else {}
     layout = pf.layout
+    method = released_method(key) or ""
+    method = with_network(method, layout) if method else ""
+    preset = our_preset(pf.family or "", method) if pf.family else {}
     lrs = {col: {"released": getattr(pf.optimizers.get(opt), "initial_lr", None),
                  "ours": preset.get(ours)} for col, opt, ours in LEARNING_RATES}
     pol = pf.optimizers.get("policy_opt")

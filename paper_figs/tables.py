@@ -78,7 +78,8 @@ PAPER_TABLE2 = "ATLA Tab. 2"
 
 #: Row order of the methods: the paper's Table 2, then the later baselines.
 METHOD_ORDER = ("ppo", "sa-ppo", "pattanaik", "atla-ppo", "ppo-lstm", "atla-ppo-lstm",
-                "atla-ppo-lstm-sa", "wocar-ppo", "pa-atla-ppo", "pa-atla-ppo-lstm")
+                "atla-ppo-lstm-sa", "wocar-ppo", "pa-atla-ppo", "pa-atla-ppo-lstm", "pa-atla-ppo-sa",
+                "pa-atla-ppo-lstm-sa")
 #: Row labels: each registered method's ``label`` (:mod:`samdp.deep.methods`; unknown methods
 #: are shown by their name).
 METHOD_NAMES = {m: get_method(m).label for m in method_names()}

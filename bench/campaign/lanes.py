@@ -92,15 +92,14 @@ LANES: dict[str, list[Item]] = {
         Item("hopper_v5", ("ppo", "atla-ppo-lstm-sa"), "hopper_v5-ppo-atla", "hopper_v5"),
         # PA-ATLA-PPO on Hopper-v5, 3 seeds at the -v5 protocol's 2M steps
         Item("hopper_v5_pa_atla", ("pa-atla-ppo",), "hopper_v5_pa_atla"),
-        # the training differences the released agents' files show, one at a time: ATLA-PPO
-        # (LSTM) + SA with the released value rate, PA-ATLA-PPO with the released rates, and
-        # ATLA-PPO (LSTM) + SA at the paper's 5M steps
+        # the training differences the released agents show: ATLA-PPO (LSTM) + SA with the
+        # released value rate, PA-ATLA-PPO as the authors configured it (SA regulariser, their
+        # rates), and ATLA-PPO (LSTM) + SA at the paper's 5M steps
         Item("hopper_v5_atla_released_lrs", ("atla-ppo-lstm-sa",), "hopper_v5_atla_released_lrs"),
-        Item("hopper_v5_pa_atla_released_lrs", ("pa-atla-ppo",), "hopper_v5_pa_atla_released_lrs"),
+        Item("hopper_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "hopper_v5_pa_atla_sa"),
         Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m"),
-        # PA-ATLA-PPO on Ant-v5, 3 seeds at the Ant protocol's 3M steps (the released agent's
-        # method, for its row of the head-to-head tables)
-        Item("ant_v5_pa_atla", ("pa-atla-ppo",), "ant_v5_pa_atla"),
+        # the released PA-ATLA-PPO agents' method on Ant-v5, 3 seeds at its protocol's 3M steps
+        Item("ant_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "ant_v5_pa_atla_sa"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -117,9 +116,12 @@ LANES: dict[str, list[Item]] = {
         # ATLA-PPO (LSTM) + SA on HalfCheetah-v5 over 5 seeds, every agent under the full suite
         # (its seeds 0-2 are halfcheetah_v5's), then the released PA-ATLA agent's setting
         Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds"),
-        Item("halfcheetah_v5_pa_atla_lstm", ("pa-atla-ppo-lstm",), "halfcheetah_v5_pa_atla_lstm"),
-        # PA-ATLA-PPO on Walker2d-v5, 3 seeds at 2M steps (as Hopper-v5's)
-        Item("walker2d_v5_pa_atla", ("pa-atla-ppo",), "walker2d_v5_pa_atla"),
+        Item("halfcheetah_v5_pa_atla_lstm_sa", ("pa-atla-ppo-lstm-sa",),
+             "halfcheetah_v5_pa_atla_lstm_sa"),
+        # the released PA-ATLA-PPO agents' method on Walker2d-v5, 3 seeds at 2M steps
+        Item("walker2d_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "walker2d_v5_pa_atla_sa"),
+        # SA-PPO on Ant-v5 at the paper's 10M steps, 3 seeds: what the budget alone gives on Ant
+        Item("ant_v5_sa_ppo_10m", ("sa-ppo",), "ant_v5_sa_ppo_10m"),
     ],
 }
 

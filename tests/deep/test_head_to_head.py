@@ -74,21 +74,25 @@ def test_released_entries_hold_the_authors_adversary_and_the_v2_model(tmp_path):
 
 
 def test_a_released_agent_of_another_network_than_our_method_is_noted(tmp_path):
-    """The released PA-ATLA-PPO HalfCheetah agent is an LSTM agent; our pa-atla-ppo trains an
-    MLP one: the entry names its network (the sweep's agent record) and the table says so."""
+    """A released file's method is its folder's, in the variant of the file's network where one
+    is registered: the released PA-ATLA-PPO HalfCheetah agent is an LSTM agent, so its row is
+    pa-atla-ppo-lstm-sa's. The WocaR-PPO HalfCheetah agent is an LSTM agent too, where our
+    wocar-ppo trains an MLP one: the entry names its network (the sweep's agent record) and the
+    table says so."""
     sweep = tmp_path / "published_agents"
     sweep.mkdir()
-    keys = ("pa-atla/pa_atla_halfcheetah", "atla/PPO/model-ppo-halfcheetah")
+    keys = ("pa-atla/pa_atla_halfcheetah", "atla/PPO/model-ppo-halfcheetah", "wocar/wocar_halfcheetah")
     setups = [setup("HalfCheetah-v5", f"published:{k}", 6000, {"rs": att(5000)}) for k in keys]
     (sweep / "summary.json").write_text(json.dumps({"kind": "deep", "setups": setups}))
     (sweep / "sweep.json").write_text(json.dumps({"spec": {"train": {"agents": [
-        {"label": f"published:{keys[0]}", "network": "lstm"},
-        {"label": f"published:{keys[1]}", "network": "mlp"}]}}}))
+        {"label": f"published:{k}", "network": n} for k, n in zip(keys, ("lstm", "mlp", "lstm"),
+                                                                   strict=True)]}}}))
     rel = hh.released_entries(tmp_path)["HalfCheetah-v5"]
-    assert (rel[keys[0]]["network"], rel[keys[1]]["network"]) == ("lstm", "mlp")
+    assert [rel[k]["network"] for k in keys] == ["lstm", "mlp", "lstm"]
+    assert [rel[k]["method"] for k in keys] == ["pa-atla-ppo-lstm-sa", "ppo", "wocar-ppo"]
     notes = hh.env_table("HalfCheetah-v5", {"released": rel, "ours": {}}).notes
     assert [n for n in notes if "network" in n] == [
-        f"{keys[0]}: the released agent is an LSTM agent, where our pa-atla-ppo trains an MLP "
+        f"{keys[2]}: the released agent is an LSTM agent, where our wocar-ppo trains an MLP "
         f"agent: its row compares the method's training, not one network"]
 
 

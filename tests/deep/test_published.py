@@ -220,7 +220,8 @@ def test_release_layout_names_method_and_adversary(tmp_path):
     assert released_method("atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-ant") == "atla-ppo-lstm-sa"
     assert released_method("wocar/wocar_ant") == "wocar-ppo" and released_method("x/y") is None
     known = set(method_names())
-    assert {m for m in RELEASED_METHODS.values() if m not in known} <= {"pa-atla-ppo"}
+    assert set(RELEASED_METHODS.values()) <= known
+    assert released_method("pa-atla/pa_atla_hopper") == "pa-atla-ppo-sa"
     d = tmp_path / "atla" / "PPO"
     d.mkdir(parents=True)
     (d / "model-ppo-hopper.model").write_bytes(b"")

@@ -21,7 +21,7 @@ def run_rounds(cfg, rounds: int, state: dict | None = None, cls=PAATLATrainer):
     stats = [tr.iterate() for _ in range(rounds)]
     out = [params(tr.policy_net), params(tr.value_net), params(tr.adv.policy_net),
            params(tr.adv.value_net)]
-    ret = [(s["ep_return"], s["adv_ep_return"]) for s in stats]
+    ret = [(s.get("ep_return"), s.get("adv_ep_return")) for s in stats]
     saved = copy.deepcopy(tr.state_dict())
     tr.close()
     return out, ret, saved

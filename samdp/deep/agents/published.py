@@ -71,11 +71,12 @@ ENV_FAMILIES: dict[str, str] = {"hopper": "Hopper", "walker": "Walker2d", "walke
                                 "halfcheetah": "HalfCheetah", "half_cheetah": "HalfCheetah",
                                 "ant": "Ant"}
 #: folder of a released file (``atla/<SETTING>/``, ``pa-atla/``, ``wocar/``, as the authors'
-#: repositories name them) -> the method of :mod:`samdp.deep.methods` it was trained with
+#: repositories name them) -> the method of :mod:`samdp.deep.methods` it was trained with (the
+#: authors' PA-ATLA-PPO configurations train the agent with the SA-PPO step: ``pa-atla-ppo-sa``)
 RELEASED_METHODS: dict[str, str] = {
     "atla/PPO": "ppo", "atla/SAPPO": "sa-ppo", "atla/ATLA-PPO": "atla-ppo",
     "atla/LSTM-PPO": "ppo-lstm", "atla/ATLA-LSTM-PPO": "atla-ppo-lstm",
-    "atla/ATLA-LSTM-SAPPO": "atla-ppo-lstm-sa", "pa-atla": "pa-atla-ppo", "wocar": "wocar-ppo"}
+    "atla/ATLA-LSTM-SAPPO": "atla-ppo-lstm-sa", "pa-atla": "pa-atla-ppo-sa", "wocar": "wocar-ppo"}
 _V2_OBS = {"Hopper": 11, "Walker2d": 17, "HalfCheetah": 17, "Ant": 111}
 #: Ant-v2's world-body contact-force entries, absent from Ant-v5
 _ANT_WORLD = slice(27, 33)

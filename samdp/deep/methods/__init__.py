@@ -20,7 +20,8 @@ from typing import Any
 
 from samdp.registry import Registry
 
-__all__ = ["MethodSpec", "BUILTIN", "METHODS", "register_method", "get_method", "method_names"]
+__all__ = ["MethodSpec", "BUILTIN", "METHODS", "register_method", "get_method", "method_names",
+           "with_network"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,18 @@ BUILTIN: dict[str, MethodSpec] = {
                                    {"network": "lstm", "kappa": 0.0},
                                    "PA-ATLA with LSTM agent and LSTM PA-AD director",
                                    label="PA-ATLA-PPO (LSTM)"),
+    "pa-atla-ppo-sa": MethodSpec("pa-atla-ppo-sa", "samdp.deep.methods.pa_atla_ppo:PAATLATrainer",
+                                 {"network": "mlp", "kappa": 0.3, "sa_method": "sgld",
+                                  "sa_sgld_steps": 2},
+                                 "PA-ATLA + SA regulariser: the released PA-ATLA-PPO's training "
+                                 "(MLP)", label="PA-ATLA-PPO +SA Reg"),
+    "pa-atla-ppo-lstm-sa": MethodSpec("pa-atla-ppo-lstm-sa",
+                                      "samdp.deep.methods.pa_atla_ppo:PAATLATrainer",
+                                      {"network": "lstm", "kappa": 0.3, "sa_method": "sgld",
+                                       "sa_sgld_steps": 2},
+                                      "PA-ATLA (LSTM) + SA regulariser by SGLD: the released "
+                                      "PA-ATLA-PPO HalfCheetah agent's training",
+                                      label="PA-ATLA-PPO (LSTM) +SA Reg"),
     "sa-ppo": MethodSpec("sa-ppo", "samdp.deep.methods.sa_ppo:SAPPOTrainer",
                          {"network": "mlp", "sa_method": "convex"},
                          "SA-PPO: PPO + SA regulariser by convex (CROWN-IBP) bounds (MLP)",
@@ -114,3 +127,20 @@ def method_names() -> list[str]:
 def get_method(name: str) -> MethodSpec:
     """The registered method ``name``; ``ValueError`` with the closest and the known ones."""
     return METHODS.get(name)
+
+
+def with_network(name: str, network: str) -> str:
+    """The variant of method ``name`` that trains ``network`` ("mlp" or "lstm"): the registered
+    method with the same trainer and the same defaults but the network (``pa-atla-ppo-sa`` ->
+    ``pa-atla-ppo-lstm-sa``); ``name`` itself where it trains that network or has no such
+    variant. ``ValueError`` for an unknown method."""
+    spec = get_method(name)
+    if spec.overrides.get("network") == network:
+        return name
+    rest = {k: v for k, v in spec.overrides.items() if k != "network"}
+    for other in method_names():
+        o = get_method(other)
+        if (o.trainer == spec.trainer and o.overrides.get("network") == network
+                and {k: v for k, v in o.overrides.items() if k != "network"} == rest):
+            return other
+    return name

@@ -43,8 +43,10 @@ in the same way).
 Outputs: those of ATLA; ``adversary.pt`` is a PA-AD director (``attack_mode="direction"``, its
 settings record ``actor_objective``, ``actor_steps`` and ``memory_horizon``) that the ``paad``
 attack applies as a fixed adversary (``--set adversary_file=RUN/adversary.pt``, or the run's
-folder), an LSTM director for an LSTM agent. The SA regulariser (``kappa``) is off by default,
-as in ``atla-ppo``.
+folder), an LSTM director for an LSTM agent. The SA regulariser (``kappa``) is off in
+``pa-atla-ppo`` and ``pa-atla-ppo-lstm``, as in ``atla-ppo``; ``pa-atla-ppo-sa`` and
+``pa-atla-ppo-lstm-sa`` turn it on, as the authors' PA-ATLA-PPO configurations do (their agent
+step is the SA-PPO step; presets ``configs/<env>_pa-atla-ppo-sa.json``).
 
 Usage::
 
