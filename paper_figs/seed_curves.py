@@ -11,8 +11,8 @@ agent drawn bold; the released agent of the same method (``paper_figs/published_
 head_to_head.json``: its natural return and worst case on -v5, measured in the same protocol) as
 grey lines. A sweep is read from its published folder (``paper_figs/<name>/summary.json``) or,
 while it runs, from its live folder (``bench/campaign/live/<name>/``); each seed's run from the
-live trial or the run kept in ``bench/campaign/`` (``<runs>-s<seed>``). A panel whose sweep or
-runs are absent is left out with a note.
+live trial or the run kept in ``bench/campaign/`` (the ``runs`` folder of its item in
+``bench/campaign/lanes.py``). A panel whose sweep or runs are absent is left out with a note.
 
 Writes ``paper_figs/seed_curves.png`` and the same numbers as ``paper_figs/seed_curves.json``
 (the curves thinned to every 10th iteration). A re-run with the same bytes is left as it is;
@@ -40,28 +40,28 @@ from samdp.deep.workflows.training import read_run_log  # noqa: E402
 from samdp.outputs import OVERWRITE_HELP, staged_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench" / "campaign"))
+import lanes  # noqa: E402  (bench/campaign/lanes.py: where each item keeps its runs)
+
 #: the released agents' results, relative to the repository root
 HEAD_TO_HEAD = Path("paper_figs") / "published_agents" / "head_to_head.json"
 
 
 class Panel(NamedTuple):
-    """One multi-seed sweep: its name (folder in paper_figs/ or bench/campaign/live/), the
-    kept runs' folder prefix in bench/campaign/ (``<runs>-s<seed>``), the released file of the
-    same method (its key in head_to_head.json) and the panel's title."""
+    """One multi-seed sweep: its name (an item of bench/campaign/lanes.py; its folder in
+    paper_figs/ or bench/campaign/live/), the released file of the same method (its key in
+    head_to_head.json) and the panel's title."""
 
     sweep: str
-    runs: str
     released: str
     title: str
 
 
 PANELS = (
-    Panel("hopper_v5_seeds", "hopper-sa-ppo", "atla/SAPPO/model-sappo-convex-hopper",
-          "Hopper-v5, SA-PPO"),
-    Panel("hopper_v5_pa_atla", "hopper-pa-atla", "pa-atla/pa_atla_hopper",
-          "Hopper-v5, PA-ATLA-PPO"),
-    Panel("halfcheetah_v5_seeds", "halfcheetah-atla-ppo-lstm-sa",
-          "atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-halfcheetah",
+    Panel("hopper_v5_seeds", "atla/SAPPO/model-sappo-convex-hopper", "Hopper-v5, SA-PPO"),
+    Panel("hopper_v5_pa_atla", "pa-atla/pa_atla_hopper",
+          "Hopper-v5, PA-ATLA-PPO (no SA Reg)"),
+    Panel("halfcheetah_v5_seeds", "atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-halfcheetah",
           "HalfCheetah-v5, ATLA-PPO (LSTM) + SA"),
 )
 
@@ -104,10 +104,15 @@ def seed_rows(summary: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def run_dir(folder: Path, panel: Panel, row: dict[str, Any], root: Path = ROOT) -> Path | None:
-    """Seed ``row``'s training run: the sweep's own trial (live) or the kept run, else None."""
-    for d in (folder / "trials" / row["id"] / "run",
-              root / "bench" / "campaign" / f"{panel.runs}-s{row['seed']}"):
+def run_dir(folder: Path, panel: Panel, method: str, row: dict[str, Any],
+            root: Path = ROOT) -> Path | None:
+    """Seed ``row``'s training run of ``method``: the sweep's own trial (live) or the run its
+    lane item keeps in ``bench/campaign/`` (:func:`lanes.run_dir`), else None."""
+    item = next((it for its in lanes.LANES.values() for it in its
+                 if panel.sweep in (it.out, it.published_as)), None)
+    kept = ([lanes.run_dir(item, row["seed"], method, root / "bench" / "campaign")]
+            if item is not None and item.runs else [])
+    for d in (folder / "trials" / row["id"] / "run", *kept):
         if (d / "log.csv").exists():
             return d
     return None
@@ -125,9 +130,10 @@ def panel_data(panel: Panel, root: Path = ROOT) -> dict[str, Any] | None:
     if folder is None:
         print(f"{panel.sweep}: no summary.json in paper_figs/ or bench/campaign/live/; left out")
         return None
-    seeds = seed_rows(json.loads((folder / "summary.json").read_text()))
+    summary = json.loads((folder / "summary.json").read_text())
+    seeds, method = seed_rows(summary), summary["setups"][0].get("method", "")
     for row in seeds:
-        run = run_dir(folder, panel, row, root)
+        run = run_dir(folder, panel, method, row, root)
         row["steps"], row["train_return"] = curve(run) if run else ([], [])
         if run is None:
             print(f"{panel.sweep} seed {row['seed']}: no training log found; curve left out")

@@ -40,7 +40,8 @@ from samdp.deep.sweep.spec_parse import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 SPECS = ROOT / "bench" / "sweeps"
-LIVE = ROOT / "bench" / "campaign" / "live"
+CAMPAIGN = ROOT / "bench" / "campaign"
+LIVE = CAMPAIGN / "live"
 PAPER_FIGS = ROOT / "paper_figs"
 #: the files of a sweep folder that a published copy in paper_figs/ keeps (not its trials)
 PUBLISHED_FILES = ("summary.json", "results.jsonl", "selection.json", "sweep.json")
@@ -58,8 +59,10 @@ class Item(NamedTuple):
     #: a paper_figs/ folder whose recorded trials are adopted before the item runs
     #: (``samdp.deep.sweep.adopt.adopt_results``): it runs only what the records lack
     adopt_results: str = ""
-    #: the recorded agents' training runs in bench/campaign/, a pattern with ``{seed}``
-    adopt_runs: str = ""
+    #: its agents' training runs in bench/campaign/, a pattern with ``{seed}`` (and
+    #: ``{method}`` where the item trains several methods): adopted from there with
+    #: ``adopt_results``, copied there when the item is published (:func:`keep_runs`)
+    runs: str = ""
 
     @property
     def published_as(self) -> str:
@@ -70,7 +73,7 @@ class Item(NamedTuple):
 #: and the training runs): the agents and recorded trials adopted, then only the extra adversary
 #: seeds the learned attacks' ``more_seeds`` rule calls for run
 PPO_AGAIN = [Item(f"{env}_v5", ("ppo",), f"{env}_v5-ppo", f"{env}_v5",
-                  adopt_results=f"{env}_v5", adopt_runs=f"{env}-ppo-s{{seed}}")
+                  adopt_results=f"{env}_v5", runs=f"{env}-ppo-s{{seed}}")
              for env in ("walker2d", "halfcheetah", "ant")]
 
 #: lane -> items, in the order they run
@@ -86,20 +89,25 @@ LANES: dict[str, list[Item]] = {
         Item("hopper_v5", SINGLES, "hopper_v5-singles"),  # then every method of Hopper-v5 is in
         # SA-PPO Hopper-v5 over 5 training seeds, every agent under the full suite: its median
         # by the full suite is the SA-PPO Hopper-v5 agent of the tables (sorted after -singles)
-        Item("hopper_v5_seeds", ("sa-ppo",), "hopper_v5_seeds"),
+        Item("hopper_v5_seeds", ("sa-ppo",), "hopper_v5_seeds", runs="hopper-sa-ppo-s{seed}"),
         # Hopper-v5's PPO and ATLA-PPO (LSTM) + SA Reg under the -v5 protocol's learned attacks
         # (their suites and agents adopted from hopper_ppo_vs_atla_2m: bench/sweeps/hopper_v5.yaml)
         Item("hopper_v5", ("ppo", "atla-ppo-lstm-sa"), "hopper_v5-ppo-atla", "hopper_v5"),
         # PA-ATLA-PPO on Hopper-v5, 3 seeds at the -v5 protocol's 2M steps
-        Item("hopper_v5_pa_atla", ("pa-atla-ppo",), "hopper_v5_pa_atla"),
+        Item("hopper_v5_pa_atla", ("pa-atla-ppo",), "hopper_v5_pa_atla",
+             runs="hopper-pa-atla-s{seed}"),
         # the training differences the released agents show: ATLA-PPO (LSTM) + SA with the
         # released value rate, PA-ATLA-PPO as the authors configured it (SA regulariser, their
         # rates), and ATLA-PPO (LSTM) + SA at the paper's 5M steps
-        Item("hopper_v5_atla_released_lrs", ("atla-ppo-lstm-sa",), "hopper_v5_atla_released_lrs"),
-        Item("hopper_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "hopper_v5_pa_atla_sa"),
-        Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m"),
+        Item("hopper_v5_atla_released_lrs", ("atla-ppo-lstm-sa",), "hopper_v5_atla_released_lrs",
+             runs="hopper-atla-lstm-sa-value-lr-s{seed}"),
+        Item("hopper_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "hopper_v5_pa_atla_sa",
+             runs="hopper-pa-atla-sa-s{seed}"),
+        Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m",
+             runs="hopper-atla-lstm-sa-5m-s{seed}"),
         # the released PA-ATLA-PPO agents' method on Ant-v5, 3 seeds at its protocol's 3M steps
-        Item("ant_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "ant_v5_pa_atla_sa"),
+        Item("ant_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "ant_v5_pa_atla_sa",
+             runs="ant-pa-atla-sa-s{seed}"),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -115,13 +123,15 @@ LANES: dict[str, list[Item]] = {
         *PPO_AGAIN[2:],
         # ATLA-PPO (LSTM) + SA on HalfCheetah-v5 over 5 seeds, every agent under the full suite
         # (its seeds 0-2 are halfcheetah_v5's), then the released PA-ATLA agent's setting
-        Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds"),
+        Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds",
+             runs="halfcheetah-atla-ppo-lstm-sa-s{seed}"),
         Item("halfcheetah_v5_pa_atla_lstm_sa", ("pa-atla-ppo-lstm-sa",),
-             "halfcheetah_v5_pa_atla_lstm_sa"),
+             "halfcheetah_v5_pa_atla_lstm_sa", runs="halfcheetah-pa-atla-lstm-sa-s{seed}"),
         # the released PA-ATLA-PPO agents' method on Walker2d-v5, 3 seeds at 2M steps
-        Item("walker2d_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "walker2d_v5_pa_atla_sa"),
+        Item("walker2d_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "walker2d_v5_pa_atla_sa",
+             runs="walker2d-pa-atla-sa-s{seed}"),
         # SA-PPO on Ant-v5 at the paper's 10M steps, 3 seeds: what the budget alone gives on Ant
-        Item("ant_v5_sa_ppo_10m", ("sa-ppo",), "ant_v5_sa_ppo_10m"),
+        Item("ant_v5_sa_ppo_10m", ("sa-ppo",), "ant_v5_sa_ppo_10m", runs="ant-sa-ppo-10m-s{seed}"),
     ],
 }
 
@@ -132,7 +142,8 @@ def item_spec(spec_name: str):
 
 
 def check_lanes() -> None:
-    """Every spec exists, every setup matches, no output or paper_figs folder is used twice."""
+    """Every spec exists, every setup matches, no output or paper_figs folder is used twice,
+    every ``runs`` pattern names one folder per training run."""
     items = [it for its in LANES.values() for it in its]
     for what, names in (("output", [it.out for it in items]),
                         ("paper_figs", [it.published_as for it in items])):
@@ -141,6 +152,11 @@ def check_lanes() -> None:
             raise ValueError(f"{what} folders in several items: {', '.join(twice)}")
     for it in items:
         select_setups(item_spec(it.spec), list(it.only))
+        if it.runs and ("{seed}" not in it.runs or (
+                "{method}" not in it.runs and len(item_methods(it)) > 1)):
+            raise ValueError(f"{it.out}: its runs pattern {it.runs!r} names one run per "
+                             f"(method, seed) with {{seed}} (and {{method}} where it trains "
+                             f"several methods: {', '.join(item_methods(it))})")
 
 
 def is_published(item: Item, live: Path = LIVE, paper_figs: Path | None = None) -> bool:
@@ -198,21 +214,23 @@ def _item_trains(item: Item) -> list:
     return [t for t in train_trials(spec) if wanted is None or t.params["setup"] in wanted]
 
 
-def _run_dir(item: Item, seed: int) -> Path:
-    """The training run of seed ``seed`` that ``item`` adopts (its ``adopt_runs`` pattern)."""
-    return ROOT / "bench" / "campaign" / item.adopt_runs.format(seed=seed)
+def run_dir(item: Item, seed: int, method: str, campaign: Path = CAMPAIGN) -> Path:
+    """``item``'s training run of ``method`` and ``seed`` in ``campaign`` (its ``runs``
+    pattern)."""
+    return Path(campaign) / item.runs.format(seed=seed, method=method)
 
 
 def adopt_into(item: Item, out: Path) -> None:
     """Adopt the trials recorded in ``item``'s ``adopt_results`` folder, its training trials
-    from its ``adopt_runs`` (:func:`samdp.deep.sweep.adopt.adopt_results`), into its folder
+    from its ``runs`` (:func:`samdp.deep.sweep.adopt.adopt_results`), into its folder
     ``out``; nothing where it names none. Finished trials are left alone: cheap once done."""
     from samdp.deep.sweep.adopt import adopt_results
 
     if not item.adopt_results:
         return
-    runs = {(t.params["method"], int(t.params["seed"])): _run_dir(item, t.params["seed"])
-            for t in _item_trains(item)} if item.adopt_runs else {}
+    runs = {(t.params["method"], int(t.params["seed"])):
+            run_dir(item, t.params["seed"], t.params["method"])
+            for t in _item_trains(item)} if item.runs else {}
     n = len(adopt_results(item_spec(item.spec), out, PAPER_FIGS / item.adopt_results, runs,
                           log=lambda _: None))
     print(f"{time.strftime('%H:%M:%S')} {n} recorded trials of paper_figs/{item.adopt_results} "
@@ -229,9 +247,9 @@ def _to_be_adopted(item: Item) -> dict[str, dict]:
     if not item.adopt_results or not (res / "results.jsonl").exists():
         return {}
     records = read_results(res)
-    if item.adopt_runs:
+    if item.runs:
         for t in _item_trains(item):
-            if not _run_dir(item, t.params["seed"]).is_dir():
+            if not run_dir(item, t.params["seed"], t.params["method"]).is_dir():
                 records.pop(t.id, None)
     return records
 
@@ -400,10 +418,42 @@ def _paper_figs_module(name: str):
     return importlib.import_module(name)
 
 
-def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
+#: what a training run kept in bench/campaign/ leaves out (resumable state only)
+_NOT_KEPT = ("checkpoint.pt",)
+
+
+def keep_runs(item: Item, live: Path = LIVE, campaign: Path = CAMPAIGN) -> list[str]:
+    """Copy each training run of ``item`` (its trials' ``run/`` folders in ``live``, their plain
+    files less the checkpoint) to its ``runs`` folder in ``campaign``, from which the figures
+    read the learning curves and ``adopt --from-results`` rebuilds a sweep; a run already kept
+    with the same files is left as it is, one kept with other files is not replaced. Returns
+    one line per run that was not copied as it is."""
+    lines = []
+    for t in _item_trains(item) if item.runs else ():
+        src = Path(live) / item.out / "trials" / t.id / "run"
+        dest = run_dir(item, t.params["seed"], t.params["method"], campaign)
+        files = sorted(f.name for f in src.iterdir() if f.is_file()
+                       and f.name not in _NOT_KEPT) if src.is_dir() else []
+        if not files:
+            lines.append(f"{item.out}: no training run to keep for {t.params['setup']} seed "
+                         f"{t.params['seed']} ({src})")
+        elif dest.exists():
+            if any(not (dest / f).is_file() or (dest / f).read_bytes() != (src / f).read_bytes()
+                   for f in files):
+                lines.append(f"{item.out}: {dest} holds another run; left as it is")
+        else:
+            dest.mkdir(parents=True)
+            for f in files:
+                shutil.copy2(src / f, dest / f)
+    return lines
+
+
+def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS, campaign: Path = CAMPAIGN
+            ) -> list[str]:
     """Copy the results of every complete item (:data:`PUBLISHED_FILES`) into
     ``paper_figs/<item.published_as>/`` and render that folder's tables there, of the item's own
-    methods (``paper_figs/tables.py``, without the published block); an item whose copy is
+    methods (``paper_figs/tables.py``, without the published block), and keep its training runs
+    in ``campaign`` (:func:`keep_runs`); an item whose copy is
     already the same is left alone. When anything was published, ``paper_figs/worst_case.png``
     is drawn again from every folder of ``paper_figs``. Returns one line per item saying what was done."""
     tables = _paper_figs_module("tables")
@@ -417,13 +467,14 @@ def publish(live: Path = LIVE, paper_figs: Path = PAPER_FIGS) -> list[str]:
         if all((dest / f).is_file() and (dest / f).read_bytes() == (src / f).read_bytes()
                for f in PUBLISHED_FILES):
             lines.append(f"{item.out}: up to date in {dest}")
-            continue
-        dest.mkdir(parents=True, exist_ok=True)
-        for f in PUBLISHED_FILES:
-            shutil.copy2(src / f, dest / f)
-        tables.write_tables([dest], dest, methods=item_methods(item), published=False)
-        lines.append(f"{item.out}: published to {dest}")
-        changed = True
+        else:
+            dest.mkdir(parents=True, exist_ok=True)
+            for f in PUBLISHED_FILES:
+                shutil.copy2(src / f, dest / f)
+            tables.write_tables([dest], dest, methods=item_methods(item), published=False)
+            lines.append(f"{item.out}: published to {dest}")
+            changed = True
+        lines += keep_runs(item, live, campaign)
     if changed:
         png = _paper_figs_module("worst_case").write_figure(tables.shipped_sweeps(Path(paper_figs)),
                                                             Path(paper_figs) / "worst_case.png")

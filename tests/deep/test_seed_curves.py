@@ -12,6 +12,12 @@ from conftest import load_script
 
 sc = load_script("paper_figs/seed_curves.py", "seed_curves_under_test")
 PANEL = sc.PANELS[0]
+ITEM = next(it for its in sc.lanes.LANES.values() for it in its if it.out == PANEL.sweep)
+
+
+def kept(root: Path, seed: int) -> Path:
+    """Where PANEL's lane item keeps seed ``seed``'s run under ``root``."""
+    return sc.lanes.run_dir(ITEM, seed, "sa-ppo", root / "bench" / "campaign")
 
 
 def write_log(run: Path, returns: list[float]) -> None:
@@ -35,7 +41,7 @@ def make_root(tmp_path: Path, where: str) -> Path:
     folder = (tmp_path / "paper_figs" / PANEL.sweep if where == "published"
               else tmp_path / "bench" / "campaign" / "live" / PANEL.sweep)
     folder.mkdir(parents=True)
-    setup = {"setup": "Hopper-v5/sa-ppo", "selected": {"id": "id1"},
+    setup = {"setup": "Hopper-v5/sa-ppo", "method": "sa-ppo", "selected": {"id": "id1"},
              "missing": ["agent seed 2: 8 learned trial(s) not finished"],
              "agents": [agent(2, 900.0, {"random": 800.0}),
                         agent(0, 3000.0, {"random": 2500.0, "paad": 600.0, "rs": 1400.0}),
@@ -44,8 +50,8 @@ def make_root(tmp_path: Path, where: str) -> Path:
     if where == "live":
         write_log(folder / "trials" / "id0" / "run", [10.0, 20.0, 30.0])
     else:
-        write_log(tmp_path / "bench" / "campaign" / f"{PANEL.runs}-s0", [10.0, 20.0, 30.0])
-    write_log(tmp_path / "bench" / "campaign" / f"{PANEL.runs}-s1", [5.0, 7.0])
+        write_log(kept(tmp_path, 0), [10.0, 20.0, 30.0])
+    write_log(kept(tmp_path, 1), [5.0, 7.0])
     h2h = tmp_path / sc.HEAD_TO_HEAD
     h2h.parent.mkdir(parents=True)
     h2h.write_text(json.dumps({"Hopper-v5": {"released": {PANEL.released: {

@@ -682,17 +682,30 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
 
     lanes = load_script("bench/campaign/lanes.py", "campaign_lanes_publish")
     monkeypatch.setattr(lanes, "SPECS", REPO / "tests" / "deep" / "specs")
-    live, figs = tmp_path / "live", tmp_path / "figs"
+    live, figs, campaign = tmp_path / "live", tmp_path / "figs", tmp_path / "campaign"
     monkeypatch.setattr(lanes, "LANES", {"t": [
-        lanes.Item("toy", ("Hopper-v5/ppo",), "done", "done-ppo"),
+        lanes.Item("toy", ("Hopper-v5/ppo",), "done", "done-ppo", runs="ppo-s{seed}"),
         lanes.Item("toy", ("Hopper-v5/sa-ppo",), "untouched")]})
     lanes.check_lanes()
     res = run_sweep(lanes.item_spec("toy"), live / "done", InlineBackend(), progress=False,
                     only=["Hopper-v5/ppo"])
     assert res.complete
-    lines = lanes.publish(live, figs)
+    trains = lanes._item_trains(lanes.LANES["t"][0])
+    for t in trains[1:]:  # the toy trials have no training run: give all but the first one
+        run = live / "done" / "trials" / t.id / "run"
+        (run / "tb").mkdir(parents=True)
+        for name in ("agent.pt", "log.csv", "checkpoint.pt"):
+            (run / name).write_text(f"{name} of seed {t.params['seed']}")
+    lines = lanes.publish(live, figs, campaign)
     assert lines[0] == f"done: published to {figs / 'done-ppo'}"
-    assert lines[1].startswith("untouched: not published (trials left: train 5")
+    first = trains[0].params["seed"]
+    assert lines[1] == (f"done: no training run to keep for Hopper-v5/ppo seed {first} "
+                        f"({live / 'done' / 'trials' / trains[0].id / 'run'})")
+    kept = sorted(p.relative_to(campaign).as_posix() for p in campaign.rglob("*"))
+    assert kept == sorted(x for t in trains[1:] for x in (
+        f"ppo-s{t.params['seed']}", f"ppo-s{t.params['seed']}/agent.pt",
+        f"ppo-s{t.params['seed']}/log.csv"))  # no checkpoint, no folders
+    assert lines[2].startswith("untouched: not published (trials left: train 5")
     assert not (figs / "untouched").exists()
     for f in lanes.PUBLISHED_FILES:
         assert (figs / "done-ppo" / f).read_bytes() == (live / "done" / f).read_bytes()
@@ -705,8 +718,17 @@ def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tm
     assert "PUBLISHED" not in (figs / "done-ppo" / "table2.md").read_text()
     assert lines[-1] == f"drew {figs / 'worst_case.png'}"
     assert "Hopper-v5" in json.loads((figs / "worst_case.json").read_text())
-    again = lanes.publish(live, figs)
-    assert again[0].startswith("done: up to date") and len(again) == 2  # nothing drawn again
+    other = campaign / f"ppo-s{trains[1].params['seed']}" / "log.csv"
+    other.write_text("another run")
+    again = lanes.publish(live, figs, campaign)
+    assert again[0].startswith("done: up to date") and len(again) == 4  # nothing drawn again
+    assert again[2] == f"done: {other.parent} holds another run; left as it is"
+    assert other.read_text() == "another run"
+    untouched = lanes.LANES["t"][1]
+    lanes.LANES["t"][1] = lanes.Item("toy", ("Hopper-v5",), "both", runs="r-s{seed}")
+    with pytest.raises(ValueError, match="several methods"):
+        lanes.check_lanes()
+    lanes.LANES["t"][1] = untouched
     # a summary that does not count every finished trial (a run stopped before writing it) is
     # not published
     summary = json.loads((live / "done" / "summary.json").read_text())
