@@ -76,6 +76,15 @@ PPO_AGAIN = [Item(f"{env}_v5", ("ppo",), f"{env}_v5-ppo", f"{env}_v5",
                   adopt_results=f"{env}_v5", runs=f"{env}-ppo-s{{seed}}")
              for env in ("walker2d", "halfcheetah", "ant")]
 
+#: the robust methods' published three-seed sweeps with every agent under the full suite
+#: (``<env>_v5_full_suite.yaml``: learned_on all), their trainings and suites adopted, the
+#: runs brought back by restore_runs.py: (env, method) -> the item
+FULL_SUITE = {(env, m): Item(f"{env}_v5_full_suite", (m,), f"{env}_v5_full_suite-{m}",
+                             adopt_results=f"{env}_v5-{m}", runs=f"{env}-{m}-s{{seed}}")
+              for env, m in (("walker2d", "wocar-ppo"), ("halfcheetah", "wocar-ppo"),
+                             ("ant", "wocar-ppo"), ("hopper", "wocar-ppo"),
+                             ("walker2d", "atla-ppo-lstm-sa"), ("ant", "atla-ppo-lstm-sa"))}
+
 #: lane -> items, in the order they run
 LANES: dict[str, list[Item]] = {
     "a": [
@@ -108,6 +117,7 @@ LANES: dict[str, list[Item]] = {
         # the released PA-ATLA-PPO agents' method on Ant-v5, 3 seeds at its protocol's 3M steps
         Item("ant_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "ant_v5_pa_atla_sa",
              runs="ant-pa-atla-sa-s{seed}"),
+        *(FULL_SUITE[(env, "wocar-ppo")] for env in ("walker2d", "halfcheetah", "ant", "hopper")),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -132,6 +142,7 @@ LANES: dict[str, list[Item]] = {
              runs="walker2d-pa-atla-sa-s{seed}"),
         # SA-PPO on Ant-v5 at the paper's 10M steps, 3 seeds: what the budget alone gives on Ant
         Item("ant_v5_sa_ppo_10m", ("sa-ppo",), "ant_v5_sa_ppo_10m", runs="ant-sa-ppo-10m-s{seed}"),
+        FULL_SUITE[("walker2d", "atla-ppo-lstm-sa")], FULL_SUITE[("ant", "atla-ppo-lstm-sa")],
     ],
 }
 
