@@ -246,6 +246,11 @@ def adopt_into(item: Item, out: Path) -> None:
                           log=lambda _: None))
     print(f"{time.strftime('%H:%M:%S')} {n} recorded trials of paper_figs/{item.adopt_results} "
           f"adopted in {out}", flush=True)
+    missing = sorted(str(d) for d in runs.values() if not d.is_dir())
+    if missing:
+        print(f"{time.strftime('%H:%M:%S')} no training run in {', '.join(missing)}: those "
+              f"agents are trained again (bench/campaign/restore_runs.py {item.out} brings "
+              f"back the runs the history holds)", flush=True)
 
 
 def _to_be_adopted(item: Item) -> dict[str, dict]:
