@@ -61,6 +61,9 @@ PANELS = (
     Panel("hopper_v5_seeds", "atla/SAPPO/model-sappo-convex-hopper", "Hopper-v5, SA-PPO"),
     Panel("hopper_v5_pa_atla", "pa-atla/pa_atla_hopper",
           "Hopper-v5, PA-ATLA-PPO (no SA Reg)"),
+    Panel("hopper_v5_pa_atla_sa", "pa-atla/pa_atla_hopper", "Hopper-v5, PA-ATLA-PPO + SA Reg"),
+    Panel("hopper_v5_atla_released_lrs", "atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-hopper",
+          "Hopper-v5, ATLA-PPO (LSTM) + SA, value lr 0.01"),
     Panel("halfcheetah_v5_seeds", "atla/ATLA-LSTM-SAPPO/model-atla-lstm-sappo-halfcheetah",
           "HalfCheetah-v5, ATLA-PPO (LSTM) + SA"),
 )
@@ -148,8 +151,12 @@ def panel_data(panel: Panel, root: Path = ROOT) -> dict[str, Any] | None:
 
 
 def _plot(panels: list[dict[str, Any]], out: Path) -> None:
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4), squeeze=False)
-    for ax, p in zip(axes[0], panels, strict=True):
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.4 * rows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax, p in zip(axes.flat[:len(panels)], panels, strict=True):
         end = max((r["steps"][-1] for r in p["seeds"] if r["steps"]), default=0.0)
         pick = " (median)" if all(r["complete"] for r in p["seeds"]) else " (median so far)"
         for i, r in enumerate(p["seeds"]):
@@ -177,7 +184,8 @@ def _plot(panels: list[dict[str, Any]], out: Path) -> None:
         ax.set_xlabel("agent steps (M)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6.5, loc="lower right")
-    axes[0][0].set_ylabel("return (line: training; o natural, v worst case)")
+    for row in axes:
+        row[0].set_ylabel("return (line: training; o natural, v worst case)")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
