@@ -112,12 +112,13 @@ LANES: dict[str, list[Item]] = {
              runs="hopper-atla-lstm-sa-value-lr-s{seed}"),
         Item("hopper_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "hopper_v5_pa_atla_sa",
              runs="hopper-pa-atla-sa-s{seed}"),
+        # every WocaR-PPO seed under the full suite (cheap: the agents are trained)
+        *(FULL_SUITE[(env, "wocar-ppo")] for env in ("walker2d", "halfcheetah", "ant", "hopper")),
         Item("hopper_v5_atla_5m", ("atla-ppo-lstm-sa",), "hopper_v5_atla_5m",
              runs="hopper-atla-lstm-sa-5m-s{seed}"),
         # the released PA-ATLA-PPO agents' method on Ant-v5, 3 seeds at its protocol's 3M steps
         Item("ant_v5_pa_atla_sa", ("pa-atla-ppo-sa",), "ant_v5_pa_atla_sa",
              runs="ant-pa-atla-sa-s{seed}"),
-        *(FULL_SUITE[(env, "wocar-ppo")] for env in ("walker2d", "halfcheetah", "ant", "hopper")),
     ],
     # the robust methods of every environment first, then the single-seed methods; the lanes'
     # totals (--status) about equal
@@ -135,6 +136,8 @@ LANES: dict[str, list[Item]] = {
         # (its seeds 0-2 are halfcheetah_v5's), then the released PA-ATLA agent's setting
         Item("halfcheetah_v5_seeds", ("atla-ppo-lstm-sa",), "halfcheetah_v5_seeds",
              runs="halfcheetah-atla-ppo-lstm-sa-s{seed}"),
+        # every ATLA-PPO (LSTM) + SA seed of Walker2d-v5 and Ant-v5 under the full suite
+        FULL_SUITE[("walker2d", "atla-ppo-lstm-sa")], FULL_SUITE[("ant", "atla-ppo-lstm-sa")],
         Item("halfcheetah_v5_pa_atla_lstm_sa", ("pa-atla-ppo-lstm-sa",),
              "halfcheetah_v5_pa_atla_lstm_sa", runs="halfcheetah-pa-atla-lstm-sa-s{seed}"),
         # the released PA-ATLA-PPO agents' method on Walker2d-v5, 3 seeds at 2M steps
@@ -142,7 +145,6 @@ LANES: dict[str, list[Item]] = {
              runs="walker2d-pa-atla-sa-s{seed}"),
         # SA-PPO on Ant-v5 at the paper's 10M steps, 3 seeds: what the budget alone gives on Ant
         Item("ant_v5_sa_ppo_10m", ("sa-ppo",), "ant_v5_sa_ppo_10m", runs="ant-sa-ppo-10m-s{seed}"),
-        FULL_SUITE[("walker2d", "atla-ppo-lstm-sa")], FULL_SUITE[("ant", "atla-ppo-lstm-sa")],
     ],
 }
 
@@ -280,7 +282,7 @@ def print_status(live: Path = LIVE) -> None:
         for item in items:
             out = Path(live) / item.out
             if is_published(item, live):
-                print(f"{lane}  {item.out:<34} published in paper_figs/{item.published_as}")
+                print(f"{lane}  {item.out:<40} published in paper_figs/{item.published_as}")
                 continue
             prog = sweep_progress(item_spec(item.spec), out, list(item.only))
             cells = "  ".join(f"{k} {d}/{n}" for k, (n, d) in prog.items())
@@ -290,7 +292,7 @@ def print_status(live: Path = LIVE) -> None:
                 f" + {n_unknown} unmeasured" if n_unknown else "")
             if item.adopt_results and not any(d for _, d in prog.values()):
                 left += f"  ({len(_to_be_adopted(item))} recorded trials to adopt first)"
-            print(f"{lane}  {item.out:<34} {cells}{left}{training_progress(out)}")
+            print(f"{lane}  {item.out:<40} {cells}{left}{training_progress(out)}")
         totals[lane] = (total, unknown)
     for lane, (total, unknown) in totals.items():
         extra = f" (+ {unknown} trials without a measured peer)" if unknown else ""
