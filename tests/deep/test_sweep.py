@@ -676,6 +676,20 @@ def test_campaign_lanes_name_existing_specs_and_setups_and_never_share_a_folder(
         lanes.check_lanes()
 
 
+def test_every_adopting_lane_item_finds_its_training_runs():
+    """An unpublished item that adopts published results finds every agent's training run in
+    bench/campaign/ (else the lane would train those agents again)."""
+    lanes = load_script("bench/campaign/lanes.py", "campaign_lanes_runs")
+    for item in (it for its in lanes.LANES.values() for it in its):
+        if not item.adopt_results or lanes.is_published(item):
+            continue
+        assert item.runs, item.out
+        for t in lanes._item_trains(item):
+            run = lanes.run_dir(item, t.params["seed"], t.params["method"])
+            assert (run / "agent.pt").is_file() and (run / "config.json").is_file(), (item.out,
+                                                                                     run)
+
+
 def test_campaign_publish_copies_only_complete_items_and_renders_their_tables(tmp_path,
                                                                             monkeypatch, capsys):
     from samdp.deep.sweep.backends import InlineBackend
