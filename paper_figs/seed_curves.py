@@ -223,9 +223,11 @@ def main(argv: list[str] | None = None, root: Path = ROOT) -> int:
             staged[js].write_text(json.dumps(_thinned(panels), indent=1) + "\n")
         for d in panels:
             for r in d["seeds"]:
-                print(f"{d['sweep']} seed {r['seed']}: natural {r['natural']:.0f}, worst "
-                      f"{r['worst']:.0f} ({r['worst_attack']}), last training return "
-                      f"{r['train_return'][-1] if r['train_return'] else float('nan'):.0f}")
+                worst = ("no attack yet" if r["worst"] is None
+                         else f"worst {r['worst']:.0f} ({r['worst_attack']})")
+                last = r["train_return"][-1] if r["train_return"] else float("nan")
+                print(f"{d['sweep']} seed {r['seed']}: natural {r['natural']:.0f}, {worst}, "
+                      f"last training return {last:.0f}")
         print(f"wrote {png} and {js}")
         return 0
 

@@ -43,7 +43,7 @@ def make_root(tmp_path: Path, where: str) -> Path:
     folder.mkdir(parents=True)
     setup = {"setup": "Hopper-v5/sa-ppo", "method": "sa-ppo", "selected": {"id": "id1"},
              "missing": ["agent seed 2: 8 learned trial(s) not finished"],
-             "agents": [agent(2, 900.0, {"random": 800.0}),
+             "agents": [agent(2, 900.0, {"random": 800.0}), agent(3, 950.0, {}),
                         agent(0, 3000.0, {"random": 2500.0, "paad": 600.0, "rs": 1400.0}),
                         agent(1, 2000.0, {"rs": 1100.0, "optimal": 1200.0})]}
     (folder / "summary.json").write_text(json.dumps({"setups": [setup]}))
@@ -65,16 +65,19 @@ def test_panel_numbers_come_from_the_summary_and_each_seeds_own_log(tmp_path, wh
     d = sc.panel_data(PANEL, make_root(tmp_path, where))
     assert d["from"].endswith(PANEL.sweep) and ("live" in d["from"]) == (where == "live")
     by_seed = {r["seed"]: r for r in d["seeds"]}
-    assert [r["seed"] for r in d["seeds"]] == [0, 1, 2]
+    assert [r["seed"] for r in d["seeds"]] == [0, 1, 2, 3]
+    assert (by_seed[3]["worst"], by_seed[3]["worst_attack"]) == (None, None)
     assert (by_seed[0]["worst"], by_seed[0]["worst_attack"]) == (600.0, "paad")
     assert (by_seed[1]["worst"], by_seed[1]["worst_attack"]) == (1100.0, "rs")
-    assert [r["selected"] for r in d["seeds"]] == [False, True, False]
-    assert [r["complete"] for r in d["seeds"]] == [True, True, False]
+    assert [r["selected"] for r in d["seeds"]] == [False, True, False, False]
+    assert [r["complete"] for r in d["seeds"]] == [True, True, False, True]
     assert [r["not_run"] for r in d["seeds"]] == [["optimal"], ["paad", "random"],
-                                                  ["optimal", "paad", "rs"]]
+                                                  ["optimal", "paad", "rs"],
+                                                  ["optimal", "paad", "random", "rs"]]
     assert by_seed[0]["steps"] == [2048.0, 4096.0, 6144.0]
     assert by_seed[0]["train_return"] == [10.0, 20.0, 30.0]
     assert by_seed[1]["train_return"] == [5.0, 7.0] and by_seed[2]["steps"] == []
+    assert by_seed[3]["steps"] == []
     assert d["released"] == {"file": PANEL.released, "natural": 3438.0, "worst": 1081.0,
                              "worst_attack": "rs"}
 

@@ -793,6 +793,22 @@ def test_summary_rebuilt_from_the_results_alone_equals_the_sweeps(tmp_path, caps
         read_results(tmp_path)
 
 
+def test_summary_of_a_live_folder_reads_the_trials_its_results_lack(tmp_path):
+    """A sweep rewrites results.jsonl whole only when it ends: an interrupted one, or trials
+    copied into its folder, leave it short. The summary rebuilt then also reads the finished
+    trials' done.json, and equals the sweep's own; a damaged record is skipped, not moved."""
+    spec = parse_spec(toy_spec())
+    res = run_sweep(spec, tmp_path, InlineBackend(), progress=False)
+    lines = (tmp_path / "results.jsonl").read_text().splitlines(keepends=True)
+    (tmp_path / "results.jsonl").write_text("".join(lines[: len(lines) // 3]))
+    assert summary_from_results(spec, tmp_path) == res.summary
+    extra = tmp_path / "trials" / "not-a-trial"
+    extra.mkdir()
+    (extra / "done.json").write_text("{cut short")
+    assert summary_from_results(spec, tmp_path) == res.summary
+    assert (extra / "done.json").exists()
+
+
 def test_ray_backend_without_ray_says_which_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(ImportError, match=r"samdp\[ray\]"):

@@ -143,6 +143,21 @@ def read_results(out: str | Path) -> dict[str, dict[str, Any]]:
     return records
 
 
+def trial_folder_records(out: str | Path) -> dict[str, dict[str, Any]]:
+    """The ``done.json`` records of the finished trials in ``out/trials/``, by trial id, read
+    without changing anything (an unreadable or unfinished record is skipped, not set aside);
+    ``{}`` for a folder without trial directories (a shipped one)."""
+    records = {}
+    for p in sorted(Path(out).glob("trials/*/done.json")):
+        try:
+            rec = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(rec, dict) and rec.get("status") == "ok" and "result" in rec:
+            records[rec.get("id", p.parent.name)] = rec
+    return records
+
+
 def finished_records(out: Path, trials: list[Trial]) -> dict[str, dict[str, Any]]:
     """The ``done.json`` records of the finished ones of ``trials``."""
     return {t.id: r for t in trials if (r := read_done(out / "trials" / t.id)) is not None}

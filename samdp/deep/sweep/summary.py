@@ -14,7 +14,7 @@ from samdp.deep.sweep.plan import (
     Trial,
     skipped_attacks,
 )
-from samdp.deep.sweep.records import read_results
+from samdp.deep.sweep.records import read_results, trial_folder_records
 from samdp.deep.sweep.selection import AgentScore, rank_scores, score_entry, select_median
 from samdp.deep.sweep.setups import (
     group_by_setup,
@@ -31,9 +31,11 @@ __all__ = ["summary_from_results", "sweep_summary", "summarize", "full_suite_ran
 
 
 def summary_from_results(spec: SweepSpec, out_dir: str | Path) -> dict[str, Any]:
-    """The summary of the sweep of ``spec`` in ``out_dir`` rebuilt from its ``results.jsonl`` alone
-    (a shipped sweep folder keeps its results, not its trial directories), with the selection
-    computed again: what :func:`run_sweep` would write, by the current code. Two things are not
+    """The summary of the sweep of ``spec`` in ``out_dir`` rebuilt from its ``results.jsonl`` (a
+    shipped sweep folder keeps its results, not its trial directories) and the ``done.json`` of
+    each finished trial still in its folder that ``results.jsonl`` lacks (a sweep rewrites it
+    whole only when it ends: an interrupted one, or trials copied in, leave it short), with the
+    selection computed again: what :func:`run_sweep` would write, by the current code. Two things are not
     in the results and are kept from the folder's earlier ``summary.json`` where it has them:
     each agent's ``train_time_s`` (read from training logs) and ``code_versions``.
 
@@ -45,7 +47,7 @@ def summary_from_results(spec: SweepSpec, out_dir: str | Path) -> dict[str, Any]
         When a result is not a trial of ``spec`` (the folder holds another sweep).
     """
     out = Path(out_dir)
-    records = read_results(out)
+    records = {**trial_folder_records(out), **read_results(out)}
     old: dict[str, Any] = {}
     if (out / "summary.json").exists():
         old = read_json_checked(out / "summary.json", what="sweep summary", remedy="")
