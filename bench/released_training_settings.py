@@ -33,7 +33,6 @@ from samdp.deep.agents.published import (
     released_method,
 )
 from samdp.deep.engine.config import preset_path
-from samdp.deep.methods import with_network
 
 ROOT = Path(__file__).resolve().parents[1]
 RELEASED = ROOT.parent / "shared" / "released-agents"
@@ -86,8 +85,7 @@ def training_facts(path: Path) -> dict[str, Any]:
     pf = read_published(path)
     key = published_key(path)
     layout = pf.layout
-    method = released_method(key) or ""
-    method = with_network(method, layout) if method else ""
+    method = released_method(key, layout) or ""
     preset = our_preset(pf.family or "", method) if pf.family else {}
     lrs = {col: {"released": getattr(pf.optimizers.get(opt), "initial_lr", None),
                  "ours": preset.get(ours)} for col, opt, ours in LEARNING_RATES}

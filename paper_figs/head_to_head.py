@@ -51,7 +51,6 @@ import tables  # noqa: E402
 
 from samdp.deep.agents.published import PUBLISHED_PREFIX, released_method  # noqa: E402
 from samdp.deep.envs.ids import env_family  # noqa: E402
-from samdp.deep.methods import with_network  # noqa: E402
 from samdp.deep.workflows.table import Table, cell, to_markdown  # noqa: E402
 
 __all__ = ["PAPER_SUITE", "AUTHORS_ADVERSARY", "FAIR_CHANCE_SUFFIX", "entry", "fold_fair_chance",
@@ -218,10 +217,8 @@ def released_from_setups(setups: list[dict[str, Any]], adversaries: dict[str, di
             continue
         nat, worst, source = published_numbers(key, env)
         network = (networks or {}).get(s["method"])
-        method = released_method(key)
-        if method is not None and network is not None:
-            method = with_network(method, network)  # its method's variant for its network
-        out.setdefault(env, {})[key] = {"method": method, "network": network, **e,
+        out.setdefault(env, {})[key] = {"method": released_method(key, network),
+                                        "network": network, **e,
                                         "published_natural": nat, "published_worst": worst,
                                         "published_source": source}
     for (env, key), e in v2.items():

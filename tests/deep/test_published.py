@@ -222,6 +222,9 @@ def test_release_layout_names_method_and_adversary(tmp_path):
     known = set(method_names())
     assert set(RELEASED_METHODS.values()) <= known
     assert released_method("pa-atla/pa_atla_hopper") == "pa-atla-ppo-sa"
+    assert released_method("pa-atla/pa_atla_halfcheetah", "lstm") == "pa-atla-ppo-lstm-sa"
+    assert released_method("wocar/wocar_ant", "lstm") == "wocar-ppo"  # no LSTM variant
+    assert released_method("x/y", "lstm") is None
     d = tmp_path / "atla" / "PPO"
     d.mkdir(parents=True)
     (d / "model-ppo-hopper.model").write_bytes(b"")

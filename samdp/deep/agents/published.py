@@ -173,12 +173,17 @@ def published_key(path: str | Path) -> str:
     return key[:-len(".model")] if key.endswith(".model") else key
 
 
-def released_method(key: str) -> str | None:
+def released_method(key: str, network: str | None = None) -> str | None:
     """The training method of released file ``key`` (:func:`published_key`, e.g.
     ``atla/SAPPO/model-sappo-convex-hopper`` -> ``sa-ppo``), or None outside
-    :data:`RELEASED_METHODS`' folders."""
+    :data:`RELEASED_METHODS`' folders; with the file's ``network`` ("mlp"/"lstm"), that
+    method's variant for it where one is registered (:func:`samdp.deep.methods.with_network`:
+    the LSTM ``pa-atla/pa_atla_halfcheetah`` -> ``pa-atla-ppo-lstm-sa``)."""
+    from samdp.deep.methods import with_network
+
     folder = key.rsplit("/", 1)[0] if "/" in key else ""
-    return RELEASED_METHODS.get(folder)
+    method = RELEASED_METHODS.get(folder)
+    return with_network(method, network) if method and network else method
 
 
 def authors_adversary_file(path: str | Path) -> Path | None:

@@ -18,7 +18,7 @@ from samdp.deep.sweep.plan import (
     Trial,
 )
 from samdp.deep.sweep.spec import SpecError, SweepSpec
-from samdp.deep.sweep.trials import read_done, write_json_atomic
+from samdp.deep.sweep.trials import is_finished_record, read_done, write_json_atomic
 
 __all__ = ["sweep_record", "trial_payload", "prepare_trial_dir", "JsonLines", "result_line",
            "damaged_dependency", "redo_trials", "read_results", "finished_records", "rewrite_results"]
@@ -153,7 +153,7 @@ def trial_folder_records(out: str | Path) -> dict[str, dict[str, Any]]:
             rec = json.loads(p.read_text())
         except (OSError, ValueError):
             continue
-        if isinstance(rec, dict) and rec.get("status") == "ok" and "result" in rec:
+        if is_finished_record(rec):
             records[rec.get("id", p.parent.name)] = rec
     return records
 

@@ -51,7 +51,7 @@ import numpy as np
 from samdp.deep.atomic_io import DamagedFileError, read_json_checked, write_json_atomic
 from samdp.deep.sweep.kinds import load_kind
 
-__all__ = ["execute_trial", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
+__all__ = ["execute_trial", "is_finished_record", "read_done", "write_json_atomic", "attempts", "THREAD_ENV",
            "limit_threads", "trial_lock", "TrialBusy", "SUPERSEDED_PREFIX", "attempt_outputs",
            "result_versions", "set_trial_aside", "AGENT_ABSENT", "agent_absent",
            "absent_agent_message"]
@@ -108,6 +108,12 @@ def limit_threads() -> None:
         threadpool_limits(limits=1)
 
 
+def is_finished_record(rec: Any) -> bool:
+    """Whether ``rec`` (a parsed ``done.json``) records a finished trial: ``status`` ok and a
+    result."""
+    return isinstance(rec, dict) and rec.get("status") == "ok" and "result" in rec
+
+
 def read_done(trial_dir: Path) -> dict[str, Any] | None:
     """The ``done.json`` record of a finished trial, or None.
 
@@ -120,7 +126,7 @@ def read_done(trial_dir: Path) -> dict[str, Any] | None:
         return None
     try:
         rec = read_json_checked(p, what="trial record", remedy="")
-        if not isinstance(rec, dict) or rec.get("status") != "ok" or "result" not in rec:
+        if not is_finished_record(rec):
             raise DamagedFileError(p, "not a finished-trial record (no status 'ok' and result)",
                                    "")
     except DamagedFileError as e:
